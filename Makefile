@@ -1,0 +1,34 @@
+# upspru_dynamics: `make run` and `make test` are the two commands (README).
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
+ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
+
+.PHONY: setup test run bench fuzz soak lint clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt setup.py package.xml
+ifeq ($(ROS_FROM_SYSTEM),jazzy)
+	python3 -m venv --system-site-packages $(VENV)
+	$(PY) -m pip install -q $$(grep -v -E '^(ros-|#)' requirements.txt | grep -v '^$$')
+else
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q -r requirements.txt
+endif
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest -q test
+
+run: setup
+	$(PY) -m upspru_dynamics run
+
+bench: setup
+	$(PY) bench/bench_core.py
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache

@@ -1,0 +1,16 @@
+"""upspru_dynamics: feedforward dynamics of the 3UPS-PRU parallel robot.
+
+The core (this package's top-level modules) is pure numpy: inverse
+kinematics to jerk, Jacobian and singularity measures, inverse rigid-body
+dynamics by virtual work split by body and by cause, power and work.
+Conventions: base frame {B}, z up, SI units, quaternions (x, y, z, w).
+"""
+
+from .dynamics import BODIES, CAUSES
+from .model import RobotModel
+from .parameters import load_parameters, packaged_robot_yaml, RobotParameters
+from .solution import Solution
+from .state import PlatformState
+
+__all__ = ['BODIES', 'CAUSES', 'PlatformState', 'RobotModel', 'RobotParameters', 'Solution',
+           'load_parameters', 'packaged_robot_yaml']
