@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test run bench fuzz soak lint clean
+.PHONY: setup test run bench bench-node fuzz soak clean
 
 setup: $(STAMP)
 
@@ -24,11 +24,15 @@ endif
 test: setup
 	$(PY) -m pytest -q test
 
+# Starts dynamics_node on the packaged defaults with demo_setpoints beside it (DURATION=s to stop).
 run: setup
-	$(PY) -m upspru_dynamics run
+	$(PY) -m upspru_dynamics.nodes.run_demo
 
 bench: setup
 	$(PY) bench/bench_core.py
+
+bench-node: setup
+	$(PY) bench/bench_node.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -26,6 +26,8 @@ setup(
     entry_points={
         'console_scripts': [
             'upspru_dynamics = upspru_dynamics.cli:main',
+            'dynamics_node = upspru_dynamics.nodes.dynamics_node:main',
+            'demo_setpoints = upspru_dynamics.nodes.demo_setpoints:main',
         ],
     },
 )
