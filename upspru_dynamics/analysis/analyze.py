@@ -1,0 +1,92 @@
+"""A setpoint CSV through the dynamics core: every row solved (``solve_batch``), results CSV out.
+
+Rows are solved in vectorised blocks of ``BLOCK`` rows (bounded memory, and
+a progress bar). An infeasible row raises ``CsvError`` at the file's line,
+with the core's message (e.g. a singular pose or a non-unit quaternion) and
+the CSV column(s) concerned. Joints outside their limits are solvable: they
+are counted in the returned summary, not refused.
+"""
+
+import re
+
+import numpy as np
+
+from .columns import FIELD_TO_CSV, PER_ACTUATOR, RESULT
+from .csv_io import CsvError, read_setpoints, write_csv_atomic
+from .progress import Progress
+from ..dynamics import BODIES, CAUSES
+
+BLOCK = 20000
+_ROW = re.compile(r'\s*\(row (\d+)\)')
+_FIELD = re.compile(r'\b([a-z_]+\[[xyzw]\])')
+
+
+def result_matrix(t, sol):
+    """(N, len(RESULT)) array in the column order of ``columns.RESULT``."""
+    per = [getattr(sol, name) for name in PER_ACTUATOR]
+    n = sol.q.shape[0]
+    blocks = [np.asarray(t, dtype=float).reshape(n, 1),
+              np.stack(per, axis=-1).reshape(n, 4 * len(PER_ACTUATOR))]
+    for parts in (sol.tau_parts, sol.power_parts):
+        blocks.append(np.concatenate([parts[b][c] for b in BODIES for c in CAUSES], axis=1))
+    blocks.append(np.column_stack([sol.det_jacobian, sol.inverse_condition]))
+    return np.concatenate(blocks, axis=1)
+
+
+def _infeasible(path, exc, offset, lines):
+    """CsvError for the core's ValueError, its ``(row k)`` mapped to the file's line."""
+    msg = str(exc)
+    match = _ROW.search(msg)
+    row = offset + (int(match.group(1)) if match else 0)
+    msg = _ROW.sub('', msg)
+    fields = _FIELD.findall(msg)
+    if fields and fields[0] in FIELD_TO_CSV:
+        column = FIELD_TO_CSV[fields[0]]
+    elif 'quaternion' in msg:
+        column = 'qx, qy, qz, qw'
+    elif 'singular' in msg:
+        column = 'z, qx, qy, qz, qw'
+    else:
+        column = None
+    return CsvError(path, int(lines[row]), column, f'infeasible setpoint: {msg}')
+
+
+def solve_rows(model, t, states, lines, path='<setpoints>', progress=None):
+    """Solve every row; returns (list of result blocks, out-of-range mask (N, 4))."""
+    n = t.shape[0]
+    blocks, out_of_range = [], []
+    for start in range(0, n, BLOCK):
+        stop = min(start + BLOCK, n)
+        try:
+            sol = model.solve_batch(states[start:stop])
+        except ValueError as exc:
+            raise _infeasible(path, exc, start, lines) from None
+        blocks.append(result_matrix(t[start:stop], sol))
+        out_of_range.append(sol.joints_out_of_range)
+        if progress is not None:
+            progress(stop)
+    return blocks, np.concatenate(out_of_range, axis=0)
+
+
+def analyze_file(model, setpoints, output, stream=None):
+    """Read ``setpoints``, solve, write ``output`` atomically; return a summary dict.
+
+    Summary: ``rows``; ``out_of_range`` (rows with a joint outside its
+    limits); ``first_out_of_range_line`` (or None). ``stream``: where the
+    progress bar goes (default stderr; silent if not a terminal).
+    """
+    t, states, lines = read_setpoints(setpoints)
+    n = t.shape[0]
+    with Progress('solving', n, stream=stream) as bar:
+        blocks, oor = solve_rows(model, t, states, lines, setpoints, bar.update)
+    with Progress('writing', n, stream=stream) as bar:
+        write_csv_atomic(output, RESULT, _split(blocks, 2000), bar.update)
+    rows = oor.any(axis=1)
+    return {'rows': n, 'out_of_range': int(rows.sum()),
+            'first_out_of_range_line': int(lines[np.argmax(rows)]) if rows.any() else None}
+
+
+def _split(blocks, size):
+    for block in blocks:
+        for i in range(0, block.shape[0], size):
+            yield block[i:i + size]

@@ -1,0 +1,152 @@
+"""Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
+
+Subcommands (INTERFACE.md "Command line"): ``analyze``, ``example``,
+``trajectory``, ``singularity-map``. This module only parses and delegates
+to ``upspru_dynamics.analysis``. Any error ends the run with exit code 1
+and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
+usage errors exit with 2 (argparse).
+"""
+
+import argparse
+import math
+import sys
+
+PROG = 'upspru_dynamics'
+
+
+def _model(config):
+    from .model import RobotModel
+    return RobotModel.from_yaml(config) if config else RobotModel.default()
+
+
+def _cmd_analyze(args):
+    from .analysis.analyze import analyze_file
+    summary = analyze_file(_model(args.config), args.setpoints, args.output)
+    print(f'{args.output}: {summary["rows"]} rows')
+    if summary['out_of_range']:
+        print(f'{PROG}: warning: {summary["out_of_range"]} row(s) with a joint outside its '
+              f'limits (first at line {summary["first_out_of_range_line"]} of '
+              f'{args.setpoints})', file=sys.stderr)
+    return 0
+
+
+def _cmd_example(args):
+    import time
+    from .analysis.example import format_table5, run_example
+    start = time.perf_counter()
+    summary = run_example(args.output, _model(args.config), error=args.error)
+    print(format_table5(summary['work']))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output} '
+          f'({summary["rows"]} rows) in {time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _cmd_trajectory(args):
+    from .analysis.csv_io import write_setpoints
+    from .trajectory import PointToPoint
+
+    def pose(values):
+        z, roll, pitch, yaw = values
+        return (z, math.radians(roll), math.radians(pitch), math.radians(yaw))
+
+    motion = PointToPoint(pose(args.start), pose(args.end), args.duration)
+    t, states = motion.sample(args.rate)
+    write_setpoints(args.output, t, states)
+    print(f'{args.output}: {t.shape[0]} setpoints over {args.duration:g} s at {args.rate:g} Hz')
+    return 0
+
+
+def _cmd_singularity_map(args):
+    from .analysis.singularity_map import plot_singularity_map, watchdog_thresholds
+    thresholds = watchdog_thresholds(args.node_config)
+    path, (warn, error, source) = plot_singularity_map(
+        args.output, _model(args.config), args.z, args.yaw, extent_deg=args.extent,
+        resolution=args.resolution, thresholds=thresholds)
+    print(f'{path}: thresholds warn {warn:g}, error {error:g} from {source}')
+    return 0
+
+
+def _positive(text):
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
+    return value
+
+
+def build_parser():
+    """The argument parser (sub-commands and their options)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Feedforward inverse dynamics of the 3UPS-PRU parallel robot: '
+        'analysis tools (SI units; angles on the command line in degrees).')
+    sub = parser.add_subparsers(dest='command', metavar='SUBCOMMAND', required=True)
+    config = argparse.ArgumentParser(add_help=False)
+    config.add_argument('--config', metavar='robot.yaml',
+                        help='robot model file (default: the packaged config/robot.yaml)')
+
+    p = sub.add_parser('analyze', parents=[config], help='solve every row of a setpoint CSV',
+                       description='Solve every row of SETPOINTS.csv (columns of INTERFACE.md) '
+                       'and write the result CSV (full float precision).')
+    p.add_argument('setpoints', metavar='SETPOINTS.csv')
+    p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser('example', parents=[config], help='the reference example (MODEL.md 8)',
+                       description='Reference example: DIR/example.csv, DIR/work.csv, '
+                       'DIR/fig4.png..fig8.png; prints the work table beside the paper\'s '
+                       'Table 5.')
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--error', type=_positive, default=1e-6, metavar='E',
+                   help='allowed error of the work integral [J] (default 1e-6)')
+    p.set_defaults(func=_cmd_example)
+
+    p = sub.add_parser('trajectory', help='write a setpoint CSV for a point-to-point motion',
+                       description='7th-order rest-to-rest motion between two poses '
+                       '(z [m], roll, pitch, yaw [deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).')
+    p.add_argument('--start', nargs=4, type=float, required=True,
+                   metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
+    p.add_argument('--end', nargs=4, type=float, required=True,
+                   metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
+    p.add_argument('--duration', type=_positive, required=True, metavar='SECONDS')
+    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
+                   help='sampling rate [Hz] (default 1000)')
+    p.add_argument('-o', '--output', required=True, metavar='SETPOINTS.csv')
+    p.set_defaults(func=_cmd_trajectory)
+
+    p = sub.add_parser('singularity-map', parents=[config],
+                       help='inverse condition number over roll x pitch (PNG)',
+                       description='Inverse condition number of J_n over roll x pitch at '
+                       'height Z and yaw, with the watchdog thresholds as contours.')
+    p.add_argument('-o', '--output', required=True, metavar='FILE.png')
+    p.add_argument('--z', type=_positive, required=True, metavar='Z', help='height [m]')
+    p.add_argument('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]')
+    p.add_argument('--extent', type=_positive, default=30.0, metavar='DEG',
+                   help='roll and pitch from -DEG to DEG (default 30)')
+    p.add_argument('--resolution', type=int, default=121, metavar='N',
+                   help='grid points per axis (default 121)')
+    p.add_argument('--node-config', metavar='dynamics_node.yaml',
+                   help='node parameter file for the thresholds (default: the packaged '
+                   'config/dynamics_node.yaml, else 0.01 / 0.004)')
+    p.set_defaults(func=_cmd_singularity_map)
+    return parser
+
+
+def main(argv=None):
+    """Run the command line; returns the exit code (0 ok, 1 error, 2 usage)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f'{PROG}: interrupted', file=sys.stderr)
+        return 130
+    except OSError as exc:
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'{PROG}: error: {where}{exc.strerror or exc}', file=sys.stderr)
+        return 1
+    except (ValueError, RuntimeError) as exc:
+        text = ' '.join(str(exc).split())
+        print(f'{PROG}: error: {text}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
