@@ -1,0 +1,24 @@
+"""The watchdog's status into diagnostic_msgs (DiagnosticStatus, DiagnosticArray)."""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+HARDWARE_ID = 'upspru'
+
+
+def status_name(node_name):
+    """Name of the watchdog's status for a node's plain name."""
+    return f'{node_name}: singularity watchdog'
+
+
+def watchdog_status(node_name, level, message, key_values):
+    """Build the DiagnosticStatus from a level (0 OK, 1 WARN, 2 ERROR), a message and (key, str) pairs."""
+    return DiagnosticStatus(level=bytes([level]), name=status_name(node_name),
+                            message=message, hardware_id=HARDWARE_ID,
+                            values=[KeyValue(key=k, value=v) for k, v in key_values])
+
+
+def diagnostic_array(stamp, statuses):
+    """Build a DiagnosticArray stamped ``stamp`` (builtin_interfaces/Time) holding ``statuses``."""
+    msg = DiagnosticArray(status=list(statuses))
+    msg.header.stamp = stamp
+    return msg

@@ -1,0 +1,71 @@
+"""Setpoint messages into a ``PlatformState.data`` row (31,), in place (layout: state.FIELDS).
+
+All in the base frame, SI units; orientation (x, y, z, w). Nothing is
+checked here (the watchdog does that); the jerk columns are never written.
+"""
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_ns(stamp):
+    """builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def pose_into(msg, data):
+    """PoseStamped: position of A0 [m] -> data[0:3], orientation -> data[3:7]."""
+    p = msg.pose.position
+    o = msg.pose.orientation
+    data[0] = p.x
+    data[1] = p.y
+    data[2] = p.z
+    data[3] = o.x
+    data[4] = o.y
+    data[5] = o.z
+    data[6] = o.w
+
+
+def twist_into(msg, data):
+    """TwistStamped: velocity of A0 [m/s] -> data[7:10], angular [rad/s] -> data[10:13]."""
+    v = msg.twist.linear
+    w = msg.twist.angular
+    data[7] = v.x
+    data[8] = v.y
+    data[9] = v.z
+    data[10] = w.x
+    data[11] = w.y
+    data[12] = w.z
+
+
+def accel_into(msg, data):
+    """AccelStamped: acceleration of A0 [m/s^2] -> data[13:16], angular -> data[16:19]."""
+    a = msg.accel.linear
+    e = msg.accel.angular
+    data[13] = a.x
+    data[14] = a.y
+    data[15] = a.z
+    data[16] = e.x
+    data[17] = e.y
+    data[18] = e.z
+
+
+def wrench_into(msg, data):
+    """WrenchStamped: external force [N] -> data[25:28], moment [N m] -> data[28:31]."""
+    f = msg.wrench.force
+    m = msg.wrench.torque
+    data[25] = f.x
+    data[26] = f.y
+    data[27] = f.z
+    data[28] = m.x
+    data[29] = m.y
+    data[30] = m.z
+
+
+def zero_twist(data):
+    """Velocity and angular velocity to zero."""
+    data[7:13] = 0.0
+
+
+def zero_accel(data):
+    """Acceleration and angular acceleration to zero."""
+    data[13:19] = 0.0

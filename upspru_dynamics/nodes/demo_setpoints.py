@@ -1,0 +1,103 @@
+"""demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
+
+Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
+(one stamp per set, the node clock's now) at ``rate`` [Hz], looping back
+and forth over the 4 s motion (on the way back velocities change sign,
+accelerations do not). Parameters: ``rate`` (default 1000 Hz, > 0),
+``frame_id`` (default ``base``), ``qos.depth`` (10).
+"""
+
+import sys
+
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from upspru_dynamics.trajectory import reference_example
+
+NODE_NAME = 'demo_setpoints'
+
+
+def back_and_forth(rate):
+    """(M, 19) rows of the loop at ``rate``: z, quaternion, twist (6), accel (6) per tick."""
+    traj = reference_example()
+    times, states = traj.sample(rate)
+    fwd = states.data[:, :19]
+    back = fwd[::-1].copy()
+    back[:, 7:13] *= -1.0             # time reversal: velocities change sign
+    return np.concatenate([fwd, back[1:-1]])
+
+
+class DemoSetpoints(Node):
+    """Publishes the reference example at ``rate``; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        rate = self.declare_parameter(
+            'rate', 1000.0, ParameterDescriptor(
+                description='[Hz] setpoint rate', read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=1e-3, to_value=1e5)])).value
+        self._frame = self.declare_parameter(
+            'frame_id', 'base', ParameterDescriptor(description='frame_id of the headers',
+                                                    read_only=True)).value
+        depth = self.declare_parameter(
+            'qos.depth', 10, ParameterDescriptor(
+                description='history depth', read_only=True,
+                integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)])).value
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self._rows = back_and_forth(rate).tolist()
+        self._index = 0
+        self._pose = PoseStamped()
+        self._twist = TwistStamped()
+        self._accel = AccelStamped()
+        for msg in (self._pose, self._twist, self._accel):
+            msg.header.frame_id = self._frame
+        self._pose_pub = self.create_publisher(PoseStamped, 'setpoint/pose', qos)
+        self._twist_pub = self.create_publisher(TwistStamped, 'setpoint/twist', qos)
+        self._accel_pub = self.create_publisher(AccelStamped, 'setpoint/accel', qos)
+        self.create_timer(1.0 / rate, self._tick)
+        self.get_logger().info(f'publishing the reference example at {rate:g} Hz on '
+                               f"{self.resolve_topic_name('setpoint/pose')} and siblings")
+
+    def _tick(self):
+        r = self._rows[self._index]
+        self._index = (self._index + 1) % len(self._rows)
+        stamp = self.get_clock().now().to_msg()
+        pose, twist, accel = self._pose, self._twist, self._accel
+        pose.header.stamp = twist.header.stamp = accel.header.stamp = stamp
+        p, o = pose.pose.position, pose.pose.orientation
+        p.x, p.y, p.z = r[0], r[1], r[2]
+        o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
+        v, w = twist.twist.linear, twist.twist.angular
+        v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
+        a, e = accel.accel.linear, accel.accel.angular
+        a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+        self._pose_pub.publish(pose)
+        self._twist_pub.publish(twist)
+        self._accel_pub.publish(accel)
+
+
+def main(args=None):
+    """Run demo_setpoints until Ctrl-C, SIGTERM or external shutdown (exit 0)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DemoSetpoints()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,250 @@
+"""Singularity watchdog of dynamics_node: pure logic, no ROS (INTERFACE.md, node section).
+
+Levels (the values of diagnostic_msgs/DiagnosticStatus): ``OK`` 0, ``WARN`` 1,
+``ERROR`` 2. The level applies to the setpoint just judged; stale input and
+sync drops raise it between setpoints. Thresholds are on the inverse
+condition number of the normalised Jacobian (MODEL.md 4, in [0, 1]); joint
+values and margins in m; torques in N m; times in s (a monotonic clock).
+
+A setpoint goes through ``screen`` (the node's own input tolerances, before
+the core), then either ``reject`` (ERROR, no torque) or ``judge`` (the
+solved result: ERROR, WARN or OK). ERROR from the singularity latches until
+the inverse condition is back above ``error_threshold * (1 + hysteresis)``.
+"""
+
+from dataclasses import dataclass, field, replace
+import math
+
+import numpy as np
+
+from .state import FIELDS
+
+OK, WARN, ERROR = 0, 1, 2
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+
+_QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
+#: (column, label) of the x/y components the mechanism cannot have (m, m/s, m/s^2).
+_PLANAR = ((0, 'position.x'), (1, 'position.y'), (7, 'linear_velocity.x'),
+           (8, 'linear_velocity.y'), (13, 'linear_acceleration.x'),
+           (14, 'linear_acceleration.y'))
+_PLANAR_COLUMNS = np.array([c for c, _ in _PLANAR])
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """Thresholds of the watchdog (the node's parameters of the same names)."""
+
+    warn_threshold: float = 0.01        # inverse condition below it: WARN
+    error_threshold: float = 0.004      # inverse condition below it: ERROR (latched)
+    hysteresis: float = 0.2             # relative: ERROR clears above error * (1 + h)
+    joint_margin: float = 0.005         # [m] a joint closer than this to a limit: WARN
+    stale_timeout: float = 0.5          # [s] no setpoint for this long: WARN
+    effort_limit: float = 1.0           # [N m] |motor torque| above it: ERROR
+    position_tolerance: float = 1e-4    # x/y of A0 and its rates, in their own unit
+    quaternion_tolerance: float = 1e-3  # on | |q| - 1 |; smaller errors are normalised
+    joint_limits: np.ndarray = field(   # (4, 2) [m] min and max of q0..q3
+        default_factory=lambda: np.array([[0.32, 0.58]] * 4))
+
+    @property
+    def clear_threshold(self):
+        """Inverse condition above which a singularity ERROR clears."""
+        return self.error_threshold * (1.0 + self.hysteresis)
+
+
+class Watchdog:
+    """Judges setpoints and holds the status the node publishes.
+
+    Counters: ``setpoints_received`` (complete setpoints judged),
+    ``commands_published``, ``setpoints_rejected`` (ERROR),
+    ``setpoints_dropped`` (partial sets dropped by synchronisation).
+    """
+
+    def __init__(self, config=None):
+        self.config = config or WatchdogConfig()
+        self.level = OK
+        self.reason = 'no setpoint yet'
+        self.inverse_condition = math.nan
+        self.det_jacobian = math.nan
+        self.q_min = math.nan
+        self.q_max = math.nan
+        self.singular_latched = False
+        self.stale = False
+        self.setpoints_received = 0
+        self.commands_published = 0
+        self.setpoints_rejected = 0
+        self.setpoints_dropped = 0
+        self._drops_pending = 0
+        self._last_setpoint_time = None
+        self._flowing = False
+        self._lower = self._upper = None
+        self.configure(self.config)
+
+    def configure(self, config=None, **changes):
+        """Replace the thresholds (a run-time parameter change); counters and latch stay."""
+        config = replace(config or self.config, **changes)
+        limits = np.asarray(config.joint_limits, dtype=float)
+        self.config = config
+        self._lower = limits[:, 0].copy()
+        self._upper = limits[:, 1].copy()
+
+    # ---------------------------------------------------------------- setpoints
+    def screen(self, data):
+        """Check a raw state row (31,) against the node's tolerances; fix it in place.
+
+        Returns None if acceptable (then the quaternion is normalised and the
+        tolerated x/y offsets are zeroed), else the reason it is rejected.
+        """
+        if not np.isfinite(data).all():
+            col = int(np.flatnonzero(~np.isfinite(data))[0])
+            return f'non-finite input: {_column_name(col)} = {data[col]}'
+        cfg = self.config
+        planar = data[_PLANAR_COLUMNS]
+        if (np.abs(planar) > cfg.position_tolerance).any():
+            k = int(np.flatnonzero(np.abs(planar) > cfg.position_tolerance)[0])
+            return (f'{_PLANAR[k][1]} = {planar[k]:.6g} off zero by more than '
+                    f'position_tolerance {cfg.position_tolerance:g}: the platform cannot '
+                    'move in x or y')
+        quat = data[_QUAT]
+        norm = math.sqrt(float(quat @ quat))
+        if not abs(norm - 1.0) <= cfg.quaternion_tolerance:
+            return (f'orientation quaternion norm {norm:.9g} off 1 by more than '
+                    f'quaternion_tolerance {cfg.quaternion_tolerance:g}')
+        quat /= norm
+        data[_PLANAR_COLUMNS] = 0.0
+        return None
+
+    def reject(self, reason, now=None, det_jacobian=math.nan, inverse_condition=math.nan):
+        """Set ERROR for the setpoint just received (no torque). True on a level change.
+
+        Give the pose's singularity measures when known: a singular pose latches.
+        """
+        self._arrived(now)
+        self.setpoints_rejected += 1
+        self.det_jacobian = float(det_jacobian)
+        self.inverse_condition = float(inverse_condition)
+        self.q_min = self.q_max = math.nan
+        if inverse_condition < self.config.error_threshold:
+            self.singular_latched = True
+        return self._set(ERROR, reason)
+
+    def judge(self, q, qd, tau, det_jacobian, inverse_condition, now=None, notes=()):
+        """Level of a solved setpoint: q (4,) [m], qd (4,) [m/s], motor torques tau (4,) [N m].
+
+        ``notes`` are WARN reasons from outside (e.g. a twist counted as zero).
+        Returns True when the level changed. Commands may flow unless ERROR.
+        """
+        self._arrived(now)
+        cfg = self.config
+        icond = float(inverse_condition)
+        self.det_jacobian = float(det_jacobian)
+        self.inverse_condition = icond
+        self.q_min = float(np.min(q))
+        self.q_max = float(np.max(q))
+        if icond < cfg.error_threshold:
+            self.singular_latched = True
+        elif self.singular_latched and icond > cfg.clear_threshold:
+            self.singular_latched = False
+        error = None
+        if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(tau).all()
+                and math.isfinite(icond)):
+            error = 'non-finite result'
+        elif self.singular_latched:
+            error = (f'singular: inverse condition {icond:.4g} below error_threshold '
+                     f'{cfg.error_threshold:g}' if icond < cfg.error_threshold else
+                     f'singular (hysteresis): inverse condition {icond:.4g} not yet above '
+                     f'{cfg.clear_threshold:.4g}')
+        else:
+            out = (q < self._lower) | (q > self._upper)
+            if out.any():
+                i = int(np.flatnonzero(out)[0])
+                error = (f'joint {i} q = {q[i]:.6g} m outside its limits '
+                         f'[{self._lower[i]:g}, {self._upper[i]:g}]')
+            elif (np.abs(tau) > cfg.effort_limit).any():
+                i = int(np.argmax(np.abs(tau)))
+                error = (f'motor torque {i} = {tau[i]:.6g} N m above effort_limit '
+                         f'{cfg.effort_limit:g}')
+        if error is not None:
+            self.setpoints_rejected += 1
+            return self._set(ERROR, error)
+        warnings = list(notes)
+        if icond < cfg.warn_threshold:
+            warnings.append(f'near singular: inverse condition {icond:.4g} below '
+                            f'warn_threshold {cfg.warn_threshold:g}')
+        margin = np.minimum(q - self._lower, self._upper - q)
+        if (margin <= cfg.joint_margin).any():
+            i = int(np.argmin(margin))
+            warnings.append(f'joint {i} q = {q[i]:.6g} m within joint_margin '
+                            f'{cfg.joint_margin:g} of its limits')
+        if self._drops_pending:
+            warnings.append(f'{self._drops_pending} partial setpoint(s) dropped by sync')
+            self._drops_pending = 0
+        if warnings:
+            return self._set(WARN, '; '.join(warnings))
+        return self._set(OK, 'OK')
+
+    def published(self):
+        """Count a published command (commands are flowing)."""
+        self.commands_published += 1
+        self._flowing = True
+
+    # ------------------------------------------------------ between setpoints
+    def dropped(self, count=1):
+        """Partial sets dropped by synchronisation: WARN now if OK. True on a level change."""
+        self.setpoints_dropped += count
+        self._drops_pending += count
+        if self.level == OK:
+            return self._set(WARN, f'{self._drops_pending} partial setpoint(s) dropped by sync')
+        return False
+
+    def check_stale(self, now):
+        """WARN if no setpoint for ``stale_timeout`` while commands flowed; True on change."""
+        if (self._flowing and self._last_setpoint_time is not None
+                and now - self._last_setpoint_time > self.config.stale_timeout):
+            self._flowing = False
+            self.stale = True
+            age = now - self._last_setpoint_time
+            reason = (f'stale input: no setpoint for {age:.3f} s '
+                      f'(stale_timeout {self.config.stale_timeout:g} s)')
+            if self.level == ERROR:
+                reason += '; last setpoint: ' + self.reason
+            return self._set(max(self.level, WARN), reason)
+        return False
+
+    # ------------------------------------------------------------------ status
+    def key_values(self):
+        """(key, value string) pairs of the status, the keys of INTERFACE.md first."""
+        return [
+            ('inverse_condition', f'{self.inverse_condition:.6g}'),
+            ('det_jacobian', f'{self.det_jacobian:.6g}'),
+            ('q_min', f'{self.q_min:.6g}'),
+            ('q_max', f'{self.q_max:.6g}'),
+            ('reason', self.reason),
+            ('setpoints_received', str(self.setpoints_received)),
+            ('commands_published', str(self.commands_published)),
+            ('setpoints_rejected', str(self.setpoints_rejected)),
+            ('setpoints_dropped', str(self.setpoints_dropped)),
+            ('singular_latched', str(self.singular_latched).lower()),
+            ('stale', str(self.stale).lower()),
+        ]
+
+    def _arrived(self, now):
+        self.setpoints_received += 1
+        self.stale = False
+        if now is not None:
+            self._last_setpoint_time = now
+
+    def _set(self, level, reason):
+        changed = level != self.level
+        self.level = level
+        self.reason = reason
+        return changed
+
+
+def _column_name(col):
+    for name, (start, width) in FIELDS.items():
+        if start <= col < start + width:
+            return f'{name}.{"xyzw"[col - start] if width == 4 else "xyz"[col - start]}'
+    return str(col)
+
+
+__all__ = ['ERROR', 'LEVEL_NAMES', 'OK', 'WARN', 'Watchdog', 'WatchdogConfig']
