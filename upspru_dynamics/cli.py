@@ -74,7 +74,7 @@ def _positive(text):
 
 
 def build_parser():
-    """The argument parser (sub-commands and their options)."""
+    """Build the argument parser (sub-commands and their options)."""
     parser = argparse.ArgumentParser(
         prog=PROG, description='Feedforward inverse dynamics of the 3UPS-PRU parallel robot: '
         'analysis tools (SI units; angles on the command line in degrees).')
@@ -92,8 +92,8 @@ def build_parser():
 
     p = sub.add_parser('example', parents=[config], help='the reference example (MODEL.md 8)',
                        description='Reference example: DIR/example.csv, DIR/work.csv, '
-                       'DIR/fig4.png..fig8.png; prints the work table beside the paper\'s '
-                       'Table 5.')
+                       'DIR/fig4.png..fig8.png; prints the work table beside the '
+                       "paper's Table 5.")
     p.add_argument('-o', '--output', required=True, metavar='DIR')
     p.add_argument('--error', type=_positive, default=1e-6, metavar='E',
                    help='allowed error of the work integral [J] (default 1e-6)')

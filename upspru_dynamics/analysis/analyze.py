@@ -34,7 +34,7 @@ def result_matrix(t, sol):
 
 
 def _infeasible(path, exc, offset, lines):
-    """CsvError for the core's ValueError, its ``(row k)`` mapped to the file's line."""
+    """Make the CsvError of the core's ValueError, its ``(row k)`` mapped to the file's line."""
     msg = str(exc)
     match = _ROW.search(msg)
     row = offset + (int(match.group(1)) if match else 0)

@@ -48,7 +48,7 @@ PER_ACTUATOR = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power')
 
 
 def result_columns():
-    """Result CSV header, built by the rule of INTERFACE.md."""
+    """Build the result CSV header by the rule of INTERFACE.md."""
     cols = ['t']
     cols += [f'{name}{i}' for i in range(4) for name in PER_ACTUATOR]
     for kind in ('tau', 'power'):

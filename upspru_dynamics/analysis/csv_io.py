@@ -32,7 +32,12 @@ class CsvError(ValueError):
     """A problem in a CSV file, located by line and column."""
 
     def __init__(self, path, line, column, problem):
-        where = f'line {line}' + (f', column {column!r}' if column else '')
+        if not column:
+            where = f'line {line}'
+        elif ',' in column:
+            where = f'line {line}, columns {column}'
+        else:
+            where = f'line {line}, column {column!r}'
         super().__init__(f'{path}: {where}: {problem}')
         self.path, self.line, self.column, self.problem = str(path), line, column, problem
 
@@ -82,9 +87,9 @@ def read_setpoints(path):
     step = np.diff(t)
     if np.any(step <= 0):
         k = int(np.argmax(step <= 0)) + 1
-        raise CsvError(path, int(lines[k]), 't', f't = {t[k]!r} is not greater than the '
-                       f'previous t = {t[k - 1]!r} (line {lines[k - 1]}): the time axis must '
-                       'be strictly increasing')
+        raise CsvError(path, int(lines[k]), 't', f't = {float(t[k])!r} is not greater than '
+                       f'the previous t = {float(t[k - 1])!r} (line {lines[k - 1]}): the time '
+                       'axis must be strictly increasing')
     data = np.zeros((values.shape[0], WIDTH))
     for name, k in col.items():
         if name != 't':

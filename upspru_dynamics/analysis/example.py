@@ -29,7 +29,7 @@ WORK_COLUMNS = ('motor', 'required_work_J', 'net_work_J', 'positive_work_J', 'n'
 
 
 def write_work_csv(path, work):
-    """The work table: one row per motor 0..3 and ``sum`` (columns ``WORK_COLUMNS``)."""
+    """Write the work table: one row per motor 0..3 and ``sum`` (columns ``WORK_COLUMNS``)."""
     path = Path(path)
     lines = [','.join(WORK_COLUMNS)]
     for label, req, net, pos, n, intervals, err, conv in work.rows():
@@ -42,7 +42,7 @@ def write_work_csv(path, work):
 
 
 def format_table5(work):
-    """The work table laid out like the paper's Table 5, beside the paper's figures."""
+    """Format the work table laid out like the paper's Table 5, beside the paper's figures."""
     head = (f'{"motor":>5}  {"W = int|P|dt [J]":>17}  {"net [J]":>11}  {"positive [J]":>12}  '
             f'{"n":>2}  {"error [J]":>9}  {"paper Table 5 [J]":>17}')
     out = ['Table 5: output work of the motors, reference example (MODEL.md 8) beside the '

@@ -9,7 +9,7 @@ import time
 
 
 class Progress:
-    """``with Progress('solving', total) as bar: bar.update(done)``; ``done`` counts up to total."""
+    """Bar: ``with Progress('solving', total) as bar: bar.update(done)``, done up to total."""
 
     def __init__(self, label, total, stream=None, delay=1.0, width=30):
         self.label = label
