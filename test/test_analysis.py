@@ -14,7 +14,7 @@ REQUIRED = 't z qx qy qz qw vz wx wy wz az dwx dwy dwz'.split()
 
 
 def expected_header():
-    """Result columns written out from INTERFACE.md's rule, independently of the package."""
+    """Write out the result columns from INTERFACE.md's rule, independently of the package."""
     cols = ['t']
     for i in range(4):
         cols += [f'q{i}', f'qd{i}', f'qdd{i}', f'qddd{i}', f'tau{i}', f'force{i}', f'power{i}']
@@ -32,7 +32,7 @@ def read_csv(path):
 
 
 def states_from_columns(header, rows):
-    """PlatformState built field by field from the setpoint columns (not via csv_io)."""
+    """Build the state field by field from the setpoint columns (not via csv_io)."""
     v = np.array(rows, dtype=float)
     c = {name: v[:, k] for k, name in enumerate(header)}
     zero = np.zeros(v.shape[0])
@@ -60,7 +60,7 @@ def model():
 
 @pytest.fixture(scope='module')
 def generated(tmp_path_factory):
-    """A setpoint file from ``trajectory`` plus an external wrench column, and its result."""
+    """Make a setpoint file with ``trajectory`` plus an external wrench column, and its result."""
     d = tmp_path_factory.mktemp('analyze')
     base = d / 'base.csv'
     assert main(['trajectory', '--start', '0.40', '-4', '6', '12', '--end', '0.50', '8', '-6',
@@ -170,7 +170,8 @@ BAD = {
                     r"line 4, column 'z': non-numeric value 'abc'"),
     'empty value': ([HEADER] + [rows_text(1)[0].replace(',0,0,0,0,0', ',,0,0,0,0')],
                     r"line 2, column 'vz': non-numeric value ''"),
-    'non-finite': ([HEADER] + rows_text(2) + [rows_text(3)[2].replace(',0,0,0,0,0', ',inf,0,0,0,0')],
+    'non-finite': ([HEADER] + rows_text(2)
+                   + [rows_text(3)[2].replace(',0,0,0,0,0', ',inf,0,0,0,0')],
                    r"line 4, column 'vz': non-finite value 'inf'"),
     'non-increasing t': ([HEADER] + rows_text(3) + rows_text(1, start=0.01),
                          r"line 5, column 't': t = 0.01 is not greater than the previous "

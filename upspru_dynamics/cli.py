@@ -1,4 +1,5 @@
-"""Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
+"""
+Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
 
 Subcommands (INTERFACE.md "Command line"): ``analyze``, ``example``,
 ``trajectory``, ``singularity-map``. This module only parses and delegates

@@ -1,4 +1,5 @@
-"""Energy of a motion: output work of each motor by the 2^n doubling rule (MODEL.md 6).
+"""
+Energy of a motion: output work of each motor by the 2^n doubling rule (MODEL.md 6).
 
 For each motor i the work over [t_start, t_end] [J]:
 ``required`` = integral of |P_i| dt (what the motor must deliver),
@@ -56,7 +57,8 @@ class WorkNotConverged(RuntimeError):
 
 @dataclass
 class WorkResult:
-    """Work per motor [J] (arrays of shape (k,), k = 4 for the robot) and the rule's state.
+    """
+    Work per motor [J] (arrays of shape (k,), k = 4 for the robot) and the rule's state.
 
     ``n``: level reached (2^n intervals); ``intervals``: intervals used by the
     value; ``error``: |W(n) - W(n - 1)| that met (or failed) the test [J];
@@ -76,7 +78,7 @@ class WorkResult:
 
     @property
     def all_converged(self):
-        """True when every motor met the allowed error."""
+        """Whether every motor met the allowed error."""
         return bool(np.all(self.converged))
 
     @property
@@ -105,7 +107,8 @@ class WorkResult:
         return float(self.error.sum())
 
     def rows(self):
-        """Table rows (label, required, net, positive, n, intervals, error, converged).
+        """
+        Rows of the table: (label, required, net, positive, n, intervals, error, converged).
 
         One row per motor (label ``'0'`` ...) and a last row ``'sum'``.
         """
@@ -142,7 +145,7 @@ def _check_times(times):
 
 
 def _sums(power, weights):
-    """(required, net) trapezoid sums of power (m, k) with weights (m,)."""
+    """Sum |power| and power (m, k) with the trapezoid weights (m,)."""
     return np.abs(power).T @ weights, power.T @ weights
 
 
@@ -193,7 +196,8 @@ class _Levels:
 
 
 def sampled_power_work(times, power, error=DEFAULT_ERROR, strict=True):
-    """Work of sampled power: ``times`` (M + 1,) [s] strictly increasing, ``power`` (M + 1, k) [W].
+    """
+    Work of sampled power: ``times`` (M + 1,) [s] strictly increasing, ``power`` (M + 1, k) [W].
 
     See the module docstring for the rule and the result.
     """
@@ -226,7 +230,8 @@ def sampled_power_work(times, power, error=DEFAULT_ERROR, strict=True):
 
 def callable_power_work(power_of, t_start, t_end, error=DEFAULT_ERROR, max_n=DEFAULT_MAX_N,
                         strict=True, progress=None):
-    """Work of ``power_of(times) -> (m, k)`` [W] over [t_start, t_end] [s].
+    """
+    Work of ``power_of(times) -> (m, k)`` [W] over [t_start, t_end] [s].
 
     Level 1 evaluates 3 points; each doubling evaluates only the new
     midpoints. ``max_n``: finest level (2^max_n intervals). ``progress``:
@@ -279,7 +284,8 @@ def _power_of_states(model, states):
 
 def motion_work(model, motion, times=None, error=DEFAULT_ERROR, t_start=None, t_end=None,
                 max_n=DEFAULT_MAX_N, strict=True, progress=None):
-    """Work [J] of the four motors of ``model`` over a motion; see the module docstring.
+    """
+    Work [J] of the four motors of ``model`` over a motion; see the module docstring.
 
     ``motion``: a batch ``PlatformState`` sampled at ``times`` [s] (strictly
     increasing), or a callable ``t -> PlatformState`` (batch) evaluated over

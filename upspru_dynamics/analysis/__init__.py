@@ -1,4 +1,5 @@
-"""Analysis tools: setpoint CSV in, results CSV, work table and figures out (no ROS).
+"""
+Analysis tools: setpoint CSV in, results CSV, work table and figures out (no ROS).
 
 Modules: ``columns`` (CSV column names of INTERFACE.md), ``csv_io``
 (reading setpoints, writing results atomically), ``analyze`` (a setpoint

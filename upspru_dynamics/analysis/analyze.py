@@ -1,4 +1,5 @@
-"""A setpoint CSV through the dynamics core: every row solved (``solve_batch``), results CSV out.
+"""
+A setpoint CSV through the dynamics core: every row solved (``solve_batch``), results CSV out.
 
 Rows are solved in vectorised blocks of ``BLOCK`` rows (bounded memory, and
 a progress bar). An infeasible row raises ``CsvError`` at the file's line,
@@ -69,7 +70,8 @@ def solve_rows(model, t, states, lines, path='<setpoints>', progress=None):
 
 
 def analyze_file(model, setpoints, output, stream=None):
-    """Read ``setpoints``, solve, write ``output`` atomically; return a summary dict.
+    """
+    Read ``setpoints``, solve, write ``output`` atomically; return a summary dict.
 
     Summary: ``rows``; ``out_of_range`` (rows with a joint outside its
     limits); ``first_out_of_range_line`` (or None). ``stream``: where the

@@ -1,4 +1,5 @@
-"""CSV column names of INTERFACE.md ("Command line") and their place in the core's arrays.
+"""
+CSV column names of INTERFACE.md ("Command line") and their place in the core's arrays.
 
 Setpoint columns: ``t`` [s], ``z`` [m], quaternion ``qx, qy, qz, qw``,
 ``vz`` [m/s], ``wx..wz`` [rad/s], ``az`` [m/s^2], ``dwx..dwz`` [rad/s^2]

@@ -1,4 +1,5 @@
-"""Reading setpoint CSV files and writing CSV files atomically, at full float precision.
+"""
+Reading setpoint CSV files and writing CSV files atomically, at full float precision.
 
 Errors in a setpoint file raise ``CsvError`` (a ``ValueError``) with one
 line of text: ``FILE: line L, column 'C': problem`` (L counts the file's
@@ -43,7 +44,8 @@ class CsvError(ValueError):
 
 
 def read_setpoints(path):
-    """Read a setpoint CSV: returns (t (N,) [s], PlatformState batch, line numbers (N,)).
+    """
+    Read a setpoint CSV: returns (t (N,) [s], PlatformState batch, line numbers (N,)).
 
     Optional columns default to 0. Raises ``CsvError`` (see module docstring).
     """
@@ -132,7 +134,8 @@ def format_rows(matrix):
 
 
 def write_csv_atomic(path, header, blocks, progress=None):
-    """Write ``header`` and the row blocks (iterable of 2-D arrays) to ``path``.
+    """
+    Write ``header`` and the row blocks (iterable of 2-D arrays) to ``path``.
 
     The text goes to a temporary file beside ``path`` that is renamed onto
     it at the end; on any error it is removed, so no partial file is left.

@@ -1,4 +1,5 @@
-"""The reference example of MODEL.md 8: result CSV, work table (Table 5) and figures 4-8.
+"""
+The reference example of MODEL.md 8: result CSV, work table (Table 5) and figures 4-8.
 
 The work comes from the trajectory itself (a callable, by the 2^n doubling
 rule of ``work``). ``example.csv`` is sampled on the uniform grid of the
@@ -57,7 +58,8 @@ def format_table5(work):
 
 
 def run_example(directory, model, error=DEFAULT_ERROR, stream=None):
-    """Write example.csv, work.csv, fig4..fig8.png in ``directory``; return a summary dict.
+    """
+    Write example.csv, work.csv, fig4..fig8.png in ``directory``; return a summary dict.
 
     Summary keys: ``work`` (``WorkResult``), ``rows`` (of example.csv),
     ``paths``, ``seconds`` (per stage).

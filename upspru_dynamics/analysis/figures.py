@@ -1,4 +1,5 @@
-"""The paper's figures 4-8 for a solved motion, as PNG (matplotlib, Agg backend, imported lazily).
+"""
+The paper's figures 4-8 for a solved motion, as PNG (matplotlib, Agg backend, imported lazily).
 
 Each figure is 2 x 2 panels over time t [s], one line per actuator 0..3
 with a legend; ``FIGSIZE`` [in] at ``DPI`` gives ``PIXELS`` (width, height).

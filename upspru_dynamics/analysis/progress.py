@@ -1,4 +1,5 @@
-"""A progress bar on stderr for long runs, silent when the stream is not a terminal.
+"""
+A progress bar on stderr for long runs, silent when the stream is not a terminal.
 
 It draws nothing during the first ``delay`` seconds (short runs stay quiet)
 and redraws at most every 0.1 s.

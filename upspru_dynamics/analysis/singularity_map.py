@@ -1,4 +1,5 @@
-"""Singularity map: inverse condition number of J_n over roll x pitch at a fixed z and yaw.
+"""
+Singularity map: inverse condition number of J_n over roll x pitch at a fixed z and yaw.
 
 Angles in degrees (R = Rz(yaw) Ry(pitch) Rx(roll)), z [m]. The watchdog's
 thresholds (``watchdog.warn_threshold`` / ``error_threshold``) are drawn as
@@ -39,7 +40,8 @@ def _find(node, key):
 
 
 def watchdog_thresholds(path=None):
-    """(warn, error, source): thresholds from the node's YAML, or the defaults.
+    """
+    (warn, error, source): thresholds from the node's YAML, or the defaults.
 
     ``path``: a parameter file; default the packaged ``config/dynamics_node.yaml``.
     """
