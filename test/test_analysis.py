@@ -217,3 +217,15 @@ def test_existing_output_kept_on_error(tmp_path):
     out.write_text('previous result\n')
     assert main(['analyze', str(src), '-o', str(out)]) == 1
     assert out.read_text() == 'previous result\n'
+
+
+def test_joint_out_of_range_is_solved_and_reported(tmp_path, capsys):
+    high = GOOD_ROW.replace('0.0,0.45', '0.02,0.60', 1)      # q0 = 0.60 m > 0.58 m limit
+    src = tmp_path / 'in.csv'
+    src.write_text('\n'.join([HEADER] + rows_text(2) + [high]) + '\n')
+    out = tmp_path / 'out.csv'
+    assert main(['analyze', str(src), '-o', str(out)]) == 0
+    err = capsys.readouterr().err
+    assert 'warning: 1 row(s) with a joint outside its limits (first at line 4' in err
+    header, rows = read_csv(out)
+    assert len(rows) == 3 and float(rows[2][header.index('q0')]) == 0.6
