@@ -1,113 +1,177 @@
 """Inverse rigid-body dynamics by virtual work (MODEL.md section 5).
 
-Bodies are stacked on one axis (see ``BODY_SLICES``). Each has a link Jacobian
-J_b (6 x 4) mapping xd to its COM velocity and angular velocity, so its
-generalized force is J_b^T (F, N) and the motor torques are
+    tau = J_m G qdd - (1/G) J^-T sum_b J_b^T (F_b, N_b)
 
-    tau = J_m G qdd - (1/G) J^-T sum_b J_b^T (F_b, N_b).
+Each body's J_b^T (F_b, N_b) is formed in closed form: the two struts of an
+outer limb move with A_i (axis rate sdot = (E - s s^T) v_Ai / q, no spin about
+s), so their virtual work equals that of one force f at A_i, whose generalized
+force is (f_z, r_i x f). Components are floats or (N,) arrays (see ``vec3``).
 
-The split by cause is that one function with the other inputs zeroed: the
-wrench (F, N) is formed once per cause (acceleration: xd = g = f_ext = 0;
-velocity: xdd = g = f_ext = 0; gravity; external) on a leading cause axis.
+The split by cause is the one function ``generalized_forces`` with the other
+inputs zeroed (None): acceleration (xd = g = f_ext = 0), velocity (xdd = g =
+f_ext = 0), gravity, external wrench.
 """
 
-import numpy as np
-
-from .kinematics import cross
+from .vec3 import add, axpy, cross, mat_vec, scale, sub
 
 BODIES = ('platform', 'platform_strut', 'base_strut', 'rotor')
 CAUSES = ('acceleration', 'velocity', 'gravity', 'external')
-#: Rows of the stacked body axis: 0 platform, 1-3 outer platform struts,
-#: 4 the central limb's platform strut (translates along z), 5-7 base struts.
-N_STACKED = 8
-BODY_SLICES = {'platform': slice(0, 1), 'platform_strut': slice(1, 5),
-               'base_strut': slice(5, 8)}
-_GROUP_STARTS = np.array([0, 1, 5])
 
 
-def body_jacobians(geo, pt):
-    """Link Jacobians (N, 8, 6, 4) of every moving body, in {B}."""
-    n = pt.q.shape[0]
-    jb = np.empty((n, N_STACKED, 6, 4))
-    jb[:] = geo.body_jacobian_const
-    jb[:, 0, 0:3, 1:] = -(pt.r_com @ geo.skew_map).reshape(n, 3, 3)     # w x (R r_c)
-    jb[:, 1:4, 0:3] = pt.limb_point_jacobian - geo.e_u * pt.axis_rate_jacobian
-    jb[:, 1:4, 3:6] = pt.strut_rate_jacobian
-    jb[:, 5:8, 0:3] = geo.e_d * pt.axis_rate_jacobian
-    jb[:, 5:8, 3:6] = pt.strut_rate_jacobian
-    return jb
+def strut_forces(geo, limb, a, sdd, gravity):
+    """Forces at A_i equivalent to the base and platform strut's inertia and weight.
 
-
-def body_inertias(geo, pt):
-    """Rotational inertia about each COM in {B}, (N, 8, 3, 3)."""
-    n = pt.q.shape[0]
-    inertia = np.zeros((n, N_STACKED, 3, 3))
-    inertia[:, 0] = (pt.rotation * geo.platform_inertia) @ pt.rotation.transpose(0, 2, 1)
-    strut = geo.strut_axial_minus_transverse[:, None, None, None] * pt.outer_ss[:, None]
-    inertia[:, 1:4] = strut[:, 0] + geo.strut_transverse[0] * geo.eye3
-    inertia[:, 5:8] = strut[:, 1] + geo.strut_transverse[1] * geo.eye3
-    return inertia
-
-
-def bias_accelerations(geo, pt, rt):
-    """The velocity-product part of every body's (a_COM, alpha), (N, 8, 6)."""
-    n = pt.q.shape[0]
-    bias = np.zeros((n, N_STACKED, 6))
-    w_rc = (rt.omega_skew @ pt.r_com[..., None])
-    bias[:, 0, 0:3] = (rt.omega_skew @ w_rc)[..., 0]
-    bias[:, 1:4, 0:3] = rt.a_limb_vel - geo.e_u * rt.sdd_vel
-    bias[:, 1:4, 3:6] = rt.strut_alpha_vel
-    bias[:, 5:8, 0:3] = geo.e_d * rt.sdd_vel
-    bias[:, 5:8, 3:6] = rt.strut_alpha_vel
-    return bias
-
-
-def wrenches(geo, jb, inertia, bias, rates, wrench_ext, by_cause):
-    """Resultant of applied and inertia forces on each body, (C, N, 8, 6).
-
-    With ``by_cause`` C = 4 (acceleration, velocity, gravity, external),
-    otherwise C = 1 (their sum).
+    ``a`` acceleration of A_i and ``sdd`` of the axis s_i (None: zero), ``gravity``
+    whether the weights act. Base strut: F = m_d (g - e_d sdd), N = -It_d s x sdd;
+    platform strut: F = m_u (g - a + e_u sdd), N = -It_u s x sdd. With P = E - s s^T
+    and K_d, K_u the struts' inertias about b_i and A_i:
+    f_base = (m_d e_d P g - K_d P sdd) / q,
+    f_plat = m_u (g - a + e_u sdd) - (m_u e_u (P g - P a) + K_u P sdd) / q.
+    Returns (f_base, f_plat), or (None, None) when every input is zero.
     """
-    twist_acc = jb @ rates[:, None, :, :2]               # (N, 8, 6, 2): twist, J_b xdd
-    omega_b = twist_acc[..., 3:, 0]
-    gyro = cross(omega_b, (inertia @ omega_b[..., None])[..., 0])
-    n = jb.shape[0]
-    if by_cause:
-        acc = np.stack((twist_acc[..., 1], bias))        # (2, N, 8, 6)
-        w = np.zeros((4, n, N_STACKED, 6))
-        w[0:2, ..., 0:3] = acc[..., 0:3] * -geo.masses[:, None]
-        w[0:2, ..., 3:6] = -(inertia @ acc[..., 3:6, None])[..., 0]
-        w[1, ..., 3:6] -= gyro
-        w[2] = geo.gravity_wrench
-        w[3, :, 0] = wrench_ext
-        return w
-    acc = twist_acc[..., 1] + bias
-    w = np.empty((1, n, N_STACKED, 6))
-    w[0, ..., 0:3] = acc[..., 0:3] * -geo.masses[:, None] + geo.gravity_wrench[:, 0:3]
-    w[0, ..., 3:6] = -(inertia @ acc[..., 3:6, None])[..., 0] - gyro
-    w[0, :, 0] += wrench_ext
-    return w
+    sx, sy, sz = limb.s
+    iq = limb.inv_q
+    f_base = f_plat = None
+    if a is not None:
+        ax, ay, az = a
+        dx, dy, dz = sdd
+        ks = sx * dx + sy * dy + sz * dz
+        ka = sx * ax + sy * ay + sz * az
+        pdx, pdy, pdz = dx - ks * sx, dy - ks * sy, dz - ks * sz          # P sdd
+        kb = -geo.k_base * iq
+        f_base = (kb * pdx, kb * pdy, kb * pdz)
+        mu, c1, c2, c3 = geo.m_plat_strut, geo.mu_eu, geo.mu_eu * iq, geo.k_plat * iq
+        f_plat = (c1 * dx - mu * ax + c2 * (ax - ka * sx) - c3 * pdx,
+                  c1 * dy - mu * ay + c2 * (ay - ka * sy) - c3 * pdy,
+                  c1 * dz - mu * az + c2 * (az - ka * sz) - c3 * pdz)
+    if gravity:
+        gs = geo.gravity * sz
+        pgx, pgy, pgz = gs * sx, gs * sy, gs * sz - geo.gravity          # P g_vec
+        kb = geo.md_ed * iq
+        ku = -geo.mu_eu * iq
+        g_base = (kb * pgx, kb * pgy, kb * pgz)
+        g_plat = (ku * pgx, ku * pgy, ku * pgz - geo.m_plat_strut * geo.gravity)
+        if f_base is None:
+            return g_base, g_plat
+        f_base = add(f_base, g_base)
+        f_plat = add(f_plat, g_plat)
+    return f_base, f_plat
 
 
-def motor_torques(geo, jb, jac_inv, w, rotor_qdd):
-    """Motor torques per stacked-body group and cause, (C, N, 4 bodies, 4 actuators).
+def _at_point(forces, limbs):
+    """Generalized force (F_z, M) of forces f_i applied at the platform points A_i."""
+    fz = mx = my = mz = 0.0
+    for (fx_, fy_, fz_), limb in zip(forces, limbs):
+        rx, ry, rz = limb.r
+        fz = fz + fz_
+        mx = mx + (ry * fz_ - rz * fy_)
+        my = my + (rz * fx_ - rx * fz_)
+        mz = mz + (rx * fy_ - ry * fx_)
+    return (fz, mx, my, mz)
 
-    ``rotor_qdd`` (C, N, 4) is the qdd each cause gives the rotors.
+
+def _inertia_times(rot, inertia, v):
+    """R diag(inertia) R^T v: the platform's inertia in {B} applied to v."""
+    m = rot
+    x, y, z = v
+    tx = (m[0] * x + m[3] * y + m[6] * z) * inertia[0]
+    ty = (m[1] * x + m[4] * y + m[7] * z) * inertia[1]
+    tz = (m[2] * x + m[5] * y + m[8] * z) * inertia[2]
+    return (m[0] * tx + m[1] * ty + m[2] * tz,
+            m[3] * tx + m[4] * ty + m[5] * tz,
+            m[6] * tx + m[7] * ty + m[8] * tz)
+
+
+def platform_force(geo, pose, omega, xdd, gravity, wrench):
+    """Generalized force of the platform: (F_z, c x F + N), c = R r_c the COM.
+
+    F = m_p (g - a_c) + f_ext, N = -I dw - w x I w + n_ext, with
+    a_c = a_z z + dw x c + w x (w x c); None inputs are zero.
     """
-    gen = (w[..., None, :] @ jb)[..., 0, :]             # J_b^T W_b, (C, N, 8, 4)
-    grouped = np.add.reduceat(gen, _GROUP_STARTS, axis=2)
-    out = np.empty(gen.shape[:2] + (4, 4))
-    out[:, :, 0:3] = (grouped @ jac_inv) * (-1.0 / geo.transmission)
-    out[:, :, 3] = geo.rotor_inertia * geo.transmission * rotor_qdd
-    return out
+    com = mat_vec(pose.rot, geo.platform_com) if geo.com_offset else None
+    force = (0.0, 0.0, 0.0)
+    moment = (0.0, 0.0, 0.0)
+    if xdd is not None:
+        az, alpha = xdd
+        acc = (0.0, 0.0, az) if com is None else add((0.0, 0.0, az), cross(alpha, com))
+        force = scale(-geo.m_platform, acc)
+        moment = scale(-1.0, _inertia_times(pose.rot, geo.platform_inertia, alpha))
+    if omega is not None:
+        moment = sub(moment, cross(omega, _inertia_times(pose.rot, geo.platform_inertia, omega)))
+        if com is not None:
+            force = axpy(-geo.m_platform, cross(omega, cross(omega, com)), force)
+    if gravity:
+        force = (force[0], force[1], force[2] - geo.m_platform * geo.gravity)
+    if wrench is not None:
+        force = add(force, wrench[0])
+        moment = add(moment, wrench[1])
+    if com is not None:
+        moment = add(moment, cross(com, force))
+    return (force[2],) + moment
 
 
-def inertia_matrix(geo, jb, inertia, jac, jac_inv):
-    """M with tau_acc = M xdd, (N, 4, 4)."""
-    n = jb.shape[0]
-    spatial = np.zeros((n, N_STACKED, 6, 6))
-    spatial[..., 0:3, 0:3] = geo.masses[:, None, None] * geo.eye3
-    spatial[..., 3:6, 3:6] = inertia
-    gen = (jb.transpose(0, 1, 3, 2) @ spatial @ jb).sum(1)   # sum_b J_b^T M_b J_b
-    return (geo.rotor_inertia * geo.transmission * jac
-            + jac_inv.transpose(0, 2, 1) @ gen / geo.transmission)
+def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench):
+    """J_b^T (F_b, N_b) summed per body group: (platform, platform_strut, base_strut).
+
+    ``omega`` the angular velocity (None: xd = 0; the limb rates hold the
+    velocity products), ``xdd`` = (a_z, dw) (None: 0), ``gravity`` bool,
+    ``wrench`` = (f_ext, n_ext) at the platform COM (None: 0).
+    """
+    base, plat = [], []
+    for limb, rt in zip(pose.limbs, rates):
+        if xdd is not None and omega is not None:
+            a, sdd = add(rt.a_acc, rt.a_vel), add(rt.sdd_acc, rt.sdd_vel)
+        elif xdd is not None:
+            a, sdd = rt.a_acc, rt.sdd_acc
+        elif omega is not None:
+            a, sdd = rt.a_vel, rt.sdd_vel
+        else:
+            a = sdd = None
+        f_base, f_plat = strut_forces(geo, limb, a, sdd, gravity)
+        if f_base is not None:
+            base.append(f_base)
+            plat.append(f_plat)
+    # the central limb's platform strut translates with A0: F_z = m_u (-g - a_z)
+    central = -geo.m_plat_strut * ((geo.gravity if gravity else 0.0)
+                                   + (xdd[0] if xdd is not None else 0.0))
+    zero = (0.0, 0.0, 0.0, 0.0)
+    q_plat = _at_point(plat, pose.limbs) if plat else zero
+    return (platform_force(geo, pose, omega, xdd, gravity, wrench),
+            (q_plat[0] + central,) + q_plat[1:],
+            _at_point(base, pose.limbs) if base else zero)
+
+
+def group_torques(geo, pose, gen):
+    """Motor torques -(1/G) J^-T gen for one generalized force."""
+    k = -1.0 / geo.transmission
+    t0, t1, t2, t3 = pose.inverse_transpose(gen)
+    return (k * t0, k * t1, k * t2, k * t3)
+
+
+def motor_torques(geo, pose, rates, qdd_acc, qdd_vel, xd, xdd, wrench, parts):
+    """Motor torques [N m]: 64 cells (body, cause, actuator) or, without parts, 4 totals.
+
+    ``qdd_acc``, ``qdd_vel``: the actuators' acceleration parts (4 each), for
+    the rotors' J_m G qdd.
+    """
+    omega = xd[1]
+    rotor = geo.rotor_inertia * geo.transmission
+    if not parts:
+        g0, g1, g2 = generalized_forces(geo, pose, rates, omega, xdd, True, wrench)
+        tau = group_torques(geo, pose, [g0[k] + g1[k] + g2[k] for k in range(4)])
+        return [t + rotor * (qa + qv) for t, qa, qv in zip(tau, qdd_acc, qdd_vel)]
+    zero = (0.0, 0.0, 0.0, 0.0)
+    by_cause = [generalized_forces(geo, pose, rates, None, xdd, False, None),
+                generalized_forces(geo, pose, rates, omega, None, False, None),
+                generalized_forces(geo, pose, rates, None, None, True, None),
+                (platform_force(geo, pose, None, None, False, wrench), zero, zero)]
+    rotor_cells = [tuple(rotor * x for x in qdd_acc), tuple(rotor * x for x in qdd_vel),
+                   zero, zero]
+    cells = []
+    for group in range(3):
+        for cause in range(4):
+            gen = by_cause[cause][group]
+            cells.extend(zero if gen is zero else group_torques(geo, pose, gen))
+    for cause in range(4):
+        cells.extend(rotor_cells[cause])
+    return cells

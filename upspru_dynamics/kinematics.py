@@ -1,152 +1,160 @@
 """Inverse kinematics of the 3UPS-PRU robot (MODEL.md sections 3 and 4).
 
-Free functions over arrays with a leading batch dimension N; one state is
-N = 1. Task vectors are x = (z, rotation), rates (v_z, w), (a_z, dw),
-(j_z, ddw). Limb axis: the three outer (UPS) limbs 1..3; actuator axis 0..3.
-No Python loops over limbs or samples: every step is one numpy call.
+Written on components (``vec3``): each value is a float (one state) or an
+(N,) array (a batch). The loop over the three outer limbs runs in Python:
+with floats it costs less than one numpy call, with arrays each step
+covers the whole batch.
+
+Task rates: xd = (v_z, w), xdd = (a_z, dw), xddd = (j_z, ddw), base frame.
 """
 
-import numpy as np
-
-#: v @ SKEW is skew(v) flattened row-major: skew(v) @ u == cross(v, u).
-SKEW = np.zeros((3, 9))
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    SKEW[_k, 3 * _i + _j] = -1.0
-    SKEW[_k, 3 * _j + _i] = 1.0
-SKEW.setflags(write=False)
-
-#: Quaternion (x, y, z, w) outer product (16,) @ QUAT_TO_R (16, 9) = R flattened row-major.
-QUAT_TO_R = np.zeros((4, 4, 9))
-_x, _y, _z, _w = range(4)
-for (_r, _c), _terms in {
-    (0, 0): ((_x, _x, 1), (_y, _y, -1), (_z, _z, -1), (_w, _w, 1)),
-    (1, 1): ((_x, _x, -1), (_y, _y, 1), (_z, _z, -1), (_w, _w, 1)),
-    (2, 2): ((_x, _x, -1), (_y, _y, -1), (_z, _z, 1), (_w, _w, 1)),
-    (0, 1): ((_x, _y, 2), (_z, _w, -2)), (1, 0): ((_x, _y, 2), (_z, _w, 2)),
-    (0, 2): ((_x, _z, 2), (_y, _w, 2)), (2, 0): ((_x, _z, 2), (_y, _w, -2)),
-    (1, 2): ((_y, _z, 2), (_x, _w, -2)), (2, 1): ((_y, _z, 2), (_x, _w, 2)),
-}.items():
-    for _a, _b, _coef in _terms:
-        QUAT_TO_R[_a, _b, 3 * _r + _c] += _coef
-QUAT_TO_R = QUAT_TO_R.reshape(16, 9)
-QUAT_TO_R.setflags(write=False)
+from .vec3 import cross, dot, scale
 
 
-def cross(a, b):
-    """Cross product over the last axis (faster than np.cross for small stacks)."""
-    return (a[..., :, None] * b[..., None, :]).reshape(a.shape[:-1] + (9,)) @ _CROSS
+def rotation(x, y, z, w):
+    """R (9 components, row-major) of the unit quaternion (x, y, z, w)."""
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+            2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+            2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))
 
 
-_CROSS = np.zeros((3, 3, 3))
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _CROSS[_i, _j, _k] = 1.0
-    _CROSS[_j, _i, _k] = -1.0
-_CROSS = _CROSS.reshape(9, 3)
-_CROSS.setflags(write=False)
+class LimbPose:
+    """One outer limb at a pose: r = R a_i, axis s, length q, c = r x s."""
+
+    __slots__ = ('r', 's', 'q', 'inv_q', 'c')
+
+    def __init__(self, rot, a, b, z):
+        m = rot
+        self.r = r = (m[0] * a[0] + m[1] * a[1] + m[2] * a[2],
+                      m[3] * a[0] + m[4] * a[1] + m[5] * a[2],
+                      m[6] * a[0] + m[7] * a[1] + m[8] * a[2])
+        leg = (r[0] - b[0], r[1] - b[1], r[2] + z - b[2])     # L_i = p + r_i - b_i
+        self.q = dot(leg, leg) ** 0.5
+        self.inv_q = 1.0 / self.q
+        self.s = scale(self.inv_q, leg)
+        self.c = cross(r, self.s)
 
 
-def skew(v):
-    """Skew matrices of a stack of 3-vectors: (..., 3) -> (..., 3, 3)."""
-    return (v @ SKEW).reshape(v.shape[:-1] + (3, 3))
+class Pose:
+    """Pose-level terms: rotation, limbs, det J and the rows of J^-T."""
+
+    __slots__ = ('rot', 'limbs', 'det', 'dual')
+
+    def __init__(self, geo, z, quat):
+        self.rot = rotation(*quat)
+        self.limbs = [LimbPose(self.rot, a, b, z) for a, b in geo.outer_points]
+        c1, c2, c3 = (limb.c for limb in self.limbs)
+        self.det = dot(c1, cross(c2, c3))                     # det J = c1 . (c2 x c3)
+        self.dual = None
+
+    def inverse_transpose(self, gen):
+        """J^-T gen for a generalized force gen = (F_z, M_x, M_y, M_z); J must be regular."""
+        if self.dual is None:
+            c1, c2, c3 = (limb.c for limb in self.limbs)
+            k = 1.0 / self.det
+            # C^-T has rows (c2 x c3, c3 x c1, c1 x c2) / det, C the rows c_i
+            self.dual = (scale(k, cross(c2, c3)), scale(k, cross(c3, c1)),
+                         scale(k, cross(c1, c2)))
+        f, mx, my, mz = gen
+        (d1, d2, d3), (l1, l2, l3) = self.dual, self.limbs
+        k1 = d1[0] * mx + d1[1] * my + d1[2] * mz
+        k2 = d2[0] * mx + d2[1] * my + d2[2] * mz
+        k3 = d3[0] * mx + d3[1] * my + d3[2] * mz
+        return (f - l1.s[2] * k1 - l2.s[2] * k2 - l3.s[2] * k3, k1, k2, k3)
 
 
-class PoseTerms:
-    """Everything that depends on the pose only (the link Jacobians)."""
+def inverse_condition(pose, length):
+    """Inverse condition number of J_n = J diag(1, 1/L, 1/L, 1/L), in [0, 1].
 
-    __slots__ = ('rotation', 'r', 'r_com', 's', 'q', 'skew_s', 'jacobian',
-                 'limb_point_jacobian', 'axis_rate_jacobian', 'strut_rate_jacobian', 'outer_ss')
-
-
-def pose_terms(geo, z, quat, with_rates=True):
-    """Position-level terms for A0 at height z [m] (N,), unit quaternion (N, 4).
-
-    ``geo`` is the model's precomputed geometry (see ``RobotModel``).
-    Without ``with_rates`` only q, s and the Jacobian are formed.
+    sigma^2 are the roots of the characteristic quartic of B = J_n J_n^T,
+    whose coefficients are sums of principal minors (with G the Gram matrix of
+    the rows c_i / L; the constant term det(J_n)^2 exactly). Laguerre's method,
+    monotone and cubically convergent for real-rooted polynomials, finds the
+    smallest root from 0 (2 steps) and the largest from tr B (3 steps): measured
+    against LAPACK's SVD, 1e-13 absolute, 3e-11 relative down to 1e-6.
     """
-    n = z.shape[0]
-    pt = PoseTerms()
-    mapped = (quat[:, :, None] * quat[:, None, :]).reshape(n, 16) @ geo.quat_map
-    pt.rotation = mapped[:, :9].reshape(n, 3, 3)
-    pt.r = mapped[:, 9:18].reshape(n, 3, 3)       # r_i = R a_i, limbs 1..3
-    pt.r_com = mapped[:, 18:21]                    # R r_c
-    leg = pt.r - geo.outer_base                    # L_i = p + r_i - b_i
-    leg[:, :, 2] += z[:, None]
-    pt.q = np.sqrt((leg * leg).sum(-1))            # (N, 3)
-    pt.s = leg / pt.q[..., None]
-    skew_r = skew(pt.r)                            # (N, 3, 3, 3)
-    jac = np.zeros((n, 4, 4))
-    jac[:, 0, 0] = 1.0
-    jac[:, 1:, 0] = pt.s[..., 2]
-    jac[:, 1:, 1:] = (skew_r @ pt.s[..., None])[..., 0]   # c_i = r_i x s_i
-    pt.jacobian = jac
-    if not with_rates:
-        return pt
-    # v_Ai = [z | -skew(r_i)] xd ; sdot_i = (E - s s^T) v_Ai / q_i ; w_i = s_i x sdot_i
-    jac_a = np.empty((n, 3, 3, 4))
-    jac_a[..., 0] = geo.unit_z
-    jac_a[..., 1:] = -skew_r
-    pt.outer_ss = pt.s[..., :, None] * pt.s[..., None, :]
-    pt.limb_point_jacobian = jac_a
-    pt.axis_rate_jacobian = ((geo.eye3 - pt.outer_ss) @ jac_a) / pt.q[..., None, None]
-    pt.skew_s = skew(pt.s)
-    pt.strut_rate_jacobian = pt.skew_s @ pt.axis_rate_jacobian
-    return pt
+    k = 1.0 / length
+    kk = k * k
+    l1, l2, l3 = pose.limbs
+    u1, u2, u3 = l1.s[2], l2.s[2], l3.s[2]
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = l1.c, l2.c, l3.c
+    g11, g22, g33 = ((ax * ax + ay * ay + az * az) * kk, (bx * bx + by * by + bz * bz) * kk,
+                     (cx * cx + cy * cy + cz * cz) * kk)
+    g12, g13, g23 = ((ax * bx + ay * by + az * bz) * kk, (ax * cx + ay * cy + az * cz) * kk,
+                     (bx * cx + by * cy + bz * cz) * kk)
+    # B = [[1, u^T], [u, u u^T + G]]
+    b11, b22, b33 = u1 * u1 + g11, u2 * u2 + g22, u3 * u3 + g33
+    b12, b13, b23 = u1 * u2 + g12, u1 * u3 + g13, u2 * u3 + g23
+    m23 = b22 * b33 - b23 * b23
+    c1 = 1.0 + b11 + b22 + b33
+    c2 = g11 + g22 + g33 + (b11 * b22 - b12 * b12) + (b11 * b33 - b13 * b13) + m23
+    c3 = ((g11 * g22 - g12 * g12) + (g11 * g33 - g13 * g13) + (g22 * g33 - g23 * g23)
+          + b11 * m23 - b12 * (b12 * b33 - b23 * b13) + b13 * (b12 * b23 - b22 * b13))
+    det_n = pose.det * k * kk
+    c4 = det_n * det_n
+
+    def laguerre(x, from_above, iterations):
+        for _ in range(iterations):
+            p = (((x - c1) * x + c2) * x - c3) * x + c4
+            p1 = ((4.0 * x - 3.0 * c1) * x + 2.0 * c2) * x - c3
+            p2 = (12.0 * x - 6.0 * c1) * x + 2.0 * c2
+            root = abs(9.0 * p1 * p1 - 12.0 * p * p2) ** 0.5
+            denom = p1 + root if from_above else p1 - root
+            x = x - 4.0 * p / (denom + (denom == 0.0))
+        return x
+
+    lam_min = laguerre(0.0 * c1, False, 2)
+    lam_max = laguerre(c1, True, 3)
+    return (abs(lam_min) / lam_max) ** 0.5
 
 
-class RateTerms:
-    """Velocity, acceleration and jerk level terms, split by cause."""
+class LimbRates:
+    """Rates of one outer limb, accelerations and jerks split by cause (MODEL.md 3).
 
-    __slots__ = ('qd', 'qdd_acc', 'qdd_vel', 'qddd_jerk', 'qddd_acc', 'qddd_vel',
-                 'sdot', 'sdd_vel', 'a_limb_vel', 'strut_alpha_vel', 'omega_skew')
-
-
-def rate_terms(pt, rates):
-    """Actuator rates for task rates ``rates`` (N, 4, 3): columns xd, xdd, xddd.
-
-    qdd = qdd_acc + qdd_vel and qddd = qddd_jerk + qddd_acc + qddd_vel (MODEL.md 3).
+    Written out in components: this is the innermost hot path.
     """
-    rt = RateTerms()
-    n = rates.shape[0]
-    jx = pt.jacobian @ rates                       # (N, 4, 3): qd, J xdd, J xddd
-    ax = pt.limb_point_jacobian @ rates[:, None]   # (N, 3, 3, 3): v_A, a_A|acc, j_A|jerk
-    sx = pt.axis_rate_jacobian @ rates[:, None, :, :2]   # sdot, sdd|acc
-    rt.qd = jx[..., 0]
-    v_limb, a_limb_acc, j_limb_jerk = ax[..., 0], ax[..., 1], ax[..., 2]
-    sdot, sdd_acc = sx[..., 0], sx[..., 1]
-    omega_skew = skew(rates[:, 1:, 0])             # (N, 3, 3)
-    alpha_skew = skew(rates[:, 1:, 1])
-    w_r = v_limb.copy()                            # w x r_i
-    w_r[..., 2] -= rates[:, None, 0, 0]
-    a_r = a_limb_acc.copy()                        # dw x r_i
-    a_r[..., 2] -= rates[:, None, 0, 1]
-    omega_skew_t = omega_skew.transpose(0, 2, 1)
-    a_limb_vel = w_r @ omega_skew_t                # w x (w x r_i)
-    q, s = pt.q, pt.s
-    qd_out = rt.qd[:, 1:, None]
-    sdot2 = (sdot * sdot).sum(-1)
-    qdd_vel = (s * a_limb_vel).sum(-1) + q * sdot2
-    sdd_vel = (a_limb_vel - qdd_vel[..., None] * s - 2.0 * qd_out * sdot) / q[..., None]
-    # jerk of A_i beyond J xddd: 2 dw x (w x r) + w x (dw x r) [acc] and w x (w x (w x r)) [vel]
-    j_limb_acc = 2.0 * (w_r @ alpha_skew.transpose(0, 2, 1)) + a_r @ omega_skew_t
-    j_limb_vel = a_limb_vel @ omega_skew_t
-    rt.qdd_acc = jx[..., 1]
-    rt.qdd_vel = np.zeros((n, 4))
-    rt.qdd_vel[:, 1:] = qdd_vel
-    rt.qddd_jerk = jx[..., 2]
-    rt.qddd_acc = np.zeros((n, 4))
-    rt.qddd_acc[:, 1:] = (s * j_limb_acc).sum(-1) + 3.0 * q * (sdot * sdd_acc).sum(-1)
-    rt.qddd_vel = np.zeros((n, 4))
-    rt.qddd_vel[:, 1:] = ((s * j_limb_vel).sum(-1) + 3.0 * qd_out[..., 0] * sdot2
-                          + 3.0 * q * (sdot * sdd_vel).sum(-1))
-    rt.sdot = sdot
-    rt.sdd_vel = sdd_vel
-    rt.a_limb_vel = a_limb_vel
-    rt.strut_alpha_vel = (pt.skew_s @ sdd_vel[..., None])[..., 0]   # s x sdd|vel
-    rt.omega_skew = omega_skew
-    return rt
 
+    __slots__ = ('qd', 'a_acc', 'a_vel', 'sdd_acc', 'sdd_vel',
+                 'qdd_acc', 'qdd_vel', 'qddd_jerk', 'qddd_acc', 'qddd_vel')
 
-def singularity_measures(jacobian, column_scale):
-    """det J and the inverse condition number of J diag(column_scale), in [0, 1]."""
-    sv = np.linalg.svd(jacobian * column_scale, compute_uv=False)
-    return np.linalg.det(jacobian), sv[:, -1] / sv[:, 0]
+    def __init__(self, limb, vz, omega, az, alpha, jz, eps):
+        rx, ry, rz = limb.r
+        sx, sy, sz = limb.s
+        q, iq = limb.q, limb.inv_q
+        wx, wy, wz = omega
+        ux, uy, uz = alpha
+        # w x r, and v_Ai = v_z z + w x r
+        wrx, wry, wrz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+        vaz = wrz + vz
+        self.qd = qd = sx * wrx + sy * wry + sz * vaz
+        sdx, sdy, sdz = (wrx - qd * sx) * iq, (wry - qd * sy) * iq, (vaz - qd * sz) * iq
+        sd2 = sdx * sdx + sdy * sdy + sdz * sdz
+        # a_Ai|acc = a_z z + dw x r ; a_Ai|vel = w x (w x r)
+        arx, ary, arz = uy * rz - uz * ry, uz * rx - ux * rz, ux * ry - uy * rx
+        aaz = arz + az
+        avx, avy, avz = wy * wrz - wz * wry, wz * wrx - wx * wrz, wx * wry - wy * wrx
+        self.a_acc = (arx, ary, aaz)
+        self.a_vel = (avx, avy, avz)
+        self.qdd_acc = qdd_a = sx * arx + sy * ary + sz * aaz
+        self.qdd_vel = qdd_v = sx * avx + sy * avy + sz * avz + q * sd2
+        # sdd|acc = (a|acc - qdd|acc s) / q ; sdd|vel = (a|vel - qdd|vel s - 2 qd sdot) / q
+        self.sdd_acc = sa = ((arx - qdd_a * sx) * iq, (ary - qdd_a * sy) * iq,
+                             (aaz - qdd_a * sz) * iq)
+        t = 2.0 * qd
+        self.sdd_vel = sv = ((avx - qdd_v * sx - t * sdx) * iq, (avy - qdd_v * sy - t * sdy) * iq,
+                             (avz - qdd_v * sz - t * sdz) * iq)
+        # jerk of A_i: j_z z + ddw x r [jerk], 2 dw x (w x r) + w x (dw x r) [acc],
+        # w x (w x (w x r)) [vel]
+        ex, ey, ez = eps
+        self.qddd_jerk = (sx * (ey * rz - ez * ry) + sy * (ez * rx - ex * rz)
+                          + sz * (ex * ry - ey * rx + jz))
+        jax = 2.0 * (uy * wrz - uz * wry) + wy * arz - wz * ary
+        jay = 2.0 * (uz * wrx - ux * wrz) + wz * arx - wx * arz
+        jaz = 2.0 * (ux * wry - uy * wrx) + wx * ary - wy * arx
+        self.qddd_acc = (sx * jax + sy * jay + sz * jaz
+                         + 3.0 * q * (sdx * sa[0] + sdy * sa[1] + sdz * sa[2]))
+        self.qddd_vel = (sx * (wy * avz - wz * avy) + sy * (wz * avx - wx * avz)
+                         + sz * (wx * avy - wy * avx) + 3.0 * qd * sd2
+                         + 3.0 * q * (sdx * sv[0] + sdy * sv[1] + sdz * sv[2]))

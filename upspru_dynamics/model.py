@@ -1,30 +1,34 @@
 """RobotModel: immutable parameters plus everything precomputed from them.
 
-``solve`` / ``solve_batch`` run the free algorithms of ``kinematics`` and
-``dynamics`` over one state or a batch (one code path: a state is N = 1).
+``solve`` runs the core's formulas on Python floats (one state, no numpy-call
+overhead); ``solve_batch`` runs the same formulas on contiguous (N,) arrays,
+in cache-sized chunks. Both fill the flat result layout of ``solution``.
 """
 
 import math
+import operator
 from types import SimpleNamespace
 
 import numpy as np
 
-from . import dynamics, kinematics
+from . import solution as layout
+from .dynamics import motor_torques
+from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
 from .solution import Solution
-from .state import field_of_column, FIELDS, PLANAR_COLUMNS, PlatformState, TASK_COLUMNS, WIDTH
+from .state import field_of_column, FIELDS, PLANAR_COLUMNS, WIDTH
 
-_QUAT = slice(*(lambda s, w: (s, s + w))(*FIELDS['orientation']))
-_WRENCH = slice(FIELDS['external_force'][0], FIELDS['external_force'][0] + 6)
-_RATE_COLUMNS = np.stack([TASK_COLUMNS['velocity'], TASK_COLUMNS['acceleration'],
-                          TASK_COLUMNS['jerk']], axis=-1)   # (4, 3)
+_QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
+_ACC = FIELDS['linear_acceleration'][0]
+_planar = operator.itemgetter(*PLANAR_COLUMNS)
+_CHUNK = 8192   # batch rows per pass: the working set stays in cache (measured best)
 
 
 class RobotModel:
-    """The 3UPS-PRU robot: parameters (read-only) and precomputed geometry.
+    """The 3UPS-PRU robot: parameters (read-only) and precomputed constants.
 
     Tolerances of the input checks (documented defaults, all configurable):
-    ``planar_tolerance`` [m, m/s, ...] for x/y of position and its rates,
+    ``planar_tolerance`` for x/y of position and its rates [m, m/s, ...],
     ``quaternion_tolerance`` on | |q| - 1 | (within it q is normalised),
     ``singular_tolerance`` on the inverse condition number (below it the pose
     is refused as singular), ``max_magnitude`` on any input value (SI units;
@@ -63,7 +67,7 @@ class RobotModel:
     @property
     def characteristic_length(self):
         """L_c = |a_1| [m], the length that makes J dimensionless."""
-        return self._geo.characteristic_length
+        return self._geo.length
 
     def solve(self, state, parts=True):
         """Kinematics and dynamics of one ``PlatformState``; see ``Solution``.
@@ -71,10 +75,16 @@ class RobotModel:
         ``parts=False`` skips the decompositions (the real-time path).
         Raises ``ValueError`` on infeasible or invalid input.
         """
-        if state.data.ndim != 1:
+        data = state.data
+        if data.ndim != 1:
             raise ValueError('solve() takes one state; use solve_batch() for a batch of '
-                             f'{state.data.shape[0]}')
-        return self._solve(state.data[None, :], parts).squeezed()
+                             f'{data.shape[0]}')
+        values = data.tolist()
+        self._check_one(values, data)
+        flat = _evaluate(self._geo, values, parts, self._singular_check)
+        if not math.isfinite(sum(flat[:layout.TOTALS])):
+            raise ValueError('non-finite result (input values too large)')
+        return Solution(np.array(flat), self._geo.transmission, parts, self.joint_limits)
 
     def solve_batch(self, states, parts=True):
         """Like ``solve`` for a batch: every result has a leading dimension N."""
@@ -83,17 +93,38 @@ class RobotModel:
             raise ValueError('solve_batch() takes a batch (fields with a leading dimension N)')
         if data.shape[0] == 0:
             raise ValueError('solve_batch() got an empty batch')
-        return self._solve(data, parts)
+        self._check(data)
+        n = data.shape[0]
+        out = np.empty((layout.size(parts), n))
+        columns = np.ascontiguousarray(data.T)
+        for start in range(0, n, _CHUNK):
+            stop = min(start + _CHUNK, n)
+            check = _BatchSingularCheck(self.singular_tolerance, start)
+            with np.errstate(all='ignore'):
+                flat = _evaluate(self._geo, columns[:, start:stop], parts, check)
+            block = out[:, start:stop]
+            for k, value in enumerate(flat):
+                block[k] = value
+        totals = out[:layout.TOTALS]     # non-finite anywhere shows in a total
+        if not np.isfinite(totals).all():
+            row = int(np.argmax(~np.isfinite(totals).all(0)))
+            raise ValueError(f'non-finite result (input values too large) (row {row})')
+        return Solution(out, self._geo.transmission, parts, self.joint_limits)
 
     def inertia_matrix(self, state):
-        """M (4 x 4, or N x 4 x 4 for a batch) with tau_acc = M xdd [N m per task unit]."""
+        """M (4 x 4, or N x 4 x 4 for a batch) with tau_acc = M xdd [N m per task unit].
+
+        Column k is the acceleration-cause torque for the unit task acceleration e_k.
+        """
         data = state.data.reshape(-1, WIDTH)
-        quat = self._check(data)
-        pt = kinematics.pose_terms(self._geo, data[:, 2], quat)
-        self._check_singular(pt.jacobian)
-        jb = dynamics.body_jacobians(self._geo, pt)
-        m = dynamics.inertia_matrix(self._geo, jb, dynamics.body_inertias(self._geo, pt),
-                                    pt.jacobian, np.linalg.inv(pt.jacobian))
+        self._check(data)
+        n = data.shape[0]
+        unit = np.repeat(data, 4, axis=0)
+        unit[:, FIELDS['linear_velocity'][0]:] = 0.0
+        unit[:, [_ACC + 2, _ACC + 3, _ACC + 4, _ACC + 5]] = np.tile(np.eye(4), (n, 1))
+        from .state import PlatformState
+        sol = self.solve_batch(PlatformState.from_array(unit))
+        m = sol.tau_by_cause[0].reshape(n, 4, 4).transpose(0, 2, 1)
         return m if state.data.ndim == 2 else m[0]
 
     def singularity(self, position, orientation):
@@ -104,132 +135,142 @@ class RobotModel:
         """
         z = np.asarray(position, dtype=float).reshape(-1, 3)[:, 2]
         quat = np.asarray(orientation, dtype=float).reshape(-1, 4)
+        if z.shape[0] != quat.shape[0]:
+            raise ValueError(f'singularity(): {z.shape[0]} positions but {quat.shape[0]} '
+                             'orientations')
         norm = np.sqrt((quat * quat).sum(-1, keepdims=True))
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(quat)) and np.all(norm > 0)):
             raise ValueError('singularity(): position and orientation must be finite, '
                              'with a non-zero quaternion')
-        pt = kinematics.pose_terms(self._geo, z, quat / norm, with_rates=False)
-        det, icond = kinematics.singularity_measures(pt.jacobian, self._geo.column_scale)
+        quat = quat / norm
+        with np.errstate(all='ignore'):
+            pose = Pose(self._geo, z, tuple(quat.T))
+            icond = inverse_condition(pose, self._geo.length)
         if np.ndim(position) == 1:
-            return float(det[0]), float(icond[0])
-        return det, icond
-
-    def joints_out_of_range(self, q):
-        """Boolean mask of joints outside ``joint_limits``, same shape as q."""
-        lim = self.parameters.joint_limits
-        return (q < lim[:, 0]) | (q > lim[:, 1])
+            return float(pose.det[0]), float(icond[0])
+        return pose.det, icond
 
     # ------------------------------------------------------------------ internals
-    def _solve(self, data, parts):
-        geo = self._geo
-        quat = self._check(data)
-        pt = kinematics.pose_terms(geo, data[:, 2], quat)
-        det, icond = self._check_singular(pt.jacobian)
-        rates = data[:, _RATE_COLUMNS]                     # (N, 4, 3): xd, xdd, xddd
-        rt = kinematics.rate_terms(pt, rates)
-        jb = dynamics.body_jacobians(geo, pt)
-        inertia = dynamics.body_inertias(geo, pt)
-        bias = dynamics.bias_accelerations(geo, pt, rt)
-        w = dynamics.wrenches(geo, jb, inertia, bias, rates, data[:, _WRENCH], parts)
-        if parts:
-            rotor_qdd = np.zeros((4,) + rt.qd.shape)
-            rotor_qdd[0] = rt.qdd_acc
-            rotor_qdd[1] = rt.qdd_vel
-        else:
-            rotor_qdd = (rt.qdd_acc + rt.qdd_vel)[None]
-        cells = dynamics.motor_torques(geo, jb, np.linalg.inv(pt.jacobian), w, rotor_qdd)
-        q = np.empty_like(rt.qd)
-        q[:, 0] = data[:, 2]
-        q[:, 1:] = pt.q
-        sol = Solution(geo.transmission, q, rt, pt.jacobian, det, icond,
-                       cells.transpose(2, 0, 1, 3) if parts else cells[0].sum(1), parts)
-        sol.joints_out_of_range = self.joints_out_of_range(q)
-        if not np.all(np.isfinite(sol.tau)):
-            raise ValueError('non-finite motor torque (input values too large)')
-        return sol
+    def _singular_check(self, det, icond):
+        if not icond >= self.singular_tolerance:
+            raise ValueError(f'singular pose: inverse condition {icond:.3g} below '
+                             f'{self.singular_tolerance:g}, det J = {det:.3g}')
+
+    def _check_one(self, values, data):
+        """``_check`` for one state's values (floats), without numpy calls when valid."""
+        qx, qy, qz, qw = values[_QUAT]
+        if not (math.isfinite(sum(values))
+                and max(map(abs, values)) <= self.max_magnitude
+                and max(map(abs, _planar(values))) <= self.planar_tolerance
+                and abs((qx * qx + qy * qy + qz * qz + qw * qw) ** 0.5 - 1.0)
+                <= self.quaternion_tolerance):
+            self._check(data[None, :])
 
     def _check(self, data):
-        """Validate raw state rows; return the normalised quaternions."""
+        """Validate raw state rows (N, 31): magnitudes, planar motion, unit quaternion."""
         mag = np.abs(data)
-        if not np.all(mag <= self.max_magnitude):
+        if not mag.max() <= self.max_magnitude:
             row, col = np.argwhere(~(mag <= self.max_magnitude))[0]
             value = data[row, col]
             what = 'non-finite' if not math.isfinite(value) else \
                 f'too large (|value| > {self.max_magnitude:g})'
             raise ValueError(f'{field_of_column(col)} is {what}: {value}{_row(data, row)}')
         planar = mag[:, PLANAR_COLUMNS]
-        if np.any(planar > self.planar_tolerance):
+        if planar.max() > self.planar_tolerance:
             row, k = np.argwhere(planar > self.planar_tolerance)[0]
             col = PLANAR_COLUMNS[k]
             raise ValueError(f'{field_of_column(col)} = {data[row, col]} is off zero: the '
                              f'platform cannot move in x or y (tolerance '
                              f'{self.planar_tolerance:g}){_row(data, row)}')
         quat = data[:, _QUAT]
-        norm = np.sqrt((quat * quat).sum(-1, keepdims=True))
-        bad = np.abs(norm[:, 0] - 1.0) > self.quaternion_tolerance
-        if np.any(bad):
-            row = int(np.argmax(bad))
-            raise ValueError(f'orientation is not a unit quaternion: norm {norm[row, 0]:.9g} '
-                             f'(tolerance {self.quaternion_tolerance:g}){_row(data, row)}')
-        return quat / norm
+        error = np.abs(np.sqrt((quat * quat).sum(-1)) - 1.0)
+        if error.max() > self.quaternion_tolerance:
+            row = int(np.argmax(error))
+            raise ValueError(f'orientation is not a unit quaternion: norm {1.0 + error[row]:.9g}'
+                             f' or {1.0 - error[row]:.9g} (tolerance '
+                             f'{self.quaternion_tolerance:g}){_row(data, row)}')
 
-    def _check_singular(self, jacobian):
-        det, icond = kinematics.singularity_measures(jacobian, self._geo.column_scale)
-        bad = ~(icond >= self.singular_tolerance)
-        if np.any(bad):
-            row = int(np.argmax(bad))
-            where = f' (row {row})' if jacobian.shape[0] > 1 else ''
-            raise ValueError(f'singular pose: inverse condition {icond[row]:.3g} below '
-                             f'{self.singular_tolerance:g}, det J = {det[row]:.3g}{where}')
-        return det, icond
+
+class _BatchSingularCheck:
+    """Refuses a chunk holding a singular pose, naming the first row."""
+
+    def __init__(self, tolerance, offset):
+        self.tolerance = tolerance
+        self.offset = offset
+
+    def __call__(self, det, icond):
+        bad = ~(icond >= self.tolerance)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(f'singular pose: inverse condition {icond[k]:.3g} below '
+                             f'{self.tolerance:g}, det J = {det[k]:.3g} (row {self.offset + k})')
 
 
 def _row(data, row):
     return f' (row {row})' if data.shape[0] > 1 else ''
 
 
+def _evaluate(geo, c, parts, singular_check):
+    """All results for the 31 state components ``c`` (floats or (N,) arrays), flat.
+
+    ``singular_check(det, icond)`` raises before the dynamics for a singular pose.
+    """
+    qx, qy, qz, qw = c[3], c[4], c[5], c[6]
+    k = 1.0 / (qx * qx + qy * qy + qz * qz + qw * qw) ** 0.5
+    pose = Pose(geo, c[2], (qx * k, qy * k, qz * k, qw * k))
+    icond = inverse_condition(pose, geo.length)
+    singular_check(pose.det, icond)
+    vz, omega = c[9], (c[10], c[11], c[12])
+    az, alpha = c[15], (c[16], c[17], c[18])
+    rates = [LimbRates(limb, vz, omega, az, alpha, c[21], (c[22], c[23], c[24]))
+             for limb in pose.limbs]
+    r1, r2, r3 = rates
+    q = (c[2],) + tuple(limb.q for limb in pose.limbs)
+    qd = (vz, r1.qd, r2.qd, r3.qd)
+    qdd_acc = (az, r1.qdd_acc, r2.qdd_acc, r3.qdd_acc)
+    qdd_vel = (0.0, r1.qdd_vel, r2.qdd_vel, r3.qdd_vel)
+    qddd_jerk = (c[21], r1.qddd_jerk, r2.qddd_jerk, r3.qddd_jerk)
+    qddd_acc = (0.0, r1.qddd_acc, r2.qddd_acc, r3.qddd_acc)
+    qddd_vel = (0.0, r1.qddd_vel, r2.qddd_vel, r3.qddd_vel)
+    wrench = ((c[25], c[26], c[27]), (c[28], c[29], c[30]))
+    cells = motor_torques(geo, pose, rates, qdd_acc, qdd_vel, (vz, omega), (az, alpha),
+                          wrench, parts)
+    if parts:
+        tau = tuple(sum(cells[a::4]) for a in range(4))
+    else:
+        tau, cells = cells, []
+    g = geo.transmission
+    speed = tuple(g * x for x in qd)
+    return [*q, *qd,
+            *(a + v for a, v in zip(qdd_acc, qdd_vel)),
+            *(j + a + v for j, a, v in zip(qddd_jerk, qddd_acc, qddd_vel)),
+            *tau, *(g * t for t in tau), *(t * w for t, w in zip(tau, speed)),
+            *(g * x for x in q), *speed,
+            *qdd_acc, *qdd_vel, *qddd_jerk, *qddd_acc, *qddd_vel,
+            pose.det, icond,
+            *(x for limb in pose.limbs for x in (limb.s[2],) + limb.c), *cells]
+
+
 def _precompute(p):
-    """Everything derived from the parameters alone, read-only."""
-    a = p.platform_points
-    quat_map = np.concatenate([
-        kinematics.QUAT_TO_R,
-        np.einsum('kmn,in->kim', kinematics.QUAT_TO_R.reshape(16, 3, 3), a[1:]).reshape(16, 9),
-        kinematics.QUAT_TO_R.reshape(16, 3, 3) @ p.platform_com,
-    ], axis=1)
-    g_vec = np.array([0.0, 0.0, -p.gravity])
-    masses = np.array([p.platform_mass] + [p.platform_strut_mass] * 4 + [p.base_strut_mass] * 3)
-    gravity_wrench = np.zeros((dynamics.N_STACKED, 6))
-    gravity_wrench[:, 0:3] = masses[:, None] * g_vec
-    jb_const = np.zeros((dynamics.N_STACKED, 6, 4))
-    jb_const[0, 0:3, 0] = (0.0, 0.0, 1.0)     # platform COM: v_z z + w x R r_c
-    jb_const[0, 3:6, 1:4] = np.eye(3)         # platform angular velocity: w
-    jb_const[4, 0:3, 0] = (0.0, 0.0, 1.0)     # central platform strut: v_z z
-    lc = float(np.linalg.norm(a[1]))
-    geo = SimpleNamespace(
-        quat_map=quat_map,
-        outer_base=p.base_points[1:],
-        unit_z=np.array([0.0, 0.0, 1.0]),
-        eye3=np.eye(3),
-        skew_map=kinematics.SKEW,
-        e_u=p.platform_strut_com_offset,
-        e_d=p.base_strut_com_offset,
-        masses=masses,
-        gravity_wrench=gravity_wrench,
-        body_jacobian_const=jb_const,
-        platform_inertia=p.platform_inertia,
-        strut_transverse=np.array([p.platform_strut_inertia[0], p.base_strut_inertia[0]]),
-        strut_axial_minus_transverse=np.array([
-            p.platform_strut_inertia[2] - p.platform_strut_inertia[0],
-            p.base_strut_inertia[2] - p.base_strut_inertia[0]]),
+    """Everything derived from the parameters alone (floats and tuples)."""
+    it_u = float(p.platform_strut_inertia[0])
+    it_d = float(p.base_strut_inertia[0])
+    m_u, e_u = p.platform_strut_mass, p.platform_strut_com_offset
+    m_d, e_d = p.base_strut_mass, p.base_strut_com_offset
+    return SimpleNamespace(
+        outer_points=tuple((tuple(map(float, a)), tuple(map(float, b)))
+                           for a, b in zip(p.platform_points[1:], p.base_points[1:])),
+        length=float(np.linalg.norm(p.platform_points[1])),
+        gravity=p.gravity,
+        m_platform=p.platform_mass,
+        platform_inertia=tuple(map(float, p.platform_inertia)),
+        platform_com=tuple(map(float, p.platform_com)),
+        com_offset=bool(np.any(p.platform_com != 0.0)),
+        m_plat_strut=m_u,
+        mu_eu=m_u * e_u,
+        k_plat=m_u * e_u * e_u + it_u,      # platform strut about A_i, transverse
+        md_ed=m_d * e_d,
+        k_base=m_d * e_d * e_d + it_d,      # base strut about b_i, transverse
         transmission=p.transmission,
         rotor_inertia=p.rotor_inertia,
-        characteristic_length=lc,
-        column_scale=np.array([1.0, 1.0 / lc, 1.0 / lc, 1.0 / lc]),
     )
-    for value in vars(geo).values():
-        if isinstance(value, np.ndarray):
-            value.setflags(write=False)
-    return geo
-
-
-__all__ = ['RobotModel', 'PlatformState']

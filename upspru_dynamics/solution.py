@@ -4,9 +4,28 @@ Arrays are indexed by actuator 0..3 on the last axis (with a leading N for a
 batch). Units: q [m], qd [m/s], qdd [m/s^2], qddd [m/s^3], tau [N m] (motor
 torque), force [N] (axial, = G tau), power [W] (= tau * motor_speed),
 motor_angle [rad] (= G q), motor_speed [rad/s].
+
+Every field is a view into one flat result array (``FLAT`` gives the layout).
 """
 
+import numpy as np
+
 from .dynamics import BODIES, CAUSES
+
+#: Fields of four (one per actuator), in the order of the flat result array.
+FLAT = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power', 'motor_angle', 'motor_speed',
+        'qdd_acceleration', 'qdd_velocity', 'qddd_jerk', 'qddd_acceleration', 'qddd_velocity')
+_DET = 4 * len(FLAT)
+#: Rows holding the totals (q .. motor_speed); any non-finite part shows in them.
+TOTALS = 4 * FLAT.index('qdd_acceleration')
+_JACOBIAN = _DET + 2     # rows 1..3 of J: (s_iz, c_i) for the outer limbs
+_CELLS = _JACOBIAN + 12
+
+
+def size(parts):
+    """Length of the flat result: fields, det, icond, J rows, and 64 torque cells with parts."""
+    return _CELLS + (64 if parts else 0)
+
 
 class Solution:
     """Results for one state or a batch; ``*_parts`` are None when solved with parts=False.
@@ -15,52 +34,69 @@ class Solution:
     total into 4 bodies x 4 causes; ``tau_cells`` holds the same as one array
     (body, cause, [N,] actuator). ``tau_by_body`` / ``tau_by_cause`` are its
     sums over causes / bodies, (4, [N,] 4), rows in ``BODIES`` / ``CAUSES`` order.
+    ``joints_out_of_range`` flags joints outside the model's limits (solved anyway).
     """
 
-    __slots__ = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power', 'motor_angle',
-                 'motor_speed', 'qdd_parts', 'qddd_parts', 'jacobian', 'det_jacobian',
-                 'inverse_condition', 'joints_out_of_range', 'tau_cells', 'transmission',
-                 '_lazy')
+    __slots__ = ('flat', 'transmission', 'joint_limits', 'parts', '_lazy')
 
-    def __init__(self, transmission, q, rt, jacobian, det, icond, torque, parts):
+    def __init__(self, flat, transmission, parts, joint_limits):
+        self.flat = flat
         self.transmission = transmission
-        self.q = q
-        self.qd = rt.qd
-        self.qdd = rt.qdd_acc + rt.qdd_vel
-        self.qddd = rt.qddd_jerk + rt.qddd_acc + rt.qddd_vel
-        self.jacobian = jacobian
-        self.det_jacobian = det
-        self.inverse_condition = icond
-        self.motor_angle = transmission * q
-        self.motor_speed = transmission * rt.qd
-        if parts:
-            self.tau_cells = torque
-            self.tau = torque.sum((0, 1))
-            self.qdd_parts = {'acceleration': rt.qdd_acc, 'velocity': rt.qdd_vel}
-            self.qddd_parts = {'jerk': rt.qddd_jerk, 'acceleration': rt.qddd_acc,
-                               'velocity': rt.qddd_vel}
-        else:
-            self.tau_cells = None
-            self.tau = torque
-            self.qdd_parts = self.qddd_parts = None
-        self.force = transmission * self.tau
-        self.power = self.tau * self.motor_speed
+        self.joint_limits = joint_limits
+        self.parts = parts
         self._lazy = {}
 
-    def squeezed(self):
-        """The single-state view of a batch of one (drops the leading N)."""
-        for name in ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power', 'motor_angle',
-                     'motor_speed', 'jacobian', 'joints_out_of_range'):
-            setattr(self, name, getattr(self, name)[0])
-        self.det_jacobian = float(self.det_jacobian[0])
-        self.inverse_condition = float(self.inverse_condition[0])
-        for d in (self.qdd_parts, self.qddd_parts):
-            if d is not None:
-                for key in d:
-                    d[key] = d[key][0]
-        if self.tau_cells is not None:
-            self.tau_cells = self.tau_cells[:, :, 0]
-        return self
+    def _field(self, k):
+        view = self.flat[4 * k:4 * k + 4]
+        return view.T if view.ndim == 2 else view
+
+    @property
+    def det_jacobian(self):
+        """det J (float, or (N,) for a batch)."""
+        value = self.flat[_DET]
+        return value if self.flat.ndim == 2 else float(value)
+
+    @property
+    def inverse_condition(self):
+        """Inverse condition number of J diag(1, 1/L_c, 1/L_c, 1/L_c), in [0, 1]."""
+        value = self.flat[_DET + 1]
+        return value if self.flat.ndim == 2 else float(value)
+
+    @property
+    def tau_cells(self):
+        """tau [N m] as (body, cause, [N,] actuator), or None without parts."""
+        if not self.parts:
+            return None
+        cells = self.flat[_CELLS:].reshape((4, 4, 4) + self.flat.shape[1:])
+        return cells.transpose(0, 1, 3, 2) if self.flat.ndim == 2 else cells
+
+    @property
+    def qdd_parts(self):
+        """qdd [m/s^2] split: {'acceleration': J xdd, 'velocity': quadratic in xd}."""
+        if not self.parts:
+            return None
+        return {'acceleration': self.qdd_acceleration, 'velocity': self.qdd_velocity}
+
+    @property
+    def qddd_parts(self):
+        """qddd [m/s^3] split: {'jerk': J xddd, 'acceleration', 'velocity': cubic in xd}."""
+        if not self.parts:
+            return None
+        return {'jerk': self.qddd_jerk, 'acceleration': self.qddd_acceleration,
+                'velocity': self.qddd_velocity}
+
+    @property
+    def jacobian(self):
+        """J (4 x 4, or N x 4 x 4): qd = J (v_z, w_x, w_y, w_z); computed on access."""
+        if 'jacobian' not in self._lazy:
+            self._lazy['jacobian'] = _jacobian_from(self)
+        return self._lazy['jacobian']
+
+    @property
+    def joints_out_of_range(self):
+        """Bool (4,) or (N, 4): joint outside ``joint_limits`` (the pose is still solved)."""
+        lim = self.joint_limits
+        return (self.q < lim[:, 0]) | (self.q > lim[:, 1])
 
     @property
     def within_limits(self):
@@ -100,5 +136,24 @@ class Solution:
     def tau_by_cause(self):
         """(4, [N,] 4): tau summed over bodies, rows acceleration, velocity, gravity, external."""
         return None if self.tau_cells is None else self.tau_cells.sum(0)
+
+
+def _field_property(k, name):
+    return property(lambda self: self._field(k), doc=f'{name} (4,) or (N, 4); see module doc')
+
+
+for _k, _name in enumerate(FLAT):
+    setattr(Solution, _name, _field_property(_k, _name))
+
+
+def _jacobian_from(sol):
+    rows = sol.flat[_JACOBIAN:_CELLS]
+    if rows.ndim == 2:
+        rows = rows.T
+    jac = np.zeros(rows.shape[:-1] + (4, 4))
+    jac[..., 0, 0] = 1.0
+    jac[..., 1:, :] = rows.reshape(rows.shape[:-1] + (3, 4))
+    return jac
+
 
 __all__ = ['Solution', 'BODIES', 'CAUSES']
