@@ -167,6 +167,79 @@ class Reference:
         kinetic += 0.5 * p.rotor_inertia * ((self.G * qd) ** 2).sum()
         return kinetic + self.potential(*pose_of_t(t))
 
+    def body_frames(self, z, quat):
+        """Return each moving body's COM (8, 3) and axis data, rows as BODY_GROUPS."""
+        bd = self.bodies(z, quat)
+        com = np.vstack([bd['platform_com'], bd['platform_strut_com'],
+                         [0.0, 0.0, bd['central_strut_com_z']], bd['base_strut_com']])
+        return com, bd['rot'], bd['s']
+
+    def actuator_forces(self, pose_of_t, t, force=np.zeros(3), moment=np.zeros(3), h=1e-3,
+                        eps=1e-6):
+        """
+        Axial actuator forces by d'Alembert and virtual work, all by finite differences.
+
+        Body accelerations come from differences of positions along the motion
+        (platform w from dR/dt R^T, a strut's w = s x ds/dt, dw = s x d2s/dt2);
+        the link Jacobians from differences of positions over pose
+        perturbations (z, rotation vector in {B}). Returns a dict of (4,)
+        forces by body group: platform, platform_strut (incl. the central
+        one), base_strut, rotor (J_m G^2 qdd).
+        """
+        p = self.p
+        g_vec = np.array([0.0, 0.0, -self.g])
+        masses = np.array([p.platform_mass] + [p.platform_strut_mass] * 4
+                          + [p.base_strut_mass] * 3)
+        z0, quat0 = pose_of_t(t)
+        samples = [self.body_frames(*pose_of_t(t + k * h)) for k in (-2, -1, 0, 1, 2)]
+        com = np.array([s[0] for s in samples])
+        rot = np.array([s[1] for s in samples])
+        axes = np.array([s[2] for s in samples])
+        w1 = np.array([-1.0, 8.0, 0.0, -8.0, 1.0])[::-1] / (12.0 * h)      # d/dt
+        w2 = np.array([-1.0, 16.0, -30.0, 16.0, -1.0]) / (12.0 * h * h)    # d2/dt2
+        acc = np.einsum('k,kbi->bi', w2, com)
+        s, sdot, sdd = axes[2], np.einsum('k,kbi->bi', w1, axes), np.einsum('k,kbi->bi', w2, axes)
+        w_hat = np.einsum('k,kij->ij', w1, rot) @ rot[2].T
+        dw_hat = (np.einsum('k,kij->ij', w2, rot) - w_hat @ w_hat @ rot[2]) @ rot[2].T
+        omega = np.array([w_hat[2, 1], w_hat[0, 2], w_hat[1, 0]])
+        alpha = np.array([dw_hat[2, 1], dw_hat[0, 2], dw_hat[1, 0]])
+        inertia_p = rot[2] @ np.diag(p.platform_inertia) @ rot[2].T
+        # resultant inertia-and-applied wrench to balance, (8, 6): m a - m g - f, I dw + w x Iw - n
+        wrench = np.zeros((8, 6))
+        wrench[:, :3] = masses[:, None] * (acc - g_vec)
+        wrench[0, :3] -= force
+        wrench[0, 3:] = inertia_p @ alpha + np.cross(omega, inertia_p @ omega) - moment
+        for rows, strut_inertia in ((slice(1, 4), p.platform_strut_inertia),
+                                    (slice(5, 8), p.base_strut_inertia)):
+            w_s, dw_s = np.cross(s, sdot), np.cross(s, sdd)
+            ixx, izz = strut_inertia[0], strut_inertia[2]
+            inertia_s = ixx * np.eye(3) + (izz - ixx) * s[:, :, None] * s[:, None, :]
+            iw = np.einsum('bij,bj->bi', inertia_s, w_s)
+            wrench[rows, 3:] = np.einsum('bij,bj->bi', inertia_s, dw_s) + np.cross(w_s, iw)
+        # link Jacobians by pose perturbation
+        jac_b = np.zeros((8, 6, 4))
+        for k in range(4):
+            def perturbed(e, k=k):
+                if k == 0:
+                    return self.body_frames(z0 + e, quat0)
+                dphi = np.zeros(3)
+                dphi[k - 1] = e
+                return self.body_frames(z0, quat_mul(rot_vec_quat(dphi), quat0))
+            plus, minus = perturbed(eps), perturbed(-eps)
+            jac_b[:, :3, k] = (plus[0] - minus[0]) / (2 * eps)
+            ds = (plus[2] - minus[2]) / (2 * eps)
+            jac_b[0, 3:, k] = np.eye(4)[k, 1:]
+            jac_b[1:4, 3:, k] = np.cross(s, ds)
+            jac_b[5:8, 3:, k] = np.cross(s, ds)
+        gen = np.einsum('bik,bi->bk', jac_b, wrench)             # (8, 4)
+        jac_t = self.jacobian(z0, quat0).T
+        qs = np.array([self.ik(*pose_of_t(t + k * h)) for k in (-2, -1, 0, 1, 2)])
+        qdd = w2 @ qs
+        return {'platform': np.linalg.solve(jac_t, gen[0]),
+                'platform_strut': np.linalg.solve(jac_t, gen[1:5].sum(0)),
+                'base_strut': np.linalg.solve(jac_t, gen[5:8].sum(0)),
+                'rotor': p.rotor_inertia * self.G ** 2 * qdd}
+
 
 # ----------------------------------------------------------------------------- motions
 class AxisMotion:

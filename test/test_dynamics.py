@@ -111,6 +111,48 @@ def test_energy_balance_along_trajectory(model, offset_model, helpers):
             assert abs(power - rate) <= 1e-7 * (1.0 + abs(power)), (t, power, rate)
 
 
+@pytest.mark.parametrize('which', ['default', 'offset'])
+def test_forces_by_dalembert_finite_differences(model, offset_model, rng, helpers, which):
+    """
+    Check force and its body split against d'Alembert + virtual work done by FD.
+
+    The test's reference differentiates body positions along the motion (for
+    accelerations) and over pose perturbations (for link Jacobians): no formula
+    of MODEL.md section 3 is shared with the core. This also covers the
+    gyroscopic and centripetal terms, which do no work (energy cannot see them).
+    """
+    mdl, ref = models(model, offset_model, helpers)[which == 'offset']
+    fast = helpers.AxisMotion(z_coef=[0.45, -0.3, 0.4, 0.5], theta_coef=[0.0, 2.5, -3.0, 2.0],
+                              axis=(0.3, 0.9, -0.4), quat0=helpers.euler_quat(0.1, 0.05, 0.35))
+    traj = PointToPoint((0.4, math.radians(8), math.radians(-6), math.radians(12)),
+                        (0.5, math.radians(-7), math.radians(9), math.radians(30)), 1.0)
+
+    class Traj:
+        def pose(self, t):
+            st = traj(np.array([t]))
+            return float(st.position[0, 2]), st.orientation[0]
+
+        def state(self, t, external_force, external_moment):
+            st = traj(np.array([t]))[0]
+            st.external_force, st.external_moment = external_force, external_moment
+            return st
+
+    worst = 0.0
+    for motion in (fast, Traj(), helpers.generic_motion()):
+        for t in (0.2, 0.55):
+            force, moment = rng.normal(size=3) * 5.0, rng.normal(size=3) * 0.5
+            sol = mdl.solve(motion.state(t, external_force=force, external_moment=moment))
+            expected = ref.actuator_forces(motion.pose, t, force, moment)
+            total = sum(expected.values())
+            scale = np.max(np.abs(total))
+            worst = max(worst, np.max(np.abs(sol.force - total)) / scale)
+            np.testing.assert_allclose(sol.force, total, rtol=1e-6, atol=1e-6 * scale)
+            for body in BODIES:
+                np.testing.assert_allclose(sum(sol.force_parts[body].values()), expected[body],
+                                           rtol=1e-6, atol=1e-6 * scale, err_msg=body)
+    assert worst < 1e-6
+
+
 def trapezoid(y, t):
     """Return the composite trapezoid rule (independent of numpy's version)."""
     return float(((y[1:] + y[:-1]) * np.diff(t)).sum() / 2.0)
