@@ -11,7 +11,7 @@ def status_name(node_name):
 
 
 def watchdog_status(node_name, level, message, key_values):
-    """Build the DiagnosticStatus from a level (0 OK, 1 WARN, 2 ERROR), a message and (key, str) pairs."""
+    """Build the DiagnosticStatus from a level (0 OK, 1 WARN, 2 ERROR), message, key values."""
     return DiagnosticStatus(level=bytes([level]), name=status_name(node_name),
                             message=message, hardware_id=HARDWARE_ID,
                             values=[KeyValue(key=k, value=v) for k, v in key_values])

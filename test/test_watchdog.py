@@ -1,0 +1,165 @@
+"""Unit tests of the singularity watchdog (pure logic) and the exact-stamp sync."""
+
+import math
+
+import numpy as np
+import pytest
+from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
+from upspru_dynamics.state import PlatformState
+from upspru_dynamics.watchdog import ERROR, OK, WARN, Watchdog, WatchdogConfig
+
+Q_MID = np.array([0.45, 0.45, 0.45, 0.45])
+TAU = np.array([0.05, 0.001, 0.001, 0.001])
+ZERO = np.zeros(4)
+
+
+def judge(wd, icond, q=Q_MID, tau=TAU, now=0.0, notes=()):
+    wd.judge(q, ZERO, tau, 1e-3, icond, now=now, notes=notes)
+    return wd.level
+
+
+def test_levels_by_inverse_condition():
+    wd = Watchdog()
+    assert judge(wd, 0.05) == OK
+    assert judge(wd, 0.009) == WARN
+    assert judge(wd, 0.003) == ERROR
+    assert 'singular' in wd.reason
+    assert wd.setpoints_rejected == 1 and wd.setpoints_received == 3
+
+
+def test_singular_error_clears_only_past_hysteresis():
+    wd = Watchdog(WatchdogConfig(error_threshold=0.004, hysteresis=0.2))
+    assert judge(wd, 0.0039) == ERROR
+    assert judge(wd, 0.0045) == ERROR          # above error, below 0.0048
+    assert 'hysteresis' in wd.reason
+    assert judge(wd, 0.0047) == ERROR
+    assert judge(wd, 0.0049) == WARN           # past 0.004 * 1.2, still below warn
+    assert judge(wd, 0.0045) == WARN           # no latch when approaching from above
+    assert judge(wd, 0.02) == OK
+
+
+def test_reject_latches_singular_pose():
+    wd = Watchdog()
+    assert wd.reject('singular pose', det_jacobian=0.0, inverse_condition=1e-17)
+    assert wd.singular_latched
+    assert judge(wd, 0.0045) == ERROR
+    assert not wd.reject('nan') or wd.level == ERROR
+
+
+def test_joint_limits_and_margin():
+    wd = Watchdog()
+    assert judge(wd, 0.05, q=np.array([0.45, 0.59, 0.45, 0.45])) == ERROR
+    assert 'joint 1' in wd.reason
+    assert judge(wd, 0.05, q=np.array([0.45, 0.45, 0.324, 0.45])) == WARN
+    assert 'joint 2' in wd.reason and 'joint_margin' in wd.reason
+    assert judge(wd, 0.05, q=np.array([0.326, 0.45, 0.45, 0.574])) == OK
+
+
+def test_effort_limit_and_non_finite_result():
+    wd = Watchdog(WatchdogConfig(effort_limit=1.0))
+    assert judge(wd, 0.05, tau=np.array([0.0, -1.5, 0.0, 0.0])) == ERROR
+    assert 'effort_limit' in wd.reason
+    assert judge(wd, 0.05, tau=np.array([0.0, math.nan, 0.0, 0.0])) == ERROR
+    assert 'non-finite' in wd.reason
+    assert judge(wd, math.nan) == ERROR
+
+
+def test_notes_and_drops_warn():
+    wd = Watchdog()
+    assert judge(wd, 0.05, notes=('twist counted as zero',)) == WARN
+    assert judge(wd, 0.05) == OK
+    assert wd.dropped(2) is True and wd.level == WARN
+    assert judge(wd, 0.05) == WARN and '2 partial' in wd.reason
+    assert judge(wd, 0.05) == OK
+    assert wd.setpoints_dropped == 2
+
+
+def test_stale_only_after_commands_flowed():
+    wd = Watchdog(WatchdogConfig(stale_timeout=0.5))
+    assert not wd.check_stale(10.0)
+    judge(wd, 0.05, now=1.0)
+    assert not wd.check_stale(2.0)             # no command published yet
+    wd.published()
+    assert not wd.check_stale(1.4)
+    assert wd.check_stale(1.6) and wd.level == WARN and 'stale' in wd.reason
+    assert dict(wd.key_values())['stale'] == 'true'
+    assert not wd.check_stale(5.0)             # reported once
+    assert judge(wd, 0.05, now=5.1) == OK and not wd.stale
+
+
+def _row(**fields):
+    state = PlatformState(position=(0, 0, 0.45), orientation=(0, 0, 0.0871557, 0.9961947),
+                          **fields)
+    return state.data.copy()
+
+
+@pytest.mark.parametrize('column', [0, 1, 7, 8, 13, 14])
+def test_screen_planar_offsets(column):
+    wd = Watchdog(WatchdogConfig(position_tolerance=1e-4))
+    data = _row()
+    data[column] = 5e-5
+    assert wd.screen(data) is None and data[column] == 0.0
+    data[column] = -2e-4
+    assert 'off zero' in wd.screen(data)
+
+
+def test_screen_quaternion_and_non_finite():
+    wd = Watchdog()
+    data = _row()
+    data[3:7] *= 1.000001
+    assert wd.screen(data) is None
+    assert abs(np.linalg.norm(data[3:7]) - 1.0) < 1e-15
+    data[3:7] *= 2.0
+    assert 'norm' in wd.screen(data)
+    for value in (math.nan, math.inf, -math.inf):
+        data = _row()
+        data[28] = value
+        assert 'external_moment.x' in wd.screen(data)
+
+
+def test_key_values_carry_the_interface_keys():
+    keys = dict(Watchdog().key_values())
+    for key in ('inverse_condition', 'det_jacobian', 'q_min', 'q_max', 'reason',
+                'setpoints_received', 'commands_published', 'setpoints_rejected'):
+        assert key in keys
+
+
+def test_configure_keeps_counters():
+    wd = Watchdog()
+    judge(wd, 0.05)
+    wd.configure(warn_threshold=0.1)
+    assert judge(wd, 0.05) == WARN and wd.setpoints_received == 2
+
+
+# ------------------------------------------------------------------- ExactSync
+def test_sync_completes_on_same_stamp_in_any_order():
+    sync = ExactSync(100)
+    assert sync.add(TWIST, 10, 't') is None
+    assert sync.add(ACCEL, 10, 'a') is None
+    assert sync.add(POSE, 10, 'p') == ['p', 't', 'a']
+    assert not sync.pending and sync.take_dropped() == 0
+
+
+def test_sync_drops_old_and_mismatched_partial_sets():
+    sync = ExactSync(100)
+    sync.add(POSE, 10, 'p')
+    sync.add(TWIST, 11, 't')                     # mismatched stamp
+    sync.add(ACCEL, 10, 'a')                     # 10 incomplete: no twist at 10
+    assert len(sync.pending) == 2
+    for slot in (POSE, TWIST, ACCEL):
+        done = sync.add(slot, 20, slot)
+    assert done == [POSE, TWIST, ACCEL]
+    assert sync.take_dropped() == 2 and not sync.pending   # 10 and 11 are older than served
+    assert sync.add(POSE, 15, 'late') is None and sync.take_dropped() == 1
+    sync.add(POSE, 30, 'p')
+    sync.add(POSE, 200, 'p')                     # 30 is now > 100 ns behind the newest
+    assert list(sync.pending) == [200] and sync.take_dropped() == 1
+    assert sync.add(TWIST, 50, 't') is None and sync.take_dropped() == 1
+
+
+def test_sync_is_bounded():
+    sync = ExactSync(10 ** 12, capacity=8)
+    for stamp in range(100):
+        sync.add(POSE, stamp, 'p')
+    assert len(sync.pending) == 8
+    assert sync.take_dropped() == 92

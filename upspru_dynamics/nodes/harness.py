@@ -1,0 +1,301 @@
+"""Process and topic harness for the node's topic-level tests and the benchmark.
+
+- ``install_prefix()``: ``colcon build`` of this repository into a temporary
+  workspace (once per process), the install prefix of upspru_dynamics.
+- ``executable(prefix, name)``: the path ``ros2 run upspru_dynamics <name>``
+  would run (ament index prefix + ``lib/upspru_dynamics/<name>``).
+- ``ros_env(domain, prefix)``: the environment a sourced workspace gives,
+  on a private ROS_DOMAIN_ID with discovery limited to localhost.
+- ``NodeProcess``: one executable as a child process, stopped with SIGINT.
+- ``Peer``: an rclpy node in the calling process that publishes setpoints
+  and records commands, breakdowns and watchdog statuses (spun in a thread).
+"""
+
+import atexit
+import functools
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+REPO = Path(__file__).resolve().parents[2]
+PACKAGE = 'upspru_dynamics'
+_NS = 1_000_000_000
+
+
+@functools.lru_cache(maxsize=None)
+def install_prefix():
+    """Build the package with colcon into a temporary workspace; return its install prefix."""
+    if not (REPO / 'package.xml').is_file():
+        raise RuntimeError(f'{REPO} is not the package source (no package.xml)')
+    ws = Path(tempfile.mkdtemp(prefix='upspru_ws_'))
+    atexit.register(shutil.rmtree, ws, True)
+    (ws / 'src').mkdir()
+    (ws / 'src' / PACKAGE).symlink_to(REPO)
+    colcon = Path(sys.executable).parent / 'colcon'
+    cmd = [str(colcon) if colcon.exists() else 'colcon', 'build', '--base-paths',
+           str(ws / 'src'), '--build-base', str(ws / 'build'), '--install-base',
+           str(ws / 'install')]
+    env = dict(os.environ, COLCON_LOG_PATH=str(ws / 'log'))
+    result = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=300)
+    if result.returncode != 0:
+        raise RuntimeError(f'colcon build failed:\n{result.stdout}\n{result.stderr}')
+    return ws / 'install' / PACKAGE
+
+
+def _site_packages(prefix):
+    return prefix / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}' \
+        / 'site-packages'
+
+
+def ros_env(domain_id, prefix=None, base=None):
+    """Environment of a sourced workspace (AMENT_PREFIX_PATH, PYTHONPATH) on ``domain_id``."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    if prefix is not None:
+        env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+            [str(prefix)] + [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+                             if p])
+        env['PYTHONPATH'] = os.pathsep.join(
+            [str(_site_packages(prefix))] + [p for p in env.get('PYTHONPATH', '').split(
+                os.pathsep) if p])
+    return env
+
+
+def executable(prefix, name):
+    """Return the path of ``name`` as ``ros2 run upspru_dynamics name`` finds it under ``prefix``."""
+    from ament_index_python.packages import get_package_prefix
+    saved = os.environ.get('AMENT_PREFIX_PATH')
+    os.environ['AMENT_PREFIX_PATH'] = str(prefix)
+    try:
+        found = Path(get_package_prefix(PACKAGE))
+    finally:
+        if saved is None:
+            del os.environ['AMENT_PREFIX_PATH']
+        else:
+            os.environ['AMENT_PREFIX_PATH'] = saved
+    path = found / 'lib' / PACKAGE / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable')
+    return path
+
+
+class NodeProcess:
+    """A child process running one executable; ``stop()`` sends SIGINT, then SIGKILL."""
+
+    def __init__(self, argv, env, log_path=None):
+        self.argv = [str(a) for a in argv]
+        self.log_path = Path(log_path or tempfile.mktemp(prefix='upspru_node_', suffix='.log'))
+        self._log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen(self.argv, env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT)
+
+    def alive(self):
+        """True while the process runs."""
+        return self.proc.poll() is None
+
+    def output(self):
+        """Return everything the process wrote so far (stdout and stderr)."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text()
+
+    def wait(self, timeout):
+        """Wait for the exit; return the code."""
+        return self.proc.wait(timeout)
+
+    def stop(self, sig=signal.SIGINT, timeout=10.0):
+        """Stop the process (``sig``, then SIGKILL); return its code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+class Peer:
+    """Setpoint publisher and command / status recorder in the calling process.
+
+    ``send(state_row, stamp_ns, ...)`` publishes a pose, twist and accel
+    (optionally skipping some, with other frames or stamps); received
+    commands are kept by stamp [ns] in ``commands``.
+    """
+
+    def __init__(self, domain_id, namespace, command_topic='actuator/command', depth=100):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        self._types = (PoseStamped, TwistStamped, AccelStamped, WrenchStamped)
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        ns = namespace.rstrip('/')
+        self.node = rclpy.create_node('test_peer', namespace=ns, context=self.context)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.pubs = [self.node.create_publisher(t, f'setpoint/{name}', qos) for t, name in
+                     zip(self._types, ('pose', 'twist', 'accel', 'wrench'))]
+        self.lock = threading.Condition()
+        self.commands = {}
+        self.command_log = []
+        self.breakdowns = []
+        self.statuses = []
+        self._command_sub = self.node.create_subscription(JointState, command_topic,
+                                                          self._on_command, qos)
+        self.node.create_subscription(Float64MultiArray, 'actuator/effort_breakdown',
+                                      self._on_breakdown, qos)
+        self._diagnostics_sub = self.node.create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except (ExternalShutdownException, Exception):
+            pass
+
+    def _on_command(self, msg):
+        with self.lock:
+            stamp = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+            self.commands[stamp] = msg
+            self.command_log.append(msg)
+            self.lock.notify_all()
+
+    def _on_breakdown(self, msg):
+        with self.lock:
+            self.breakdowns.append(msg)
+            self.lock.notify_all()
+
+    def _on_diagnostics(self, msg):
+        with self.lock:
+            self.statuses.extend(msg.status)
+            self.lock.notify_all()
+
+    def close(self):
+        """Shut the peer down."""
+        import rclpy
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(2.0)
+        self.executor.shutdown(0.5)
+        self.node.destroy_node()
+
+    # ----------------------------------------------------------------- sending
+    def wait_matched(self, timeout=15.0, wrench=True):
+        """Wait until the node subscribes to every setpoint topic and publishes commands."""
+        end = time.monotonic() + timeout
+        pubs = self.pubs if wrench else self.pubs[:3]
+        while time.monotonic() < end:
+            if all(p.get_subscription_count() > 0 for p in pubs) and \
+                    self._command_sub.get_publisher_count() > 0 and \
+                    self._diagnostics_sub.get_publisher_count() > 0:
+                time.sleep(0.2)
+                return True
+            time.sleep(0.05)
+        return False
+
+    def messages(self, row, stamp_ns, frame='base'):
+        """Make the pose, twist and accel messages of a PlatformState data row (31,) at ``stamp_ns``."""
+        pose, twist, accel = (t() for t in self._types[:3])
+        for msg in (pose, twist, accel):
+            msg.header.frame_id = frame
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), _NS)
+        r = [float(v) for v in row]
+        p, o = pose.pose.position, pose.pose.orientation
+        p.x, p.y, p.z, o.x, o.y, o.z, o.w = r[0:7]
+        v, w = twist.twist.linear, twist.twist.angular
+        v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
+        a, e = accel.accel.linear, accel.accel.angular
+        a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+        return pose, twist, accel
+
+    def send(self, row, stamp_ns, frames=('base', 'base', 'base'), stamps=None,
+             skip=()):
+        """Publish the setpoint ``row`` (31,); ``skip`` names of 'pose', 'twist', 'accel'."""
+        msgs = self.messages(row, stamp_ns)
+        for k, (msg, name) in enumerate(zip(msgs, ('pose', 'twist', 'accel'))):
+            msg.header.frame_id = frames[k]
+            if stamps is not None:
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamps[k]), _NS)
+            if name not in skip:
+                self.pubs[k].publish(msg)
+
+    def send_wrench(self, force, moment, frame='base', settle=0.05):
+        """Publish a wrench [N, N m] and give the node ``settle`` s to take it."""
+        msg = self._types[3]()
+        msg.header.frame_id = frame
+        f, m = msg.wrench.force, msg.wrench.torque
+        f.x, f.y, f.z = (float(v) for v in force)
+        m.x, m.y, m.z = (float(v) for v in moment)
+        self.pubs[3].publish(msg)
+        time.sleep(settle)
+
+    # --------------------------------------------------------------- receiving
+    def wait_command(self, stamp_ns, timeout=5.0):
+        """Return the command with ``stamp_ns``, or None after ``timeout`` s."""
+        end = time.monotonic() + timeout
+        with self.lock:
+            while stamp_ns not in self.commands:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return None
+                self.lock.wait(left)
+            return self.commands[stamp_ns]
+
+    def wait_status(self, predicate, timeout=5.0, start=0):
+        """Return the first status from index ``start`` on that satisfies ``predicate``, or None."""
+        end = time.monotonic() + timeout
+        with self.lock:
+            index = start
+            while True:
+                while index < len(self.statuses):
+                    if predicate(self.statuses[index]):
+                        return self.statuses[index]
+                    index += 1
+                left = end - time.monotonic()
+                if left <= 0:
+                    return None
+                self.lock.wait(left)
+
+    def explain(self, proc=None):
+        """Return the last statuses (and a process's output tail) for an assertion message."""
+        with self.lock:
+            lines = [f'{level(s)} {s.message}' for s in self.statuses[-6:]]
+        if proc is not None:
+            lines.append(proc.output()[-2000:])
+        return '\n'.join(lines)
+
+    def status_mark(self):
+        """Return the index of the next status to arrive (for ``wait_status(start=...)``)."""
+        with self.lock:
+            return len(self.statuses)
+
+
+def key_values(status):
+    """Return a DiagnosticStatus's values as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def level(status):
+    """Return a DiagnosticStatus's level as an int."""
+    return status.level[0] if isinstance(status.level, bytes) else int(status.level)

@@ -1,0 +1,135 @@
+"""make run: dynamics_node on the packaged defaults with demo_setpoints beside it.
+
+Starts both as subprocesses (``python -m upspru_dynamics.nodes.<exe>``),
+then prints about once a second the command rate [Hz], the latency from
+setpoint stamp to command receipt [ms] (p50 / max over the second) and the
+watchdog level, until Ctrl-C or SIGTERM, or for ``DURATION`` seconds if that
+environment variable is set. Stops its children with SIGINT (then SIGKILL).
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from upspru_dynamics.watchdog import LEVEL_NAMES
+
+_NS = 1_000_000_000
+
+
+def packaged_node_yaml():
+    """Path of config/dynamics_node.yaml (source tree or install prefix)."""
+    here = Path(__file__).resolve()
+    candidates = [here.parents[2] / 'config' / 'dynamics_node.yaml',
+                  Path(sys.prefix) / 'share' / 'upspru_dynamics' / 'config' / 'dynamics_node.yaml']
+    if len(here.parents) > 5:
+        candidates.append(here.parents[5] / 'share' / 'upspru_dynamics' / 'config'
+                          / 'dynamics_node.yaml')
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise FileNotFoundError('dynamics_node.yaml not found in ' + ', '.join(map(str, candidates)))
+
+
+def start(module, *ros_args):
+    """Start ``python -m upspru_dynamics.nodes.<module> --ros-args ...``."""
+    return subprocess.Popen([sys.executable, '-m', f'upspru_dynamics.nodes.{module}',
+                             '--ros-args', *ros_args])
+
+
+def stop(proc, timeout=5.0):
+    """SIGINT, then SIGKILL after ``timeout`` s; return the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+class Monitor:
+    """Collects command latencies and the watchdog level; prints one line per period."""
+
+    def __init__(self, node):
+        self.node = node
+        self.latencies = []
+        self.level = None
+        self.reason = ''
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointState, 'actuator/command', self.on_command, qos)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
+        self.last = time.monotonic()
+
+    def on_command(self, msg):
+        now = time.time_ns()
+        self.latencies.append((now - (msg.header.stamp.sec * _NS + msg.header.stamp.nanosec))
+                              * 1e-6)
+
+    def on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name.startswith('dynamics_node'):
+                self.level = status.level[0]
+                self.reason = status.message
+
+    def report(self):
+        now = time.monotonic()
+        period, self.last = now - self.last, now
+        lat, self.latencies = np.array(self.latencies), []
+        level = LEVEL_NAMES.get(self.level, 'no status yet')
+        if lat.size:
+            print(f'commands {lat.size / period:7.1f} Hz   latency stamp->command p50 '
+                  f'{np.median(lat):6.3f} ms  max {lat.max():7.3f} ms   watchdog {level}'
+                  f'{"" if self.level == 0 else ": " + self.reason}', flush=True)
+        else:
+            print(f'commands       0 Hz   watchdog {level}: {self.reason}', flush=True)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main():
+    """Run the demo; exit 0 on Ctrl-C, SIGTERM or after DURATION seconds."""
+    duration = float(os.environ.get('DURATION', 0) or 0)
+    signal.signal(signal.SIGTERM, _interrupt)
+    children = [start('dynamics_node', '--params-file', str(packaged_node_yaml())),
+                start('demo_setpoints')]
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('run_demo_monitor')
+    code = 0
+    try:
+        monitor = Monitor(node)
+        node.create_timer(1.0, monitor.report)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        end = time.monotonic() + duration if duration > 0 else None
+        while rclpy.ok() and (end is None or time.monotonic() < end):
+            executor.spin_once(timeout_sec=0.1)
+            if any(c.poll() is not None for c in children):
+                print('a child exited early', file=sys.stderr)
+                code = 1
+                break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for child in reversed(children):
+            stop(child)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
