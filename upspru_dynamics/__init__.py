@@ -1,4 +1,5 @@
-"""upspru_dynamics: feedforward dynamics of the 3UPS-PRU parallel robot.
+"""
+upspru_dynamics: feedforward dynamics of the 3UPS-PRU parallel robot.
 
 The core (this package's top-level modules) is pure numpy: inverse
 kinematics to jerk, Jacobian and singularity measures, inverse rigid-body

@@ -1,4 +1,5 @@
-"""Inverse rigid-body dynamics by virtual work (MODEL.md section 5).
+"""
+Inverse rigid-body dynamics by virtual work (MODEL.md section 5).
 
     tau = J_m G qdd - (1/G) J^-T sum_b J_b^T (F_b, N_b)
 
@@ -19,42 +20,44 @@ CAUSES = ('acceleration', 'velocity', 'gravity', 'external')
 
 
 def strut_forces(geo, limb, a, sdd, gravity):
-    """Forces at A_i equivalent to the base and platform strut's inertia and weight.
+    """
+    Reduce a limb's base and platform strut (inertia, weight) to forces at A_i.
 
-    ``a`` acceleration of A_i and ``sdd`` of the axis s_i (None: zero), ``gravity``
-    whether the weights act. Base strut: F = m_d (g - e_d sdd), N = -It_d s x sdd;
-    platform strut: F = m_u (g - a + e_u sdd), N = -It_u s x sdd. With P = E - s s^T
-    and K_d, K_u the struts' inertias about b_i and A_i:
+    ``a`` acceleration of A_i and ``sdd`` of the axis s_i (both None: zero),
+    ``gravity`` whether the weights act. Base strut: F = m_d (g - e_d sdd),
+    N = -It_d s x sdd; platform strut: F = m_u (g - a + e_u sdd), N = -It_u s x sdd.
+    With P = E - s s^T and K_d, K_u the struts' inertias about b_i and A_i:
     f_base = (m_d e_d P g - K_d P sdd) / q,
     f_plat = m_u (g - a + e_u sdd) - (m_u e_u (P g - P a) + K_u P sdd) / q.
-    Returns (f_base, f_plat), or (None, None) when every input is zero.
+    Returns (f_base, f_plat); call with something non-zero.
     """
     sx, sy, sz = limb.s
     iq = limb.inv_q
-    f_base = f_plat = None
-    if a is not None:
-        ax, ay, az = a
-        dx, dy, dz = sdd
-        ks = sx * dx + sy * dy + sz * dz
-        ka = sx * ax + sy * ay + sz * az
-        pdx, pdy, pdz = dx - ks * sx, dy - ks * sy, dz - ks * sz          # P sdd
-        kb = -geo.k_base * iq
-        f_base = (kb * pdx, kb * pdy, kb * pdz)
-        mu, c1, c2, c3 = geo.m_plat_strut, geo.mu_eu, geo.mu_eu * iq, geo.k_plat * iq
-        f_plat = (c1 * dx - mu * ax + c2 * (ax - ka * sx) - c3 * pdx,
-                  c1 * dy - mu * ay + c2 * (ay - ka * sy) - c3 * pdy,
-                  c1 * dz - mu * az + c2 * (az - ka * sz) - c3 * pdz)
-    if gravity:
-        gs = geo.gravity * sz
-        pgx, pgy, pgz = gs * sx, gs * sy, gs * sz - geo.gravity          # P g_vec
+    g = geo.gravity
+    if a is None:                                   # weights alone
+        gs = g * sz
+        pgx, pgy, pgz = gs * sx, gs * sy, gs * sz - g                     # P g_vec
         kb = geo.md_ed * iq
         ku = -geo.mu_eu * iq
-        g_base = (kb * pgx, kb * pgy, kb * pgz)
-        g_plat = (ku * pgx, ku * pgy, ku * pgz - geo.m_plat_strut * geo.gravity)
-        if f_base is None:
-            return g_base, g_plat
-        f_base = add(f_base, g_base)
-        f_plat = add(f_plat, g_plat)
+        return ((kb * pgx, kb * pgy, kb * pgz),
+                (ku * pgx, ku * pgy, ku * pgz - geo.m_plat_strut * g))
+    ax, ay, az = a
+    if gravity:                 # on the platform strut the weight acts as an upward g of A_i
+        az = az + g
+    dx, dy, dz = sdd
+    ks = sx * dx + sy * dy + sz * dz
+    ka = sx * ax + sy * ay + sz * az
+    pdx, pdy, pdz = dx - ks * sx, dy - ks * sy, dz - ks * sz              # P sdd
+    kb = -geo.k_base * iq
+    f_base = (kb * pdx, kb * pdy, kb * pdz)
+    if gravity:
+        gs = geo.md_ed * iq * g
+        f_base = (f_base[0] + gs * sz * sx, f_base[1] + gs * sz * sy,
+                  f_base[2] + gs * (sz * sz - 1.0))
+    mu, c1, c2, c3 = geo.m_plat_strut, geo.mu_eu, geo.mu_eu * iq, geo.k_plat * iq
+    f_plat = (c1 * dx - mu * ax + c2 * (ax - ka * sx) - c3 * pdx,
+              c1 * dy - mu * ay + c2 * (ay - ka * sy) - c3 * pdy,
+              c1 * dz - mu * az + c2 * (az - ka * sz) - c3 * pdz)
     return f_base, f_plat
 
 
@@ -83,7 +86,8 @@ def _inertia_times(rot, inertia, v):
 
 
 def platform_force(geo, pose, omega, xdd, gravity, wrench):
-    """Generalized force of the platform: (F_z, c x F + N), c = R r_c the COM.
+    """
+    Generalized force of the platform: (F_z, c x F + N), c = R r_c the COM.
 
     F = m_p (g - a_c) + f_ext, N = -I dw - w x I w + n_ext, with
     a_c = a_z z + dw x c + w x (w x c); None inputs are zero.
@@ -110,12 +114,14 @@ def platform_force(geo, pose, omega, xdd, gravity, wrench):
     return (force[2],) + moment
 
 
-def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench):
-    """J_b^T (F_b, N_b) summed per body group: (platform, platform_strut, base_strut).
+def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench, by_group=True):
+    """
+    J_b^T (F_b, N_b) summed per body group: (platform, platform_strut, base_strut).
 
     ``omega`` the angular velocity (None: xd = 0; the limb rates hold the
     velocity products), ``xdd`` = (a_z, dw) (None: 0), ``gravity`` bool,
-    ``wrench`` = (f_ext, n_ext) at the platform COM (None: 0).
+    ``wrench`` = (f_ext, n_ext) at the platform COM (None: 0). Without
+    ``by_group`` the one sum over all bodies.
     """
     base, plat = [], []
     for limb, rt in zip(pose.limbs, rates):
@@ -125,20 +131,26 @@ def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench):
             a, sdd = rt.a_acc, rt.sdd_acc
         elif omega is not None:
             a, sdd = rt.a_vel, rt.sdd_vel
-        else:
+        elif gravity:
             a = sdd = None
+        else:
+            break
         f_base, f_plat = strut_forces(geo, limb, a, sdd, gravity)
-        if f_base is not None:
+        if by_group:
             base.append(f_base)
             plat.append(f_plat)
+        else:
+            plat.append(add(f_base, f_plat))
     # the central limb's platform strut translates with A0: F_z = m_u (-g - a_z)
     central = -geo.m_plat_strut * ((geo.gravity if gravity else 0.0)
                                    + (xdd[0] if xdd is not None else 0.0))
     zero = (0.0, 0.0, 0.0, 0.0)
     q_plat = _at_point(plat, pose.limbs) if plat else zero
-    return (platform_force(geo, pose, omega, xdd, gravity, wrench),
-            (q_plat[0] + central,) + q_plat[1:],
-            _at_point(base, pose.limbs) if base else zero)
+    q_plat = (q_plat[0] + central,) + q_plat[1:]
+    q_platform = platform_force(geo, pose, omega, xdd, gravity, wrench)
+    if not by_group:
+        return tuple(a + b for a, b in zip(q_platform, q_plat))
+    return q_platform, q_plat, _at_point(base, pose.limbs) if base else zero
 
 
 def group_torques(geo, pose, gen):
@@ -149,7 +161,8 @@ def group_torques(geo, pose, gen):
 
 
 def motor_torques(geo, pose, rates, qdd_acc, qdd_vel, xd, xdd, wrench, parts):
-    """Motor torques [N m]: 64 cells (body, cause, actuator) or, without parts, 4 totals.
+    """
+    Motor torques [N m]: 64 cells (body, cause, actuator) or, without parts, 4 totals.
 
     ``qdd_acc``, ``qdd_vel``: the actuators' acceleration parts (4 each), for
     the rotors' J_m G qdd.
@@ -157,8 +170,8 @@ def motor_torques(geo, pose, rates, qdd_acc, qdd_vel, xd, xdd, wrench, parts):
     omega = xd[1]
     rotor = geo.rotor_inertia * geo.transmission
     if not parts:
-        g0, g1, g2 = generalized_forces(geo, pose, rates, omega, xdd, True, wrench)
-        tau = group_torques(geo, pose, [g0[k] + g1[k] + g2[k] for k in range(4)])
+        tau = group_torques(geo, pose, generalized_forces(geo, pose, rates, omega, xdd, True,
+                                                          wrench, by_group=False))
         return [t + rotor * (qa + qv) for t, qa, qv in zip(tau, qdd_acc, qdd_vel)]
     zero = (0.0, 0.0, 0.0, 0.0)
     by_cause = [generalized_forces(geo, pose, rates, None, xdd, False, None),

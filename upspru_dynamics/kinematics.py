@@ -1,4 +1,5 @@
-"""Inverse kinematics of the 3UPS-PRU robot (MODEL.md sections 3 and 4).
+"""
+Inverse kinematics of the 3UPS-PRU robot (MODEL.md sections 3 and 4).
 
 Written on components (``vec3``): each value is a float (one state) or an
 (N,) array (a batch). The loop over the three outer limbs runs in Python:
@@ -66,13 +67,14 @@ class Pose:
 
 
 def inverse_condition(pose, length):
-    """Inverse condition number of J_n = J diag(1, 1/L, 1/L, 1/L), in [0, 1].
+    """
+    Inverse condition number of J_n = J diag(1, 1/L, 1/L, 1/L), in [0, 1].
 
     sigma^2 are the roots of the characteristic quartic of B = J_n J_n^T,
     whose coefficients are sums of principal minors (with G the Gram matrix of
     the rows c_i / L; the constant term det(J_n)^2 exactly). Laguerre's method,
     monotone and cubically convergent for real-rooted polynomials, finds the
-    smallest root from 0 (2 steps) and the largest from tr B (3 steps): measured
+    smallest root from 0 and the largest from |B|_F, 2 steps each: measured
     against LAPACK's SVD, 1e-13 absolute, 3e-11 relative down to 1e-6.
     """
     k = 1.0 / length
@@ -106,12 +108,13 @@ def inverse_condition(pose, length):
         return x
 
     lam_min = laguerre(0.0 * c1, False, 2)
-    lam_max = laguerre(c1, True, 3)
+    lam_max = laguerre((c1 * c1 - 2.0 * c2) ** 0.5, True, 2)   # from |B|_F >= sigma_max^2
     return (abs(lam_min) / lam_max) ** 0.5
 
 
 class LimbRates:
-    """Rates of one outer limb, accelerations and jerks split by cause (MODEL.md 3).
+    """
+    Rates of one outer limb, accelerations and jerks split by cause (MODEL.md 3).
 
     Written out in components: this is the innermost hot path.
     """

@@ -1,4 +1,5 @@
-"""RobotModel: immutable parameters plus everything precomputed from them.
+"""
+RobotModel: immutable parameters plus everything precomputed from them.
 
 ``solve`` runs the core's formulas on Python floats (one state, no numpy-call
 overhead); ``solve_batch`` runs the same formulas on contiguous (N,) arrays,
@@ -25,7 +26,8 @@ _CHUNK = 8192   # batch rows per pass: the working set stays in cache (measured 
 
 
 class RobotModel:
-    """The 3UPS-PRU robot: parameters (read-only) and precomputed constants.
+    """
+    The 3UPS-PRU robot: parameters (read-only) and precomputed constants.
 
     Tolerances of the input checks (documented defaults, all configurable):
     ``planar_tolerance`` for x/y of position and its rates [m, m/s, ...],
@@ -70,7 +72,8 @@ class RobotModel:
         return self._geo.length
 
     def solve(self, state, parts=True):
-        """Kinematics and dynamics of one ``PlatformState``; see ``Solution``.
+        """
+        Kinematics and dynamics of one ``PlatformState``; see ``Solution``.
 
         ``parts=False`` skips the decompositions (the real-time path).
         Raises ``ValueError`` on infeasible or invalid input.
@@ -112,7 +115,8 @@ class RobotModel:
         return Solution(out, self._geo.transmission, parts, self.joint_limits)
 
     def inertia_matrix(self, state):
-        """M (4 x 4, or N x 4 x 4 for a batch) with tau_acc = M xdd [N m per task unit].
+        """
+        M (4 x 4, or N x 4 x 4 for a batch) with tau_acc = M xdd [N m per task unit].
 
         Column k is the acceleration-cause torque for the unit task acceleration e_k.
         """
@@ -128,7 +132,8 @@ class RobotModel:
         return m if state.data.ndim == 2 else m[0]
 
     def singularity(self, position, orientation):
-        """(det J, inverse condition) at a pose; fine at a singular pose.
+        """
+        (det J, inverse condition) at a pose; fine at a singular pose.
 
         ``position`` (3,) or (N, 3) [m] (only z is used), ``orientation``
         quaternion (x, y, z, w), normalised here.
@@ -183,12 +188,12 @@ class RobotModel:
                              f'platform cannot move in x or y (tolerance '
                              f'{self.planar_tolerance:g}){_row(data, row)}')
         quat = data[:, _QUAT]
-        error = np.abs(np.sqrt((quat * quat).sum(-1)) - 1.0)
-        if error.max() > self.quaternion_tolerance:
-            row = int(np.argmax(error))
-            raise ValueError(f'orientation is not a unit quaternion: norm {1.0 + error[row]:.9g}'
-                             f' or {1.0 - error[row]:.9g} (tolerance '
-                             f'{self.quaternion_tolerance:g}){_row(data, row)}')
+        norm = np.sqrt((quat * quat).sum(-1))
+        bad = np.abs(norm - 1.0) > self.quaternion_tolerance
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise ValueError(f'orientation is not a unit quaternion: norm {norm[row]:.9g} '
+                             f'(tolerance {self.quaternion_tolerance:g}){_row(data, row)}')
 
 
 class _BatchSingularCheck:
@@ -211,7 +216,8 @@ def _row(data, row):
 
 
 def _evaluate(geo, c, parts, singular_check):
-    """All results for the 31 state components ``c`` (floats or (N,) arrays), flat.
+    """
+    All results for the 31 state components ``c`` (floats or (N,) arrays), flat.
 
     ``singular_check(det, icond)`` raises before the dynamics for a singular pose.
     """

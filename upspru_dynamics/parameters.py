@@ -1,4 +1,5 @@
-"""Robot parameters: the YAML file of MODEL.md section 2, read and validated.
+"""
+Robot parameters: the YAML file of MODEL.md section 2, read and validated.
 
 Every problem raises ``ValueError`` naming the file, the key and what is wrong.
 Units are SI: m, kg, kg m^2, s.
@@ -18,7 +19,8 @@ _MIN_POINT_DISTANCE = 1e-6  # [m] two joint centres closer than this are coincid
 
 @dataclass(frozen=True)
 class RobotParameters:
-    """Validated physical parameters; arrays are read-only.
+    """
+    Validated physical parameters; arrays are read-only.
 
     ``*_inertia`` are principal moments about the body's COM [kg m^2]: for the
     platform (Ixx, Iyy, Izz) in {P}; for a strut (transverse, transverse, axial).
@@ -170,7 +172,8 @@ def parameters_from_dict(data, source='<dict>'):
     if np.any(plat[0] != 0.0):
         rd.fail('geometry.platform_points', 'a0 must be (0, 0, 0): {P} has its origin at A0')
     if np.any(base[0, :2] != 0.0):
-        rd.fail('geometry.base_points', 'b0 must lie on the z axis (the central limb moves along z)')
+        rd.fail('geometry.base_points',
+                'b0 must lie on the z axis (the central limb moves along z)')
     for name, pts in (('geometry.base_points', base), ('geometry.platform_points', plat)):
         gaps = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
         gaps[np.diag_indices(_LIMBS)] = np.inf

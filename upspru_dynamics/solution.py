@@ -1,4 +1,5 @@
-"""Solution: the results of ``RobotModel.solve`` / ``solve_batch``.
+"""
+Solution: the results of ``RobotModel.solve`` / ``solve_batch``.
 
 Arrays are indexed by actuator 0..3 on the last axis (with a leading N for a
 batch). Units: q [m], qd [m/s], qdd [m/s^2], qddd [m/s^3], tau [N m] (motor
@@ -28,7 +29,8 @@ def size(parts):
 
 
 class Solution:
-    """Results for one state or a batch; ``*_parts`` are None when solved with parts=False.
+    """
+    Results for one state or a batch; ``*_parts`` are None when solved with parts=False.
 
     ``tau_parts[body][cause]`` (and ``force_parts``, ``power_parts``) split the
     total into 4 bodies x 4 causes; ``tau_cells`` holds the same as one array
@@ -52,7 +54,7 @@ class Solution:
 
     @property
     def det_jacobian(self):
-        """det J (float, or (N,) for a batch)."""
+        """Return det J (a float, or (N,) for a batch)."""
         value = self.flat[_DET]
         return value if self.flat.ndim == 2 else float(value)
 
@@ -64,7 +66,7 @@ class Solution:
 
     @property
     def tau_cells(self):
-        """tau [N m] as (body, cause, [N,] actuator), or None without parts."""
+        """Torque cells [N m] as (body, cause, [N,] actuator), or None without parts."""
         if not self.parts:
             return None
         cells = self.flat[_CELLS:].reshape((4, 4, 4) + self.flat.shape[1:])
@@ -72,14 +74,14 @@ class Solution:
 
     @property
     def qdd_parts(self):
-        """qdd [m/s^2] split: {'acceleration': J xdd, 'velocity': quadratic in xd}."""
+        """Split of qdd [m/s^2]: {'acceleration': J xdd, 'velocity': quadratic in xd}."""
         if not self.parts:
             return None
         return {'acceleration': self.qdd_acceleration, 'velocity': self.qdd_velocity}
 
     @property
     def qddd_parts(self):
-        """qddd [m/s^3] split: {'jerk': J xddd, 'acceleration', 'velocity': cubic in xd}."""
+        """Split of qddd [m/s^3]: {'jerk': J xddd, 'acceleration', 'velocity': cubic in xd}."""
         if not self.parts:
             return None
         return {'jerk': self.qddd_jerk, 'acceleration': self.qddd_acceleration,
@@ -100,7 +102,7 @@ class Solution:
 
     @property
     def within_limits(self):
-        """True where every joint is inside its range (bool, or (N,) for a batch)."""
+        """Tell where every joint is inside its range (bool, or (N,) for a batch)."""
         return ~self.joints_out_of_range.any(-1)
 
     def _parts(self, name, scale):
@@ -114,7 +116,7 @@ class Solution:
 
     @property
     def tau_parts(self):
-        """tau [N m] by body and cause: ``tau_parts[body][cause]``."""
+        """Torque [N m] by body and cause: ``tau_parts[body][cause]``."""
         return self._parts('tau', 1.0)
 
     @property
@@ -129,12 +131,12 @@ class Solution:
 
     @property
     def tau_by_body(self):
-        """(4, [N,] 4): tau summed over causes, rows platform, platform_strut, base_strut, rotor."""
+        """Sum tau over causes: (4, [N,] 4), rows in BODIES order."""
         return None if self.tau_cells is None else self.tau_cells.sum(1)
 
     @property
     def tau_by_cause(self):
-        """(4, [N,] 4): tau summed over bodies, rows acceleration, velocity, gravity, external."""
+        """Sum tau over bodies: (4, [N,] 4), rows in CAUSES order."""
         return None if self.tau_cells is None else self.tau_cells.sum(0)
 
 

@@ -1,4 +1,5 @@
-"""PlatformState: the platform's pose and its rates, one state or a batch.
+"""
+PlatformState: the platform's pose and its rates, one state or a batch.
 
 All vectors are in the base frame {B}, SI units; the orientation is a unit
 quaternion (x, y, z, w) as in ROS. The fields are views into one contiguous
@@ -41,7 +42,8 @@ def field_of_column(column):
 
 
 class PlatformState:
-    """Platform pose, twist, acceleration, jerk and external wrench.
+    """
+    Platform pose, twist, acceleration, jerk and external wrench.
 
     ``PlatformState(position=(0, 0, z), orientation=(qx, qy, qz, qw), ...)``:
     every field but ``position`` and ``orientation`` defaults to zero. Give
@@ -94,7 +96,7 @@ class PlatformState:
 
     @classmethod
     def zeros(cls, n=None):
-        """A state at the origin with identity orientation (one, or a batch of n)."""
+        """Make a state at the origin with identity orientation (one, or a batch of n)."""
         obj = cls.from_array(np.zeros((WIDTH,) if n is None else (n, WIDTH)))
         obj.data[..., 6] = 1.0
         return obj

@@ -1,4 +1,5 @@
-"""Point-to-point platform motions with the 7th-order rest-to-rest profile (MODEL.md 8).
+"""
+Point-to-point platform motions with the 7th-order rest-to-rest profile (MODEL.md 8).
 
 A pose is (z [m], roll, pitch, yaw [rad]) with R = Rz(yaw) Ry(pitch) Rx(roll).
 Each coordinate follows c(t) = c0 + (c1 - c0) sigma(t / T),
@@ -19,7 +20,7 @@ REFERENCE_DURATION = 4.0
 
 
 def seventh_order_profile(u):
-    """sigma and its first three derivatives with respect to u, each shaped like u."""
+    """Return sigma and its first three derivatives with respect to u, shaped like u."""
     u = np.asarray(u, dtype=float)
     u3 = u ** 3
     s = u3 * u * (35.0 + u * (-84.0 + u * (70.0 - 20.0 * u)))
@@ -51,7 +52,8 @@ def euler_to_quaternion(roll, pitch, yaw):
 
 
 def euler_motion_state(coords, rates, accels, jerks):
-    """States for (z, roll, pitch, yaw) and their first three time derivatives.
+    """
+    States for (z, roll, pitch, yaw) and their first three time derivatives.
 
     Each argument has shape (N, 4). The angular velocity, acceleration and
     jerk follow from the fixed-axis Euler angles exactly.
@@ -87,7 +89,8 @@ def euler_motion_state(coords, rates, accels, jerks):
 
 
 class PointToPoint:
-    """Rest-to-rest motion between two poses (z [m], roll, pitch, yaw [rad]) in ``duration`` [s].
+    """
+    Rest-to-rest motion between two poses (z [m], roll, pitch, yaw [rad]) in ``duration`` [s].
 
     Call it with times [s] (clipped to [0, duration]) for a batch PlatformState.
     """
@@ -116,7 +119,7 @@ class PointToPoint:
         return euler_motion_state(c, d1, d2, d3)
 
     def sample(self, rate):
-        """Times [s] at ``rate`` [Hz] from 0 to duration inclusive, and the states."""
+        """Sample at ``rate`` [Hz] from 0 to duration inclusive: (times [s], states)."""
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f'rate must be positive, got {rate}')
         count = int(round(self.duration * rate)) + 1
@@ -125,5 +128,5 @@ class PointToPoint:
 
 
 def reference_example():
-    """The reference motion of MODEL.md 8 (4 s, inside the limits, away from singularity)."""
+    """Return the reference motion of MODEL.md 8 (4 s, inside the limits, non-singular)."""
     return PointToPoint(REFERENCE_START, REFERENCE_END, REFERENCE_DURATION)

@@ -1,0 +1,73 @@
+#!/usr/bin/env python3
+"""
+Benchmark of the dynamics core: solve() for one state, solve_batch() for N states.
+
+Prints the median and the spread over several runs (this machine's noise).
+Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
+>= 1,000,000 states/s at N = 100,000.
+"""
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from upspru_dynamics import RobotModel
+from upspru_dynamics.trajectory import reference_example
+
+
+def _per_call_us(func, calls, runs):
+    """Per-call time [us] of each run of ``calls`` calls."""
+    out = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        for _ in range(calls):
+            func()
+        out.append((time.perf_counter() - start) / calls * 1e6)
+    return out
+
+
+def _report(name, values, unit, target):
+    med = statistics.median(values)
+    print(f'{name:<34} median {med:10.1f} {unit}   min {min(values):10.1f}   '
+          f'max {max(values):10.1f}   ({len(values)} runs; target {target})')
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--runs', type=int, default=9, help='runs per measurement')
+    parser.add_argument('--batch', type=int, default=100_000, help='N for solve_batch')
+    args = parser.parse_args()
+    model = RobotModel.default()
+    motion = reference_example()
+    times = np.linspace(0.3, 3.7, 64)
+    states = [motion(np.array([t]))[0] for t in times]
+    cycle = iter(range(1 << 62))
+
+    def one(parts):
+        return lambda: model.solve(states[next(cycle) % len(states)], parts=parts)
+
+    for parts in (True, False):
+        one(parts)()
+    _report('solve, full decomposition', _per_call_us(one(True), 2000, args.runs), 'us', '<= 100')
+    _report('solve, totals (parts=False)', _per_call_us(one(False), 2000, args.runs), 'us',
+            '<= 50')
+    batch = motion(np.linspace(0.0, motion.duration, args.batch))
+    model.solve_batch(batch)
+    rates = []
+    for _ in range(args.runs):
+        start = time.perf_counter()
+        model.solve_batch(batch)
+        rates.append(args.batch / (time.perf_counter() - start))
+    _report(f'solve_batch N={args.batch}, full', [r / 1e3 for r in rates], 'k/s', '>= 1000')
+    rates = []
+    for _ in range(args.runs):
+        start = time.perf_counter()
+        model.solve_batch(batch, parts=False)
+        rates.append(args.batch / (time.perf_counter() - start))
+    _report(f'solve_batch N={args.batch}, totals', [r / 1e3 for r in rates], 'k/s', '-')
+
+
+if __name__ == '__main__':
+    main()
