@@ -9,6 +9,7 @@ singularity watchdog's status on ``/diagnostics``. The callbacks translate
 """
 
 import math
+import os
 import sys
 import time
 
@@ -26,6 +27,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.nodes import node_parameters as params
+from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
@@ -63,7 +65,12 @@ def watchdog_config(values, model):
 class DynamicsNode(Node):
     """Feedforward inverse dynamics with a singularity watchdog; see the module docstring."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, lean=False, **kwargs):
+        """Declare and validate the parameters, then create the topics.
+
+        ``lean``: the setpoint subscriptions are served by ``LeanSpinner``
+        (``self.realtime_subscriptions``, in serving order) instead of an executor.
+        """
         super().__init__(NODE_NAME, **kwargs)
         values = self._declare_parameters()
         problem = params.check_all(values)
@@ -92,10 +99,14 @@ class DynamicsNode(Node):
         self._breakdown_pub = self.create_publisher(Float64MultiArray,
                                                     'actuator/effort_breakdown', qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseStamped, 'setpoint/pose', self._on_pose, qos)
-        self.create_subscription(TwistStamped, 'setpoint/twist', self._on_twist, qos)
-        self.create_subscription(AccelStamped, 'setpoint/accel', self._on_accel, qos)
-        self.create_subscription(WrenchStamped, 'setpoint/wrench', self._on_wrench, qos)
+        group = lean_group() if lean else None
+        self.realtime_subscriptions = [      # the wrench first: it applies to what follows
+            self.create_subscription(kind, topic, callback, qos, callback_group=group)
+            for kind, topic, callback in (
+                (WrenchStamped, 'setpoint/wrench', self._on_wrench),
+                (PoseStamped, 'setpoint/pose', self._on_pose),
+                (TwistStamped, 'setpoint/twist', self._on_twist),
+                (AccelStamped, 'setpoint/accel', self._on_accel))]
         self._diagnostics_timer = self.create_timer(1.0 / values['diagnostics_rate'],
                                                     self._on_diagnostics_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -316,16 +327,28 @@ class DynamicsNode(Node):
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
 
+def make_spinner(node, kind):
+    """What spins the node: 'lean' (LeanSpinner), 'single' or 'events' (rclpy executors)."""
+    if kind == 'lean':
+        return LeanSpinner(node, node.realtime_subscriptions)
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+    else:
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    return executor
+
+
 def main(args=None):
     """Run dynamics_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
     rclpy.init(args=args)
     node = None
     code = 0
     try:
-        node = DynamicsNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
+        node = DynamicsNode(lean=kind == 'lean')
+        make_spinner(node, kind).spin()
     except ParameterError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(str(exc))
         code = 2

@@ -1,0 +1,87 @@
+"""A lean spin loop for the real-time subscriptions, beside a standard executor.
+
+rclpy's executors rebuild a wait set of every entity of the node (the six
+parameter services, timers, guard conditions) and wrap each callback in a
+task for every message. ``LeanSpinner`` instead waits on one reused wait
+set holding only the real-time subscriptions, drains each ready one and
+calls its callback directly, in the order given; the rest of the node
+(parameter services, the diagnostics timer) is served by a
+SingleThreadedExecutor polled every ``housekeeping_period`` s. All in one
+thread, so callbacks never run concurrently.
+
+Subscriptions served here must be created with ``callback_group=LEAN`` (a
+group the standard executor never takes).
+"""
+
+import time
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+
+class _LeanGroup(CallbackGroup):
+    """Callback group whose entities the standard executors leave alone."""
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
+
+
+def lean_group():
+    """A callback group for subscriptions that ``LeanSpinner`` serves."""
+    return _LeanGroup()
+
+
+class LeanSpinner:
+    """Serves ``subscriptions`` (in this order) from a lean loop; the rest of ``node`` as usual."""
+
+    def __init__(self, node, subscriptions, housekeeping_period=0.01):
+        self.node = node
+        self.context = node.context
+        self.subscriptions = list(subscriptions)
+        self.period = float(housekeeping_period)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(node)
+        with self.context.handle:
+            self._wake = _rclpy.GuardCondition(self.context.handle)
+        self.context.on_shutdown(self._wake.trigger_guard_condition)
+
+    def spin(self):
+        """Run until the context shuts down (ExternalShutdownException) or Ctrl-C."""
+        context = self.context
+        entries = [(s.handle, s.handle.pointer, s.msg_type, s.callback)
+                   for s in self.subscriptions]
+        with context.handle:
+            wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
+        next_housekeeping = 0.0
+        while context.ok():
+            now = time.monotonic()
+            if now >= next_housekeeping:
+                self.executor.spin_once(timeout_sec=0.0)
+                next_housekeeping = now + self.period
+            wait_set.clear_entities()
+            for handle, _, _, _ in entries:
+                wait_set.add_subscription(handle)
+            wait_set.add_guard_condition(self._wake)
+            wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
+            ready = wait_set.get_ready_entities('subscription')
+            if not ready:
+                continue
+            for handle, pointer, msg_type, callback in entries:
+                if pointer in ready:
+                    while True:
+                        taken = handle.take_message(msg_type, False)
+                        if taken is None:
+                            break
+                        callback(taken[0])
+        raise ExternalShutdownException()
+
+    def shutdown(self):
+        """Release the executor."""
+        self.executor.shutdown(0.5)
