@@ -31,7 +31,7 @@ DOMAIN = 29
 
 
 def make_executor(kind, context=None):
-    """SingleThreadedExecutor ('single'), MultiThreadedExecutor ('multi') or 'events'."""
+    """Make a SingleThreadedExecutor ('single'), MultiThreadedExecutor ('multi') or 'events'."""
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
@@ -189,7 +189,7 @@ class Driver:
 
 
 def cpu_seconds(pid):
-    """utime + stime of a process [s] from /proc."""
+    """Return utime + stime of a process [s], from /proc."""
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 

@@ -1,4 +1,4 @@
-"""msg_adapters alone: messages <-> PlatformState data; results -> JointState, breakdown, status."""
+"""msg_adapters alone: messages -> PlatformState data; results -> JointState, breakdown, status."""
 
 from builtin_interfaces.msg import Time
 import geometry_msgs.msg as geometry_msgs

@@ -50,7 +50,7 @@ def peer():
 
 
 def expected(row):
-    """The core's solution for a raw row, judged as the node does (normalised, x/y zeroed)."""
+    """Solve a raw row as the node judges it (quaternion normalised, x/y zeroed)."""
     data = np.array(row, dtype=float)
     data[3:7] /= np.linalg.norm(data[3:7])
     data[[0, 1, 7, 8, 13, 14]] = 0.0
@@ -76,7 +76,7 @@ def assert_served(peer, row):
 
 
 def assert_rejected(peer, row, reason=None, send=None):
-    """A bad setpoint: ERROR status, no command; the next good setpoint is served."""
+    """Check a bad setpoint: ERROR status, no command; the next good one is served."""
     mark = peer.status_mark()
     stamp = next_stamp()
     (send or peer.send)(row, stamp)

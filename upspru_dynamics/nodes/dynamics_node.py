@@ -328,7 +328,7 @@ class DynamicsNode(Node):
 
 
 def make_spinner(node, kind):
-    """What spins the node: 'lean' (LeanSpinner), 'single' or 'events' (rclpy executors)."""
+    """Make what spins the node: 'lean' (LeanSpinner), 'single' or 'events' (executors)."""
     if kind == 'lean':
         return LeanSpinner(node, node.realtime_subscriptions)
     if kind == 'events':

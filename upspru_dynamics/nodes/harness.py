@@ -72,7 +72,7 @@ def ros_env(domain_id, prefix=None, base=None):
 
 
 def executable(prefix, name):
-    """Return the path of ``name`` as ``ros2 run upspru_dynamics name`` finds it under ``prefix``."""
+    """Return the path ``ros2 run upspru_dynamics name`` runs, under ``prefix``."""
     from ament_index_python.packages import get_package_prefix
     saved = os.environ.get('AMENT_PREFIX_PATH')
     os.environ['AMENT_PREFIX_PATH'] = str(prefix)
@@ -100,7 +100,7 @@ class NodeProcess:
                                      stderr=subprocess.STDOUT)
 
     def alive(self):
-        """True while the process runs."""
+        """Tell whether the process still runs."""
         return self.proc.poll() is None
 
     def output(self):
@@ -215,7 +215,7 @@ class Peer:
         return False
 
     def messages(self, row, stamp_ns, frame='base'):
-        """Make the pose, twist and accel messages of a PlatformState data row (31,) at ``stamp_ns``."""
+        """Make pose, twist and accel messages of a state data row (31,) at ``stamp_ns``."""
         pose, twist, accel = (t() for t in self._types[:3])
         for msg in (pose, twist, accel):
             msg.header.frame_id = frame
@@ -263,7 +263,7 @@ class Peer:
             return self.commands[stamp_ns]
 
     def wait_status(self, predicate, timeout=5.0, start=0):
-        """Return the first status from index ``start`` on that satisfies ``predicate``, or None."""
+        """Return the first status from index ``start`` on satisfying ``predicate``, or None."""
         end = time.monotonic() + timeout
         with self.lock:
             index = start

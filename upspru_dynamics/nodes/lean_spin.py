@@ -34,7 +34,7 @@ class _LeanGroup(CallbackGroup):
 
 
 def lean_group():
-    """A callback group for subscriptions that ``LeanSpinner`` serves."""
+    """Make a callback group for subscriptions that ``LeanSpinner`` serves."""
     return _LeanGroup()
 
 
