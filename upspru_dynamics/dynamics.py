@@ -63,14 +63,13 @@ def strut_forces(geo, limb, a, sdd, gravity):
 
 def _at_point(forces, limbs):
     """Generalized force (F_z, M) of forces f_i applied at the platform points A_i."""
-    fz = mx = my = mz = 0.0
-    for (fx_, fy_, fz_), limb in zip(forces, limbs):
+    total = None
+    for (fx, fy, fz), limb in zip(forces, limbs):
         rx, ry, rz = limb.r
-        fz = fz + fz_
-        mx = mx + (ry * fz_ - rz * fy_)
-        my = my + (rz * fx_ - rx * fz_)
-        mz = mz + (rx * fy_ - ry * fx_)
-    return (fz, mx, my, mz)
+        gen = (fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
+        total = gen if total is None else (total[0] + gen[0], total[1] + gen[1],
+                                           total[2] + gen[2], total[3] + gen[3])
+    return total
 
 
 def _inertia_times(rot, inertia, v):
@@ -149,15 +148,19 @@ def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench, by_group=T
     q_plat = (q_plat[0] + central,) + q_plat[1:]
     q_platform = platform_force(geo, pose, omega, xdd, gravity, wrench)
     if not by_group:
-        return tuple(a + b for a, b in zip(q_platform, q_plat))
+        return (q_platform[0] + q_plat[0], q_platform[1] + q_plat[1],
+                q_platform[2] + q_plat[2], q_platform[3] + q_plat[3])
     return q_platform, q_plat, _at_point(base, pose.limbs) if base else zero
 
 
 def group_torques(geo, pose, gen):
-    """Motor torques -(1/G) J^-T gen for one generalized force."""
-    k = -1.0 / geo.transmission
-    t0, t1, t2, t3 = pose.inverse_transpose(gen)
-    return (k * t0, k * t1, k * t2, k * t3)
+    """Motor torques -(1/G) J^-T gen [N m] for one generalized force gen = (F_z, M)."""
+    k, w0, w1, w2, w3 = pose.scaled_inverse_transpose(-1.0 / geo.transmission)
+    f, mx, my, mz = gen
+    return (k * f + w0[0] * mx + w0[1] * my + w0[2] * mz,
+            w1[0] * mx + w1[1] * my + w1[2] * mz,
+            w2[0] * mx + w2[1] * my + w2[2] * mz,
+            w3[0] * mx + w3[1] * my + w3[2] * mz)
 
 
 def motor_torques(geo, pose, rates, qdd_acc, qdd_vel, xd, xdd, wrench, parts):
@@ -177,7 +180,8 @@ def motor_torques(geo, pose, rates, qdd_acc, qdd_vel, xd, xdd, wrench, parts):
     by_cause = [generalized_forces(geo, pose, rates, None, xdd, False, None),
                 generalized_forces(geo, pose, rates, omega, None, False, None),
                 generalized_forces(geo, pose, rates, None, None, True, None),
-                (platform_force(geo, pose, None, None, False, wrench), zero, zero)]
+                (zero if wrench is None else
+                 platform_force(geo, pose, None, None, False, wrench), zero, zero)]
     rotor_cells = [tuple(rotor * x for x in qdd_acc), tuple(rotor * x for x in qdd_vel),
                    zero, zero]
     cells = []

@@ -9,11 +9,9 @@ covers the whole batch.
 Task rates: xd = (v_z, w), xdd = (a_z, dw), xddd = (j_z, ddw), base frame.
 """
 
-from .vec3 import cross, dot, scale
-
 
 def rotation(x, y, z, w):
-    """R (9 components, row-major) of the unit quaternion (x, y, z, w)."""
+    """Return R (9 components, row-major) of the unit quaternion (x, y, z, w)."""
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
     return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
@@ -27,43 +25,48 @@ class LimbPose:
     __slots__ = ('r', 's', 'q', 'inv_q', 'c')
 
     def __init__(self, rot, a, b, z):
-        m = rot
-        self.r = r = (m[0] * a[0] + m[1] * a[1] + m[2] * a[2],
-                      m[3] * a[0] + m[4] * a[1] + m[5] * a[2],
-                      m[6] * a[0] + m[7] * a[1] + m[8] * a[2])
-        leg = (r[0] - b[0], r[1] - b[1], r[2] + z - b[2])     # L_i = p + r_i - b_i
-        self.q = dot(leg, leg) ** 0.5
-        self.inv_q = 1.0 / self.q
-        self.s = scale(self.inv_q, leg)
-        self.c = cross(r, self.s)
+        m0, m1, m2, m3, m4, m5, m6, m7, m8 = rot
+        ax, ay, az = a
+        self.r = r = (m0 * ax + m1 * ay + m2 * az, m3 * ax + m4 * ay + m5 * az,
+                      m6 * ax + m7 * ay + m8 * az)
+        lx, ly, lz = r[0] - b[0], r[1] - b[1], r[2] + z - b[2]     # L_i = p + r_i - b_i
+        self.q = q = (lx * lx + ly * ly + lz * lz) ** 0.5
+        self.inv_q = iq = 1.0 / q
+        self.s = sx, sy, sz = lx * iq, ly * iq, lz * iq
+        self.c = (r[1] * sz - r[2] * sy, r[2] * sx - r[0] * sz, r[0] * sy - r[1] * sx)
 
 
 class Pose:
-    """Pose-level terms: rotation, limbs, det J and the rows of J^-T."""
+    """Pose-level terms: rotation, limbs, det J and (on demand) the rows of J^-T."""
 
     __slots__ = ('rot', 'limbs', 'det', 'dual')
 
     def __init__(self, geo, z, quat):
         self.rot = rotation(*quat)
         self.limbs = [LimbPose(self.rot, a, b, z) for a, b in geo.outer_points]
-        c1, c2, c3 = (limb.c for limb in self.limbs)
-        self.det = dot(c1, cross(c2, c3))                     # det J = c1 . (c2 x c3)
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (limb.c for limb in self.limbs)
+        # det J = c1 . (c2 x c3)
+        self.det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
         self.dual = None
 
-    def inverse_transpose(self, gen):
-        """J^-T gen for a generalized force gen = (F_z, M_x, M_y, M_z); J must be regular."""
-        if self.dual is None:
-            c1, c2, c3 = (limb.c for limb in self.limbs)
-            k = 1.0 / self.det
-            # C^-T has rows (c2 x c3, c3 x c1, c1 x c2) / det, C the rows c_i
-            self.dual = (scale(k, cross(c2, c3)), scale(k, cross(c3, c1)),
-                         scale(k, cross(c1, c2)))
-        f, mx, my, mz = gen
-        (d1, d2, d3), (l1, l2, l3) = self.dual, self.limbs
-        k1 = d1[0] * mx + d1[1] * my + d1[2] * mz
-        k2 = d2[0] * mx + d2[1] * my + d2[2] * mz
-        k3 = d3[0] * mx + d3[1] * my + d3[2] * mz
-        return (f - l1.s[2] * k1 - l2.s[2] * k2 - l3.s[2] * k3, k1, k2, k3)
+    def scaled_inverse_transpose(self, k):
+        """
+        Rows of k J^-T, as (k, w0, w1, w2, w3): k J^-T (f, m) = (k f + w0.m, w1.m, ...).
+
+        J^-T (f, m) = (f - sum_i s_iz l_i, l) with l_i = d_i . m, d_i the rows of
+        C^-T = (c2 x c3, c3 x c1, c1 x c2) / det. J must be regular. Cached.
+        """
+        if self.dual is None or self.dual[0] != k:
+            (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (limb.c for limb in self.limbs)
+            kd = k / self.det
+            w1 = (kd * (by * cz - bz * cy), kd * (bz * cx - bx * cz), kd * (bx * cy - by * cx))
+            w2 = (kd * (cy * az - cz * ay), kd * (cz * ax - cx * az), kd * (cx * ay - cy * ax))
+            w3 = (kd * (ay * bz - az * by), kd * (az * bx - ax * bz), kd * (ax * by - ay * bx))
+            u1, u2, u3 = (limb.s[2] for limb in self.limbs)
+            w0 = (-(u1 * w1[0] + u2 * w2[0] + u3 * w3[0]), -(u1 * w1[1] + u2 * w2[1] + u3 * w3[1]),
+                  -(u1 * w1[2] + u2 * w2[2] + u3 * w3[2]))
+            self.dual = (k, w0, w1, w2, w3)
+        return self.dual
 
 
 def inverse_condition(pose, length):

@@ -8,7 +8,6 @@ in cache-sized chunks. Both fill the flat result layout of ``solution``.
 
 import math
 import operator
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -87,7 +86,8 @@ class RobotModel:
         flat = _evaluate(self._geo, values, parts, self._singular_check)
         if not math.isfinite(sum(flat[:layout.TOTALS])):
             raise ValueError('non-finite result (input values too large)')
-        return Solution(np.array(flat), self._geo.transmission, parts, self.joint_limits)
+        return Solution(np.fromiter(flat, float, len(flat)), self._geo.transmission, parts,
+                        self.joint_limits)
 
     def solve_batch(self, states, parts=True):
         """Like ``solve`` for a batch: every result has a leading dimension N."""
@@ -96,19 +96,20 @@ class RobotModel:
             raise ValueError('solve_batch() takes a batch (fields with a leading dimension N)')
         if data.shape[0] == 0:
             raise ValueError('solve_batch() got an empty batch')
-        self._check(data)
         n = data.shape[0]
         out = np.empty((layout.size(parts), n))
-        columns = np.ascontiguousarray(data.T)
         for start in range(0, n, _CHUNK):
             stop = min(start + _CHUNK, n)
+            columns = np.ascontiguousarray(data[start:stop].T)
+            if not self._columns_valid(columns):
+                self._check(data[start:stop], offset=start)
             check = _BatchSingularCheck(self.singular_tolerance, start)
             with np.errstate(all='ignore'):
-                flat = _evaluate(self._geo, columns[:, start:stop], parts, check)
+                flat = _evaluate(self._geo, columns, parts, check)
             block = out[:, start:stop]
             for k, value in enumerate(flat):
                 block[k] = value
-        totals = out[:layout.TOTALS]     # non-finite anywhere shows in a total
+        totals = out[:layout.TOTALS]     # a non-finite part shows in a total
         if not np.isfinite(totals).all():
             row = int(np.argmax(~np.isfinite(totals).all(0)))
             raise ValueError(f'non-finite result (input values too large) (row {row})')
@@ -164,36 +165,53 @@ class RobotModel:
     def _check_one(self, values, data):
         """``_check`` for one state's values (floats), without numpy calls when valid."""
         qx, qy, qz, qw = values[_QUAT]
-        if not (math.isfinite(sum(values))
-                and max(map(abs, values)) <= self.max_magnitude
-                and max(map(abs, _planar(values))) <= self.planar_tolerance
+        bound = self.max_magnitude
+        planar = _planar(values)
+        if not (math.isfinite(sum(values))          # NaN and inf propagate into the sum
+                and -bound <= min(values) and max(values) <= bound
+                and -self.planar_tolerance <= min(planar)
+                and max(planar) <= self.planar_tolerance
                 and abs((qx * qx + qy * qy + qz * qz + qw * qw) ** 0.5 - 1.0)
                 <= self.quaternion_tolerance):
             self._check(data[None, :])
 
-    def _check(self, data):
-        """Validate raw state rows (N, 31): magnitudes, planar motion, unit quaternion."""
+    def _columns_valid(self, columns):
+        """Whether state columns (31, n) pass ``_check``, by reductions only."""
+        lo, hi = (1.0 - self.quaternion_tolerance) ** 2, (1.0 + self.quaternion_tolerance) ** 2
+        quat = columns[_QUAT]
+        norm2 = (quat * quat).sum(0)
+        return bool(columns.max() <= self.max_magnitude
+                    and columns.min() >= -self.max_magnitude
+                    and np.abs(columns[PLANAR_COLUMNS]).max() <= self.planar_tolerance
+                    and norm2.min() >= lo and norm2.max() <= hi)
+
+    def _check(self, data, offset=0):
+        """
+        Validate raw state rows (N, 31): magnitudes, planar motion, unit quaternion.
+
+        Raises ``ValueError`` naming the field and, for a batch, the row (+ ``offset``).
+        """
         mag = np.abs(data)
         if not mag.max() <= self.max_magnitude:
             row, col = np.argwhere(~(mag <= self.max_magnitude))[0]
             value = data[row, col]
             what = 'non-finite' if not math.isfinite(value) else \
                 f'too large (|value| > {self.max_magnitude:g})'
-            raise ValueError(f'{field_of_column(col)} is {what}: {value}{_row(data, row)}')
+            raise ValueError(f'{field_of_column(col)} is {what}: {value}{_row(data, row, offset)}')
         planar = mag[:, PLANAR_COLUMNS]
         if planar.max() > self.planar_tolerance:
             row, k = np.argwhere(planar > self.planar_tolerance)[0]
             col = PLANAR_COLUMNS[k]
             raise ValueError(f'{field_of_column(col)} = {data[row, col]} is off zero: the '
                              f'platform cannot move in x or y (tolerance '
-                             f'{self.planar_tolerance:g}){_row(data, row)}')
+                             f'{self.planar_tolerance:g}){_row(data, row, offset)}')
         quat = data[:, _QUAT]
         norm = np.sqrt((quat * quat).sum(-1))
         bad = np.abs(norm - 1.0) > self.quaternion_tolerance
         if bad.any():
             row = int(np.argmax(bad))
             raise ValueError(f'orientation is not a unit quaternion: norm {norm[row]:.9g} '
-                             f'(tolerance {self.quaternion_tolerance:g}){_row(data, row)}')
+                             f'(tolerance {self.quaternion_tolerance:g}){_row(data, row, offset)}')
 
 
 class _BatchSingularCheck:
@@ -211,8 +229,8 @@ class _BatchSingularCheck:
                              f'{self.tolerance:g}, det J = {det[k]:.3g} (row {self.offset + k})')
 
 
-def _row(data, row):
-    return f' (row {row})' if data.shape[0] > 1 else ''
+def _row(data, row, offset=0):
+    return f' (row {row + offset})' if data.shape[0] > 1 or offset else ''
 
 
 def _evaluate(geo, c, parts, singular_check):
@@ -238,32 +256,46 @@ def _evaluate(geo, c, parts, singular_check):
     qddd_jerk = (c[21], r1.qddd_jerk, r2.qddd_jerk, r3.qddd_jerk)
     qddd_acc = (0.0, r1.qddd_acc, r2.qddd_acc, r3.qddd_acc)
     qddd_vel = (0.0, r1.qddd_vel, r2.qddd_vel, r3.qddd_vel)
-    wrench = ((c[25], c[26], c[27]), (c[28], c[29], c[30]))
+    wrench = (((c[25], c[26], c[27]), (c[28], c[29], c[30]))
+              if any(map(_nonzero, c[25:31])) else None)
     cells = motor_torques(geo, pose, rates, qdd_acc, qdd_vel, (vz, omega), (az, alpha),
                           wrench, parts)
     if parts:
-        tau = tuple(sum(cells[a::4]) for a in range(4))
+        tau = [sum(cells[a::4]) for a in range(4)]
     else:
-        tau, cells = cells, []
-    g = geo.transmission
-    speed = tuple(g * x for x in qd)
+        tau, cells = cells, ()
+    l1, l2, l3 = pose.limbs
     return [*q, *qd,
-            *(a + v for a, v in zip(qdd_acc, qdd_vel)),
-            *(j + a + v for j, a, v in zip(qddd_jerk, qddd_acc, qddd_vel)),
-            *tau, *(g * t for t in tau), *(t * w for t, w in zip(tau, speed)),
-            *(g * x for x in q), *speed,
-            *qdd_acc, *qdd_vel, *qddd_jerk, *qddd_acc, *qddd_vel,
-            pose.det, icond,
-            *(x for limb in pose.limbs for x in (limb.s[2],) + limb.c), *cells]
+            qdd_acc[0], r1.qdd_acc + r1.qdd_vel, r2.qdd_acc + r2.qdd_vel, r3.qdd_acc + r3.qdd_vel,
+            qddd_jerk[0], qddd_jerk[1] + qddd_acc[1] + qddd_vel[1],
+            qddd_jerk[2] + qddd_acc[2] + qddd_vel[2], qddd_jerk[3] + qddd_acc[3] + qddd_vel[3],
+            *tau, *qdd_acc, *qdd_vel, *qddd_jerk, *qddd_acc, *qddd_vel,
+            pose.det, icond, l1.s[2], *l1.c, l2.s[2], *l2.c, l3.s[2], *l3.c, *cells]
+
+
+def _nonzero(value):
+    """Whether a component (float or array) is non-zero anywhere."""
+    return bool(value.any()) if isinstance(value, np.ndarray) else value != 0.0
+
+
+class _Constants:
+    """Everything derived from the parameters alone (floats and tuples; slots: fast access)."""
+
+    __slots__ = ('outer_points', 'length', 'gravity', 'm_platform', 'platform_inertia',
+                 'platform_com', 'com_offset', 'm_plat_strut', 'mu_eu', 'k_plat', 'md_ed',
+                 'k_base', 'transmission', 'rotor_inertia')
+
+    def __init__(self, **values):
+        for name, value in values.items():
+            setattr(self, name, value)
 
 
 def _precompute(p):
-    """Everything derived from the parameters alone (floats and tuples)."""
     it_u = float(p.platform_strut_inertia[0])
     it_d = float(p.base_strut_inertia[0])
     m_u, e_u = p.platform_strut_mass, p.platform_strut_com_offset
     m_d, e_d = p.base_strut_mass, p.base_strut_com_offset
-    return SimpleNamespace(
+    return _Constants(
         outer_points=tuple((tuple(map(float, a)), tuple(map(float, b)))
                            for a, b in zip(p.platform_points[1:], p.base_points[1:])),
         length=float(np.linalg.norm(p.platform_points[1])),

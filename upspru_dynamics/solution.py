@@ -14,10 +14,10 @@ import numpy as np
 from .dynamics import BODIES, CAUSES
 
 #: Fields of four (one per actuator), in the order of the flat result array.
-FLAT = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power', 'motor_angle', 'motor_speed',
-        'qdd_acceleration', 'qdd_velocity', 'qddd_jerk', 'qddd_acceleration', 'qddd_velocity')
+FLAT = ('q', 'qd', 'qdd', 'qddd', 'tau', 'qdd_acceleration', 'qdd_velocity', 'qddd_jerk',
+        'qddd_acceleration', 'qddd_velocity')
 _DET = 4 * len(FLAT)
-#: Rows holding the totals (q .. motor_speed); any non-finite part shows in them.
+#: Rows holding the totals (q .. tau); any non-finite part shows in them.
 TOTALS = 4 * FLAT.index('qdd_acceleration')
 _JACOBIAN = _DET + 2     # rows 1..3 of J: (s_iz, c_i) for the outer limbs
 _CELLS = _JACOBIAN + 12
@@ -51,6 +51,31 @@ class Solution:
     def _field(self, k):
         view = self.flat[4 * k:4 * k + 4]
         return view.T if view.ndim == 2 else view
+
+    def _derived(self, name, make):
+        if name not in self._lazy:
+            self._lazy[name] = make()
+        return self._lazy[name]
+
+    @property
+    def force(self):
+        """Axial actuator force [N], G tau."""
+        return self._derived('force', lambda: self.transmission * self.tau)
+
+    @property
+    def power(self):
+        """Motor power [W], tau * motor_speed (= force * qd)."""
+        return self._derived('power', lambda: self.tau * self.motor_speed)
+
+    @property
+    def motor_angle(self):
+        """Motor angle [rad], G q."""
+        return self._derived('motor_angle', lambda: self.transmission * self.q)
+
+    @property
+    def motor_speed(self):
+        """Motor speed [rad/s], G qd."""
+        return self._derived('motor_speed', lambda: self.transmission * self.qd)
 
     @property
     def det_jacobian(self):
@@ -117,17 +142,17 @@ class Solution:
     @property
     def tau_parts(self):
         """Torque [N m] by body and cause: ``tau_parts[body][cause]``."""
-        return self._parts('tau', 1.0)
+        return self._parts('tau_parts', 1.0)
 
     @property
     def force_parts(self):
         """Axial force [N] by body and cause."""
-        return self._parts('force', self.transmission)
+        return self._parts('force_parts', self.transmission)
 
     @property
     def power_parts(self):
         """Power [W] by body and cause (each torque cell times motor speed)."""
-        return self._parts('power', self.motor_speed)
+        return self._parts('power_parts', self.motor_speed)
 
     @property
     def tau_by_body(self):
