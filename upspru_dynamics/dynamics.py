@@ -125,7 +125,9 @@ def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench, by_group=T
     base, plat = [], []
     for limb, rt in zip(pose.limbs, rates):
         if xdd is not None and omega is not None:
-            a, sdd = add(rt.a_acc, rt.a_vel), add(rt.sdd_acc, rt.sdd_vel)
+            (a0, a1, a2), (v0, v1, v2) = rt.a_acc, rt.a_vel
+            (d0, d1, d2), (e0, e1, e2) = rt.sdd_acc, rt.sdd_vel
+            a, sdd = (a0 + v0, a1 + v1, a2 + v2), (d0 + e0, d1 + e1, d2 + e2)
         elif xdd is not None:
             a, sdd = rt.a_acc, rt.sdd_acc
         elif omega is not None:
@@ -139,7 +141,7 @@ def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench, by_group=T
             base.append(f_base)
             plat.append(f_plat)
         else:
-            plat.append(add(f_base, f_plat))
+            plat.append((f_base[0] + f_plat[0], f_base[1] + f_plat[1], f_base[2] + f_plat[2]))
     # the central limb's platform strut translates with A0: F_z = m_u (-g - a_z)
     central = -geo.m_plat_strut * ((geo.gravity if gravity else 0.0)
                                    + (xdd[0] if xdd is not None else 0.0))

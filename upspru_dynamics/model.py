@@ -246,36 +246,34 @@ def _evaluate(geo, c, parts, singular_check):
     singular_check(pose.det, icond)
     vz, omega = c[9], (c[10], c[11], c[12])
     az, alpha = c[15], (c[16], c[17], c[18])
-    rates = [LimbRates(limb, vz, omega, az, alpha, c[21], (c[22], c[23], c[24]))
-             for limb in pose.limbs]
-    r1, r2, r3 = rates
-    q = (c[2],) + tuple(limb.q for limb in pose.limbs)
+    jz, eps = c[21], (c[22], c[23], c[24])
+    l1, l2, l3 = pose.limbs
+    rates = r1, r2, r3 = (LimbRates(l1, vz, omega, az, alpha, jz, eps),
+                          LimbRates(l2, vz, omega, az, alpha, jz, eps),
+                          LimbRates(l3, vz, omega, az, alpha, jz, eps))
+    q = (c[2], l1.q, l2.q, l3.q)
     qd = (vz, r1.qd, r2.qd, r3.qd)
     qdd_acc = (az, r1.qdd_acc, r2.qdd_acc, r3.qdd_acc)
     qdd_vel = (0.0, r1.qdd_vel, r2.qdd_vel, r3.qdd_vel)
-    qddd_jerk = (c[21], r1.qddd_jerk, r2.qddd_jerk, r3.qddd_jerk)
+    qddd_jerk = (jz, r1.qddd_jerk, r2.qddd_jerk, r3.qddd_jerk)
     qddd_acc = (0.0, r1.qddd_acc, r2.qddd_acc, r3.qddd_acc)
     qddd_vel = (0.0, r1.qddd_vel, r2.qddd_vel, r3.qddd_vel)
-    wrench = (((c[25], c[26], c[27]), (c[28], c[29], c[30]))
-              if any(map(_nonzero, c[25:31])) else None)
+    applied = c[25:31]
+    loaded = any(applied) if type(applied[0]) is float else any(x.any() for x in applied)
+    wrench = ((applied[0], applied[1], applied[2]), (applied[3], applied[4], applied[5])) \
+        if loaded else None
     cells = motor_torques(geo, pose, rates, qdd_acc, qdd_vel, (vz, omega), (az, alpha),
                           wrench, parts)
     if parts:
         tau = [sum(cells[a::4]) for a in range(4)]
     else:
         tau, cells = cells, ()
-    l1, l2, l3 = pose.limbs
     return [*q, *qd,
             qdd_acc[0], r1.qdd_acc + r1.qdd_vel, r2.qdd_acc + r2.qdd_vel, r3.qdd_acc + r3.qdd_vel,
             qddd_jerk[0], qddd_jerk[1] + qddd_acc[1] + qddd_vel[1],
             qddd_jerk[2] + qddd_acc[2] + qddd_vel[2], qddd_jerk[3] + qddd_acc[3] + qddd_vel[3],
             *tau, *qdd_acc, *qdd_vel, *qddd_jerk, *qddd_acc, *qddd_vel,
             pose.det, icond, l1.s[2], *l1.c, l2.s[2], *l2.c, l3.s[2], *l3.c, *cells]
-
-
-def _nonzero(value):
-    """Whether a component (float or array) is non-zero anywhere."""
-    return bool(value.any()) if isinstance(value, np.ndarray) else value != 0.0
 
 
 class _Constants:
