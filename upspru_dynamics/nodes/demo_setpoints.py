@@ -1,13 +1,14 @@
 """demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
 
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
-(one stamp per set, the node clock's now) at ``rate`` [Hz], looping back
+(one stamp per set, the node clock's now) at ``rate`` [Hz], paced by sleeping, looping back
 and forth over the 4 s motion (on the way back velocities change sign,
 accelerations do not). Parameters: ``rate`` (default 1000 Hz, > 0),
 ``frame_id`` (default ``base``), ``qos.depth`` (10).
 """
 
 import sys
+import time
 
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 import numpy as np
@@ -59,11 +60,37 @@ class DemoSetpoints(Node):
         self._pose_pub = self.create_publisher(PoseStamped, 'setpoint/pose', qos)
         self._twist_pub = self.create_publisher(TwistStamped, 'setpoint/twist', qos)
         self._accel_pub = self.create_publisher(AccelStamped, 'setpoint/accel', qos)
-        self.create_timer(1.0 / rate, self._tick)
+        self.period = 1.0 / rate
         self.get_logger().info(f'publishing the reference example at {rate:g} Hz on '
                                f"{self.resolve_topic_name('setpoint/pose')} and siblings")
 
-    def _tick(self):
+    def run(self, executor):
+        """Publish on an absolute schedule until shutdown; ``executor`` serves the rest.
+
+        A sleep-paced loop holds 1 kHz with far less CPU than an rclpy timer; the
+        executor (parameter services) is polled every 10 ms. After a stall of more
+        than 0.1 s the schedule restarts instead of bursting.
+        """
+        context = self.context
+        period = self.period
+        next_tick = time.monotonic()
+        next_poll = next_tick
+        while context.ok():
+            self.tick()
+            next_tick += period
+            now = time.monotonic()
+            if now >= next_poll:
+                executor.spin_once(timeout_sec=0.0)
+                next_poll = now + 0.01
+            delay = next_tick - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.1:
+                next_tick = time.monotonic()
+        raise ExternalShutdownException()
+
+    def tick(self):
+        """Publish the next setpoint of the loop, stamped now."""
         r = self._rows[self._index]
         self._index = (self._index + 1) % len(self._rows)
         stamp = self.get_clock().now().to_msg()
@@ -89,7 +116,7 @@ def main(args=None):
         node = DemoSetpoints()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        node.run(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

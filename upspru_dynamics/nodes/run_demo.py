@@ -17,10 +17,11 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.watchdog import LEVEL_NAMES
 
 _NS = 1_000_000_000
@@ -41,9 +42,12 @@ def packaged_node_yaml():
 
 
 def start(module, *ros_args):
-    """Start ``python -m upspru_dynamics.nodes.<module> --ros-args ...``."""
+    """Start ``python -m upspru_dynamics.nodes.<module> --ros-args ...`` in its own session.
+
+    Ctrl-C then reaches only this process, which stops the children in order.
+    """
     return subprocess.Popen([sys.executable, '-m', f'upspru_dynamics.nodes.{module}',
-                             '--ros-args', *ros_args])
+                             '--ros-args', *ros_args], start_new_session=True)
 
 
 def stop(proc, timeout=5.0):
@@ -68,7 +72,9 @@ class Monitor:
         self.reason = ''
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE)
-        node.create_subscription(JointState, 'actuator/command', self.on_command, qos)
+        self.command_sub = node.create_subscription(JointState, 'actuator/command',
+                                                    self.on_command, qos,
+                                                    callback_group=lean_group())
         node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
         self.last = time.monotonic()
 
@@ -96,6 +102,10 @@ class Monitor:
             print(f'commands       0 Hz   watchdog {level}: {self.reason}', flush=True)
 
 
+class _Done(Exception):
+    """End of the demo (DURATION reached, or a child exited: the message)."""
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -104,6 +114,7 @@ def main():
     """Run the demo; exit 0 on Ctrl-C, SIGTERM or after DURATION seconds."""
     duration = float(os.environ.get('DURATION', 0) or 0)
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)      # also when started with SIGINT ignored
     children = [start('dynamics_node', '--params-file', str(packaged_node_yaml())),
                 start('demo_setpoints')]
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -112,15 +123,23 @@ def main():
     try:
         monitor = Monitor(node)
         node.create_timer(1.0, monitor.report)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
         end = time.monotonic() + duration if duration > 0 else None
-        while rclpy.ok() and (end is None or time.monotonic() < end):
-            executor.spin_once(timeout_sec=0.1)
-            if any(c.poll() is not None for c in children):
-                print('a child exited early', file=sys.stderr)
-                code = 1
-                break
+
+        def watch():
+            if end is not None and time.monotonic() >= end:
+                raise _Done()
+            for child in children:
+                if child.poll() is not None:
+                    raise _Done(*(() if child.returncode == 0 else
+                                  (f'{child.args[2]} exited with {child.returncode}',)))
+
+        node.create_timer(0.1, watch)
+        spinner = LeanSpinner(node, [monitor.command_sub])
+        spinner.spin()
+    except _Done as done:
+        if done.args:
+            print(done.args[0], file=sys.stderr)
+            code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
