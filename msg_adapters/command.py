@@ -36,9 +36,13 @@ def fill_joint_state(msg, stamp, position, velocity, effort):
     """
     msg.header.stamp.sec = stamp.sec
     msg.header.stamp.nanosec = stamp.nanosec
-    np.frombuffer(msg.position, dtype=np.float64)[:] = position
-    np.frombuffer(msg.velocity, dtype=np.float64)[:] = velocity
-    np.frombuffer(msg.effort, dtype=np.float64)[:] = effort
+    for field, values in ((msg.position, position), (msg.velocity, velocity),
+                          (msg.effort, effort)):
+        if isinstance(values, (int, float)):
+            field[0] = field[1] = field[2] = field[3] = float(values)
+        else:
+            field[0], field[1], field[2], field[3] = (
+                values.tolist() if isinstance(values, np.ndarray) else values)
 
 
 def new_breakdown():

@@ -27,7 +27,6 @@ _QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
 _PLANAR = ((0, 'position.x'), (1, 'position.y'), (7, 'linear_velocity.x'),
            (8, 'linear_velocity.y'), (13, 'linear_acceleration.x'),
            (14, 'linear_acceleration.y'))
-_PLANAR_COLUMNS = np.array([c for c, _ in _PLANAR])
 
 
 @dataclass(frozen=True)
@@ -84,8 +83,8 @@ class Watchdog:
         config = replace(config or self.config, **changes)
         limits = np.asarray(config.joint_limits, dtype=float)
         self.config = config
-        self._lower = limits[:, 0].copy()
-        self._upper = limits[:, 1].copy()
+        self._lower = limits[:, 0].tolist()
+        self._upper = limits[:, 1].tolist()
 
     # ---------------------------------------------------------------- setpoints
     def screen(self, data):
@@ -94,23 +93,27 @@ class Watchdog:
         Returns None if acceptable (then the quaternion is normalised and the
         tolerated x/y offsets are zeroed), else the reason it is rejected.
         """
-        if not np.isfinite(data).all():
-            col = int(np.flatnonzero(~np.isfinite(data))[0])
-            return f'non-finite input: {_column_name(col)} = {data[col]}'
+        values = data.tolist()          # plain floats: cheaper than numpy on a few values
+        if not all(map(math.isfinite, values)):
+            col = next(c for c, v in enumerate(values) if not math.isfinite(v))
+            return f'non-finite input: {_column_name(col)} = {values[col]}'
         cfg = self.config
-        planar = data[_PLANAR_COLUMNS]
-        if (np.abs(planar) > cfg.position_tolerance).any():
-            k = int(np.flatnonzero(np.abs(planar) > cfg.position_tolerance)[0])
-            return (f'{_PLANAR[k][1]} = {planar[k]:.6g} off zero by more than '
-                    f'position_tolerance {cfg.position_tolerance:g}: the platform cannot '
-                    'move in x or y')
-        quat = data[_QUAT]
-        norm = math.sqrt(float(quat @ quat))
+        tolerance = cfg.position_tolerance
+        for col, label in _PLANAR:
+            value = values[col]
+            if value:
+                if abs(value) > tolerance:
+                    return (f'{label} = {value:.6g} off zero by more than '
+                            f'position_tolerance {tolerance:g}: the platform cannot '
+                            'move in x or y')
+                data[col] = 0.0
+        qx, qy, qz, qw = values[3:7]
+        norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= cfg.quaternion_tolerance:
             return (f'orientation quaternion norm {norm:.9g} off 1 by more than '
                     f'quaternion_tolerance {cfg.quaternion_tolerance:g}')
-        quat /= norm
-        data[_PLANAR_COLUMNS] = 0.0
+        if norm != 1.0:
+            data[_QUAT] /= norm
         return None
 
     def reject(self, reason, now=None, det_jacobian=math.nan, inverse_condition=math.nan):
@@ -136,17 +139,20 @@ class Watchdog:
         self._arrived(now)
         cfg = self.config
         icond = float(inverse_condition)
+        q = q.tolist()                  # plain floats: cheaper than numpy on 4 values
+        tau = tau.tolist()
         self.det_jacobian = float(det_jacobian)
         self.inverse_condition = icond
-        self.q_min = float(np.min(q))
-        self.q_max = float(np.max(q))
+        self.q_min = min(q)
+        self.q_max = max(q)
         if icond < cfg.error_threshold:
             self.singular_latched = True
         elif self.singular_latched and icond > cfg.clear_threshold:
             self.singular_latched = False
         error = None
-        if not (np.isfinite(q).all() and np.isfinite(qd).all() and np.isfinite(tau).all()
-                and math.isfinite(icond)):
+        lower, upper = self._lower, self._upper
+        if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qd.tolist()))
+                and all(map(math.isfinite, tau)) and math.isfinite(icond)):
             error = 'non-finite result'
         elif self.singular_latched:
             error = (f'singular: inverse condition {icond:.4g} below error_threshold '
@@ -154,33 +160,37 @@ class Watchdog:
                      f'singular (hysteresis): inverse condition {icond:.4g} not yet above '
                      f'{cfg.clear_threshold:.4g}')
         else:
-            out = (q < self._lower) | (q > self._upper)
-            if out.any():
-                i = int(np.flatnonzero(out)[0])
-                error = (f'joint {i} q = {q[i]:.6g} m outside its limits '
-                         f'[{self._lower[i]:g}, {self._upper[i]:g}]')
-            elif (np.abs(tau) > cfg.effort_limit).any():
-                i = int(np.argmax(np.abs(tau)))
-                error = (f'motor torque {i} = {tau[i]:.6g} N m above effort_limit '
-                         f'{cfg.effort_limit:g}')
+            for i in range(4):
+                if not lower[i] <= q[i] <= upper[i]:
+                    error = (f'joint {i} q = {q[i]:.6g} m outside its limits '
+                             f'[{lower[i]:g}, {upper[i]:g}]')
+                    break
+            else:
+                peak = max(map(abs, tau))
+                if peak > cfg.effort_limit:
+                    i = [abs(t) for t in tau].index(peak)
+                    error = (f'motor torque {i} = {tau[i]:.6g} N m above effort_limit '
+                             f'{cfg.effort_limit:g}')
         if error is not None:
             self.setpoints_rejected += 1
             return self._set(ERROR, error)
+        margins = [min(q[i] - lower[i], upper[i] - q[i]) for i in range(4)]
+        closest = min(margins)
+        if not (notes or icond < cfg.warn_threshold or closest <= cfg.joint_margin
+                or self._drops_pending):
+            return self._set(OK, 'OK')
         warnings = list(notes)
         if icond < cfg.warn_threshold:
             warnings.append(f'near singular: inverse condition {icond:.4g} below '
                             f'warn_threshold {cfg.warn_threshold:g}')
-        margin = np.minimum(q - self._lower, self._upper - q)
-        if (margin <= cfg.joint_margin).any():
-            i = int(np.argmin(margin))
+        if closest <= cfg.joint_margin:
+            i = margins.index(closest)
             warnings.append(f'joint {i} q = {q[i]:.6g} m within joint_margin '
                             f'{cfg.joint_margin:g} of its limits')
         if self._drops_pending:
             warnings.append(f'{self._drops_pending} partial setpoint(s) dropped by sync')
             self._drops_pending = 0
-        if warnings:
-            return self._set(WARN, '; '.join(warnings))
-        return self._set(OK, 'OK')
+        return self._set(WARN, '; '.join(warnings))
 
     def published(self):
         """Count a published command (commands are flowing)."""
