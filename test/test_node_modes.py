@@ -58,13 +58,19 @@ def test_joint_force_effort_is_the_axial_force(peer):
 
 
 def test_breakdown_rows_sum_to_the_effort(peer):
-    with peer.lock:
-        peer.breakdowns.clear()
     stamp, cmd = serve(peer, ROWS[7])
+
+    def sums_to_effort(msg):      # the breakdown has no header: find the one of this command
+        rows = np.array(msg.data).reshape(8, 4)
+        return np.allclose(rows[:4].sum(0), cmd.effort, rtol=0, atol=1e-9)
+
     end = time.monotonic() + 5.0
-    while not peer.breakdowns and time.monotonic() < end:
+    msg = None
+    while msg is None and time.monotonic() < end:
+        with peer.lock:
+            msg = next((m for m in reversed(peer.breakdowns) if sums_to_effort(m)), None)
         time.sleep(0.01)
-    msg = peer.breakdowns[-1]
+    assert msg is not None, 'no breakdown whose body rows sum to the effort'
     dims = [(d.label, d.size, d.stride) for d in msg.layout.dim]
     assert dims == [('component', 8, 32), ('actuator', 4, 4)]
     rows = np.array(msg.data).reshape(8, 4)
