@@ -322,7 +322,9 @@ class DynamicsNode(Node):
 
     def _publish_diagnostics(self):
         wd = self._watchdog
-        status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, wd.key_values())
+        values = wd.key_values()
+        values.append(('partial_sets', str(len(self._sync.pending))))   # bounded (capacity)
+        status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
 
