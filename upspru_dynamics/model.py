@@ -98,9 +98,10 @@ class RobotModel:
             raise ValueError('solve_batch() got an empty batch')
         n = data.shape[0]
         out = np.empty((layout.size(parts), n))
+        by_column = data.T if data.flags.f_contiguous else np.ascontiguousarray(data.T)
         for start in range(0, n, _CHUNK):
             stop = min(start + _CHUNK, n)
-            columns = np.ascontiguousarray(data[start:stop].T)
+            columns = by_column[:, start:stop]
             if not self._columns_valid(columns):
                 self._check(data[start:stop], offset=start)
             check = _BatchSingularCheck(self.singular_tolerance, start)

@@ -78,7 +78,7 @@ class PlatformState:
                                      f'{batch[0]} has {batch[1]}')
                 batch = (name, arr.shape[0])
         shape = (WIDTH,) if batch is None else (batch[1], WIDTH)
-        self.data = np.zeros(shape)
+        self.data = np.zeros(shape, order='F')     # a batch's columns are contiguous
         for name, arr in arrays.items():
             start, width = FIELDS[name]
             self.data[..., start:start + width] = arr
