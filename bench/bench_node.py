@@ -1,4 +1,5 @@
-"""Benchmark of dynamics_node against a bare relay, at topic level (make bench-node).
+"""
+Benchmark of dynamics_node against a bare relay, at topic level (make bench-node).
 
 This process is the driver: it publishes setpoints (the reference example,
 pose + twist + accel with one stamp = the publish time) at ``--rate`` Hz for

@@ -1,4 +1,5 @@
-"""Launch dynamics_node with a parameters file, and optionally demo_setpoints beside it.
+"""
+Launch dynamics_node with a parameters file, and optionally demo_setpoints beside it.
 
 ros2 launch upspru_dynamics dynamics.launch.py [params_file:=...] [demo:=true] [namespace:=...]
 """

@@ -1,4 +1,5 @@
-"""Conversions between ROS 2 messages and the dynamics core's types (no node logic).
+"""
+Conversions between ROS 2 messages and the dynamics core's types (no node logic).
 
 - ``setpoint``: PoseStamped / TwistStamped / AccelStamped / WrenchStamped
   into a ``PlatformState.data`` row (31,), in place.

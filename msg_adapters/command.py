@@ -1,4 +1,5 @@
-"""Core results into the node's output messages, preallocated and refilled in place.
+"""
+Core results into the node's output messages, preallocated and refilled in place.
 
 ``actuator/command`` (sensor_msgs/JointState): position q [m], velocity
 q_dot [m/s], effort motor torque [N m] or axial force [N].
@@ -30,7 +31,8 @@ def new_joint_state(names):
 
 
 def fill_joint_state(msg, stamp, position, velocity, effort):
-    """Write a command into ``msg`` (from ``new_joint_state``) in place; stamp is copied.
+    """
+    Write a command into ``msg`` (from ``new_joint_state``) in place; stamp is copied.
 
     ``position``, ``velocity``, ``effort``: (4,) arrays (or scalars to broadcast).
     """

@@ -1,4 +1,5 @@
-"""Setpoint messages into a ``PlatformState.data`` row (31,), in place (layout: state.FIELDS).
+"""
+Setpoint messages into a ``PlatformState.data`` row (31,), in place (layout: state.FIELDS).
 
 All in the base frame, SI units; orientation (x, y, z, w). Nothing is
 checked here (the watchdog does that); the jerk columns are never written.

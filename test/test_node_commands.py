@@ -1,4 +1,5 @@
-"""dynamics_node at topic level, default parameters: commands, watchdog, bad input.
+"""
+dynamics_node at topic level, default parameters: commands, watchdog, bad input.
 
 One node process (built by colcon, started as ``ros2 run`` would, with the
 installed params file, a namespace and a remap of actuator/command) serves

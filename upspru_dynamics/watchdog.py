@@ -1,4 +1,5 @@
-"""Singularity watchdog of dynamics_node: pure logic, no ROS (INTERFACE.md, node section).
+"""
+Singularity watchdog of dynamics_node: pure logic, no ROS (INTERFACE.md, node section).
 
 Levels (the values of diagnostic_msgs/DiagnosticStatus): ``OK`` 0, ``WARN`` 1,
 ``ERROR`` 2. The level applies to the setpoint just judged; stale input and
@@ -51,7 +52,8 @@ class WatchdogConfig:
 
 
 class Watchdog:
-    """Judges setpoints and holds the status the node publishes.
+    """
+    Judges setpoints and holds the status the node publishes.
 
     Counters: ``setpoints_received`` (complete setpoints judged),
     ``commands_published``, ``setpoints_rejected`` (ERROR),
@@ -88,7 +90,8 @@ class Watchdog:
 
     # ---------------------------------------------------------------- setpoints
     def screen(self, data):
-        """Check a raw state row (31,) against the node's tolerances; fix it in place.
+        """
+        Check a raw state row (31,) against the node's tolerances; fix it in place.
 
         Returns None if acceptable (then the quaternion is normalised and the
         tolerated x/y offsets are zeroed), else the reason it is rejected.
@@ -117,7 +120,8 @@ class Watchdog:
         return None
 
     def reject(self, reason, now=None, det_jacobian=math.nan, inverse_condition=math.nan):
-        """Set ERROR for the setpoint just received (no torque). True on a level change.
+        """
+        Set ERROR for the setpoint just received (no torque). True on a level change.
 
         Give the pose's singularity measures when known: a singular pose latches.
         """
@@ -131,7 +135,8 @@ class Watchdog:
         return self._set(ERROR, reason)
 
     def judge(self, q, qd, tau, det_jacobian, inverse_condition, now=None, notes=()):
-        """Level of a solved setpoint: q (4,) [m], qd (4,) [m/s], motor torques tau (4,) [N m].
+        """
+        Level of a solved setpoint: q (4,) [m], qd (4,) [m/s], motor torques tau (4,) [N m].
 
         ``notes`` are WARN reasons from outside (e.g. a twist counted as zero).
         Returns True when the level changed. Commands may flow unless ERROR.

@@ -1,4 +1,5 @@
-"""demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
+"""
+demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
 
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
 (one stamp per set, the node clock's now) at ``rate`` [Hz], paced by sleeping, looping back
@@ -65,7 +66,8 @@ class DemoSetpoints(Node):
                                f"{self.resolve_topic_name('setpoint/pose')} and siblings")
 
     def run(self, executor):
-        """Publish on an absolute schedule until shutdown; ``executor`` serves the rest.
+        """
+        Publish on an absolute schedule until shutdown; ``executor`` serves the rest.
 
         A sleep-paced loop holds 1 kHz with far less CPU than an rclpy timer; the
         executor (parameter services) is polled every 10 ms. After a stall of more

@@ -1,4 +1,5 @@
-"""dynamics_node: platform setpoints in, feedforward actuator commands out (INTERFACE.md).
+"""
+dynamics_node: platform setpoints in, feedforward actuator commands out (INTERFACE.md).
 
 Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 ``setpoint/wrench``), synchronised by ``sync_policy``; publishes
@@ -66,7 +67,8 @@ class DynamicsNode(Node):
     """Feedforward inverse dynamics with a singularity watchdog; see the module docstring."""
 
     def __init__(self, lean=False, **kwargs):
-        """Declare and validate the parameters, then create the topics.
+        """
+        Declare and validate the parameters, then create the topics.
 
         ``lean``: the setpoint subscriptions are served by ``LeanSpinner``
         (``self.realtime_subscriptions``, in serving order) instead of an executor.

@@ -1,4 +1,5 @@
-"""Process and topic harness for the node's topic-level tests and the benchmark.
+"""
+Process and topic harness for the node's topic-level tests and the benchmark.
 
 - ``install_prefix()``: ``colcon build`` of this repository into a temporary
   workspace (once per process), the install prefix of upspru_dynamics.
@@ -127,7 +128,8 @@ class NodeProcess:
 
 
 class Peer:
-    """Setpoint publisher and command / status recorder in the calling process.
+    """
+    Setpoint publisher and command / status recorder in the calling process.
 
     ``send(state_row, stamp_ns, ...)`` publishes a pose, twist and accel
     (optionally skipping some, with other frames or stamps); received

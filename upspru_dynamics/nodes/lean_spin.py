@@ -1,4 +1,5 @@
-"""A lean spin loop for the real-time subscriptions, beside a standard executor.
+"""
+A lean spin loop for the real-time subscriptions, beside a standard executor.
 
 rclpy's executors rebuild a wait set of every entity of the node (the six
 parameter services, timers, guard conditions) and wrap each callback in a

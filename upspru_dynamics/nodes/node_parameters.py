@@ -1,4 +1,5 @@
-"""The parameters of dynamics_node, declared once: name, default, description, allowed values.
+"""
+The parameters of dynamics_node, declared once: name, default, description, allowed values.
 
 ``PARAMETERS`` is the table (INTERFACE.md, node section); ``check_value`` /
 ``check_all`` validate one value / a complete set (with the cross-parameter

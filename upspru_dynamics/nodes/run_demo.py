@@ -1,4 +1,5 @@
-"""make run: dynamics_node on the packaged defaults with demo_setpoints beside it.
+"""
+make run: dynamics_node on the packaged defaults with demo_setpoints beside it.
 
 Starts both as subprocesses (``python -m upspru_dynamics.nodes.<exe>``),
 then prints about once a second the command rate [Hz], the latency from
@@ -42,7 +43,8 @@ def packaged_node_yaml():
 
 
 def start(module, *ros_args):
-    """Start ``python -m upspru_dynamics.nodes.<module> --ros-args ...`` in its own session.
+    """
+    Start ``python -m upspru_dynamics.nodes.<module> --ros-args ...`` in its own session.
 
     Ctrl-C then reaches only this process, which stops the children in order.
     """

@@ -1,4 +1,5 @@
-"""Exact-stamp synchronisation of pose, twist and accel (pure Python, no ROS).
+"""
+Exact-stamp synchronisation of pose, twist and accel (pure Python, no ROS).
 
 Stamps are integer nanoseconds (header.stamp). A set completes when all
 three slots of one stamp are filled. A partial set older than ``max_age``
