@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .state import FIELDS
+from .state import field_of_column, FIELDS
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
@@ -99,7 +99,7 @@ class Watchdog:
         values = data.tolist()          # plain floats: cheaper than numpy on a few values
         if not all(map(math.isfinite, values)):
             col = next(c for c, v in enumerate(values) if not math.isfinite(v))
-            return f'non-finite input: {_column_name(col)} = {values[col]}'
+            return f'non-finite input: {field_of_column(col)} = {values[col]}'
         cfg = self.config
         tolerance = cfg.position_tolerance
         for col, label in _PLANAR:
@@ -253,13 +253,6 @@ class Watchdog:
         self.level = level
         self.reason = reason
         return changed
-
-
-def _column_name(col):
-    for name, (start, width) in FIELDS.items():
-        if start <= col < start + width:
-            return f'{name}.{"xyzw"[col - start] if width == 4 else "xyz"[col - start]}'
-    return str(col)
 
 
 __all__ = ['ERROR', 'LEVEL_NAMES', 'OK', 'WARN', 'Watchdog', 'WatchdogConfig']
