@@ -114,7 +114,7 @@ def test_screen_quaternion_and_non_finite():
     for value in (math.nan, math.inf, -math.inf):
         data = _row()
         data[28] = value
-        assert 'external_moment.x' in wd.screen(data)
+        assert 'external_moment[x]' in wd.screen(data)
 
 
 def test_key_values_carry_the_interface_keys():
