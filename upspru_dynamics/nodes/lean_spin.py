@@ -4,9 +4,10 @@ A lean spin loop for the real-time subscriptions, beside a standard executor.
 rclpy's executors rebuild a wait set of every entity of the node (the six
 parameter services, timers, guard conditions) and wrap each callback in a
 task for every message. ``LeanSpinner`` instead waits on one reused wait
-set holding only the real-time subscriptions, drains each ready one and
-calls its callback directly, in the order given; the rest of the node
-(parameter services, the diagnostics timer) is served by a
+set holding only the real-time subscriptions, drains the ready ones round
+robin (one message of each in turn, in the order given) and calls their
+callbacks directly; the rest of the node (parameter services, the
+diagnostics timer) is served by a
 SingleThreadedExecutor polled every ``housekeeping_period`` s. All in one
 thread, so callbacks never run concurrently.
 
@@ -74,13 +75,19 @@ class LeanSpinner:
             ready = wait_set.get_ready_entities('subscription')
             if not ready:
                 continue
-            for handle, pointer, msg_type, callback in entries:
-                if pointer in ready:
-                    while True:
-                        taken = handle.take_message(msg_type, False)
-                        if taken is None:
-                            break
+            # Round robin, one message per subscription a turn: a backlog of sets
+            # (after a stall, or a burst) completes set by set in stamp order instead of
+            # piling up one topic's messages as partial sets (bounded, then dropped).
+            # Every subscription gets its turn in each round (one that had nothing may have
+            # received since), until a round takes nothing.
+            taking = True
+            while taking:
+                taking = False
+                for handle, _, msg_type, callback in entries:
+                    taken = handle.take_message(msg_type, False)
+                    if taken is not None:
                         callback(taken[0])
+                        taking = True
         raise ExternalShutdownException()
 
     def shutdown(self):
