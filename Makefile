@@ -34,5 +34,13 @@ bench: setup
 bench-node: setup
 	$(PY) bench/bench_node.py
 
+# Topic-level fuzzing of dynamics_node, >= 100,000 hostile setpoints (SEED=n replays a run).
+fuzz: setup
+	$(PY) bench/fuzz_node.py --count $${COUNT:-100000} $${SEED:+--seed $$SEED}
+
+# 10 minutes at 1 kHz: memory, loss against a bare relay, latency per minute (not in CI).
+soak: setup
+	$(PY) bench/soak_node.py
+
 clean:
 	rm -rf $(VENV) build install log .pytest_cache
