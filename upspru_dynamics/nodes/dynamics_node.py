@@ -45,7 +45,8 @@ def load_model(model_file):
     try:
         return RobotModel.from_yaml(model_file) if model_file else RobotModel.default()
     except (ValueError, OSError) as exc:
-        raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({exc}); "
+        problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
+        raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
                              f"allowed: {params.BY_NAME['model_file'].allowed}") from None
 
 
