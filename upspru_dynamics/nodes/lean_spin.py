@@ -63,32 +63,41 @@ class LeanSpinner:
             wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
         next_housekeeping = 0.0
         while context.ok():
-            now = time.monotonic()
-            if now >= next_housekeeping:
-                self.executor.spin_once(timeout_sec=0.0)
-                next_housekeeping = now + self.period
-            wait_set.clear_entities()
-            for handle, _, _, _ in entries:
-                wait_set.add_subscription(handle)
-            wait_set.add_guard_condition(self._wake)
-            wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
-            ready = wait_set.get_ready_entities('subscription')
-            if not ready:
-                continue
-            # Round robin, one message per subscription a turn: a backlog of sets
-            # (after a stall, or a burst) completes set by set in stamp order instead of
-            # piling up one topic's messages as partial sets (bounded, then dropped).
-            # Every subscription gets its turn in each round (one that had nothing may have
-            # received since), until a round takes nothing.
-            taking = True
-            while taking:
-                taking = False
-                for handle, _, msg_type, callback in entries:
-                    taken = handle.take_message(msg_type, False)
-                    if taken is not None:
-                        callback(taken[0])
-                        taking = True
+            try:
+                next_housekeeping = self._spin_once(wait_set, entries, next_housekeeping)
+            except Exception:
+                if context.ok():
+                    raise
+                break           # SIGINT / SIGTERM shut the context down mid-way (take, publish)
         raise ExternalShutdownException()
+
+    def _spin_once(self, wait_set, entries, next_housekeeping):
+        """Housekeeping when due, one wait, then serve what is ready; the next due time."""
+        now = time.monotonic()
+        if now >= next_housekeeping:
+            self.executor.spin_once(timeout_sec=0.0)
+            next_housekeeping = now + self.period
+        wait_set.clear_entities()
+        for handle, _, _, _ in entries:
+            wait_set.add_subscription(handle)
+        wait_set.add_guard_condition(self._wake)
+        wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
+        if not wait_set.get_ready_entities('subscription'):
+            return next_housekeeping
+        # Round robin, one message per subscription a turn: a backlog of sets (after a
+        # stall, or a burst) completes set by set in stamp order instead of piling up one
+        # topic's messages as partial sets (bounded, then dropped). Every subscription gets
+        # its turn in each round (one that had nothing may have received since), until a
+        # round takes nothing.
+        taking = True
+        while taking:
+            taking = False
+            for handle, _, msg_type, callback in entries:
+                taken = handle.take_message(msg_type, False)
+                if taken is not None:
+                    callback(taken[0])
+                    taking = True
+        return next_housekeeping
 
     def shutdown(self):
         """Release the executor."""
