@@ -1,4 +1,5 @@
-"""Topic-level fuzzer of dynamics_node: hostile setpoints over real DDS (make fuzz).
+"""
+Topic-level fuzzer of dynamics_node: hostile setpoints over real DDS (make fuzz).
 
 A seeded generator (the seed is printed; ``--seed`` replays a run) makes
 setpoint sets of every hostile kind: NaN, +-inf, +-1e308 and denormals in
@@ -106,7 +107,8 @@ class Oracle:
 
 # ------------------------------------------------------------------------- generator
 class Generator:
-    """Seeded source of setpoint items: ``(kind, [(topic, msg), ...], judged_stamp | None)``.
+    """
+    Seeded source of setpoint items: ``(kind, [(topic, msg), ...], judged_stamp | None)``.
 
     ``judged_stamp`` is the stamp [ns] of a complete, fresh set the node must
     judge (its expected outcome is in ``expected``), else None.
@@ -123,7 +125,7 @@ class Generator:
         self.barrier_stamp = None                     # newest stamp known to be served
         self.expected = {}                            # judged stamp -> (12,) or None
         self.good = []                                # stamps of known-good sets
-        self.kinds = {k: 0 for k in KINDS}
+        self.kinds = dict.fromkeys(KINDS, 0)
         self.sent_sets = 0
         self.previous = None                          # messages of the previous complete set
         self._field = 0                               # cycles through all 19 fields
@@ -133,7 +135,7 @@ class Generator:
 
     # ------------------------------------------------------------------ messages
     def next_stamp(self):
-        """A fresh stamp: 1 ms (+ a few us) after the previous one."""
+        """Return a fresh stamp: 1 ms (+ a few us) after the previous one."""
         self.stamp += NS_PER_S // 1000 + int(self.rng.integers(0, 50)) * 1000
         return self.stamp
 
@@ -157,7 +159,7 @@ class Generator:
 
     # --------------------------------------------------------------------- items
     def complete(self, kind, row, frames=(BASE, BASE, BASE)):
-        """A complete set at a fresh stamp, judged by the oracle."""
+        """Make a complete set at a fresh stamp, judged by the oracle."""
         stamp = self.next_stamp()
         msgs = self.messages(row, stamp, frames)
         self.expected[stamp] = self.oracle.judge(*msgs)
@@ -168,7 +170,7 @@ class Generator:
         return kind, list(enumerate(msgs)), stamp
 
     def barrier(self):
-        """A known-good set the runner waits for."""
+        """Make a known-good set the runner waits for."""
         return self.complete('good', self.good_row())
 
     def item(self):
@@ -250,7 +252,7 @@ class Generator:
         return self.complete(kind, self.good_row(), tuple(frames))
 
     def _partial(self, kind):
-        """A proper subset of a set (fresh stamps), or a set with mismatched stamps."""
+        """Make a proper subset of a set (fresh stamps), or a set with mismatched stamps."""
         rng = self.rng
         stamp = self.next_stamp()
         msgs = self.messages(self.good_row(), stamp)
@@ -267,11 +269,11 @@ class Generator:
         return kind, [(k, msgs[k]) for k in keep], None
 
     def _duplicate(self, kind):
-        """The previous complete set again, the same messages (same stamp): never judged twice."""
+        """Resend the previous complete set, the same messages (same stamp): judged once."""
         return kind, list(enumerate(self.previous)), None
 
     def _reordered(self, kind):
-        """A complete set stamped before a set already served: dropped."""
+        """Make a complete set stamped before a set already served: dropped."""
         rng = self.rng
         stamp = int(rng.integers(self.first_stamp - NS_PER_S, self.barrier_stamp + 1))
         return kind, list(enumerate(self.messages(self.good_row(), stamp))), None
@@ -292,7 +294,7 @@ def start_node(prefix, domain, namespace, workdir, extra=None):
 
 
 def final_status(peer, expected_received, timeout=10.0):
-    """The first status whose setpoints_received reaches the expected count (or the last)."""
+    """Return the first status whose setpoints_received reaches the count (or the last)."""
     def reached(status):
         value = harness.key_values(status).get('setpoints_received', '0')
         return int(value) >= expected_received
@@ -307,7 +309,8 @@ def final_status(peer, expected_received, timeout=10.0):
 
 
 def run(count, seed, peer, node, rate=5000.0, burst=(50, 400), log=None):
-    """Send ``count`` complete-or-not items through ``peer``; return the report dict.
+    """
+    Send ``count`` complete-or-not items through ``peer``; return the report dict.
 
     Items go in chunks published back to back (bursts of ``burst`` items now
     and then), paced to ``rate`` items/s on average; each chunk ends with a

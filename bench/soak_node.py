@@ -17,13 +17,12 @@ import sys
 import threading
 import time
 
-import numpy as np
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'bench'))
 
-import bench_node  # noqa: E402
+import bench_node  # noqa: E402, I100
+import numpy as np  # noqa: E402
 from upspru_dynamics.nodes import harness  # noqa: E402
 
 DOMAIN = 32
@@ -31,7 +30,7 @@ NS_PER_S = 1_000_000_000
 
 
 def rss_kib(pid):
-    """VmRSS of a process [KiB], or None once it is gone."""
+    """Return the VmRSS of a process [KiB], or None once it is gone."""
     try:
         for line in Path(f'/proc/{pid}/status').read_text().splitlines():
             if line.startswith('VmRSS:'):
@@ -64,7 +63,7 @@ class RssSampler(threading.Thread):
         self.join(2.0)
 
     def at(self, t):
-        """The sample nearest ``t`` s."""
+        """Return the sample nearest ``t`` s."""
         return min(self.samples, key=lambda s: abs(s[0] - t))[1]
 
 

@@ -118,8 +118,8 @@ class SplitProcess:
 
 
 @pytest.mark.parametrize('sig, domain', [(signal.SIGINT, 36), (signal.SIGTERM, 37)])
-def test_node_after_the_publisher_then_signal_exits_0_within_2_s(prefix, tmp_path, sig,
-                                                                   domain):
+def test_node_after_the_publisher_then_signal_exits_0_within_2_s(
+        prefix, tmp_path, sig, domain):
     ns = f'/test_faults_{sig.name.lower()}'
     demo = start(prefix, 'demo_setpoints', domain, ns, '-p', 'rate:=500.0')
     node = peer = None
@@ -188,7 +188,7 @@ class Params:
         finally:
             self.peer.node.destroy_client(client)
 
-    def set(self, *params):
+    def set_each(self, *params):
         return self.call(SetParameters, 'set_parameters', SetParameters.Request(
             parameters=[p.to_parameter_msg() for p in params])).results
 
@@ -254,7 +254,7 @@ def test_invalid_runtime_changes_are_rejected_with_the_reason_and_change_nothing
             (Parameter('effort_mode', value='volts'), 'effort_mode'),
             (Parameter('diagnostics_rate', value=-1.0), 'diagnostics_rate'),
             (Parameter('effort_limit', value=math.nan), 'effort_limit')]:
-        (result,) = served.params.set(param)
+        (result,) = served.params.set_each(param)
         assert not result.successful, param.name
         assert name in result.reason, result.reason
     result = served.params.set_atomically(Parameter('watchdog.error_threshold', value=0.008),
@@ -274,14 +274,14 @@ def test_threshold_change_takes_effect_on_the_next_setpoint(served):
     between = pose_row(0.45, yaw_for(0.006))
     cmd, status = send(served, between)
     assert cmd is not None and harness.level(status) == 1
-    (result,) = served.params.set(Parameter('watchdog.error_threshold', value=0.008))
+    (result,) = served.params.set_each(Parameter('watchdog.error_threshold', value=0.008))
     assert result.successful, result.reason
     try:
         cmd, status = send(served, between)       # now below error_threshold
         assert cmd is None and harness.level(status) == 2, status.message
         assert 'error_threshold 0.008' in status.message, status.message
     finally:
-        (result,) = served.params.set(Parameter('watchdog.error_threshold', value=0.004))
+        (result,) = served.params.set_each(Parameter('watchdog.error_threshold', value=0.004))
         assert result.successful, result.reason
     cmd, status = send(served, between)           # 0.006 > 0.004 * 1.2: served again
     assert cmd is not None and harness.level(status) == 1, status.message

@@ -1,0 +1,76 @@
+"""
+Topic-level fuzzing of dynamics_node, the short CI version (domain 33).
+
+The generator, oracle and checks are bench/fuzz_node.py's (``make fuzz``
+runs >= 100,000 items). The seed is printed; UPSPRU_FUZZ_SEED replays one.
+"""
+
+import importlib.util
+import os
+from pathlib import Path
+import time
+
+import numpy as np
+import pytest
+from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.nodes import harness
+
+DOMAIN = 33
+NS = '/test_node_fuzz'
+_spec = importlib.util.spec_from_file_location(
+    'fuzz_node', Path(__file__).resolve().parents[1] / 'bench' / 'fuzz_node.py')
+fuzz = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fuzz)
+
+
+@pytest.fixture(scope='module')
+def fuzzed(tmp_path_factory):
+    prefix = harness.install_prefix()
+    node = fuzz.start_node(prefix, DOMAIN, NS, tmp_path_factory.mktemp('fuzz'))
+    peer = None
+    try:
+        peer = harness.Peer(DOMAIN, NS, depth=fuzz.DEPTH)
+        assert peer.wait_matched(wrench=False), node.output()
+        peer.proc = node
+        yield peer
+    finally:
+        if peer is not None:
+            peer.close()
+        node.stop()
+
+
+def test_fuzz_short(fuzzed):
+    seed = int(os.environ.get('UPSPRU_FUZZ_SEED') or int.from_bytes(os.urandom(4), 'little'))
+    print(f'fuzz seed {seed} (replay: UPSPRU_FUZZ_SEED={seed})')
+    res = fuzz.run(3000, seed, fuzzed, fuzzed.proc)
+    print(fuzz.format_report(res, seed))
+    assert not res['failures'], fuzz.format_report(res, seed)
+    assert res['good'] >= 500 and res['judged'] >= 2000
+    assert res['commands_seen'] == res['served_expected'] > 0
+    assert res['node_log_bytes'] < 20_000             # rejections are logged rate-limited
+
+
+def test_a_backlog_of_complete_sets_is_served_in_full(fuzzed):
+    """500 good sets back to back (far above 1 kHz): every one served, none dropped."""
+    rows = fuzz.good_rows()
+    gen = fuzz.Generator(7, fuzz.Oracle(), rows)
+    gen.stamp = 1_750_000_000 * fuzz.NS_PER_S       # after the fuzz run's stamps
+    before = len(fuzzed.command_log)
+    stamps = []
+    for k in range(500):
+        _, msgs, stamp = gen.complete('good', rows[k % len(rows)])
+        for topic, msg in msgs:
+            fuzzed.pubs[topic].publish(msg)
+        stamps.append(stamp)
+    assert fuzzed.wait_command(stamps[-1], 20.0) is not None
+    time.sleep(0.2)
+    got = {fuzz.NS_PER_S * m.header.stamp.sec + m.header.stamp.nanosec: m
+           for m in fuzzed.command_log[before:]}
+    missing = [s for s in stamps if s not in got]
+    assert not missing, f'{len(missing)} of 500 sets not served'
+    model = RobotModel.default()
+    for k in (0, 137, 499):
+        data = np.zeros(31)
+        data[:19] = rows[k % len(rows)]
+        sol = model.solve(PlatformState.from_array(data), parts=False)
+        np.testing.assert_allclose(got[stamps[k]].effort, sol.tau, rtol=0, atol=1e-9)
