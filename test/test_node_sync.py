@@ -145,8 +145,9 @@ def test_latest_uses_the_newest_twist_and_accel(latest):
     mark = latest.status_mark()
     latest.pubs[0].publish(pose)
     assert_command(latest.wait_command(stamp), solve(ROWS[4]))
-    status = latest.wait_status(lambda s: True, start=mark)
-    assert harness.level(status) == 0, status.message
+    # the first status about this setpoint (a periodic one sent before it may report stale)
+    status = latest.wait_status(lambda s: not s.message.startswith('stale'), start=mark)
+    assert status is not None and harness.level(status) == 0, status
     stamp2 = stamp + 20 * MS                       # within max_setpoint_age: reused
     latest.send(ROWS[5], stamp2, skip=('twist', 'accel'))
     row = ROWS[5].copy()
