@@ -45,19 +45,20 @@ def strut_forces(geo, limb, a, sdd, gravity):
     if gravity:                 # on the platform strut the weight acts as an upward g of A_i
         az = az + g
     dx, dy, dz = sdd
-    ks = sx * dx + sy * dy + sz * dz
+    ks = sx * dx + sy * dy + sz * dz                 # P sdd = sdd - ks s, P a = a - ka s
     ka = sx * ax + sy * ay + sz * az
-    pdx, pdy, pdz = dx - ks * sx, dy - ks * sy, dz - ks * sz              # P sdd
     kb = -geo.k_base * iq
-    f_base = (kb * pdx, kb * pdy, kb * pdz)
+    kbs = kb * ks
+    f_base = (kb * dx - kbs * sx, kb * dy - kbs * sy, kb * dz - kbs * sz)
     if gravity:
         gs = geo.md_ed * iq * g
         f_base = (f_base[0] + gs * sz * sx, f_base[1] + gs * sz * sy,
                   f_base[2] + gs * (sz * sz - 1.0))
-    mu, c1, c2, c3 = geo.m_plat_strut, geo.mu_eu, geo.mu_eu * iq, geo.k_plat * iq
-    f_plat = (c1 * dx - mu * ax + c2 * (ax - ka * sx) - c3 * pdx,
-              c1 * dy - mu * ay + c2 * (ay - ka * sy) - c3 * pdy,
-              c1 * dz - mu * az + c2 * (az - ka * sz) - c3 * pdz)
+    # f_plat = m_u e_u sdd - m_u a + (m_u e_u / q) P a - (K_u / q) P sdd, regrouped
+    c2, c3 = geo.mu_eu * iq, geo.k_plat * iq
+    cd, ca, cs = geo.mu_eu - c3, c2 - geo.m_plat_strut, c3 * ks - c2 * ka
+    f_plat = (cd * dx + ca * ax + cs * sx, cd * dy + ca * ay + cs * sy,
+              cd * dz + ca * az + cs * sz)
     return f_base, f_plat
 
 

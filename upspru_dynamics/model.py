@@ -6,8 +6,10 @@ overhead); ``solve_batch`` runs the same formulas on contiguous (N,) arrays,
 in cache-sized chunks. Both fill the flat result layout of ``solution``.
 """
 
+from concurrent.futures import ThreadPoolExecutor
 import math
 import operator
+import os
 
 import numpy as np
 
@@ -21,7 +23,25 @@ from .state import field_of_column, FIELDS, PLANAR_COLUMNS, WIDTH
 _QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
 _ACC = FIELDS['linear_acceleration'][0]
 _planar = operator.itemgetter(*PLANAR_COLUMNS)
-_CHUNK = 8192   # batch rows per pass: the working set stays in cache (measured best)
+_CHUNK = 12288  # batch rows per pass: the working set stays in cache (measured best)
+_MAX_WORKERS = 4
+_pools = {}
+
+
+def _thread_pool(workers):
+    """Shared pool of ``workers`` threads (None: default), or None to stay in this thread."""
+    if workers is None:
+        workers = min(_MAX_WORKERS, os.cpu_count() or 1)
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f'workers must be a positive integer, got {workers!r}')
+    if workers == 1:
+        return None
+    if workers not in _pools:
+        _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix='upspru_batch')
+    return _pools[workers]
+
+
+os.register_at_fork(after_in_child=_pools.clear)     # a forked child has no pool threads
 
 
 class RobotModel:
@@ -89,8 +109,14 @@ class RobotModel:
         return Solution(np.fromiter(flat, float, len(flat)), self._geo.transmission, parts,
                         self.joint_limits)
 
-    def solve_batch(self, states, parts=True):
-        """Like ``solve`` for a batch: every result has a leading dimension N."""
+    def solve_batch(self, states, parts=True, workers=None):
+        """
+        Like ``solve`` for a batch: every result has a leading dimension N.
+
+        Chunks of rows are solved on ``workers`` threads (default: up to 4, as
+        many as the machine has cores; 1: in the calling thread). numpy releases
+        the GIL inside each array operation, so the chunks overlap.
+        """
         data = states.data
         if data.ndim != 2:
             raise ValueError('solve_batch() takes a batch (fields with a leading dimension N)')
@@ -99,7 +125,8 @@ class RobotModel:
         n = data.shape[0]
         out = np.empty((layout.size(parts), n))
         by_column = data.T if data.flags.f_contiguous else np.ascontiguousarray(data.T)
-        for start in range(0, n, _CHUNK):
+
+        def solve_chunk(start):
             stop = min(start + _CHUNK, n)
             columns = by_column[:, start:stop]
             if not self._columns_valid(columns):
@@ -110,10 +137,19 @@ class RobotModel:
             block = out[:, start:stop]
             for k, value in enumerate(flat):
                 block[k] = value
-        totals = out[:layout.TOTALS]     # a non-finite part shows in a total
-        if not np.isfinite(totals).all():
-            row = int(np.argmax(~np.isfinite(totals).all(0)))
-            raise ValueError(f'non-finite result (input values too large) (row {row})')
+            totals = block[:layout.TOTALS]      # a non-finite part shows in a total
+            if not np.isfinite(totals).all():
+                row = start + int(np.argmax(~np.isfinite(totals).all(0)))
+                raise ValueError(f'non-finite result (input values too large) (row {row})')
+
+        starts = range(0, n, _CHUNK)
+        pool = _thread_pool(workers) if len(starts) > 1 else None
+        if pool is None:
+            for start in starts:
+                solve_chunk(start)
+        else:
+            for job in [pool.submit(solve_chunk, start) for start in starts]:
+                job.result()              # in row order: the first bad row is the one named
         return Solution(out, self._geo.transmission, parts, self.joint_limits)
 
     def inertia_matrix(self, state):
