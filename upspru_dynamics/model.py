@@ -226,29 +226,33 @@ class RobotModel:
         """
         Validate raw state rows (N, 31): magnitudes, planar motion, unit quaternion.
 
-        Raises ``ValueError`` naming the field and, for a batch, the row (+ ``offset``).
+        Raises ``ValueError`` for the first bad row, naming the field and, for a
+        batch, the row (+ ``offset``).
         """
         mag = np.abs(data)
-        if not mag.max() <= self.max_magnitude:
-            row, col = np.argwhere(~(mag <= self.max_magnitude))[0]
+        too_big = ~(mag <= self.max_magnitude)             # NaN too
+        planar = mag[:, PLANAR_COLUMNS] > self.planar_tolerance
+        quat = data[:, _QUAT]
+        norm = np.sqrt((quat * quat).sum(-1))
+        off_unit = ~(np.abs(norm - 1.0) <= self.quaternion_tolerance)
+        bad = too_big.any(1) | planar.any(1) | off_unit
+        if not bad.any():
+            return
+        row = int(np.argmax(bad))
+        where = _row(data, row, offset)
+        if too_big[row].any():
+            col = int(np.argmax(too_big[row]))
             value = data[row, col]
             what = 'non-finite' if not math.isfinite(value) else \
                 f'too large (|value| > {self.max_magnitude:g})'
-            raise ValueError(f'{field_of_column(col)} is {what}: {value}{_row(data, row, offset)}')
-        planar = mag[:, PLANAR_COLUMNS]
-        if planar.max() > self.planar_tolerance:
-            row, k = np.argwhere(planar > self.planar_tolerance)[0]
-            col = PLANAR_COLUMNS[k]
+            raise ValueError(f'{field_of_column(col)} is {what}: {value}{where}')
+        if planar[row].any():
+            col = PLANAR_COLUMNS[int(np.argmax(planar[row]))]
             raise ValueError(f'{field_of_column(col)} = {data[row, col]} is off zero: the '
                              f'platform cannot move in x or y (tolerance '
-                             f'{self.planar_tolerance:g}){_row(data, row, offset)}')
-        quat = data[:, _QUAT]
-        norm = np.sqrt((quat * quat).sum(-1))
-        bad = np.abs(norm - 1.0) > self.quaternion_tolerance
-        if bad.any():
-            row = int(np.argmax(bad))
-            raise ValueError(f'orientation is not a unit quaternion: norm {norm[row]:.9g} '
-                             f'(tolerance {self.quaternion_tolerance:g}){_row(data, row, offset)}')
+                             f'{self.planar_tolerance:g}){where}')
+        raise ValueError(f'orientation is not a unit quaternion: norm {norm[row]:.9g} '
+                         f'(tolerance {self.quaternion_tolerance:g}){where}')
 
 
 class _BatchSingularCheck:

@@ -1,0 +1,55 @@
+"""solve_batch across chunks and threads: the same numbers, errors naming the right row."""
+
+import numpy as np
+import pytest
+from upspru_dynamics import model as model_module, PlatformState, RobotModel
+from upspru_dynamics.trajectory import reference_example
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return RobotModel.default()
+
+
+@pytest.fixture(scope='module')
+def motion_states():
+    """2.5 chunks of the reference example (rows differ, so a mix-up would show)."""
+    n = int(2.5 * model_module._CHUNK)
+    return reference_example()(np.linspace(0.0, 4.0, n))
+
+
+def test_threads_and_one_thread_agree_with_solve(robot, motion_states):
+    threaded = robot.solve_batch(motion_states)
+    serial = robot.solve_batch(motion_states, workers=1)
+    assert np.array_equal(threaded.flat, serial.flat)
+    for row in (0, model_module._CHUNK - 1, model_module._CHUNK, len(motion_states) - 1):
+        one = robot.solve(motion_states[row])
+        np.testing.assert_allclose(threaded.tau[row], one.tau, rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(threaded.q[row], one.q, rtol=1e-15)
+        np.testing.assert_allclose(threaded.inverse_condition[row], one.inverse_condition,
+                                   rtol=1e-13)
+
+
+def test_column_major_and_row_major_batches_agree(robot, motion_states):
+    row_major = PlatformState.from_array(np.ascontiguousarray(motion_states.data))
+    assert np.array_equal(robot.solve_batch(row_major).flat,
+                          robot.solve_batch(motion_states).flat)
+
+
+@pytest.mark.parametrize('workers', [1, 2])
+def test_the_first_bad_row_is_named_whatever_the_chunk(robot, motion_states, workers):
+    data = motion_states.data.copy(order='F')
+    late = 2 * model_module._CHUNK + 7
+    data[late, 0] = 0.01                            # x of A0: infeasible
+    data[late + 1, 9] = np.nan
+    with pytest.raises(ValueError, match=rf'position\[x\].*row {late}\)'):
+        robot.solve_batch(PlatformState.from_array(data), workers=workers)
+    data[model_module._CHUNK + 3, 3:7] = (0.0, 0.0, 0.0, 1.0)     # home pose: singular
+    with pytest.raises(ValueError, match=rf'singular.*row {model_module._CHUNK + 3}\)'):
+        robot.solve_batch(PlatformState.from_array(data), workers=workers)
+
+
+@pytest.mark.parametrize('workers', [0, -1, 1.5, 'two'])
+def test_workers_must_be_a_positive_integer(robot, motion_states, workers):
+    with pytest.raises(ValueError, match='workers'):
+        robot.solve_batch(motion_states, workers=workers)
