@@ -38,6 +38,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from msg_adapters import fill_setpoint  # noqa: E402, I100
 from upspru_dynamics import PlatformState, RobotModel  # noqa: E402
 from upspru_dynamics.nodes import harness  # noqa: E402
 from upspru_dynamics.trajectory import euler_to_quaternion, reference_example  # noqa: E402
@@ -145,13 +146,7 @@ class Generator:
         for msg, frame in zip((pose, twist, accel), frames):
             msg.header.frame_id = frame
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), NS_PER_S)
-        r = [float(v) for v in row]
-        p, o = pose.pose.position, pose.pose.orientation
-        p.x, p.y, p.z, o.x, o.y, o.z, o.w = r[0:7]
-        v, w = twist.twist.linear, twist.twist.angular
-        v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
-        a, e = accel.accel.linear, accel.accel.angular
-        a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+        fill_setpoint(row, pose, twist, accel)
         return pose, twist, accel
 
     def good_row(self):

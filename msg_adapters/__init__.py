@@ -2,7 +2,8 @@
 Conversions between ROS 2 messages and the dynamics core's types (no node logic).
 
 - ``setpoint``: PoseStamped / TwistStamped / AccelStamped / WrenchStamped
-  into a ``PlatformState.data`` row (31,), in place.
+  into a ``PlatformState.data`` row (31,), in place, and a row back into
+  setpoint messages (``fill_setpoint``, for publishers).
 - ``command``: results into sensor_msgs/JointState and the effort
   breakdown std_msgs/Float64MultiArray (preallocated, refilled in place).
 - ``diagnostics``: the watchdog's status into diagnostic_msgs/DiagnosticStatus.
@@ -11,9 +12,9 @@ Conversions between ROS 2 messages and the dynamics core's types (no node logic)
 from .command import (BREAKDOWN_ROWS, fill_breakdown, fill_joint_state, new_breakdown,
                       new_joint_state)
 from .diagnostics import diagnostic_array, watchdog_status
-from .setpoint import (accel_into, pose_into, stamp_ns, twist_into, wrench_into,
-                       zero_accel, zero_twist)
+from .setpoint import (accel_into, fill_setpoint, pose_into, stamp_ns, twist_into,
+                       wrench_into, zero_accel, zero_twist)
 
-__all__ = ['BREAKDOWN_ROWS', 'accel_into', 'diagnostic_array', 'fill_breakdown',
+__all__ = ['BREAKDOWN_ROWS', 'accel_into', 'diagnostic_array', 'fill_breakdown', 'fill_setpoint',
            'fill_joint_state', 'new_breakdown', 'new_joint_state', 'pose_into', 'stamp_ns',
            'twist_into', 'watchdog_status', 'wrench_into', 'zero_accel', 'zero_twist']

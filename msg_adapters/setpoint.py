@@ -62,6 +62,22 @@ def wrench_into(msg, data):
     data[30] = m.z
 
 
+def fill_setpoint(row, pose, twist, accel):
+    """
+    Write a state row (its pose, twist and accel columns) into the three messages.
+
+    The inverse of ``pose_into``, ``twist_into`` and ``accel_into``, for
+    publishers of setpoints; headers are left to the caller.
+    """
+    r = [float(v) for v in row[:19]]
+    p, o = pose.pose.position, pose.pose.orientation
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = r[0:7]
+    v, w = twist.twist.linear, twist.twist.angular
+    v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
+    a, e = accel.accel.linear, accel.accel.angular
+    a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+
+
 def zero_twist(data):
     """Velocity and angular velocity to zero."""
     data[7:13] = 0.0

@@ -13,6 +13,17 @@ def _vec(v, values):
     v.x, v.y, v.z = (float(x) for x in values)
 
 
+def test_fill_setpoint_is_the_inverse_of_the_into_functions():
+    row = np.arange(1.0, 32.0)
+    msgs = geometry_msgs.PoseStamped(), geometry_msgs.TwistStamped(), geometry_msgs.AccelStamped()
+    adapt.fill_setpoint(row, *msgs)
+    data = np.zeros(31)
+    for into, msg in zip((adapt.pose_into, adapt.twist_into, adapt.accel_into), msgs):
+        into(msg, data)
+    assert data[:19].tolist() == row[:19].tolist()
+    assert not data[19:].any()                  # jerk and wrench are not setpoint fields
+
+
 def test_setpoints_fill_the_state_layout():
     pose, twist = geometry_msgs.PoseStamped(), geometry_msgs.TwistStamped()
     accel, wrench = geometry_msgs.AccelStamped(), geometry_msgs.WrenchStamped()

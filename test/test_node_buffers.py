@@ -41,16 +41,8 @@ def peer(tmp_path_factory):
     proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
                                 '--params-file', params, '-r', f'__ns:={NS}'],
                                env=harness.ros_env(DOMAIN, prefix))
-    client = None
-    try:
-        client = harness.Peer(DOMAIN, NS, depth=1000)
-        assert client.wait_matched(wrench=False), proc.output()
-        client.proc = proc
+    with harness.peer_of(proc, DOMAIN, NS, wrench=False, depth=1000) as client:
         yield client
-    finally:
-        if client is not None:
-            client.close()
-        proc.stop()
 
 
 def assert_served(peer, row):

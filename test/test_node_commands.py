@@ -16,7 +16,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.nodes import harness
-from upspru_dynamics.trajectory import euler_to_quaternion, reference_example
+from upspru_dynamics.trajectory import reference_example
 
 DOMAIN = 11
 NS = '/test_node_commands'
@@ -38,16 +38,8 @@ def peer():
     proc = harness.NodeProcess([exe, '--ros-args', '--params-file', params,
                                 '-r', f'__ns:={NS}', '-r', 'actuator/command:=command_out'],
                                env=harness.ros_env(DOMAIN, prefix))
-    client = None
-    try:
-        client = harness.Peer(DOMAIN, NS, command_topic='command_out')
-        assert client.wait_matched(), proc.output()
-        client.proc = proc
+    with harness.peer_of(proc, DOMAIN, NS, command_topic='command_out') as client:
         yield client
-    finally:
-        if client is not None:
-            client.close()
-        proc.stop()
 
 
 def expected(row):
@@ -89,26 +81,6 @@ def assert_rejected(peer, row, reason=None, send=None):
     assert_served(peer, ROWS[20])
     assert stamp not in peer.commands
     return status
-
-
-def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
-    row = np.zeros(31)
-    row[2] = z
-    row[3:7] = euler_to_quaternion(math.radians(roll_deg), math.radians(pitch_deg),
-                                   math.radians(yaw_deg))
-    return row
-
-
-def yaw_for(icond, z=0.45):
-    """Yaw [deg] at which a level platform at z has the inverse condition ``icond``."""
-    lo, hi = 0.0, 30.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if MODEL.singularity((0, 0, z), pose_row(z, mid)[3:7])[1] < icond:
-            lo = mid
-        else:
-            hi = mid
-    return hi
 
 
 # ------------------------------------------------------------------------ commands
@@ -217,14 +189,14 @@ def test_non_finite_and_huge_values_in_the_wrench(peer, column):
 
 # ------------------------------------------------------------------------ watchdog
 def test_home_pose_is_singular(peer):
-    status = assert_rejected(peer, pose_row(0.45, 0.0), 'singular')
+    status = assert_rejected(peer, harness.pose_row(0.45, 0.0), 'singular')
     assert float(harness.key_values(status)['inverse_condition']) < 1e-6
 
 
 def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
     def level_after(icond):
         """Send a level pose of inverse condition ~icond: its command (or None) and status."""
-        row = pose_row(0.45, yaw_for(icond))
+        row = harness.pose_row(0.45, harness.yaw_for(MODEL, icond))
         actual = MODEL.singularity(row[0:3], row[3:7])[1]
 
         def judged(status):
@@ -238,7 +210,7 @@ def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
         assert status is not None
         return peer.wait_command(stamp, 0.2 if harness.level(status) == 2 else 5.0), status
 
-    assert_served(peer, pose_row(0.45, yaw_for(0.03)))
+    assert_served(peer, harness.pose_row(0.45, harness.yaw_for(MODEL, 0.03)))
     cmd, status = level_after(0.007)
     assert cmd is not None and harness.level(status) == 1 and 'near singular' in status.message
     cmd, status = level_after(0.003)
@@ -252,12 +224,12 @@ def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
 
 
 def test_joint_beyond_its_limit(peer):
-    assert_rejected(peer, pose_row(0.60, 10.0), 'joint 0')
+    assert_rejected(peer, harness.pose_row(0.60, 10.0), 'joint 0')
 
 
 def test_joint_within_the_margin_warns(peer):
     mark = peer.status_mark()
-    stamp, cmd = serve(peer, pose_row(0.577, 10.0))
+    stamp, cmd = serve(peer, harness.pose_row(0.577, 10.0))
     assert cmd is not None
     status = peer.wait_status(lambda s: harness.level(s) == 1, start=mark)
     assert 'joint_margin' in status.message

@@ -21,7 +21,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from rclpy.parameter import Parameter, parameter_value_to_python
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.nodes import harness
-from upspru_dynamics.trajectory import euler_to_quaternion, reference_example
+from upspru_dynamics.trajectory import reference_example
 import yaml
 
 MODEL = RobotModel.default()
@@ -153,23 +153,6 @@ def test_node_after_the_publisher_then_signal_exits_0_within_2_s(
 
 
 # ------------------------------------------------------------ run-time parameters
-def pose_row(z, yaw_deg):
-    row = np.zeros(31)
-    row[2] = z
-    row[3:7] = euler_to_quaternion(0.0, 0.0, math.radians(yaw_deg))
-    return row
-
-
-def yaw_for(icond, z=0.45):
-    """Yaw [deg] at which a level platform at z has the inverse condition ``icond``."""
-    lo, hi = 0.0, 30.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if MODEL.singularity((0, 0, z), pose_row(z, mid)[3:7])[1] < icond:
-            lo = mid
-        else:
-            hi = mid
-    return hi
 
 
 class Params:
@@ -245,7 +228,8 @@ def expected(row):
 
 
 def test_invalid_runtime_changes_are_rejected_with_the_reason_and_change_nothing(served):
-    between = pose_row(0.45, yaw_for(0.006))      # between error 0.004 and warn 0.01
+    # between error 0.004 and warn 0.01
+    between = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.006))
     cmd, status = send(served, between)
     assert cmd is not None and harness.level(status) == 1
     for param, name in [
@@ -271,7 +255,7 @@ def test_invalid_runtime_changes_are_rejected_with_the_reason_and_change_nothing
 
 
 def test_threshold_change_takes_effect_on_the_next_setpoint(served):
-    between = pose_row(0.45, yaw_for(0.006))
+    between = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.006))
     cmd, status = send(served, between)
     assert cmd is not None and harness.level(status) == 1
     (result,) = served.params.set_each(Parameter('watchdog.error_threshold', value=0.008))

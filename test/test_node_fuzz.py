@@ -27,16 +27,8 @@ _spec.loader.exec_module(fuzz)
 def fuzzed(tmp_path_factory):
     prefix = harness.install_prefix()
     node = fuzz.start_node(prefix, DOMAIN, NS, tmp_path_factory.mktemp('fuzz'))
-    peer = None
-    try:
-        peer = harness.Peer(DOMAIN, NS, depth=fuzz.DEPTH)
-        assert peer.wait_matched(wrench=False), node.output()
-        peer.proc = node
+    with harness.peer_of(node, DOMAIN, NS, wrench=False, depth=fuzz.DEPTH) as peer:
         yield peer
-    finally:
-        if peer is not None:
-            peer.close()
-        node.stop()
 
 
 def test_fuzz_short(fuzzed):

@@ -12,6 +12,7 @@ import sys
 import time
 
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
+import msg_adapters as adapt
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -98,13 +99,7 @@ class DemoSetpoints(Node):
         stamp = self.get_clock().now().to_msg()
         pose, twist, accel = self._pose, self._twist, self._accel
         pose.header.stamp = twist.header.stamp = accel.header.stamp = stamp
-        p, o = pose.pose.position, pose.pose.orientation
-        p.x, p.y, p.z = r[0], r[1], r[2]
-        o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
-        v, w = twist.twist.linear, twist.twist.angular
-        v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
-        a, e = accel.accel.linear, accel.accel.angular
-        a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+        adapt.fill_setpoint(r, pose, twist, accel)
         self._pose_pub.publish(pose)
         self._twist_pub.publish(twist)
         self._accel_pub.publish(accel)

@@ -13,6 +13,7 @@ Process and topic harness for the node's topic-level tests and the benchmark.
 """
 
 import atexit
+from contextlib import contextmanager
 import functools
 import os
 from pathlib import Path
@@ -222,13 +223,8 @@ class Peer:
         for msg in (pose, twist, accel):
             msg.header.frame_id = frame
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), _NS)
-        r = [float(v) for v in row]
-        p, o = pose.pose.position, pose.pose.orientation
-        p.x, p.y, p.z, o.x, o.y, o.z, o.w = r[0:7]
-        v, w = twist.twist.linear, twist.twist.angular
-        v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
-        a, e = accel.accel.linear, accel.accel.angular
-        a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+        from msg_adapters import fill_setpoint
+        fill_setpoint(row, pose, twist, accel)
         return pose, twist, accel
 
     def send(self, row, stamp_ns, frames=('base', 'base', 'base'), stamps=None,
@@ -291,6 +287,48 @@ class Peer:
         """Return the index of the next status to arrive (for ``wait_status(start=...)``)."""
         with self.lock:
             return len(self.statuses)
+
+
+@contextmanager
+def peer_of(proc, domain_id, namespace, wrench=True, **peer_options):
+    """
+    Yield a ``Peer`` matched with the node process ``proc``; close both on exit.
+
+    ``peer.proc`` is the process; ``wrench``: wait for the wrench subscription too.
+    """
+    peer = None
+    try:
+        peer = Peer(domain_id, namespace, **peer_options)
+        assert peer.wait_matched(wrench=wrench), proc.output()
+        peer.proc = proc
+        yield peer
+    finally:
+        if peer is not None:
+            peer.close()
+        proc.stop()
+
+
+def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
+    """Return a state row (31,) at rest: A0 at height z [m], R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    import numpy as np
+    from upspru_dynamics.trajectory import euler_to_quaternion
+    row = np.zeros(31)
+    row[2] = z
+    row[3:7] = euler_to_quaternion(np.radians(roll_deg), np.radians(pitch_deg),
+                                   np.radians(yaw_deg))
+    return row
+
+
+def yaw_for(model, icond, z=0.45):
+    """Return the yaw [deg] at which a level platform at z has the inverse condition icond."""
+    lo, hi = 0.0, 30.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if model.singularity((0, 0, z), pose_row(z, mid)[3:7])[1] < icond:
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def key_values(status):
