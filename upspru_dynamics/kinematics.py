@@ -1,8 +1,8 @@
 """
 Inverse kinematics of the 3UPS-PRU robot (MODEL.md sections 3 and 4).
 
-Written on components (``vec3``): each value is a float (one state) or an
-(N,) array (a batch). The loop over the three outer limbs runs in Python:
+Written out on components: each value is a float (one state) or an (N,)
+array (a batch), see ``vec3``. The loop over the three outer limbs runs in Python:
 with floats it costs less than one numpy call, with arrays each step
 covers the whole batch.
 
