@@ -233,7 +233,8 @@ class RobotModel:
         too_big = ~(mag <= self.max_magnitude)             # NaN too
         planar = mag[:, PLANAR_COLUMNS] > self.planar_tolerance
         quat = data[:, _QUAT]
-        norm = np.sqrt((quat * quat).sum(-1))
+        with np.errstate(over='ignore', invalid='ignore'):     # huge values: reported above
+            norm = np.sqrt((quat * quat).sum(-1))
         off_unit = ~(np.abs(norm - 1.0) <= self.quaternion_tolerance)
         bad = too_big.any(1) | planar.any(1) | off_unit
         if not bad.any():
