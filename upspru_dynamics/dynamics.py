@@ -19,14 +19,16 @@ BODIES = ('platform', 'platform_strut', 'base_strut', 'rotor')
 CAUSES = ('acceleration', 'velocity', 'gravity', 'external')
 
 
-def strut_forces(geo, limb, a, sdd, gravity):
+def strut_forces(geo, limb, a, sdd, ka, ks, gravity):
     """
     Reduce a limb's base and platform strut (inertia, weight) to forces at A_i.
 
     ``a`` acceleration of A_i and ``sdd`` of the axis s_i (both None: zero),
-    ``gravity`` whether the weights act. Base strut: F = m_d (g - e_d sdd),
-    N = -It_d s x sdd; platform strut: F = m_u (g - a + e_u sdd), N = -It_u s x sdd.
-    With P = E - s s^T and K_d, K_u the struts' inertias about b_i and A_i:
+    with their axial components ``ka`` = s . a and ``ks`` = s . sdd (known from
+    the kinematics); ``gravity`` whether the weights act. Base strut:
+    F = m_d (g - e_d sdd), N = -It_d s x sdd; platform strut: F = m_u (g - a +
+    e_u sdd), N = -It_u s x sdd. With P = E - s s^T and K_d, K_u the struts'
+    inertias about b_i and A_i:
     f_base = (m_d e_d P g - K_d P sdd) / q,
     f_plat = m_u (g - a + e_u sdd) - (m_u e_u (P g - P a) + K_u P sdd) / q.
     Returns (f_base, f_plat); call with something non-zero.
@@ -44,9 +46,8 @@ def strut_forces(geo, limb, a, sdd, gravity):
     ax, ay, az = a
     if gravity:                 # on the platform strut the weight acts as an upward g of A_i
         az = az + g
-    dx, dy, dz = sdd
-    ks = sx * dx + sy * dy + sz * dz                 # P sdd = sdd - ks s, P a = a - ka s
-    ka = sx * ax + sy * ay + sz * az
+        ka = ka + sz * g
+    dx, dy, dz = sdd                                 # P sdd = sdd - ks s, P a = a - ka s
     kb = -geo.k_base * iq
     kbs = kb * ks
     f_base = (kb * dx - kbs * sx, kb * dy - kbs * sy, kb * dz - kbs * sz)
@@ -129,15 +130,16 @@ def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench, by_group=T
             (a0, a1, a2), (v0, v1, v2) = rt.a_acc, rt.a_vel
             (d0, d1, d2), (e0, e1, e2) = rt.sdd_acc, rt.sdd_vel
             a, sdd = (a0 + v0, a1 + v1, a2 + v2), (d0 + e0, d1 + e1, d2 + e2)
-        elif xdd is not None:
-            a, sdd = rt.a_acc, rt.sdd_acc
+            ka, ks = rt.qdd_acc + rt.a_vel_axial, rt.sdd_vel_axial
+        elif xdd is not None:                        # s . sdd|acc = 0, s . a|acc = qdd|acc
+            a, sdd, ka, ks = rt.a_acc, rt.sdd_acc, rt.qdd_acc, 0.0
         elif omega is not None:
-            a, sdd = rt.a_vel, rt.sdd_vel
+            a, sdd, ka, ks = rt.a_vel, rt.sdd_vel, rt.a_vel_axial, rt.sdd_vel_axial
         elif gravity:
-            a = sdd = None
+            a = sdd = ka = ks = None
         else:
             break
-        f_base, f_plat = strut_forces(geo, limb, a, sdd, gravity)
+        f_base, f_plat = strut_forces(geo, limb, a, sdd, ka, ks, gravity)
         if by_group:
             base.append(f_base)
             plat.append(f_plat)

@@ -122,10 +122,11 @@ class LimbRates:
     Written out in components: this is the innermost hot path.
     """
 
-    __slots__ = ('qd', 'a_acc', 'a_vel', 'sdd_acc', 'sdd_vel',
+    __slots__ = ('qd', 'a_acc', 'a_vel', 'sdd_acc', 'sdd_vel', 'a_vel_axial', 'sdd_vel_axial',
                  'qdd_acc', 'qdd_vel', 'qddd_jerk', 'qddd_acc', 'qddd_vel')
 
-    def __init__(self, limb, vz, omega, az, alpha, jz, eps):
+    def __init__(self, limb, vz, omega, omega_sq, az, alpha, jz, eps):
+        """Rates for xd = (vz, omega), |omega|^2, xdd = (az, alpha), xddd = (jz, eps)."""
         rx, ry, rz = limb.r
         sx, sy, sz = limb.s
         q, iq = limb.q, limb.inv_q
@@ -143,24 +144,26 @@ class LimbRates:
         avx, avy, avz = wy * wrz - wz * wry, wz * wrx - wx * wrz, wx * wry - wy * wrx
         self.a_acc = (arx, ary, aaz)
         self.a_vel = (avx, avy, avz)
-        self.qdd_acc = qdd_a = sx * arx + sy * ary + sz * aaz
-        self.qdd_vel = qdd_v = sx * avx + sy * avy + sz * avz + q * sd2
-        # sdd|acc = (a|acc - qdd|acc s) / q ; sdd|vel = (a|vel - qdd|vel s - 2 qd sdot) / q
+        self.qdd_acc = qdd_a = sx * arx + sy * ary + sz * aaz          # also s . a|acc
+        self.a_vel_axial = ka_v = sx * avx + sy * avy + sz * avz       # s . a|vel
+        self.qdd_vel = qdd_v = ka_v + q * sd2
+        # sdd|acc = (a|acc - qdd|acc s) / q, normal to s;
+        # sdd|vel = (a|vel - qdd|vel s - 2 qd sdot) / q, with s . sdd|vel = -|sdot|^2
         self.sdd_acc = sa = ((arx - qdd_a * sx) * iq, (ary - qdd_a * sy) * iq,
                              (aaz - qdd_a * sz) * iq)
         t = 2.0 * qd
         self.sdd_vel = sv = ((avx - qdd_v * sx - t * sdx) * iq, (avy - qdd_v * sy - t * sdy) * iq,
                              (avz - qdd_v * sz - t * sdz) * iq)
+        self.sdd_vel_axial = -sd2
         # jerk of A_i: j_z z + ddw x r [jerk], 2 dw x (w x r) + w x (dw x r) [acc],
-        # w x (w x (w x r)) [vel]
+        # w x (w x (w x r)) = -|w|^2 w x r [vel]; s . (ddw x r) = ddw . c
         ex, ey, ez = eps
-        self.qddd_jerk = (sx * (ey * rz - ez * ry) + sy * (ez * rx - ex * rz)
-                          + sz * (ex * ry - ey * rx + jz))
+        cx, cy, cz = limb.c
+        self.qddd_jerk = ex * cx + ey * cy + ez * cz + sz * jz
         jax = 2.0 * (uy * wrz - uz * wry) + wy * arz - wz * ary
         jay = 2.0 * (uz * wrx - ux * wrz) + wz * arx - wx * arz
         jaz = 2.0 * (ux * wry - uy * wrx) + wx * ary - wy * arx
         self.qddd_acc = (sx * jax + sy * jay + sz * jaz
                          + 3.0 * q * (sdx * sa[0] + sdy * sa[1] + sdz * sa[2]))
-        self.qddd_vel = (sx * (wy * avz - wz * avy) + sy * (wz * avx - wx * avz)
-                         + sz * (wx * avy - wy * avx) + 3.0 * qd * sd2
+        self.qddd_vel = (3.0 * qd * sd2 - omega_sq * (qd - sz * vz)
                          + 3.0 * q * (sdx * sv[0] + sdy * sv[1] + sdz * sv[2]))

@@ -289,10 +289,11 @@ def _evaluate(geo, c, parts, singular_check):
     vz, omega = c[9], (c[10], c[11], c[12])
     az, alpha = c[15], (c[16], c[17], c[18])
     jz, eps = c[21], (c[22], c[23], c[24])
+    w2 = c[10] * c[10] + c[11] * c[11] + c[12] * c[12]
     l1, l2, l3 = pose.limbs
-    rates = r1, r2, r3 = (LimbRates(l1, vz, omega, az, alpha, jz, eps),
-                          LimbRates(l2, vz, omega, az, alpha, jz, eps),
-                          LimbRates(l3, vz, omega, az, alpha, jz, eps))
+    rates = r1, r2, r3 = (LimbRates(l1, vz, omega, w2, az, alpha, jz, eps),
+                          LimbRates(l2, vz, omega, w2, az, alpha, jz, eps),
+                          LimbRates(l3, vz, omega, w2, az, alpha, jz, eps))
     q = (c[2], l1.q, l2.q, l3.q)
     qd = (vz, r1.qd, r2.qd, r3.qd)
     qdd_acc = (az, r1.qdd_acc, r2.qdd_acc, r3.qdd_acc)
