@@ -17,7 +17,8 @@ MS = 1_000_000
 _stamps = itertools.count(time.time_ns() // MS * MS, 10 * MS)
 
 
-def start(tmp_path_factory, policy):
+def serving(tmp_path_factory, policy):
+    """Start a node with ``sync_policy: policy``; a context yielding its Peer."""
     prefix = harness.install_prefix()
     params = tmp_path_factory.mktemp(policy) / 'params.yaml'
     params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'sync_policy': policy}}}))
@@ -25,37 +26,19 @@ def start(tmp_path_factory, policy):
     proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
                                 '--params-file', params, '-r', f'__ns:={ns}'],
                                env=harness.ros_env(DOMAIN, prefix))
-    try:
-        client = harness.Peer(DOMAIN, ns)
-    except Exception:
-        proc.stop()
-        raise
-    client.proc = proc
-    if not client.wait_matched():
-        client.close()
-        proc.stop()
-        pytest.fail('node not matched:\n' + proc.output())
-    return client
+    return harness.peer_of(proc, DOMAIN, ns)
 
 
 @pytest.fixture(scope='module')
 def exact(tmp_path_factory):
-    client = start(tmp_path_factory, 'exact')
-    try:
+    with serving(tmp_path_factory, 'exact') as client:
         yield client
-    finally:
-        client.close()
-        client.proc.stop()
 
 
 @pytest.fixture(scope='module')
 def latest(tmp_path_factory):
-    client = start(tmp_path_factory, 'latest')
-    try:
+    with serving(tmp_path_factory, 'latest') as client:
         yield client
-    finally:
-        client.close()
-        client.proc.stop()
 
 
 def solve(row, twist=True, accel=True):
