@@ -46,18 +46,12 @@ def plot_panels(path, t, panels, title):
     return Path(path)
 
 
-def _cause_sum(parts, cause):
-    return sum(parts[body][cause] for body in BODIES)
-
-
-def _body_sum(parts, body):
-    return sum(parts[body][cause] for cause in CAUSES)
-
-
 def example_figures(directory, t, sol):
     """fig4..fig8 of a solved motion (``Solution`` with parts) in ``directory``; returns paths."""
     d = Path(directory)
-    tau, power = sol.tau_parts, sol.power_parts
+    speed = sol.motor_speed
+    by_cause = dict(zip(CAUSES, sol.tau_by_cause))     # each (N, 4) [N m]
+    by_body = dict(zip(BODIES, sol.tau_by_body))
     specs = {
         'fig4': ('Actuators: position, velocity, acceleration, jerk', [
             ('position q', 'q [m]', sol.q),
@@ -66,19 +60,19 @@ def example_figures(directory, t, sol):
             ('jerk', 'd3q/dt3 [m/s^3]', sol.qddd)]),
         'fig5': ('Motor torque: total and by cause', [
             ('total torque', 'tau [N m]', sol.tau),
-            ('acceleration part', 'tau_acc [N m]', _cause_sum(tau, 'acceleration')),
-            ('velocity part', 'tau_vel [N m]', _cause_sum(tau, 'velocity')),
-            ('gravity part', 'tau_grav [N m]', _cause_sum(tau, 'gravity'))]),
+            ('acceleration part', 'tau_acc [N m]', by_cause['acceleration']),
+            ('velocity part', 'tau_vel [N m]', by_cause['velocity']),
+            ('gravity part', 'tau_grav [N m]', by_cause['gravity'])]),
         'fig6': ('Motor torque by body', [
-            (f'{_BODY_LABEL[b]} part', f'tau_{b} [N m]', _body_sum(tau, b))
+            (f'{_BODY_LABEL[b]} part', f'tau_{b} [N m]', by_body[b])
             for b in ('platform', 'rotor', 'platform_strut', 'base_strut')]),
         'fig7': ('Motor power: total and by cause', [
             ('total power', 'P [W]', sol.power),
-            ('acceleration part', 'P_acc [W]', _cause_sum(power, 'acceleration')),
-            ('velocity part', 'P_vel [W]', _cause_sum(power, 'velocity')),
-            ('gravity part', 'P_grav [W]', _cause_sum(power, 'gravity'))]),
+            ('acceleration part', 'P_acc [W]', by_cause['acceleration'] * speed),
+            ('velocity part', 'P_vel [W]', by_cause['velocity'] * speed),
+            ('gravity part', 'P_grav [W]', by_cause['gravity'] * speed)]),
         'fig8': ('Motor power by body', [
-            (f'{_BODY_LABEL[b]} part', f'P_{b} [W]', _body_sum(power, b))
+            (f'{_BODY_LABEL[b]} part', f'P_{b} [W]', by_body[b] * speed)
             for b in ('platform', 'rotor', 'platform_strut', 'base_strut')]),
     }
     return [plot_panels(d / f'{name}.png', t, panels, title)
