@@ -33,7 +33,6 @@ from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
-_NS = 1_000_000_000
 
 
 class ParameterError(ValueError):
@@ -171,7 +170,7 @@ class DynamicsNode(Node):
         self._apply(self._values(), model)
         if 'diagnostics_rate' in names:
             self._diagnostics_timer.timer_period_ns = int(
-                _NS / self.get_parameter('diagnostics_rate').value)
+                adapt.NS_PER_S / self.get_parameter('diagnostics_rate').value)
             self._diagnostics_timer.reset()
 
     def _apply(self, values, model):
@@ -184,7 +183,7 @@ class DynamicsNode(Node):
             self._twist = self._accel = None
         self._policy = policy
         self._exact = policy == 'exact'
-        self._max_age_ns = int(values['max_setpoint_age'] * _NS)
+        self._max_age_ns = int(values['max_setpoint_age'] * adapt.NS_PER_S)
         self._sync.max_age = self._max_age_ns
         self._joint_force = values['effort_mode'] == 'joint_force'
         self._effort_scale = model.transmission if self._joint_force else 1.0
@@ -196,12 +195,12 @@ class DynamicsNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_pose(self, msg):
         if self._exact:
-            done = self._sync.add(POSE, msg.header.stamp.sec * _NS + msg.header.stamp.nanosec,
+            done = self._sync.add(POSE, adapt.stamp_ns(msg.header.stamp),
                                   msg)
             self._after_sync(done)
             return
         notes = []
-        stamp = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+        stamp = adapt.stamp_ns(msg.header.stamp)
         twist, accel = self._twist, self._accel
         if twist is None or stamp - adapt.stamp_ns(twist.header.stamp) > self._max_age_ns:
             twist = None
@@ -214,14 +213,14 @@ class DynamicsNode(Node):
     def _on_twist(self, msg):
         if self._exact:
             self._after_sync(self._sync.add(
-                TWIST, msg.header.stamp.sec * _NS + msg.header.stamp.nanosec, msg))
+                TWIST, adapt.stamp_ns(msg.header.stamp), msg))
         else:
             self._twist = msg
 
     def _on_accel(self, msg):
         if self._exact:
             self._after_sync(self._sync.add(
-                ACCEL, msg.header.stamp.sec * _NS + msg.header.stamp.nanosec, msg))
+                ACCEL, adapt.stamp_ns(msg.header.stamp), msg))
         else:
             self._accel = msg
 

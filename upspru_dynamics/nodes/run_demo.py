@@ -16,6 +16,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from msg_adapters import stamp_ns
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -24,8 +25,6 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.watchdog import LEVEL_NAMES
-
-_NS = 1_000_000_000
 
 
 def packaged_node_yaml():
@@ -82,8 +81,7 @@ class Monitor:
 
     def on_command(self, msg):
         now = time.time_ns()
-        self.latencies.append((now - (msg.header.stamp.sec * _NS + msg.header.stamp.nanosec))
-                              * 1e-6)
+        self.latencies.append((now - stamp_ns(msg.header.stamp)) * 1e-6)
 
     def on_diagnostics(self, msg):
         for status in msg.status:
