@@ -18,7 +18,7 @@ from .dynamics import motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
 from .solution import Solution
-from .state import field_of_column, FIELDS, PLANAR_COLUMNS, WIDTH
+from .state import field_of_column, FIELDS, PLANAR_COLUMNS, PlatformState, WIDTH
 
 _QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
 _ACC = FIELDS['linear_acceleration'][0]
@@ -164,7 +164,6 @@ class RobotModel:
         unit = np.repeat(data, 4, axis=0)
         unit[:, FIELDS['linear_velocity'][0]:] = 0.0
         unit[:, [_ACC + 2, _ACC + 3, _ACC + 4, _ACC + 5]] = np.tile(np.eye(4), (n, 1))
-        from .state import PlatformState
         sol = self.solve_batch(PlatformState.from_array(unit))
         m = sol.tau_by_cause[0].reshape(n, 4, 4).transpose(0, 2, 1)
         return m if state.data.ndim == 2 else m[0]
