@@ -8,6 +8,7 @@ Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
 """
 
 import argparse
+import resource
 import statistics
 import time
 
@@ -54,19 +55,16 @@ def main():
     _report('solve, totals (parts=False)', _per_call_us(one(False), 2000, args.runs), 'us',
             '<= 50')
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
-    model.solve_batch(batch)
-    rates = []
-    for _ in range(args.runs):
-        start = time.perf_counter()
-        model.solve_batch(batch)
-        rates.append(args.batch / (time.perf_counter() - start))
-    _report(f'solve_batch N={args.batch}, full', [r / 1e3 for r in rates], 'k/s', '>= 1000')
-    rates = []
-    for _ in range(args.runs):
-        start = time.perf_counter()
-        model.solve_batch(batch, parts=False)
-        rates.append(args.batch / (time.perf_counter() - start))
-    _report(f'solve_batch N={args.batch}, totals', [r / 1e3 for r in rates], 'k/s', '-')
+    for parts, name, target in ((True, 'full', '>= 1000'), (False, 'totals', '-')):
+        model.solve_batch(batch, parts=parts)
+        rates, faults = [], resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(args.runs):
+            start = time.perf_counter()
+            model.solve_batch(batch, parts=parts)
+            rates.append(args.batch / (time.perf_counter() - start))
+        faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / args.runs
+        _report(f'solve_batch N={args.batch}, {name}', [r / 1e3 for r in rates], 'k/s', target)
+        print(f'{"":<34} page faults per call {faults:,.0f}')
 
 
 if __name__ == '__main__':

@@ -6,6 +6,9 @@ from upspru_dynamics import model as model_module, PlatformState, RobotModel
 from upspru_dynamics.trajectory import reference_example
 
 
+CHUNK = model_module._chunk_rows(int(2.5 * model_module._MAX_CHUNK), 2)   # rows, 2 workers
+
+
 @pytest.fixture(scope='module')
 def robot():
     return RobotModel.default()
@@ -13,16 +16,16 @@ def robot():
 
 @pytest.fixture(scope='module')
 def motion_states():
-    """2.5 chunks of the reference example (rows differ, so a mix-up would show)."""
-    n = int(2.5 * model_module._CHUNK)
+    """2.5 full-size chunks of the reference example (rows differ, so a mix-up would show)."""
+    n = int(2.5 * model_module._MAX_CHUNK)
     return reference_example()(np.linspace(0.0, 4.0, n))
 
 
 def test_threads_and_one_thread_agree_with_solve(robot, motion_states):
-    threaded = robot.solve_batch(motion_states)
+    threaded = robot.solve_batch(motion_states, workers=2)
     serial = robot.solve_batch(motion_states, workers=1)
     assert np.array_equal(threaded.flat, serial.flat)
-    for row in (0, model_module._CHUNK - 1, model_module._CHUNK, len(motion_states) - 1):
+    for row in (0, CHUNK - 1, CHUNK, len(motion_states) - 1):
         one = robot.solve(motion_states[row])
         np.testing.assert_allclose(threaded.tau[row], one.tau, rtol=1e-13, atol=1e-16)
         np.testing.assert_allclose(threaded.q[row], one.q, rtol=1e-15)
@@ -39,13 +42,13 @@ def test_column_major_and_row_major_batches_agree(robot, motion_states):
 @pytest.mark.parametrize('workers', [1, 2])
 def test_the_first_bad_row_is_named_whatever_the_chunk(robot, motion_states, workers):
     data = motion_states.data.copy(order='F')
-    late = 2 * model_module._CHUNK + 7
+    late = 2 * CHUNK + 7
     data[late, 0] = 0.01                            # x of A0: infeasible
     data[late + 1, 9] = np.nan
     with pytest.raises(ValueError, match=rf'position\[x\].*row {late}\)'):
         robot.solve_batch(PlatformState.from_array(data), workers=workers)
-    data[model_module._CHUNK + 3, 3:7] = (0.0, 0.0, 0.0, 1.0)     # home pose: singular
-    with pytest.raises(ValueError, match=rf'singular.*row {model_module._CHUNK + 3}\)'):
+    data[CHUNK + 3, 3:7] = (0.0, 0.0, 0.0, 1.0)     # home pose: singular
+    with pytest.raises(ValueError, match=rf'singular.*row {CHUNK + 3}\)'):
         robot.solve_batch(PlatformState.from_array(data), workers=workers)
 
 
@@ -53,3 +56,21 @@ def test_the_first_bad_row_is_named_whatever_the_chunk(robot, motion_states, wor
 def test_workers_must_be_a_positive_integer(robot, motion_states, workers):
     with pytest.raises(ValueError, match='workers'):
         robot.solve_batch(motion_states, workers=workers)
+
+
+@pytest.mark.parametrize('workers', [0, 'two'])
+def test_workers_are_checked_for_a_one_chunk_batch_too(robot, motion_states, workers):
+    with pytest.raises(ValueError, match='workers'):
+        robot.solve_batch(motion_states[:10], workers=workers)
+
+
+@pytest.mark.parametrize('n', [1, 15999, 16000, 16001, 40000, 100000, 1000003])
+@pytest.mark.parametrize('workers', [1, 2, 3, 4])
+def test_chunks_cover_the_batch_evenly(n, workers):
+    rows = model_module._chunk_rows(n, workers)
+    chunks = -(-n // rows)
+    assert rows <= model_module._MAX_CHUNK
+    assert (chunks - 1) * rows < n <= chunks * rows
+    if n > model_module._MAX_CHUNK:           # every worker gets as many rows, to a few
+        assert chunks % workers == 0
+        assert rows - (n - (chunks - 1) * rows) < chunks

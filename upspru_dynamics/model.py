@@ -14,6 +14,7 @@ import os
 import numpy as np
 
 from . import solution as layout
+from .allocator import keep_freed_heap
 from .dynamics import motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
@@ -23,22 +24,34 @@ from .state import field_of_column, FIELDS, PLANAR_COLUMNS, PlatformState, WIDTH
 _QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
 _ACC = FIELDS['linear_acceleration'][0]
 _planar = operator.itemgetter(*PLANAR_COLUMNS)
-_CHUNK = 12288  # batch rows per pass: the working set stays in cache (measured best)
+_MAX_CHUNK = 16000  # batch rows per pass: (N,) temporaries stay below glibc's mmap threshold
 _MAX_WORKERS = 4
 _pools = {}
 
 
 def _thread_pool(workers):
-    """Shared pool of ``workers`` threads (None: default), or None to stay in this thread."""
+    """
+    (pool, count): a shared pool of ``workers`` threads (None: default) and its size.
+
+    The pool is None for one worker: the chunks run in the calling thread.
+    """
     if workers is None:
         workers = min(_MAX_WORKERS, os.cpu_count() or 1)
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f'workers must be a positive integer, got {workers!r}')
     if workers == 1:
-        return None
+        return None, 1
     if workers not in _pools:
         _pools[workers] = ThreadPoolExecutor(workers, thread_name_prefix='upspru_batch')
-    return _pools[workers]
+    return _pools[workers], workers
+
+
+def _chunk_rows(n, workers):
+    """Rows per chunk: at most ``_MAX_CHUNK``, in a multiple of ``workers`` chunks (balanced)."""
+    chunks = -(-n // _MAX_CHUNK)
+    if chunks > 1:
+        chunks = -(-chunks // workers) * workers
+    return -(-n // chunks)
 
 
 os.register_at_fork(after_in_child=_pools.clear)     # a forked child has no pool threads
@@ -113,9 +126,10 @@ class RobotModel:
         """
         Like ``solve`` for a batch: every result has a leading dimension N.
 
-        Chunks of rows are solved on ``workers`` threads (default: up to 4, as
-        many as the machine has cores; 1: in the calling thread). numpy releases
-        the GIL inside each array operation, so the chunks overlap.
+        Chunks of rows (at most 16,000, balanced over the workers) are solved on
+        ``workers`` threads (default: up to 4, as many as the machine has cores;
+        1: in the calling thread). numpy releases the GIL inside each array
+        operation, so the chunks overlap. See ``allocator`` for the heap policy.
         """
         data = states.data
         if data.ndim != 2:
@@ -125,9 +139,11 @@ class RobotModel:
         n = data.shape[0]
         out = np.empty((layout.size(parts), n))
         by_column = data.T if data.flags.f_contiguous else np.ascontiguousarray(data.T)
+        pool, count = _thread_pool(workers)
+        rows = _chunk_rows(n, count)
 
         def solve_chunk(start):
-            stop = min(start + _CHUNK, n)
+            stop = min(start + rows, n)
             columns = by_column[:, start:stop]
             if not self._columns_valid(columns):
                 self._check(data[start:stop], offset=start)
@@ -142,9 +158,10 @@ class RobotModel:
                 row = start + int(np.argmax(~np.isfinite(totals).all(0)))
                 raise ValueError(f'non-finite result (input values too large) (row {row})')
 
-        starts = range(0, n, _CHUNK)
-        pool = _thread_pool(workers) if len(starts) > 1 else None
-        if pool is None:
+        starts = range(0, n, rows)
+        if len(starts) > 1:
+            keep_freed_heap()             # chunks reuse each other's freed memory
+        if pool is None or len(starts) == 1:
             for start in starts:
                 solve_chunk(start)
         else:
