@@ -4,7 +4,8 @@ Benchmark of the dynamics core: solve() for one state, solve_batch() for N state
 
 Prints the median and the spread over several runs (this machine's noise).
 Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
->= 1,000,000 states/s at N = 100,000.
+>= 1,000,000 states/s at N = 100,000 (into fresh memory, and into a reused
+``out=`` Solution: the result's first touch is part of the fresh number).
 """
 
 import argparse
@@ -55,17 +56,19 @@ def main():
     _report('solve, totals (parts=False)', _per_call_us(one(False), 2000, args.runs), 'us',
             '<= 50')
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
-    for parts, name, target in ((True, 'full', '>= 1000'), (False, 'totals', '-')):
-        model.solve_batch(batch, parts=parts)
+    reused = model.solve_batch(batch)
+    for parts, name, target, out in ((True, 'full', '>= 1000', None),
+                                     (True, 'full, out= reused', '>= 1000', reused),
+                                     (False, 'totals', '-', None)):
+        model.solve_batch(batch, parts=parts, out=out)
         rates, faults = [], resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         for _ in range(args.runs):
             start = time.perf_counter()
-            model.solve_batch(batch, parts=parts)
+            model.solve_batch(batch, parts=parts, out=out)
             rates.append(args.batch / (time.perf_counter() - start))
         faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / args.runs
         _report(f'solve_batch N={args.batch}, {name}', [r / 1e3 for r in rates], 'k/s', target)
         print(f'{"":<34} page faults per call {faults:,.0f}')
-
 
 if __name__ == '__main__':
     main()

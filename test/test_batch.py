@@ -74,3 +74,26 @@ def test_chunks_cover_the_batch_evenly(n, workers):
     if n > model_module._MAX_CHUNK:           # every worker gets as many rows, to a few
         assert chunks % workers == 0
         assert rows - (n - (chunks - 1) * rows) < chunks
+
+
+def test_a_reused_solution_equals_a_fresh_one(robot, motion_states):
+    fresh = robot.solve_batch(motion_states)
+    other = robot.solve_batch(motion_states[::-1].copy())
+    stale_force = other.force.copy()
+    reused = robot.solve_batch(motion_states, out=other)
+    assert reused is other
+    assert np.array_equal(reused.flat, fresh.flat)
+    assert np.array_equal(reused.force, fresh.force)          # derived fields recomputed
+    assert not np.array_equal(reused.force, stale_force)
+    assert np.array_equal(reused.tau_by_cause, fresh.tau_by_cause)
+
+
+@pytest.mark.parametrize('make_out, message', [
+    (lambda robot, states: robot.solve_batch(states[:10]), '10 states with parts'),
+    (lambda robot, states: robot.solve_batch(states, parts=False), 'without parts'),
+    (lambda robot, states: robot.solve(states[0]), 'not one from solve'),
+    (lambda robot, states: np.zeros(5), 'must be a Solution'),
+])
+def test_an_unfit_out_is_refused(robot, motion_states, make_out, message):
+    with pytest.raises(ValueError, match=message):
+        robot.solve_batch(motion_states, out=make_out(robot, motion_states))

@@ -122,7 +122,7 @@ class RobotModel:
         return Solution(np.fromiter(flat, float, len(flat)), self._geo.transmission, parts,
                         self.joint_limits)
 
-    def solve_batch(self, states, parts=True, workers=None):
+    def solve_batch(self, states, parts=True, workers=None, out=None):
         """
         Like ``solve`` for a batch: every result has a leading dimension N.
 
@@ -130,6 +130,11 @@ class RobotModel:
         ``workers`` threads (default: up to 4, as many as the machine has cores;
         1: in the calling thread). numpy releases the GIL inside each array
         operation, so the chunks overlap. See ``allocator`` for the heap policy.
+
+        ``out``: a ``Solution`` of an earlier ``solve_batch`` with the same N
+        and ``parts``, overwritten and returned (its memory is reused: fresh
+        memory costs a page fault per 4 KiB, ~1.5 kB per state). On an error
+        its contents are undefined.
         """
         data = states.data
         if data.ndim != 2:
@@ -137,7 +142,7 @@ class RobotModel:
         if data.shape[0] == 0:
             raise ValueError('solve_batch() got an empty batch')
         n = data.shape[0]
-        out = np.empty((layout.size(parts), n))
+        result = np.empty((layout.size(parts), n)) if out is None else _reusable(out, n, parts)
         by_column = data.T if data.flags.f_contiguous else np.ascontiguousarray(data.T)
         pool, count = _thread_pool(workers)
         rows = _chunk_rows(n, count)
@@ -150,7 +155,7 @@ class RobotModel:
             check = _BatchSingularCheck(self.singular_tolerance, start)
             with np.errstate(all='ignore'):
                 flat = _evaluate(self._geo, columns, parts, check)
-            block = out[:, start:stop]
+            block = result[:, start:stop]
             for k, value in enumerate(flat):
                 block[k] = value
             totals = block[:layout.TOTALS]      # a non-finite part shows in a total
@@ -167,7 +172,10 @@ class RobotModel:
         else:
             for job in [pool.submit(solve_chunk, start) for start in starts]:
                 job.result()              # in row order: the first bad row is the one named
-        return Solution(out, self._geo.transmission, parts, self.joint_limits)
+        if out is None:
+            return Solution(result, self._geo.transmission, parts, self.joint_limits)
+        out.__init__(result, self._geo.transmission, parts, self.joint_limits)   # drops stale caches
+        return out
 
     def inertia_matrix(self, state):
         """
@@ -285,6 +293,21 @@ class _BatchSingularCheck:
             k = int(np.argmax(bad))
             raise ValueError(f'singular pose: inverse condition {icond[k]:.3g} below '
                              f'{self.tolerance:g}, det J = {det[k]:.3g} (row {self.offset + k})')
+
+
+def _reusable(out, n, parts):
+    """The flat array of ``out`` if a batch of n states (with ``parts`` or not) fits it."""
+    if not isinstance(out, Solution):
+        raise ValueError(f'out must be a Solution from solve_batch(), got {type(out).__name__}')
+    flat = out.flat
+    if flat.ndim != 2:
+        raise ValueError('out must be a batch Solution (from solve_batch), not one from solve')
+    if flat.shape != (layout.size(parts), n) or not flat.flags.writeable:
+        def what(count, with_parts):
+            return f'{count} states {"with" if with_parts else "without"} parts'
+        raise ValueError(f'out holds {what(flat.shape[1], out.parts)}; this batch needs '
+                         f'{what(n, parts)}')
+    return flat
 
 
 def _row(data, row, offset=0):

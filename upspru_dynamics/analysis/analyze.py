@@ -55,11 +55,12 @@ def _infeasible(path, exc, offset, lines):
 def solve_rows(model, t, states, lines, path='<setpoints>', progress=None):
     """Solve every row; returns (list of result blocks, out-of-range mask (N, 4))."""
     n = t.shape[0]
-    blocks, out_of_range = [], []
+    blocks, out_of_range, sol = [], [], None
     for start in range(0, n, BLOCK):
         stop = min(start + BLOCK, n)
+        reuse = sol if stop - start == BLOCK else None     # copied out below: its memory is free
         try:
-            sol = model.solve_batch(states[start:stop])
+            sol = model.solve_batch(states[start:stop], out=reuse)
         except ValueError as exc:
             raise _infeasible(path, exc, start, lines) from None
         blocks.append(result_matrix(t[start:stop], sol))
