@@ -70,5 +70,6 @@ def main():
         _report(f'solve_batch N={args.batch}, {name}', [r / 1e3 for r in rates], 'k/s', target)
         print(f'{"":<34} page faults per call {faults:,.0f}')
 
+
 if __name__ == '__main__':
     main()

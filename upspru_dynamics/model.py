@@ -174,7 +174,7 @@ class RobotModel:
                 job.result()              # in row order: the first bad row is the one named
         if out is None:
             return Solution(result, self._geo.transmission, parts, self.joint_limits)
-        out.__init__(result, self._geo.transmission, parts, self.joint_limits)   # drops stale caches
+        out.__init__(result, self._geo.transmission, parts, self.joint_limits)   # no stale cache
         return out
 
     def inertia_matrix(self, state):
@@ -296,7 +296,7 @@ class _BatchSingularCheck:
 
 
 def _reusable(out, n, parts):
-    """The flat array of ``out`` if a batch of n states (with ``parts`` or not) fits it."""
+    """Return the flat array of ``out`` if a batch of n states (with ``parts`` or not) fits it."""
     if not isinstance(out, Solution):
         raise ValueError(f'out must be a Solution from solve_batch(), got {type(out).__name__}')
     flat = out.flat
