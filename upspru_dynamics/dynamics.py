@@ -25,7 +25,7 @@ def strut_forces(geo, limb, a, sdd, ka, ks, gravity):
 
     ``a`` acceleration of A_i and ``sdd`` of the axis s_i (both None: zero),
     with their axial components ``ka`` = s . a and ``ks`` = s . sdd (known from
-    the kinematics); ``gravity`` whether the weights act. Base strut:
+    the kinematics; None: 0); ``gravity`` whether the weights act. Base strut:
     F = m_d (g - e_d sdd), N = -It_d s x sdd; platform strut: F = m_u (g - a +
     e_u sdd), N = -It_u s x sdd. With P = E - s s^T and K_d, K_u the struts'
     inertias about b_i and A_i:
@@ -49,15 +49,19 @@ def strut_forces(geo, limb, a, sdd, ka, ks, gravity):
         ka = ka + sz * g
     dx, dy, dz = sdd                                 # P sdd = sdd - ks s, P a = a - ka s
     kb = -geo.k_base * iq
-    kbs = kb * ks
-    f_base = (kb * dx - kbs * sx, kb * dy - kbs * sy, kb * dz - kbs * sz)
+    if ks is None:                                   # sdd normal to s (acceleration cause)
+        f_base = (kb * dx, kb * dy, kb * dz)
+    else:
+        kbs = kb * ks
+        f_base = (kb * dx - kbs * sx, kb * dy - kbs * sy, kb * dz - kbs * sz)
     if gravity:
         gs = geo.md_ed * iq * g
         f_base = (f_base[0] + gs * sz * sx, f_base[1] + gs * sz * sy,
                   f_base[2] + gs * (sz * sz - 1.0))
     # f_plat = m_u e_u sdd - m_u a + (m_u e_u / q) P a - (K_u / q) P sdd, regrouped
     c2, c3 = geo.mu_eu * iq, geo.k_plat * iq
-    cd, ca, cs = geo.mu_eu - c3, c2 - geo.m_plat_strut, c3 * ks - c2 * ka
+    cd, ca = geo.mu_eu - c3, c2 - geo.m_plat_strut
+    cs = -c2 * ka if ks is None else c3 * ks - c2 * ka
     f_plat = (cd * dx + ca * ax + cs * sx, cd * dy + ca * ay + cs * sy,
               cd * dz + ca * az + cs * sz)
     return f_base, f_plat
@@ -132,7 +136,7 @@ def generalized_forces(geo, pose, rates, omega, xdd, gravity, wrench, by_group=T
             a, sdd = (a0 + v0, a1 + v1, a2 + v2), (d0 + e0, d1 + e1, d2 + e2)
             ka, ks = rt.qdd_acc + rt.a_vel_axial, rt.sdd_vel_axial
         elif xdd is not None:                        # s . sdd|acc = 0, s . a|acc = qdd|acc
-            a, sdd, ka, ks = rt.a_acc, rt.sdd_acc, rt.qdd_acc, 0.0
+            a, sdd, ka, ks = rt.a_acc, rt.sdd_acc, rt.qdd_acc, None
         elif omega is not None:
             a, sdd, ka, ks = rt.a_vel, rt.sdd_vel, rt.a_vel_axial, rt.sdd_vel_axial
         elif gravity:

@@ -346,8 +346,11 @@ def _evaluate(geo, c, parts, singular_check):
         if loaded else None
     cells = motor_torques(geo, pose, rates, qdd_acc, qdd_vel, (vz, omega), (az, alpha),
                           wrench, parts)
-    if parts:
+    if parts and type(c[2]) is float:
         tau = [sum(cells[a::4]) for a in range(4)]
+    elif parts:                            # arrays: the structural zeros (floats) cost no pass
+        tau = [sum([x for x in cells[a + 4::4] if type(x) is not float or x], cells[a])
+               for a in range(4)]
     else:
         tau, cells = cells, ()
     return [*q, *qd,
