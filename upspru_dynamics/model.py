@@ -302,7 +302,9 @@ def _reusable(out, n, parts):
     flat = out.flat
     if flat.ndim != 2:
         raise ValueError('out must be a batch Solution (from solve_batch), not one from solve')
-    if flat.shape != (layout.size(parts), n) or not flat.flags.writeable:
+    if not flat.flags.writeable:
+        raise ValueError('out is read-only')
+    if flat.shape != (layout.size(parts), n):
         def what(count, with_parts):
             return f'{count} states {"with" if with_parts else "without"} parts'
         raise ValueError(f'out holds {what(flat.shape[1], out.parts)}; this batch needs '
