@@ -33,6 +33,7 @@ from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
+_MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
 
 
 class ParameterError(ValueError):
@@ -47,6 +48,11 @@ def load_model(model_file):
         problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
         raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
                              f"allowed: {params.BY_NAME['model_file'].allowed}") from None
+
+
+def diagnostics_period_ns(rate):
+    """Timer period [ns] of ``diagnostics_rate`` [Hz] > 0, capped to what an rcl timer takes."""
+    return int(min(adapt.NS_PER_S / rate, _MAX_PERIOD_NS))
 
 
 def watchdog_config(values, model):
@@ -109,8 +115,9 @@ class DynamicsNode(Node):
                 (PoseStamped, 'setpoint/pose', self._on_pose),
                 (TwistStamped, 'setpoint/twist', self._on_twist),
                 (AccelStamped, 'setpoint/accel', self._on_accel))]
-        self._diagnostics_timer = self.create_timer(1.0 / values['diagnostics_rate'],
-                                                    self._on_diagnostics_timer)
+        self._diagnostics_timer = self.create_timer(
+            diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
+            self._on_diagnostics_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(
@@ -169,8 +176,8 @@ class DynamicsNode(Node):
         self._pending_model = None
         self._apply(self._values(), model)
         if 'diagnostics_rate' in names:
-            self._diagnostics_timer.timer_period_ns = int(
-                adapt.NS_PER_S / self.get_parameter('diagnostics_rate').value)
+            self._diagnostics_timer.timer_period_ns = diagnostics_period_ns(
+                self.get_parameter('diagnostics_rate').value)
             self._diagnostics_timer.reset()
 
     def _apply(self, values, model):
