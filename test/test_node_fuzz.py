@@ -1,8 +1,11 @@
 """
-Topic-level fuzzing of dynamics_node, the short CI version (domain 33).
+Topic-level fuzzing of dynamics_node, the short CI versions (domains 33, 43, 44).
 
 The generator, oracle and checks are bench/fuzz_node.py's (``make fuzz``
 runs >= 100,000 items). The seed is printed; UPSPRU_FUZZ_SEED replays one.
+Domain 33: ``sync_policy: exact``, no wrench (and a backlog of good sets);
+43: exact with updates of the held wrench, good and hostile; 44:
+``sync_policy: latest`` (poses, held twist and accel) with wrench updates.
 """
 
 import importlib.util
@@ -17,6 +20,10 @@ from upspru_dynamics.nodes import harness
 
 DOMAIN = 33
 NS = '/test_node_fuzz'
+WRENCH_DOMAIN = 43
+WRENCH_NS = '/test_node_fuzz_wrench'
+LATEST_DOMAIN = 44
+LATEST_NS = '/test_node_fuzz_latest'
 _spec = importlib.util.spec_from_file_location(
     'fuzz_node', Path(__file__).resolve().parents[1] / 'bench' / 'fuzz_node.py')
 fuzz = importlib.util.module_from_spec(_spec)
@@ -66,3 +73,62 @@ def test_a_backlog_of_complete_sets_is_served_in_full(fuzzed):
         data[:19] = rows[k % len(rows)]
         sol = model.solve(PlatformState.from_array(data), parts=False)
         np.testing.assert_allclose(got[stamps[k]].effort, sol.tau, rtol=0, atol=1e-9)
+
+
+def _seed():
+    seed = int(os.environ.get('UPSPRU_FUZZ_SEED') or int.from_bytes(os.urandom(4), 'little'))
+    print(f'fuzz seed {seed} (replay: UPSPRU_FUZZ_SEED={seed})')
+    return seed
+
+
+def _fuzz_node(tmp_path_factory, domain, ns, sync_policy):
+    """Start a fuzz node of its own; yield its peer (matched on the wrench topic too)."""
+    prefix = harness.install_prefix()
+    node = fuzz.start_node(prefix, domain, ns, tmp_path_factory.mktemp('fuzz'),
+                           sync_policy=sync_policy)
+    with harness.peer_of(node, domain, ns, wrench=True, depth=fuzz.DEPTH) as peer:
+        yield peer
+
+
+@pytest.fixture
+def fuzzed_wrench(tmp_path_factory):
+    yield from _fuzz_node(tmp_path_factory, WRENCH_DOMAIN, WRENCH_NS, 'exact')
+
+
+@pytest.fixture
+def fuzzed_latest(tmp_path_factory):
+    yield from _fuzz_node(tmp_path_factory, LATEST_DOMAIN, LATEST_NS, 'latest')
+
+
+def _updates(res, topic):
+    return sum(v for k, v in res['updates'].items() if k.startswith(topic + ' '))
+
+
+def test_fuzz_short_wrench(fuzzed_wrench):
+    """Exact sets with the held wrench updated between chunks: torques with it, rejections."""
+    seed = _seed()
+    res = fuzz.run(3000, seed, fuzzed_wrench, fuzzed_wrench.proc, wrench=True)
+    print(fuzz.format_report(res, seed))
+    assert not res['failures'], fuzz.format_report(res, seed)
+    assert res['judged'] >= 2000 and res['good'] >= 500
+    assert _updates(res, 'wrench') >= 10 and res['probes'] >= _updates(res, 'wrench')
+    assert res['served_with_wrench'] >= 200 and res['kinds']['wrench_repeat'] > 0
+    assert res['commands_seen'] == res['served_expected'] > 0
+    assert res['node_log_bytes'] < 20_000
+
+
+def test_fuzz_short_latest(fuzzed_latest):
+    """sync_policy latest: poses with held (fresh, stale, hostile) twist, accel and wrench."""
+    seed = _seed()
+    res = fuzz.run(3000, seed, fuzzed_latest, fuzzed_latest.proc, wrench=True,
+                   sync_policy='latest')
+    print(fuzz.format_report(res, seed))
+    assert not res['failures'], fuzz.format_report(res, seed)
+    assert res['judged'] >= 2500 and res['good'] >= 500
+    assert _updates(res, 'twist') >= 2 and _updates(res, 'accel') >= 2
+    assert _updates(res, 'twist') + _updates(res, 'accel') >= 10
+    assert res['served_with_zeroed'] > 0 and res['kinds']['age_edge'] > 0
+    assert res['served_with_wrench'] > 0
+    assert res['counters']['setpoints_dropped'] == 0
+    assert res['commands_seen'] == res['served_expected'] > 0
+    assert res['node_log_bytes'] < 20_000
