@@ -171,3 +171,20 @@ def test_latest_wrong_frame_on_the_twist_is_rejected(latest):
     time.sleep(0.1)
     latest.send(ROWS[8], good, skip=('twist', 'accel'))
     assert_command(latest.wait_command(good), solve(ROWS[8]))
+
+
+def test_latest_a_set_published_together_is_computed_together(latest):
+    """Twist, accel and pose published back to back: the pose is computed with that twist."""
+    together = 0
+    for k in range(40):
+        row = ROWS[k % len(ROWS)]
+        stamp = next(_stamps)
+        pose, twist, accel = latest.messages(row, stamp)
+        latest.pubs[1].publish(twist)
+        latest.pubs[2].publish(accel)
+        latest.pubs[0].publish(pose)
+        cmd = latest.wait_command(stamp)
+        assert cmd is not None
+        together += bool(np.allclose(cmd.effort, solve(row).tau, rtol=0, atol=1e-9))
+    # Topics are not ordered with each other over DDS: a rare pose may overtake its twist.
+    assert together >= 30, f'{together} of 40 computed with their own twist and accel'

@@ -108,13 +108,16 @@ class DynamicsNode(Node):
                                                     'actuator/effort_breakdown', qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         group = lean_group() if lean else None
-        self.realtime_subscriptions = [      # the wrench first: it applies to what follows
+        # Served in this order each round: what a pose is computed with (wrench, and in
+        # `latest` the twist and accel) before the pose, so that a set published together
+        # is computed together.
+        self.realtime_subscriptions = [
             self.create_subscription(kind, topic, callback, qos, callback_group=group)
             for kind, topic, callback in (
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
-                (PoseStamped, 'setpoint/pose', self._on_pose),
                 (TwistStamped, 'setpoint/twist', self._on_twist),
-                (AccelStamped, 'setpoint/accel', self._on_accel))]
+                (AccelStamped, 'setpoint/accel', self._on_accel),
+                (PoseStamped, 'setpoint/pose', self._on_pose))]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
