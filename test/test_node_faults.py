@@ -17,8 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
-from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter import Parameter
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
@@ -41,13 +40,7 @@ def start(prefix, name, domain, ns, *ros_args):
                                env=harness.ros_env(domain, prefix))
 
 
-def wait_for(predicate, timeout):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
+wait_for = harness.wait_for
 
 
 def stamp_of(msg):
@@ -155,37 +148,6 @@ def test_node_after_the_publisher_then_signal_exits_0_within_2_s(
 # ------------------------------------------------------------ run-time parameters
 
 
-class Params:
-    """Clients of the node's parameter services, called from the test process."""
-
-    def __init__(self, peer, ns):
-        self.peer, self.base = peer, f'{ns}/dynamics_node'
-
-    def call(self, kind, service, request):
-        client = self.peer.node.create_client(kind, f'{self.base}/{service}')
-        try:
-            assert client.wait_for_service(timeout_sec=5.0)
-            future = client.call_async(request)
-            assert wait_for(future.done, 5.0)
-            return future.result()
-        finally:
-            self.peer.node.destroy_client(client)
-
-    def set_each(self, *params):
-        return self.call(SetParameters, 'set_parameters', SetParameters.Request(
-            parameters=[p.to_parameter_msg() for p in params])).results
-
-    def set_atomically(self, *params):
-        return self.call(SetParametersAtomically, 'set_parameters_atomically',
-                         SetParametersAtomically.Request(
-                             parameters=[p.to_parameter_msg() for p in params])).result
-
-    def get(self, *names):
-        values = self.call(GetParameters, 'get_parameters',
-                           GetParameters.Request(names=list(names))).values
-        return [parameter_value_to_python(v) for v in values]
-
-
 @pytest.fixture(scope='module')
 def served(prefix):
     domain, ns = 38, '/test_faults_params'
@@ -194,7 +156,7 @@ def served(prefix):
     try:
         peer = harness.Peer(domain, ns)
         assert peer.wait_matched(), node.output()
-        peer.proc, peer.params = node, Params(peer, ns)
+        peer.proc, peer.params = node, harness.ParameterClient(peer, ns)
         yield peer
     finally:
         if peer is not None:

@@ -18,8 +18,6 @@ import time
 
 import numpy as np
 import pytest
-from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.parameter import Parameter, parameter_value_to_python
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
@@ -34,49 +32,7 @@ MS = 1_000_000
 _stamps = itertools.count(time.time_ns() // MS * MS, MS)
 
 
-def wait_for(predicate, timeout):
-    """Poll ``predicate`` until it holds or ``timeout`` s have passed; its last value."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return predicate()
-
-
-class Params:
-    """Clients of the node's parameter services, called from the peer's node."""
-
-    def __init__(self, peer, ns):
-        self.peer, self.base = peer, f'{ns}/dynamics_node'
-
-    def _call(self, kind, service, request):
-        client = self.peer.node.create_client(kind, f'{self.base}/{service}')
-        try:
-            assert client.wait_for_service(timeout_sec=5.0), service
-            future = client.call_async(request)
-            assert wait_for(future.done, 5.0), service
-            return future.result()
-        finally:
-            self.peer.node.destroy_client(client)
-
-    def try_set(self, name, value):
-        """Set one parameter; the SetParametersResult (successful, reason)."""
-        request = SetParameters.Request(
-            parameters=[Parameter(name, value=value).to_parameter_msg()])
-        (result,) = self._call(SetParameters, 'set_parameters', request).results
-        return result
-
-    def set_ok(self, name, value):
-        """Set one parameter that must be accepted."""
-        result = self.try_set(name, value)
-        assert result.successful, f'{name} = {value!r} refused: {result.reason}'
-
-    def get(self, name):
-        """Return the current value of one parameter."""
-        (value,) = self._call(GetParameters, 'get_parameters',
-                              GetParameters.Request(names=[name])).values
-        return parameter_value_to_python(value)
+wait_for = harness.wait_for
 
 
 def start_node(domain, ns):
@@ -90,7 +46,7 @@ def start_node(domain, ns):
 @pytest.fixture(scope='module')
 def served():
     with start_node(DOMAIN, NS) as peer:
-        peer.params = Params(peer, NS)
+        peer.params = harness.ParameterClient(peer, NS)
         yield peer
         assert peer.proc.alive(), peer.proc.output()
     assert 'Traceback' not in peer.proc.output(), peer.proc.output()
@@ -155,7 +111,7 @@ def test_switching_model_file_serves_the_new_models_torque(served, tmp_path):
     assert_command(serve(served, row), solve(DEFAULT, row), 'with the packaged model')
     served.params.set_ok('model_file', str(path))
     try:
-        assert served.params.get('model_file') == str(path)
+        assert served.params.get('model_file')[0] == str(path)
         for row in ROWS[::4]:
             assert_command(serve(served, row), solve(model, row), f'with {path}')
     finally:
@@ -188,7 +144,7 @@ def test_missing_or_broken_model_file_is_refused_and_the_old_model_serves_on(
         assert not result.successful, f'{kind} accepted'
         for part in ("'model_file'", str(bad), problem):
             assert part in result.reason, result.reason
-        assert served.params.get('model_file') == str(good)
+        assert served.params.get('model_file')[0] == str(good)
         for row in ROWS[5:9]:
             assert_command(serve(served, row), solve(model, row), f'after the {kind} refusal')
     finally:
@@ -206,7 +162,7 @@ def test_sync_policy_switches_between_exact_and_latest_at_run_time(served):
 
     params.set_ok('sync_policy', 'latest')
     try:
-        assert params.get('sync_policy') == 'latest'
+        assert params.get('sync_policy')[0] == 'latest'
         mark = peer.status_mark()
         _, cmd = serve_pose_only(peer, ROWS[5], 5.0)
         assert_command(cmd, solve(DEFAULT, ROWS[5], twist=False, accel=False),
@@ -224,13 +180,13 @@ def test_sync_policy_switches_between_exact_and_latest_at_run_time(served):
         result = params.try_set('sync_policy', 'sometimes')
         assert not result.successful
         assert "'sync_policy'" in result.reason and 'exact' in result.reason, result.reason
-        assert params.get('sync_policy') == 'latest'
+        assert params.get('sync_policy')[0] == 'latest'
         _, cmd = serve_pose_only(peer, ROWS[7], 5.0)  # still latest
         assert_command(cmd, solve(DEFAULT, ROWS[7], twist=False, accel=False),
                        'latest after the refused change')
     finally:
         params.set_ok('sync_policy', 'exact')
-    assert params.get('sync_policy') == 'exact'
+    assert params.get('sync_policy')[0] == 'exact'
     stamp, cmd = serve_pose_only(peer, ROWS[8], 0.5)
     assert cmd is None, 'exact again, yet a pose alone was served'
     assert_command(serve(peer, ROWS[9]), solve(DEFAULT, ROWS[9]), 'exact again, complete set')
@@ -250,7 +206,7 @@ def status_count(peer, window, settle=0.3):
 def test_diagnostics_rate_change_alters_the_status_rate():
     window = 1.5                                     # no setpoints: only the timer publishes
     with start_node(DIAG_DOMAIN, DIAG_NS) as peer:
-        params = Params(peer, DIAG_NS)
+        params = harness.ParameterClient(peer, DIAG_NS)
         counts = {10.0: status_count(peer, window)}  # the default
         params.set_ok('diagnostics_rate', 40.0)
         counts[40.0] = status_count(peer, window)
@@ -258,7 +214,7 @@ def test_diagnostics_rate_change_alters_the_status_rate():
             result = params.try_set('diagnostics_rate', value)
             assert not result.successful, f'diagnostics_rate = {value} accepted'
             assert 'diagnostics_rate' in result.reason, result.reason
-        assert params.get('diagnostics_rate') == 40.0
+        assert params.get('diagnostics_rate')[0] == 40.0
         counts['40 after refusals'] = status_count(peer, window)
         params.set_ok('diagnostics_rate', 2.0)
         counts[2.0] = status_count(peer, window)

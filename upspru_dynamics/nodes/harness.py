@@ -10,6 +10,8 @@ Process and topic harness for the node's topic-level tests and the benchmark.
 - ``NodeProcess``: one executable as a child process, stopped with SIGINT.
 - ``Peer``: an rclpy node in the calling process that publishes setpoints
   and records commands, breakdowns and watchdog statuses (spun in a thread).
+- ``ParameterClient``: the node's parameter services, called from a Peer.
+- ``wait_for(predicate, timeout)``: poll until it holds.
 """
 
 import atexit
@@ -306,6 +308,66 @@ def peer_of(proc, domain_id, namespace, wrench=True, **peer_options):
         if peer is not None:
             peer.close()
         proc.stop()
+
+
+def wait_for(predicate, timeout):
+    """Poll ``predicate`` until it holds or ``timeout`` s have passed; its last value."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+class ParameterClient:
+    """The parameter services of the node ``node_name`` in ``namespace``, from ``peer``."""
+
+    def __init__(self, peer, namespace, node_name='dynamics_node'):
+        self.peer, self.base = peer, f'{namespace}/{node_name}'
+
+    def call(self, kind, service, request):
+        """Call one service of the node and return its response."""
+        client = self.peer.node.create_client(kind, f'{self.base}/{service}')
+        try:
+            assert client.wait_for_service(timeout_sec=5.0), service
+            future = client.call_async(request)
+            assert wait_for(future.done, 5.0), service
+            return future.result()
+        finally:
+            self.peer.node.destroy_client(client)
+
+    def set_each(self, *params):
+        """set_parameters: one SetParametersResult per rclpy ``Parameter``."""
+        from rcl_interfaces.srv import SetParameters
+        return self.call(SetParameters, 'set_parameters', SetParameters.Request(
+            parameters=[p.to_parameter_msg() for p in params])).results
+
+    def set_atomically(self, *params):
+        """set_parameters_atomically: one SetParametersResult for all."""
+        from rcl_interfaces.srv import SetParametersAtomically
+        return self.call(SetParametersAtomically, 'set_parameters_atomically',
+                         SetParametersAtomically.Request(
+                             parameters=[p.to_parameter_msg() for p in params])).result
+
+    def try_set(self, name, value):
+        """Set one parameter; its SetParametersResult (successful, reason)."""
+        from rclpy.parameter import Parameter
+        (result,) = self.set_each(Parameter(name, value=value))
+        return result
+
+    def set_ok(self, name, value):
+        """Set one parameter that must be accepted."""
+        result = self.try_set(name, value)
+        assert result.successful, f'{name} = {value!r} refused: {result.reason}'
+
+    def get(self, *names):
+        """Return the current values of the parameters ``names`` (a list)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        values = self.call(GetParameters, 'get_parameters',
+                           GetParameters.Request(names=list(names))).values
+        return [parameter_value_to_python(v) for v in values]
 
 
 def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
