@@ -238,15 +238,7 @@ class Oracle:
         if any(f != BASE for f in frames):
             wd.reject('frame')
             return None
-        adapt.pose_into(pose, data)
-        if twist is None:
-            adapt.zero_twist(data)
-        else:
-            adapt.twist_into(twist, data)
-        if accel is None:
-            adapt.zero_accel(data)
-        else:
-            adapt.accel_into(accel, data)
+        adapt.setpoint_into(pose, twist, accel, data)
         if wd.screen(data) is not None:
             wd.reject('screen')
             return None

@@ -12,10 +12,10 @@ Conversions between ROS 2 messages and the dynamics core's types (no node logic)
 from .command import (BREAKDOWN_ROWS, fill_breakdown, fill_joint_state, new_breakdown,
                       new_joint_state)
 from .diagnostics import diagnostic_array, watchdog_status
-from .setpoint import (accel_into, fill_setpoint, NS_PER_S, pose_into, stamp_ns, twist_into,
-                       wrench_into, zero_accel, zero_twist)
+from .setpoint import (accel_into, fill_setpoint, NS_PER_S, pose_into, setpoint_into, stamp_ns,
+                       twist_into, wrench_into, zero_accel, zero_twist)
 
-__all__ = ['BREAKDOWN_ROWS', 'NS_PER_S', 'accel_into', 'diagnostic_array', 'fill_breakdown',
-           'fill_joint_state', 'fill_setpoint', 'new_breakdown', 'new_joint_state', 'pose_into',
-           'stamp_ns', 'twist_into', 'watchdog_status', 'wrench_into', 'zero_accel',
-           'zero_twist']
+__all__ = ['accel_into', 'BREAKDOWN_ROWS', 'diagnostic_array', 'fill_breakdown',
+           'fill_joint_state', 'fill_setpoint', 'new_breakdown', 'new_joint_state', 'NS_PER_S',
+           'pose_into', 'setpoint_into', 'stamp_ns', 'twist_into', 'watchdog_status',
+           'wrench_into', 'zero_accel', 'zero_twist']

@@ -62,6 +62,19 @@ def wrench_into(msg, data):
     data[30] = m.z
 
 
+def setpoint_into(pose, twist, accel, data):
+    """Pose, twist and accel messages into ``data``; a twist or accel of None is zero."""
+    pose_into(pose, data)
+    if twist is None:
+        zero_twist(data)
+    else:
+        twist_into(twist, data)
+    if accel is None:
+        zero_accel(data)
+    else:
+        accel_into(accel, data)
+
+
 def fill_setpoint(row, pose, twist, accel):
     """
     Write a state row (its pose, twist and accel columns) into the three messages.

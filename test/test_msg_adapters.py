@@ -97,3 +97,17 @@ def test_watchdog_status():
                                                             ('q_min', '0.4')]
     array = adapt.diagnostic_array(Time(sec=1), [status])
     assert array.status[0] is status and array.header.stamp.sec == 1
+
+
+def test_setpoint_into_zeroes_a_missing_twist_or_accel():
+    pose, twist = geometry_msgs.PoseStamped(), geometry_msgs.TwistStamped()
+    accel = geometry_msgs.AccelStamped()
+    pose.pose.position.z = 0.45
+    _vec(twist.twist.angular, (0.1, 0.2, 0.3))
+    _vec(accel.accel.linear, (0.0, 0.0, 2.0))
+    data = np.full(31, -1.0)
+    adapt.setpoint_into(pose, twist, None, data)
+    assert data[2] == 0.45 and data[10:13].tolist() == [0.1, 0.2, 0.3]
+    assert not data[13:19].any() and np.all(data[19:] == -1.0)
+    adapt.setpoint_into(pose, None, accel, data)
+    assert not data[7:13].any() and data[15] == 2.0

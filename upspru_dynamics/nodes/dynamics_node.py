@@ -264,15 +264,7 @@ class DynamicsNode(Node):
         elif self._wrench_frame is not None and self._wrench_frame != base:
             problem = f"wrench frame '{self._wrench_frame}' is not base_frame '{base}'"
         if problem is None:
-            adapt.pose_into(pose, data)
-            if twist is None:
-                adapt.zero_twist(data)
-            else:
-                adapt.twist_into(twist, data)
-            if accel is None:
-                adapt.zero_accel(data)
-            else:
-                adapt.accel_into(accel, data)
+            adapt.setpoint_into(pose, twist, accel, data)
             problem = watchdog.screen(data)
         if problem is not None:
             self._rejected(stamp, problem, now)
