@@ -99,6 +99,8 @@ def test_status_names_and_keys(peer):
                 'setpoints_received', 'commands_published', 'setpoints_rejected'):
         assert key in keys
     assert int(keys['commands_published']) >= 1
+    for topic in ('pose', 'twist', 'accel', 'wrench'):       # this peer, seen by the node
+        assert int(keys[f'{topic}_publishers']) == 1, keys
 
 
 def test_external_wrench_holds(peer):

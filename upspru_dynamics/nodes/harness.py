@@ -207,17 +207,32 @@ class Peer:
 
     # ----------------------------------------------------------------- sending
     def wait_matched(self, timeout=15.0, wrench=True):
-        """Wait until the node subscribes to every setpoint topic and publishes commands."""
+        """
+        Wait until this peer and the node have discovered each other, both ways.
+
+        Our side: our publishers see the node's subscriptions, our subscriptions
+        its publishers. The node's side: its watchdog status counts a publisher
+        on each setpoint topic (``<topic>_publishers``); a setpoint sent before
+        that could be lost (a volatile reader skips what it has not matched).
+        """
         end = time.monotonic() + timeout
         pubs = self.pubs if wrench else self.pubs[:3]
+        topics = ('pose', 'twist', 'accel', 'wrench') if wrench else ('pose', 'twist', 'accel')
         while time.monotonic() < end:
             if all(p.get_subscription_count() > 0 for p in pubs) and \
                     self._command_sub.get_publisher_count() > 0 and \
                     self._diagnostics_sub.get_publisher_count() > 0:
-                time.sleep(0.2)
-                return True
+                break
             time.sleep(0.05)
-        return False
+        else:
+            return False
+        time.sleep(0.2)          # the only wait where several nodes share /diagnostics
+
+        def seen_by_node(status):
+            values = key_values(status)
+            return all(int(values.get(f'{t}_publishers', 0)) > 0 for t in topics)
+        return self.wait_status(seen_by_node, timeout=max(end - time.monotonic(), 0.5)) \
+            is not None
 
     def messages(self, row, stamp_ns, frame='base'):
         """Make pose, twist and accel messages of a state data row (31,) at ``stamp_ns``."""
