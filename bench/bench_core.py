@@ -36,20 +36,11 @@ def _report(name, values, unit, target):
           f'max {max(values):10.1f}   ({len(values)} runs; target {target})')
 
 
-def _machine_speed():
-    """Print this machine's state: one numpy multiply of two 16,000-double arrays."""
-    a, b, out = np.random.default_rng(0).random((3, 16000))
-    per = min(_per_call_us(lambda: np.multiply(a, b, out=out), 2000, 5))
-    print(f'{"machine: numpy a * b, 16,000 doubles":<34} {per * 1e3 / 16000:.3f} ns per element '
-          '(this VM quiet: ~0.5)')
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=9, help='runs per measurement')
     parser.add_argument('--batch', type=int, default=100_000, help='N for solve_batch')
     args = parser.parse_args()
-    _machine_speed()
     model = RobotModel.default()
     motion = reference_example()
     times = np.linspace(0.3, 3.7, 64)
