@@ -58,7 +58,7 @@ def main():
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
     reused = model.solve_batch(batch)
     for parts, name, target, out in ((True, 'full', '>= 1000', None),
-                                     (True, 'out=', '>= 1000', reused),
+                                     (True, 'full, out=', '>= 1000', reused),
                                      (False, 'totals', '-', None)):
         model.solve_batch(batch, parts=parts, out=out)
         rates, faults = [], resource.getrusage(resource.RUSAGE_SELF).ru_minflt
