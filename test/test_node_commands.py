@@ -62,9 +62,7 @@ def assert_served(peer, row):
     sol = expected(row)
     assert (cmd.header.stamp.sec, cmd.header.stamp.nanosec) == divmod(stamp, 1_000_000_000)
     assert list(cmd.name) == ['act0', 'act1', 'act2', 'act3']
-    np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(cmd.velocity, sol.qd, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9)
+    harness.assert_command(cmd, sol, f'for stamp {stamp}')
     return cmd
 
 

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import RobotModel
 from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 import yaml
@@ -67,22 +67,8 @@ def heavier(data):
     data['actuator']['screw_lead'] = 0.02
 
 
-def solve(model, row, twist=True, accel=True):
-    """Solve a state row with ``model`` (twist / accel False: counted as zero)."""
-    data = np.array(row, dtype=float)
-    if not twist:
-        data[7:13] = 0.0
-    if not accel:
-        data[13:19] = 0.0
-    return model.solve(PlatformState.from_array(data), parts=False)
-
-
-def assert_command(cmd, sol, what=''):
-    """Check a command against a Solution (position, velocity, torque)."""
-    assert cmd is not None, f'no command {what}'
-    np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9, err_msg=what)
-    np.testing.assert_allclose(cmd.velocity, sol.qd, rtol=0, atol=1e-9, err_msg=what)
-    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9, err_msg=what)
+solve = harness.solve_row
+assert_command = harness.assert_command
 
 
 def serve(peer, row, timeout=5.0):

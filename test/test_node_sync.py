@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import RobotModel
 from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 import yaml
@@ -42,19 +42,10 @@ def latest(tmp_path_factory):
 
 
 def solve(row, twist=True, accel=True):
-    data = np.array(row, dtype=float)
-    if not twist:
-        data[7:13] = 0.0
-    if not accel:
-        data[13:19] = 0.0
-    return MODEL.solve(PlatformState.from_array(data), parts=False)
+    return harness.solve_row(MODEL, row, twist, accel)
 
 
-def assert_command(cmd, sol):
-    assert cmd is not None
-    np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(cmd.velocity, sol.qd, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9)
+assert_command = harness.assert_command
 
 
 # ---------------------------------------------------------------------------- exact

@@ -12,6 +12,8 @@ Process and topic harness for the node's topic-level tests and the benchmark.
   and records commands, breakdowns and watchdog statuses (spun in a thread).
 - ``ParameterClient``: the node's parameter services, called from a Peer.
 - ``wait_for(predicate, timeout)``: poll until it holds.
+- ``pose_row``, ``yaw_for``, ``solve_row``, ``assert_command``: rows to send and
+  the core's answer to compare a command with.
 """
 
 import atexit
@@ -394,6 +396,27 @@ def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
     row[3:7] = euler_to_quaternion(np.radians(roll_deg), np.radians(pitch_deg),
                                    np.radians(yaw_deg))
     return row
+
+
+def solve_row(model, row, twist=True, accel=True):
+    """``model.solve`` (totals) of a state row; twist / accel False: counted as zero."""
+    import numpy as np
+    from upspru_dynamics import PlatformState
+    data = np.array(row, dtype=float)
+    if not twist:
+        data[7:13] = 0.0
+    if not accel:
+        data[13:19] = 0.0
+    return model.solve(PlatformState.from_array(data), parts=False)
+
+
+def assert_command(cmd, sol, what=''):
+    """Check a JointState command against a Solution: q, qd, tau to 1e-9."""
+    import numpy as np
+    assert cmd is not None, f'no command {what}'
+    np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9, err_msg=what)
+    np.testing.assert_allclose(cmd.velocity, sol.qd, rtol=0, atol=1e-9, err_msg=what)
+    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9, err_msg=what)
 
 
 def yaw_for(model, icond, z=0.45):
