@@ -26,40 +26,29 @@ def pose_into(msg, data):
     data[6] = o.w
 
 
+def _pair_into(u, v, data, k):
+    """Two geometry_msgs/Vector3 -> data[k:k + 3], data[k + 3:k + 6]."""
+    data[k] = u.x
+    data[k + 1] = u.y
+    data[k + 2] = u.z
+    data[k + 3] = v.x
+    data[k + 4] = v.y
+    data[k + 5] = v.z
+
+
 def twist_into(msg, data):
     """TwistStamped: velocity of A0 [m/s] -> data[7:10], angular [rad/s] -> data[10:13]."""
-    v = msg.twist.linear
-    w = msg.twist.angular
-    data[7] = v.x
-    data[8] = v.y
-    data[9] = v.z
-    data[10] = w.x
-    data[11] = w.y
-    data[12] = w.z
+    _pair_into(msg.twist.linear, msg.twist.angular, data, 7)
 
 
 def accel_into(msg, data):
     """AccelStamped: acceleration of A0 [m/s^2] -> data[13:16], angular -> data[16:19]."""
-    a = msg.accel.linear
-    e = msg.accel.angular
-    data[13] = a.x
-    data[14] = a.y
-    data[15] = a.z
-    data[16] = e.x
-    data[17] = e.y
-    data[18] = e.z
+    _pair_into(msg.accel.linear, msg.accel.angular, data, 13)
 
 
 def wrench_into(msg, data):
     """WrenchStamped: external force [N] -> data[25:28], moment [N m] -> data[28:31]."""
-    f = msg.wrench.force
-    m = msg.wrench.torque
-    data[25] = f.x
-    data[26] = f.y
-    data[27] = f.z
-    data[28] = m.x
-    data[29] = m.y
-    data[30] = m.z
+    _pair_into(msg.wrench.force, msg.wrench.torque, data, 25)
 
 
 def setpoint_into(pose, twist, accel, data):
