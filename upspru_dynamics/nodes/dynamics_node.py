@@ -33,8 +33,6 @@ from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
-#: The setpoint topics (setpoint/<name>), in the order the lean loop serves them.
-SETPOINT_TOPICS = ('wrench', 'twist', 'accel', 'pose')
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
 
 
@@ -119,7 +117,7 @@ class DynamicsNode(Node):
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
                 (TwistStamped, 'setpoint/twist', self._on_twist),
                 (AccelStamped, 'setpoint/accel', self._on_accel),
-                (PoseStamped, 'setpoint/pose', self._on_pose))]     # as SETPOINT_TOPICS
+                (PoseStamped, 'setpoint/pose', self._on_pose))]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -330,8 +328,8 @@ class DynamicsNode(Node):
         wd = self._watchdog
         values = wd.key_values()
         values.append(('partial_sets', str(len(self._sync.pending))))   # bounded (capacity)
-        values.extend((f'{topic}_publishers', str(sub.get_publisher_count()))   # wiring check
-                      for topic, sub in zip(SETPOINT_TOPICS, self.realtime_subscriptions))
+        values.extend((f"{sub.topic_name.rsplit('/', 1)[1]}_publishers",     # wiring check
+                       str(sub.get_publisher_count())) for sub in self.realtime_subscriptions)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
