@@ -14,6 +14,7 @@ when the C library is not glibc.
 """
 
 import ctypes
+import functools
 import os
 import platform
 
@@ -21,17 +22,11 @@ import platform
 TRIM_THRESHOLD_BYTES = 64 << 20
 _M_TRIM_THRESHOLD = -1        # glibc <malloc.h>
 _USER_SETTINGS = ('MALLOC_TRIM_THRESHOLD_', 'MALLOC_TOP_PAD_')
-_state = {'applied': None}
 
 
+@functools.cache
 def keep_freed_heap():
     """Apply the policy once; return whether it is in force (False: left alone)."""
-    if _state['applied'] is None:
-        _state['applied'] = _apply()
-    return _state['applied']
-
-
-def _apply():
     if any(name in os.environ for name in _USER_SETTINGS):
         return False
     if platform.system() != 'Linux' or platform.libc_ver()[0] != 'glibc':

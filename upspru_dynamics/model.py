@@ -342,17 +342,18 @@ def _evaluate(geo, c, parts, singular_check):
     qddd_jerk = (jz, r1.qddd_jerk, r2.qddd_jerk, r3.qddd_jerk)
     qddd_acc = (0.0, r1.qddd_acc, r2.qddd_acc, r3.qddd_acc)
     qddd_vel = (0.0, r1.qddd_vel, r2.qddd_vel, r3.qddd_vel)
+    batch = type(c[2]) is not float
     applied = c[25:31]
-    loaded = any(applied) if type(applied[0]) is float else any(x.any() for x in applied)
+    loaded = any(x.any() for x in applied) if batch else any(applied)
     wrench = ((applied[0], applied[1], applied[2]), (applied[3], applied[4], applied[5])) \
         if loaded else None
     cells = motor_torques(geo, pose, rates, qdd_acc, qdd_vel, (vz, omega), (az, alpha),
                           wrench, parts)
-    if parts and type(c[2]) is float:
-        tau = [sum(cells[a::4]) for a in range(4)]
-    elif parts:                            # arrays: the structural zeros (floats) cost no pass
+    if parts and batch:                    # the structural zeros (floats) cost no pass
         tau = [sum([x for x in cells[a + 4::4] if type(x) is not float or x], cells[a])
                for a in range(4)]
+    elif parts:
+        tau = [sum(cells[a::4]) for a in range(4)]
     else:
         tau, cells = cells, ()
     return [*q, *qd,
