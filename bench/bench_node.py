@@ -108,7 +108,7 @@ class Driver:
         from sensor_msgs.msg import JointState
         self.rows = rows
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN)
+        rclpy.init(context=self.context, domain_id=harness.domain(DOMAIN))
         self.node = rclpy.create_node('bench_driver', namespace=namespace,
                                       context=self.context)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,

@@ -23,13 +23,45 @@ FIELDS = {
     'external_moment': (28, 3),      # [N m]
 }
 WIDTH = 31
+
+
+class Column:
+    """
+    Named columns of ``PlatformState.data`` (the one place they are numbered).
+
+    Scalars: ``X, Y, Z`` (position), ``QX, QY, QZ, QW`` (orientation), then
+    per field a prefix and the axis: ``V`` linear velocity, ``W`` angular
+    velocity, ``A`` linear acceleration, ``DW`` angular acceleration, ``J``
+    linear jerk, ``DDW`` angular jerk, ``F`` external force, ``M`` external
+    moment (``VZ``, ``WX``, ``DDWY``, ...). Slices: one per field, named as
+    the field in capitals (``ORIENTATION``, ``ANGULAR_VELOCITY``, ...).
+    """
+
+
+def _name_columns():
+    prefixes = {'position': '', 'linear_velocity': 'V', 'angular_velocity': 'W',
+                'linear_acceleration': 'A', 'angular_acceleration': 'DW',
+                'linear_jerk': 'J', 'angular_jerk': 'DDW', 'external_force': 'F',
+                'external_moment': 'M'}
+    for name, (start, width) in FIELDS.items():
+        setattr(Column, name.upper(), slice(start, start + width))
+        if name == 'orientation':
+            for k, axis in enumerate('XYZW'):
+                setattr(Column, 'Q' + axis, start + k)
+        else:
+            for k, axis in enumerate('XYZ'):
+                setattr(Column, prefixes[name] + axis, start + k)
+
+
+_name_columns()
 #: Columns that must be zero: x and y of position, velocity, acceleration and jerk.
-PLANAR_COLUMNS = np.array([0, 1, 7, 8, 13, 14, 19, 20])
+PLANAR_COLUMNS = np.array([Column.X, Column.Y, Column.VX, Column.VY, Column.AX, Column.AY,
+                           Column.JX, Column.JY])
 #: Task-space columns (z part, angular part) of velocity, acceleration and jerk.
 TASK_COLUMNS = {
-    'velocity': np.array([9, 10, 11, 12]),
-    'acceleration': np.array([15, 16, 17, 18]),
-    'jerk': np.array([21, 22, 23, 24]),
+    'velocity': np.array([Column.VZ, Column.WX, Column.WY, Column.WZ]),
+    'acceleration': np.array([Column.AZ, Column.DWX, Column.DWY, Column.DWZ]),
+    'jerk': np.array([Column.JZ, Column.DDWX, Column.DDWY, Column.DDWZ]),
 }
 
 

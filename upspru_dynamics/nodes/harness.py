@@ -34,6 +34,16 @@ PACKAGE = 'upspru_dynamics'
 _NS = 1_000_000_000
 
 
+def domain(domain_id):
+    """
+    ``domain_id`` shifted by ``UPSPRU_TEST_DOMAIN_OFFSET`` (default 0).
+
+    Two checkouts testing on one machine at once set different offsets, so
+    their nodes never hear each other.
+    """
+    return int(domain_id) + int(os.environ.get('UPSPRU_TEST_DOMAIN_OFFSET', '0'))
+
+
 @functools.lru_cache(maxsize=None)
 def install_prefix():
     """Build the package with colcon into a temporary workspace; return its install prefix."""
@@ -62,7 +72,7 @@ def _site_packages(prefix):
 def ros_env(domain_id, prefix=None, base=None):
     """Environment of a sourced workspace (AMENT_PREFIX_PATH, PYTHONPATH) on ``domain_id``."""
     env = dict(os.environ if base is None else base)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_DOMAIN_ID'] = str(domain(domain_id))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_STATIC_PEERS', None)
     env['PYTHONUNBUFFERED'] = '1'
@@ -151,7 +161,7 @@ class Peer:
         from std_msgs.msg import Float64MultiArray
         self._types = (PoseStamped, TwistStamped, AccelStamped, WrenchStamped)
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        rclpy.init(context=self.context, domain_id=domain(domain_id))
         ns = namespace.rstrip('/')
         self.node = rclpy.create_node('test_peer', namespace=ns, context=self.context)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
