@@ -1,0 +1,174 @@
+"""
+Tie doc/ to the code, so that the documentation cannot drift silently.
+
+Each test reads names from the code's own tables (parameters, CLI parser,
+CSV columns, status keys, robot YAML, precomputed constants) and looks for
+them in doc/model.md or doc/interface.md. Only the node-parameter test needs
+ROS (rcl_interfaces); it is skipped without it.
+"""
+
+import argparse
+import math
+from pathlib import Path
+import re
+
+import pytest
+from upspru_dynamics.analysis import columns
+from upspru_dynamics.cli import build_parser
+from upspru_dynamics.dynamics import BODIES, CAUSES
+from upspru_dynamics.kinematics import LimbRates
+from upspru_dynamics.model import _Constants
+from upspru_dynamics.watchdog import Watchdog
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL = (REPO / 'doc' / 'model.md').read_text()
+INTERFACE = (REPO / 'doc' / 'interface.md').read_text()
+
+#: doc/model.md keeps the spec's section numbers (code cites "doc/model.md §5").
+MODEL_SECTIONS = ('Mechanism and frames', 'Parameters', 'Kinematics', 'Singularity',
+                  'Inverse rigid-body dynamics', 'Power and energy', 'Identities',
+                  'Reference example', 'Closing the loop')
+#: doc/interface.md keeps the spec's headings.
+INTERFACE_HEADINGS = ('## Package', '## Core API (Python)',
+                      '### Closing the loop (forward kinematics and dynamics)',
+                      '## Command line', '## Node `dynamics_node`', '## Node `plant_node`')
+
+
+def section(text, heading):
+    """Text from ``heading`` (a line) to the next heading of the same or a higher level."""
+    level = heading.split(' ', 1)[0]
+    start = text.index('\n' + heading + '\n') + 1
+    ends = [m.start() for m in re.finditer(r'\n#{1,%d} ' % len(level), text[start + 1:])]
+    return text[start:start + 1 + ends[0]] if ends else text[start:]
+
+
+def flatten(node, prefix=''):
+    """Map of dotted key -> leaf value of nested YAML mappings."""
+    out = {}
+    for key, value in node.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def documented_defaults():
+    """Node-parameter table of doc/interface.md: name -> default (first `literal` of its cell)."""
+    table = {}
+    node = section(INTERFACE, '## Node `dynamics_node`')
+    for name, cell in re.findall(r'^\| `([a-z_.]+)` \| ([^|\n]*)\|', node, re.M):
+        literal = re.search(r'`([^`]*)`', cell)
+        if literal:
+            table[name] = yaml.safe_load(literal.group(1))
+    return table
+
+
+def same_value(doc, code):
+    """Whether a documented default equals the code's (numbers by value)."""
+    if isinstance(code, bool) or isinstance(doc, bool):
+        return doc is code
+    if isinstance(code, (int, float)):
+        return isinstance(doc, (int, float)) and math.isclose(doc, code, rel_tol=1e-12)
+    return doc == code
+
+
+def test_model_md_keeps_the_section_numbers():
+    """Check '## 1. Mechanism and frames' .. '## 9. Closing the loop', in order."""
+    found = re.findall(r'^## (\d+)\. (.+)$', MODEL, re.M)
+    assert [int(n) for n, _ in found] == list(range(1, 10))
+    for (_, title), expected in zip(found, MODEL_SECTIONS):
+        assert title.startswith(expected), (title, expected)
+
+
+def test_interface_md_keeps_the_headings():
+    """Check the headings that references are rewritten to."""
+    lines = INTERFACE.splitlines()
+    for heading in INTERFACE_HEADINGS:
+        assert heading in lines, heading
+
+
+def test_code_references_to_doc_resolve():
+    """Check every 'doc/model.md §n' in the code names a section that exists."""
+    for path in list(REPO.glob('*/**/*.py')) + list(REPO.glob('*.py')):
+        if any(part in ('.venv', 'build', 'install', 'log') for part in path.parts):
+            continue
+        for number in re.findall(r'doc/model\.md §(\d+)', path.read_text()):
+            assert 1 <= int(number) <= len(MODEL_SECTIONS), (path, number)
+
+
+def test_every_node_parameter_is_documented_with_its_default():
+    """Check each entry of node_parameters.PARAMETERS is in the table with its default."""
+    pytest.importorskip('rcl_interfaces')
+    from upspru_dynamics.nodes import node_parameters
+    table = documented_defaults()
+    for param in node_parameters.PARAMETERS:
+        assert param.name in table, f'{param.name} is not in doc/interface.md'
+        assert same_value(table[param.name], param.default), \
+            (param.name, table[param.name], param.default)
+
+
+def test_packaged_node_yaml_agrees_with_the_doc():
+    """Check each key of config/dynamics_node.yaml is documented with the same default."""
+    data = yaml.safe_load((REPO / 'config' / 'dynamics_node.yaml').read_text())
+    table = documented_defaults()
+    for name, value in flatten(data['/**']['ros__parameters']).items():
+        assert name in table, f'{name} is not in doc/interface.md'
+        assert same_value(table[name], value), (name, table[name], value)
+
+
+def test_every_cli_subcommand_and_option_is_documented():
+    """Check each subcommand has its '### `name`' section naming each of its options."""
+    commands = next(a for a in build_parser()._actions
+                    if isinstance(a, argparse._SubParsersAction)).choices
+    cli = section(INTERFACE, '## Command line')
+    for name, parser in commands.items():
+        text = section(cli, f'### `{name}`')
+        for action in parser._actions:
+            if action.option_strings and not isinstance(action, argparse._HelpAction):
+                assert any(opt in text for opt in action.option_strings), \
+                    (name, action.option_strings)
+
+
+def test_csv_columns_are_documented():
+    """Check the setpoint columns, and the result CSV's groups, nesting and count."""
+    text = ' '.join(section(INTERFACE, '### CSV columns').split())
+    assert ', '.join(columns.REQUIRED) in text
+    assert ', '.join(columns.OPTIONAL) in text
+    assert f'{len(columns.RESULT)} columns' in text
+    assert ', '.join(f'{name}{{i}}' for name in columns.PER_ACTUATOR) in text
+    assert ', '.join(f'`{b}`' for b in BODIES) in text
+    assert ', '.join(f'`{c}`' for c in CAUSES) in text
+    for name in ('t', 'tau_{body}_{cause}_{i}', 'power_{body}_{cause}_{i}',
+                 columns.RESULT[-2], columns.RESULT[-1]):
+        assert f'`{name}' in text, name
+    assert columns.RESULT[:3] == ('t', 'q0', 'qd0')
+
+
+def test_status_keys_are_documented():
+    """Check every key of the watchdog's status appears in the node section."""
+    node = section(INTERFACE, '## Node `dynamics_node`')
+    for key, _ in Watchdog().key_values():
+        assert f'`{key}`' in node, key
+
+
+def test_robot_yaml_keys_and_values_are_documented():
+    """Check each key of config/robot.yaml is named in doc/model.md, and each number given."""
+    data = flatten(yaml.safe_load((REPO / 'config' / 'robot.yaml').read_text()))
+    numbers = {abs(float(x)) for x in re.findall(r'\d+(?:\.\d+)?(?:[eE][-+]?\d+)?', MODEL)}
+    for key, value in data.items():
+        parts = key.split('.')
+        assert f'`{key}`' in MODEL or (len(parts) > 2 and f'`{parts[-1]}`' in MODEL
+                                       and f'`{parts[-2]}`' in MODEL), key
+        for x in (value if isinstance(value, list) else [value]):
+            for v in (x if isinstance(x, list) else [x]):
+                if isinstance(v, (int, float)) and not isinstance(v, bool):
+                    assert abs(v) in numbers, (key, v)
+
+
+def test_precomputed_constants_and_limb_rates_are_documented():
+    """Check each constant of model._precompute and each LimbRates field is named in model.md."""
+    for name in _Constants.__slots__ + LimbRates.__slots__:
+        assert f'`{name}`' in MODEL, name
