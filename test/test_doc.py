@@ -92,9 +92,9 @@ def test_interface_md_keeps_the_headings():
 
 def test_code_references_to_doc_resolve():
     """Check every 'doc/model.md §n' in the code names a section that exists."""
-    for path in list(REPO.glob('*/**/*.py')) + list(REPO.glob('*.py')):
-        if any(part in ('.venv', 'build', 'install', 'log') for part in path.parts):
-            continue
+    paths = [p for d in ('upspru_dynamics', 'msg_adapters', 'test', 'bench', 'launch')
+             for p in (REPO / d).rglob('*.py')] + list(REPO.glob('*.py'))
+    for path in paths:
         for number in re.findall(r'doc/model\.md §(\d+)', path.read_text()):
             assert 1 <= int(number) <= len(MODEL_SECTIONS), (path, number)
 
