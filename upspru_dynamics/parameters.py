@@ -2,6 +2,7 @@
 Robot parameters: the YAML file of MODEL.md section 2, read and validated.
 
 Every problem raises ``ValueError`` naming the file, the key and what is wrong.
+Numbers follow YAML 1.2 (``1e-6`` is a float; see ``yaml12``).
 Units are SI: m, kg, kg m^2, s.
 """
 
@@ -12,6 +13,8 @@ import sys
 
 import numpy as np
 import yaml
+
+from .yaml12 import load_yaml
 
 _LIMBS = 4
 _MIN_POINT_DISTANCE = 1e-6  # [m] two joint centres closer than this are coincident
@@ -156,7 +159,7 @@ def load_parameters(path):
     except OSError as exc:
         raise ValueError(f'{path}: cannot read robot model file: {exc.strerror}') from None
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
         raise ValueError(f'{path}: not valid YAML: {exc}') from None
     return parameters_from_dict(data, source=str(path))

@@ -15,6 +15,7 @@ import numpy as np
 from .figures import pyplot
 from ..parameters import packaged_robot_yaml
 from ..trajectory import euler_to_quaternion
+from ..yaml12 import load_yaml
 
 DEFAULT_THRESHOLDS = (0.01, 0.004)   # warn, error (INTERFACE.md node parameters)
 FIGSIZE = (8.0, 6.5)
@@ -53,7 +54,7 @@ def watchdog_thresholds(path=None):
             path = None
     if path is not None and Path(path).is_file():
         try:
-            data = yaml.safe_load(Path(path).read_text())
+            data = load_yaml(Path(path).read_text())
         except (OSError, yaml.YAMLError) as exc:
             raise ValueError(f'{path}: cannot read the node parameters: {exc}') from None
         warn = _find(data, 'watchdog.warn_threshold')

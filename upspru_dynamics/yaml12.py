@@ -1,0 +1,42 @@
+"""
+YAML loading with YAML 1.2 floats: ``1e-6`` is the number 1e-6, not a string.
+
+PyYAML's safe loader resolves plain scalars by YAML 1.1, whose floats need a
+dot and a signed exponent: ``1e-6`` and ``2.5e3`` come back as strings. Every
+YAML file of the package (robot model, motor catalog, node thresholds) is
+read through ``load_yaml``, whose loader replaces that float resolver with
+YAML 1.2's (core schema: ``1e-6``, ``1.5E3``, ``.5``, ``5.``, ``.inf``,
+``.nan``). Everything else is PyYAML's safe loader (integers, booleans,
+null, timestamps unchanged).
+"""
+
+import re
+
+import yaml
+
+_FLOAT_TAG = 'tag:yaml.org,2002:float'
+#: YAML 1.2 core-schema floats (a dot or an exponent: plain integers stay ints).
+FLOAT_12 = re.compile(r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""", re.X)
+
+
+class Yaml12SafeLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with the YAML 1.2 float resolver (``FLOAT_12``)."""
+
+
+Yaml12SafeLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) if tag != _FLOAT_TAG else (tag, FLOAT_12)
+            for tag, regexp in resolvers]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+for _first in '-+0123456789.':
+    _resolvers = Yaml12SafeLoader.yaml_implicit_resolvers.setdefault(_first, [])
+    if not any(tag == _FLOAT_TAG for tag, _ in _resolvers):
+        _resolvers.insert(0, (_FLOAT_TAG, FLOAT_12))
+
+
+def load_yaml(text):
+    """Parse YAML text (safe: plain data only) with YAML 1.2 floats; ``yaml.YAMLError`` if bad."""
+    return yaml.load(text, Loader=Yaml12SafeLoader)
