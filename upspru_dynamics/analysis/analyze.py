@@ -52,21 +52,34 @@ def _infeasible(path, exc, offset, lines):
     return CsvError(path, int(lines[row]), column, f'infeasible setpoint: {msg}')
 
 
-def solve_rows(model, t, states, lines, path='<setpoints>', progress=None):
-    """Solve every row; returns (list of result blocks, out-of-range mask (N, 4))."""
-    n = t.shape[0]
-    blocks, out_of_range, sol = [], [], None
+def solve_blocks(model, states, lines, path='<setpoints>', parts=True, progress=None):
+    """
+    Solve every row in blocks of ``BLOCK``: yields (start, stop, ``Solution`` of those rows).
+
+    The ``Solution`` is refilled by the next block (``out=``): copy what you
+    keep before asking for the next. An infeasible row raises ``CsvError``
+    at its line of ``path``. ``progress``: optional callable(rows solved).
+    """
+    n = states.data.shape[0]
+    sol = None
     for start in range(0, n, BLOCK):
         stop = min(start + BLOCK, n)
-        reuse = sol if stop - start == BLOCK else None     # copied out below: its memory is free
+        reuse = sol if sol is not None and stop - start == BLOCK else None
         try:
-            sol = model.solve_batch(states[start:stop], out=reuse)
+            sol = model.solve_batch(states[start:stop], parts=parts, out=reuse)
         except ValueError as exc:
             raise _infeasible(path, exc, start, lines) from None
-        blocks.append(result_matrix(t[start:stop], sol))
-        out_of_range.append(sol.joints_out_of_range)
+        yield start, stop, sol
         if progress is not None:
             progress(stop)
+
+
+def solve_rows(model, t, states, lines, path='<setpoints>', progress=None):
+    """Solve every row; returns (list of result blocks, out-of-range mask (N, 4))."""
+    blocks, out_of_range = [], []
+    for start, stop, sol in solve_blocks(model, states, lines, path, progress=progress):
+        blocks.append(result_matrix(t[start:stop], sol))
+        out_of_range.append(sol.joints_out_of_range)
     return blocks, np.concatenate(out_of_range, axis=0)
 
 

@@ -1,0 +1,36 @@
+"""
+All-or-nothing output directory: files are written to a staging directory, then moved in.
+
+``with staged_directory(DIR) as stage: ... write files in stage ...``: the
+staging directory is a hidden sibling of DIR (same file system); on success
+each file is renamed into DIR (created if needed, other files in it left
+alone); on any error the staging directory is removed and DIR is untouched,
+so no partial output is ever left in DIR.
+"""
+
+import contextlib
+import os
+from pathlib import Path
+import shutil
+import tempfile
+
+
+@contextlib.contextmanager
+def staged_directory(directory):
+    """Yield a staging ``Path``; its files land in ``directory`` only if the block succeeds."""
+    target = Path(directory)
+    if target.exists() and not target.is_dir():
+        raise ValueError(f'{target}: exists and is not a directory')
+    parent = target.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', suffix='.staging', dir=parent))
+    try:
+        yield stage
+        target.mkdir(exist_ok=True)
+        mask = os.umask(0o022)
+        os.umask(mask)
+        for item in sorted(stage.iterdir()):
+            os.chmod(item, 0o666 & ~mask)
+            os.replace(item, target / item.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
