@@ -2,7 +2,7 @@
 Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
 
 Subcommands (INTERFACE.md "Command line"): ``analyze``, ``example``,
-``trajectory``, ``singularity-map``. This module only parses and delegates
+``size``, ``workspace``, ``trajectory``, ``singularity-map``. This module only parses and delegates
 to ``upspru_dynamics.analysis``. Any error ends the run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
 usage errors exit with 2 (argparse).
@@ -42,6 +42,30 @@ def _cmd_example(args):
     return 0
 
 
+def _cmd_size(args):
+    from .analysis.motors import load_catalog
+    from .analysis.sizing import format_report, run_size
+    motors = load_catalog(args.motors) if args.motors else None
+    summary = run_size(args.setpoints, args.output, _model(args.config), motors)
+    print(format_report(summary, args.motors))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
+    for motion in summary['motions']:
+        if motion.out_of_range:
+            print(f'{PROG}: warning: {motion.out_of_range} row(s) with a joint outside its '
+                  f'limits (first at line {motion.first_out_of_range_line} of {motion.path})',
+                  file=sys.stderr)
+    return 0
+
+
+def _cmd_workspace(args):
+    from .analysis.workspace import format_report, run_workspace
+    summary = run_workspace(args.output, _model(args.config), z_steps=args.z_steps,
+                            angle_steps=args.angle_steps, max_angle_deg=args.max_angle)
+    print(format_report(summary))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
+    return 0
+
+
 def _cmd_trajectory(args):
     from .analysis.csv_io import write_setpoints
     from .trajectory import PointToPoint
@@ -74,6 +98,16 @@ def _positive(text):
     return value
 
 
+def _at_least_two(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 2, got {text!r}') from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 2, got {text!r}')
+    return value
+
+
 def build_parser():
     """Build the argument parser (sub-commands and their options)."""
     parser = argparse.ArgumentParser(
@@ -99,6 +133,35 @@ def build_parser():
     p.add_argument('--error', type=_positive, default=1e-6, metavar='E',
                    help='allowed error of the work integral [J] (default 1e-6)')
     p.set_defaults(func=_cmd_example)
+
+    p = sub.add_parser('size', parents=[config], help='motor sizing over setpoint files',
+                       description='Peak and RMS torque, peak speed and power, work per '
+                       'actuator over every row of every file: DIR/sizing.csv; with --motors '
+                       'DIR/motors.csv (margins of each motor, with its own rotor inertia) '
+                       'and a recommendation; DIR/torque_speed.png.')
+    p.add_argument('setpoints', nargs='+', metavar='SETPOINTS.csv')
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--motors', metavar='motors.yaml',
+                   help='motor catalog (format: config/motors.example.yaml)')
+    p.set_defaults(func=_cmd_size)
+
+    from .analysis import workspace as grid
+    p = sub.add_parser('workspace', parents=[config],
+                       help='reachable workspace and static holding torques (grid)',
+                       description='Grid over z (inside q0 limits), roll, pitch, yaw: '
+                       'DIR/workspace.csv (reachable, inverse condition, static torques), '
+                       'DIR/workspace_reachable.png, DIR/workspace_torque.png; prints the '
+                       'worst static torque per actuator.')
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--z-steps', type=_at_least_two, default=grid.Z_STEPS, metavar='N',
+                   help=f'grid points over z (default {grid.Z_STEPS})')
+    p.add_argument('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
+                   metavar='N', help='grid points over each of roll, pitch, yaw '
+                   f'(default {grid.ANGLE_STEPS})')
+    p.add_argument('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
+                   help='roll, pitch and yaw from -DEG to DEG (default '
+                   f'{grid.MAX_ANGLE:g})')
+    p.set_defaults(func=_cmd_workspace)
 
     p = sub.add_parser('trajectory', help='write a setpoint CSV for a point-to-point motion',
                        description='7th-order rest-to-rest motion between two poses '

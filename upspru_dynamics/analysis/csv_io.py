@@ -133,16 +133,18 @@ def format_rows(matrix):
     return ''.join(','.join(map(repr, row)) + '\n' for row in np.asarray(matrix).tolist())
 
 
-def write_csv_atomic(path, header, blocks, progress=None):
+def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
     """
     Write ``header`` and the row blocks (iterable of 2-D arrays) to ``path``.
 
     The text goes to a temporary file beside ``path`` that is renamed onto
     it at the end; on any error it is removed, so no partial file is left.
-    ``progress``: optional callable(rows written so far).
+    ``progress``: optional callable(rows written so far). ``formatter``:
+    block -> CSV text (default ``format_rows``).
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path('.')
+    formatter = format_rows if formatter is None else formatter
     fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
     try:
         os.chmod(tmp, 0o666 & ~_umask())
@@ -150,7 +152,7 @@ def write_csv_atomic(path, header, blocks, progress=None):
             out.write(','.join(header) + '\n')
             done = 0
             for block in blocks:
-                out.write(format_rows(block))
+                out.write(formatter(block))
                 done += len(block)
                 if progress is not None:
                     progress(done)

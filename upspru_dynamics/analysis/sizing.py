@@ -1,0 +1,305 @@
+"""
+Motor sizing over one or more motions (``size``, INTERFACE.md "Command line").
+
+Per actuator i, over every row of every setpoint file (model's rotor inertia):
+``peak_torque`` max |tau_i| [N m], ``rms_torque`` sqrt(sum of int tau_i^2 dt
+/ sum of durations) [N m], ``peak_speed`` max |motor speed| [rpm],
+``peak_power`` max |P_i| [W], ``required_work`` sum of int |P_i| dt [J],
+``regenerative_work`` sum of int max(-P_i, 0) dt [J]; each integral by the
+trapezoid rule over the file's rows (each file its own time axis).
+
+A catalog motor replaces the model's rotor inertia J_model with its own
+J_motor: the rotor's torque is J G qdd, so that motor's torque is exactly
+tau + (J_motor - J_model) G qdd (qdd: actuator acceleration [m/s^2], G
+[rad/m]). Margins are (rating - need) / rating for the peak torque
+(``peak_torque``), the RMS torque (``rated_torque``) and the speed
+(``max_speed``); a motor fits an actuator when all three are >= 0.
+"""
+
+import csv
+from dataclasses import dataclass
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .analyze import solve_blocks
+from .csv_io import CsvError, read_setpoints
+from .figures import pyplot
+from .outdir import staged_directory
+from .progress import Progress
+
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+SIZING_COLUMNS = ('actuator', 'peak_torque', 'rms_torque', 'peak_speed', 'peak_power',
+                  'required_work', 'regenerative_work')
+MOTOR_COLUMNS = ('actuator', 'motor', 'fits', 'peak_torque_margin', 'rms_torque_margin',
+                 'speed_margin')
+MARGINS = ('peak_torque_margin', 'rms_torque_margin', 'speed_margin')
+FIGSIZE = (12.0, 9.0)
+DPI = 100
+
+
+@dataclass
+class Motion:
+    """
+    One solved setpoint file: rows (N,), arrays (N, 4) per actuator.
+
+    ``t`` [s]; ``tau`` motor torque [N m] with the model's rotor inertia;
+    ``speed`` motor speed [rad/s]; ``rotor_acceleration`` G qdd [rad/s^2]
+    (a rotor inertia J adds J times it to tau); ``out_of_range`` rows with a
+    joint outside its limits; ``first_out_of_range_line`` (or None).
+    """
+
+    path: str
+    t: np.ndarray
+    tau: np.ndarray
+    speed: np.ndarray
+    rotor_acceleration: np.ndarray
+    out_of_range: int
+    first_out_of_range_line: object
+
+
+@dataclass
+class Needs:
+    """What the motions ask of each actuator: arrays (4,), units of ``SIZING_COLUMNS``."""
+
+    peak_torque: np.ndarray        # [N m]
+    torque_squared: np.ndarray     # sum of int tau^2 dt [N^2 m^2 s]
+    duration: float                # sum of the motions' durations [s]
+    peak_speed: np.ndarray         # [rpm]
+    peak_power: np.ndarray         # [W]
+    required_work: np.ndarray      # [J]
+    regenerative_work: np.ndarray  # [J]
+
+    @property
+    def rms_torque(self):
+        """RMS torque [N m] over all motions (time-weighted)."""
+        return np.sqrt(self.torque_squared / self.duration)
+
+
+def trapezoid_weights(t):
+    """Weights w (N,) with sum(w * f) the trapezoid rule of f over the samples t [s]."""
+    h = np.diff(t)
+    w = np.zeros(t.shape[0])
+    w[:-1] += 0.5 * h
+    w[1:] += 0.5 * h
+    return w
+
+
+def motion_needs(motion, tau=None):
+    """``Needs`` of one motion; ``tau`` (N, 4) [N m] replaces the motion's torque if given."""
+    tau = motion.tau if tau is None else tau
+    w = trapezoid_weights(motion.t)
+    power = tau * motion.speed
+    return Needs(peak_torque=np.abs(tau).max(0), torque_squared=w @ (tau * tau),
+                 duration=float(motion.t[-1] - motion.t[0]),
+                 peak_speed=np.abs(motion.speed).max(0) * RPM_PER_RAD_S,
+                 peak_power=np.abs(power).max(0), required_work=w @ np.abs(power),
+                 regenerative_work=w @ np.maximum(-power, 0.0))
+
+
+def combine(needs):
+    """``Needs`` of several motions: peaks are maxima, integrals and durations add."""
+    peaks = ('peak_torque', 'peak_speed', 'peak_power')
+    sums = ('torque_squared', 'duration', 'required_work', 'regenerative_work')
+    values = {name: np.max([getattr(n, name) for n in needs], axis=0) for name in peaks}
+    values.update({name: np.sum([getattr(n, name) for n in needs], axis=0) for name in sums})
+    values['duration'] = float(values['duration'])
+    return Needs(**values)
+
+
+def read_motion(model, path, stream=None):
+    """Read and solve one setpoint file (``CsvError`` at the file's line if bad)."""
+    t, states, lines = read_setpoints(path)
+    if t.shape[0] < 2:
+        raise CsvError(path, int(lines[0]), None, 'a motion needs at least 2 rows (a duration) '
+                       'for the RMS torque and the work')
+    n = t.shape[0]
+    tau, speed, qdd = (np.empty((n, 4)) for _ in range(3))
+    oor = np.zeros(n, dtype=bool)
+    with Progress(f'solving {Path(path).name}', n, stream=stream) as bar:
+        for start, stop, sol in solve_blocks(model, states, lines, path, parts=False,
+                                             progress=bar.update):
+            tau[start:stop] = sol.tau
+            speed[start:stop] = sol.motor_speed
+            qdd[start:stop] = sol.qdd
+            oor[start:stop] = ~sol.within_limits
+    first = int(lines[np.argmax(oor)]) if oor.any() else None
+    return Motion(path=str(path), t=t, tau=tau, speed=speed,
+                  rotor_acceleration=model.transmission * qdd, out_of_range=int(oor.sum()),
+                  first_out_of_range_line=first)
+
+
+def motor_torque(motion, motor, model_inertia):
+    """Torque (N, 4) [N m] of ``motion`` driven by ``motor``: tau + (J_motor - J_model) G qdd."""
+    return motion.tau + (motor.rotor_inertia - model_inertia) * motion.rotor_acceleration
+
+
+def motor_margins(motions, motor, model_inertia):
+    """Dict of ``MARGINS`` (each (4,)) and ``fits`` (bool (4,)) of one motor per actuator."""
+    needs = combine([motion_needs(m, motor_torque(m, motor, model_inertia)) for m in motions])
+    margins = {
+        'peak_torque_margin': (motor.peak_torque - needs.peak_torque) / motor.peak_torque,
+        'rms_torque_margin': (motor.rated_torque - needs.rms_torque) / motor.rated_torque,
+        'speed_margin': (motor.max_speed - needs.peak_speed) / motor.max_speed,
+    }
+    margins['fits'] = np.all([margins[k] >= 0 for k in MARGINS], axis=0)
+    return margins
+
+
+def recommend(motors, margins):
+    """
+    Per actuator: (chosen motor index or None, closest motor index).
+
+    Chosen: the fitting motor of least rated torque (then peak torque, then
+    catalog order), i.e. the smallest that does the job. Closest: the motor
+    whose worst margin is largest (what to look at when none fits).
+    """
+    out = []
+    for i in range(4):
+        fitting = [k for k, m in enumerate(margins) if m['fits'][i]]
+        chosen = min(fitting, key=lambda k: (motors[k].rated_torque, motors[k].peak_torque, k)) \
+            if fitting else None
+        closest = max(range(len(motors)), key=lambda k: min(margins[k][x][i] for x in MARGINS))
+        out.append((chosen, closest))
+    return out
+
+
+def _csv_text(header, rows):
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator='\n')
+    writer.writerow(header)
+    writer.writerows(rows)
+    return text.getvalue()
+
+
+def sizing_rows(needs):
+    """Rows of sizing.csv (``SIZING_COLUMNS``), values as ``repr``."""
+    columns = [needs.peak_torque, needs.rms_torque, needs.peak_speed, needs.peak_power,
+               needs.required_work, needs.regenerative_work]
+    return [[str(i)] + [repr(float(c[i])) for c in columns] for i in range(4)]
+
+
+def motor_rows(motors, margins):
+    """Rows of motors.csv (``MOTOR_COLUMNS``): actuator outer, motors in catalog order."""
+    return [[str(i), motor.name, 'true' if m['fits'][i] else 'false']
+            + [repr(float(m[k][i])) for k in MARGINS]
+            for i in range(4) for motor, m in zip(motors, margins)]
+
+
+def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
+    """
+    Write torque_speed.png: one panel per actuator, |motor speed| [rpm] vs |torque| [N m].
+
+    Black: the path of every motion (model's rotor inertia), its RMS as a
+    dotted line; per motor (one colour) the rated torque (solid) and peak
+    torque (dashed) up to its max speed. Log torque axis: the outer actuators
+    need orders of magnitude less than the central one.
+    """
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
+    colours = plt.get_cmap('tab10').colors
+    try:
+        for i, ax in enumerate(axes.flat):
+            top = max([needs.peak_torque[i]] + [m.peak_torque for m in motors])
+            floor = max(top * 1e-3, min([needs.rms_torque[i] / 20.0]
+                                        + [m.rated_torque / 20.0 for m in motors]))
+            right = max([needs.peak_speed[i]] + [m.max_speed for m in motors]) * 1.08
+            for k, motion in enumerate(motions):
+                ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S,
+                        np.maximum(np.abs(motion.tau[:, i]), floor), color='black',
+                        linewidth=1.0, label='motion path' if k == 0 else None)
+            ax.axhline(needs.rms_torque[i], color='black', linestyle=':', linewidth=1.5,
+                       label=f'RMS need {needs.rms_torque[i]:.3g} N m')
+            for k, (motor, m) in enumerate(zip(motors, margins)):
+                colour = colours[k % len(colours)]
+                verdict = 'fits' if m['fits'][i] else 'short: ' + ', '.join(
+                    x.replace('_margin', '').replace('_', ' ') for x in MARGINS
+                    if m[x][i] < 0)
+                width = 3.0 if choice and choice[i] == k else 1.6
+                ax.plot([0, motor.max_speed, motor.max_speed], [motor.peak_torque] * 2 + [floor],
+                        color=colour, linestyle='--', linewidth=width)
+                ax.plot([0, motor.max_speed], [motor.rated_torque] * 2, color=colour,
+                        linewidth=width, label=f'{motor.name}: {verdict}')
+            ax.set_yscale('log')
+            ax.set_ylim(floor, top * 1.6)
+            ax.set_xlim(0, right)
+            ax.grid(True, which='both', alpha=0.25)
+            chosen = choice[i] if choice else None
+            ax.set_title(f'actuator {i}' + ('' if not motors else
+                                            f': choose {motors[chosen].name}' if chosen
+                                            is not None else ': no motor fits'), fontsize=11)
+            ax.set_xlabel('|motor speed| [rpm]')
+            ax.set_ylabel('|motor torque| [N m] (log)')
+            ax.legend(fontsize=7.5, loc='upper right', framealpha=0.9)
+        note = ('solid: rated (continuous) torque, compare with the RMS need; dashed: peak '
+                'torque and max speed, compare with the path; thick: the recommended motor. '
+                "The path uses the model's rotor inertia; each motor's verdict its own.")
+        fig.suptitle('Torque-speed needs of the actuators against the motors\' limits')
+        fig.text(0.5, 0.005, note, ha='center', fontsize=8)
+        fig.tight_layout(rect=(0, 0.02, 1, 0.97))
+        fig.savefig(path, dpi=DPI)
+    finally:
+        plt.close(fig)
+    return Path(path)
+
+
+def run_size(setpoints, directory, model, motors=None, stream=None):
+    """
+    Size the motors over the setpoint files; write DIR/sizing.csv, motors.csv, torque_speed.png.
+
+    ``motors``: a list of ``motors.Motor`` (None: no motors.csv, paths only
+    in the figure). All files appear in DIR together or none (a bad file:
+    ``CsvError`` naming it and its line). Returns a summary dict: ``needs``,
+    ``motions``, ``motors``, ``margins``, ``recommendation``, ``paths``.
+    """
+    motions = [read_motion(model, path, stream) for path in setpoints]
+    needs = combine([motion_needs(m) for m in motions])
+    margins, choice = [], []
+    if motors:
+        margins = [motor_margins(motions, motor, model.parameters.rotor_inertia)
+                   for motor in motors]
+        choice = recommend(motors, margins)
+    with staged_directory(directory) as stage:
+        (stage / 'sizing.csv').write_text(_csv_text(SIZING_COLUMNS, sizing_rows(needs)))
+        names = ['sizing.csv']
+        if motors:
+            (stage / 'motors.csv').write_text(_csv_text(MOTOR_COLUMNS, motor_rows(motors,
+                                                                                 margins)))
+            names.append('motors.csv')
+        torque_speed_figure(stage / 'torque_speed.png', motions, needs, motors or (), margins,
+                            [c for c, _ in choice])
+        names.append('torque_speed.png')
+    return {'needs': needs, 'motions': motions, 'motors': motors or [], 'margins': margins,
+            'recommendation': choice, 'paths': [Path(directory) / n for n in names]}
+
+
+def format_report(summary, catalog_name='the catalog'):
+    """Text for stdout: the needs table, then one recommendation line per actuator."""
+    needs, motors = summary['needs'], summary['motors']
+    rows = sum(m.t.shape[0] for m in summary['motions'])
+    out = [f'needs over {len(summary["motions"])} motion(s), {rows} rows, '
+           f'{needs.duration:g} s (model rotor inertia):',
+           f'{"actuator":>8} {"peak [N m]":>11} {"RMS [N m]":>10} {"speed [rpm]":>11} '
+           f'{"power [W]":>10} {"work [J]":>10} {"regen [J]":>10}']
+    for i in range(4):
+        out.append(f'{i:>8} {needs.peak_torque[i]:11.4g} {needs.rms_torque[i]:10.4g} '
+                   f'{needs.peak_speed[i]:11.4g} {needs.peak_power[i]:10.4g} '
+                   f'{needs.required_work[i]:10.4g} {needs.regenerative_work[i]:10.4g}')
+    if motors:
+        out.append(f'recommendation from {catalog_name} (smallest fitting rated torque; each '
+                   'motor with its own rotor inertia; margins = (rating - need) / rating):')
+        for i, (chosen, closest) in enumerate(summary['recommendation']):
+            k = closest if chosen is None else chosen
+            m = summary['margins'][k]
+            text = ', '.join(f'{x.replace("_margin", "").replace("_", " ")} {m[x][i]:+.0%}'
+                             for x in MARGINS)
+            if chosen is None:
+                out.append(f'actuator {i}: NO motor fits; closest {motors[k].name} ({text})')
+            else:
+                others = [motors[j].name for j, mj in enumerate(summary['margins'])
+                          if mj['fits'][i] and j != k]
+                also = f'; also fit: {", ".join(others)}' if others else ''
+                out.append(f'actuator {i}: {motors[k].name} ({text}){also}')
+    return '\n'.join(out)
