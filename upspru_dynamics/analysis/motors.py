@@ -83,7 +83,7 @@ class _Entry:
         return value.strip()
 
     def value(self, key):
-        """The value of ``key`` in the catalog's unit of its quantity (see ``UNITS``)."""
+        """Return the value of ``key`` in the catalog's unit of its quantity (see ``UNITS``)."""
         raw = self.data[key]
         base, factors = _QUANTITY_UNITS[UNITS[key]]
         if isinstance(raw, str):

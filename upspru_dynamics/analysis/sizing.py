@@ -36,7 +36,7 @@ SIZING_COLUMNS = ('actuator', 'peak_torque', 'rms_torque', 'peak_speed', 'peak_p
 MOTOR_COLUMNS = ('actuator', 'motor', 'fits', 'peak_torque_margin', 'rms_torque_margin',
                  'speed_margin')
 MARGINS = ('peak_torque_margin', 'rms_torque_margin', 'speed_margin')
-FIGSIZE = (12.0, 9.0)
+FIGSIZE = (13.0, 10.0)
 DPI = 100
 
 
@@ -137,7 +137,7 @@ def motor_torque(motion, motor, model_inertia):
 
 
 def motor_margins(motions, motor, model_inertia):
-    """Dict of ``MARGINS`` (each (4,)) and ``fits`` (bool (4,)) of one motor per actuator."""
+    """Return the ``MARGINS`` (each (4,)) and ``fits`` (bool (4,)) of one motor, as a dict."""
     needs = combine([motion_needs(m, motor_torque(m, motor, model_inertia)) for m in motions])
     margins = {
         'peak_torque_margin': (motor.peak_torque - needs.peak_torque) / motor.peak_torque,
@@ -188,14 +188,22 @@ def motor_rows(motors, margins):
             for i in range(4) for motor, m in zip(motors, margins)]
 
 
+def _verdict(motor, margins, i):
+    """Legend text of one motor for actuator i: a tick if it fits, else what falls short."""
+    if margins['fits'][i]:
+        return f'\u2713 {motor.name}'
+    short = [x.replace('_margin', '').replace('_', ' ') for x in MARGINS if margins[x][i] < 0]
+    return f'\u2717 {motor.name} (short: {", ".join(short)})'
+
+
 def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
     """
     Write torque_speed.png: one panel per actuator, |motor speed| [rpm] vs |torque| [N m].
 
-    Black: the path of every motion (model's rotor inertia), its RMS as a
-    dotted line; per motor (one colour) the rated torque (solid) and peak
-    torque (dashed) up to its max speed. Log torque axis: the outer actuators
-    need orders of magnitude less than the central one.
+    Black: the path of every motion (model's rotor inertia), its RMS need
+    dotted; per motor (one colour) the rated torque (solid) and the peak
+    torque and max speed (dashed); the recommended motor thick. Log torque
+    axis: the outer actuators need orders of magnitude less than the central one.
     """
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
@@ -203,42 +211,53 @@ def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
     try:
         for i, ax in enumerate(axes.flat):
             top = max([needs.peak_torque[i]] + [m.peak_torque for m in motors])
-            floor = max(top * 1e-3, min([needs.rms_torque[i] / 20.0]
+            floor = max(top * 1e-5, min([needs.rms_torque[i] / 5.0]
                                         + [m.rated_torque / 20.0 for m in motors]))
             right = max([needs.peak_speed[i]] + [m.max_speed for m in motors]) * 1.08
-            for k, motion in enumerate(motions):
+            for motion in motions:
                 ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S,
                         np.maximum(np.abs(motion.tau[:, i]), floor), color='black',
-                        linewidth=1.0, label='motion path' if k == 0 else None)
-            ax.axhline(needs.rms_torque[i], color='black', linestyle=':', linewidth=1.5,
-                       label=f'RMS need {needs.rms_torque[i]:.3g} N m')
+                        linewidth=1.0)
+            ax.axhline(needs.rms_torque[i], color='black', linestyle=':', linewidth=1.5)
+            ax.text(right * 0.55, needs.rms_torque[i] * 1.08, 'RMS need', ha='center',
+                    va='bottom', fontsize=8)
+            handles = []
             for k, (motor, m) in enumerate(zip(motors, margins)):
                 colour = colours[k % len(colours)]
-                verdict = 'fits' if m['fits'][i] else 'short: ' + ', '.join(
-                    x.replace('_margin', '').replace('_', ' ') for x in MARGINS
-                    if m[x][i] < 0)
-                width = 3.0 if choice and choice[i] == k else 1.6
+                width = 3.2 if choice[i] == k else 1.5
                 ax.plot([0, motor.max_speed, motor.max_speed], [motor.peak_torque] * 2 + [floor],
                         color=colour, linestyle='--', linewidth=width)
-                ax.plot([0, motor.max_speed], [motor.rated_torque] * 2, color=colour,
-                        linewidth=width, label=f'{motor.name}: {verdict}')
+                handles += ax.plot([0, motor.max_speed], [motor.rated_torque] * 2, color=colour,
+                                   linewidth=width, label=_verdict(motor, m, i))
             ax.set_yscale('log')
             ax.set_ylim(floor, top * 1.6)
             ax.set_xlim(0, right)
             ax.grid(True, which='both', alpha=0.25)
-            chosen = choice[i] if choice else None
-            ax.set_title(f'actuator {i}' + ('' if not motors else
-                                            f': choose {motors[chosen].name}' if chosen
-                                            is not None else ': no motor fits'), fontsize=11)
+            verdict = '' if not motors else ('  \u2192  no motor fits' if choice[i] is None
+                                             else f'  \u2192  {motors[choice[i]].name}')
+            ax.set_title(f'actuator {i}{verdict}\nneeds: peak {needs.peak_torque[i]:.3g} N m, '
+                         f'RMS {needs.rms_torque[i]:.3g} N m, {needs.peak_speed[i]:.0f} rpm',
+                         fontsize=10)
             ax.set_xlabel('|motor speed| [rpm]')
             ax.set_ylabel('|motor torque| [N m] (log)')
-            ax.legend(fontsize=7.5, loc='upper right', framealpha=0.9)
-        note = ('solid: rated (continuous) torque, compare with the RMS need; dashed: peak '
-                'torque and max speed, compare with the path; thick: the recommended motor. '
-                "The path uses the model's rotor inertia; each motor's verdict its own.")
-        fig.suptitle('Torque-speed needs of the actuators against the motors\' limits')
-        fig.text(0.5, 0.005, note, ha='center', fontsize=8)
-        fig.tight_layout(rect=(0, 0.02, 1, 0.97))
+            if handles:
+                ax.legend(handles=handles, fontsize=7.5, loc='lower right', framealpha=0.9)
+        keys = [plt.Line2D([], [], color='black', linewidth=1.0,
+                           label="motion path (model's rotor inertia)"),
+                plt.Line2D([], [], color='black', linestyle=':', linewidth=1.5,
+                           label='RMS torque need (compare: rated torque)')]
+        if motors:
+            keys += [plt.Line2D([], [], color='grey', linewidth=1.5,
+                                label='rated (continuous) torque'),
+                     plt.Line2D([], [], color='grey', linestyle='--', linewidth=1.5,
+                                label='peak torque and max speed (the path must stay inside)'),
+                     plt.Line2D([], [], color='grey', linewidth=3.2,
+                                label='recommended (smallest that fits; verdicts with each '
+                                "motor's own rotor inertia)")]
+        fig.legend(handles=keys, loc='lower center', ncol=3 if motors else 2, fontsize=8.5,
+                   frameon=False)
+        fig.suptitle("Torque-speed needs of the actuators against the motors' limits")
+        fig.tight_layout(rect=(0, 0.07, 1, 0.98))
         fig.savefig(path, dpi=DPI)
     finally:
         plt.close(fig)
@@ -265,11 +284,11 @@ def run_size(setpoints, directory, model, motors=None, stream=None):
         (stage / 'sizing.csv').write_text(_csv_text(SIZING_COLUMNS, sizing_rows(needs)))
         names = ['sizing.csv']
         if motors:
-            (stage / 'motors.csv').write_text(_csv_text(MOTOR_COLUMNS, motor_rows(motors,
-                                                                                 margins)))
+            rows = motor_rows(motors, margins)
+            (stage / 'motors.csv').write_text(_csv_text(MOTOR_COLUMNS, rows))
             names.append('motors.csv')
         torque_speed_figure(stage / 'torque_speed.png', motions, needs, motors or (), margins,
-                            [c for c, _ in choice])
+                            [c for c, _ in choice] or [None] * 4)
         names.append('torque_speed.png')
     return {'needs': needs, 'motions': motions, 'motors': motors or [], 'margins': margins,
             'recommendation': choice, 'paths': [Path(directory) / n for n in names]}
