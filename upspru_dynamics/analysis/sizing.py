@@ -213,7 +213,7 @@ def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
             top = max([needs.peak_torque[i]] + [m.peak_torque for m in motors])
             floor = max(top * 1e-5, min([needs.rms_torque[i] / 5.0]
                                         + [m.rated_torque / 20.0 for m in motors]))
-            right = max([needs.peak_speed[i]] + [m.max_speed for m in motors]) * 1.08
+            right = max([needs.peak_speed[i], 1.0] + [m.max_speed for m in motors]) * 1.08
             for motion in motions:
                 ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S,
                         np.maximum(np.abs(motion.tau[:, i]), floor), color='black',
