@@ -37,7 +37,7 @@ def trajectory(path, start, end, duration, rate):
 
 
 def row_states(path):
-    """PlatformState of each row, field by field from the columns (not via csv_io)."""
+    """Make the PlatformState of each row, field by field from the columns (not via csv_io)."""
     header, rows = read_csv(path)
     out = []
     for r in rows:
@@ -107,11 +107,6 @@ def write_catalog(path, motors):
 
 
 @pytest.fixture(scope='module')
-def model():
-    return RobotModel.default()
-
-
-@pytest.fixture(scope='module')
 def motions(tmp_path_factory):
     d = tmp_path_factory.mktemp('motions')
     return (trajectory(d / 'a.csv', (0.40, -4, 6, 12), (0.50, 8, -6, 25), 1.2, 250),
@@ -169,18 +164,17 @@ def test_time_reverse_same_peaks(tmp_path, motions):
                                fwd['required_work'] - fwd['regenerative_work'], rtol=1e-9)
 
 
-def model_with_rotor(inertia):
-    from conftest import robot_dict
-    data = robot_dict()
+def model_with_rotor(helpers, inertia):
+    data = helpers.robot_dict()
     data['actuator']['rotor_inertia'] = inertia
     return RobotModel(parameters_from_dict(data))
 
 
-def test_rotor_inertia_changes_torque_by_jm_g_qdd_exactly(model, motions):
+def test_rotor_inertia_changes_torque_by_jm_g_qdd_exactly(model, motions, helpers):
     motion = sizing.read_motion(model, motions[0])
     for inertia in (0.0, 3e-6, 4e-5):
         motor = catalog_from_dict({'motors': [motor_entry('m', 1, 2, 3000, inertia)]})[0]
-        other = model_with_rotor(inertia)
+        other = model_with_rotor(helpers, inertia)
         _, states, _ = read_setpoints(motions[0])
         want = other.solve_batch(states).tau
         got = sizing.motor_torque(motion, motor, model.parameters.rotor_inertia)
@@ -189,7 +183,7 @@ def test_rotor_inertia_changes_torque_by_jm_g_qdd_exactly(model, motions):
                                    * model.solve_batch(states).qdd, rtol=1e-12, atol=1e-16)
 
 
-def test_motor_margins_with_own_rotor_inertia(motions, sized):
+def test_motor_margins_with_own_rotor_inertia(motions, sized, helpers):
     header, rows = read_csv(sized[0] / 'motors.csv')
     assert header == ['actuator', 'motor', 'fits', 'peak_torque_margin', 'rms_torque_margin',
                       'speed_margin']
@@ -198,7 +192,7 @@ def test_motor_margins_with_own_rotor_inertia(motions, sized):
     catalog = {m.name: m for m in load_catalog(sized[1])}
     assert catalog['big'].rotor_inertia == pytest.approx(5e-6, rel=1e-12)
     for name, motor in catalog.items():
-        want = reference_needs(model_with_rotor(motor.rotor_inertia), motions)
+        want = reference_needs(model_with_rotor(helpers, motor.rotor_inertia), motions)
         margins = {
             'peak_torque_margin': (motor.peak_torque - want['peak_torque']) / motor.peak_torque,
             'rms_torque_margin': (motor.rated_torque - want['rms_torque']) / motor.rated_torque,
