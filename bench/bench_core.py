@@ -6,16 +6,22 @@ Prints the median and the spread over several runs (this machine's noise).
 Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
 >= 1,000,000 states/s at N = 100,000 (into fresh memory, and into a reused
 ``out=`` Solution: the result's first touch is part of the fresh number).
+Workspace (issue 13): a grid of 16 x 40^3 = 1,024,000 poses in a few
+seconds: the grid alone (singularity screen + solve_batch at rest), and the
+whole ``workspace`` command (grid, workspace.csv, figures) into a temp dir.
 """
 
 import argparse
+from pathlib import Path
 import resource
 import statistics
+import tempfile
 import time
 
 import numpy as np
 
 from upspru_dynamics import RobotModel
+from upspru_dynamics.analysis import workspace
 from upspru_dynamics.trajectory import reference_example
 
 
@@ -40,6 +46,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=9, help='runs per measurement')
     parser.add_argument('--batch', type=int, default=100_000, help='N for solve_batch')
+    parser.add_argument('--workspace-runs', type=int, default=3,
+                        help='runs of the 10^6-pose workspace grid')
     args = parser.parse_args()
     model = RobotModel.default()
     motion = reference_example()
@@ -69,6 +77,21 @@ def main():
         faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults) / args.runs
         _report(f'solve_batch N={args.batch}, {name}', [r / 1e3 for r in rates], 'k/s', target)
         print(f'{"":<34} page faults per call {faults:,.0f}')
+    _bench_workspace(model, args.workspace_runs)
+
+
+def _bench_workspace(model, runs, z_steps=16, angle_steps=40):
+    """Time the workspace grid of 1,024,000 poses, alone and as the whole command."""
+    poses = z_steps * angle_steps ** 3
+    grid = [workspace.workspace_grid(model, z_steps, angle_steps).seconds for _ in range(runs)]
+    _report(f'workspace grid, {poses:,} poses', grid, 's', 'a few s')
+    whole = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(runs):
+            start = time.perf_counter()
+            workspace.run_workspace(Path(tmp) / str(k), model, z_steps, angle_steps)
+            whole.append(time.perf_counter() - start)
+    _report('workspace command (+ csv, figures)', whole, 's', '-')
 
 
 if __name__ == '__main__':
