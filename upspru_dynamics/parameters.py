@@ -12,9 +12,8 @@ from pathlib import Path
 import sys
 
 import numpy as np
-import yaml
 
-from .yaml12 import load_yaml
+from .yaml12 import read_yaml_file
 
 _LIMBS = 4
 _MIN_POINT_DISTANCE = 1e-6  # [m] two joint centres closer than this are coincident
@@ -153,15 +152,7 @@ class _Reader:
 
 def load_parameters(path):
     """Read and validate a robot YAML file; ``ValueError`` on any problem."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ValueError(f'{path}: cannot read robot model file: {exc.strerror}') from None
-    try:
-        data = load_yaml(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{path}: not valid YAML: {exc}') from None
+    data = read_yaml_file(path, 'robot model file')
     return parameters_from_dict(data, source=str(path))
 
 

@@ -10,6 +10,7 @@ YAML 1.2's (core schema: ``1e-6``, ``1.5E3``, ``.5``, ``5.``, ``.inf``,
 null, timestamps unchanged).
 """
 
+from pathlib import Path
 import re
 
 import yaml
@@ -40,3 +41,21 @@ for _first in '-+0123456789.':
 def load_yaml(text):
     """Parse YAML text (safe: plain data only) with YAML 1.2 floats; ``yaml.YAMLError`` if bad."""
     return yaml.load(text, Loader=Yaml12SafeLoader)
+
+
+def read_yaml_file(path, what):
+    """
+    Read and parse a YAML file (``load_yaml``); ``ValueError`` naming the file if it cannot.
+
+    ``what`` names the file's role in the message (``cannot read <what>: ...``).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else 'not UTF-8 text'
+        raise ValueError(f'{path}: cannot read {what}: {reason}') from None
+    try:
+        return load_yaml(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f'{path}: not valid YAML: {" ".join(str(exc).split())}') from None

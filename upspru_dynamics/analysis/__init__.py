@@ -5,5 +5,8 @@ Modules: ``columns`` (CSV column names of INTERFACE.md), ``csv_io``
 (reading setpoints, writing results atomically), ``analyze`` (a setpoint
 file through the core), ``example`` (the reference example of MODEL.md 8),
 ``figures`` (fig4..fig8, matplotlib Agg, imported lazily),
-``singularity_map`` and ``progress`` (a progress bar on stderr).
+``singularity_map`` and ``progress`` (a progress bar on stderr); ``sizing``
+(motor sizing over motions), ``motors`` (the motor catalog), ``workspace``
+(the reachable grid and its static torques), ``outdir`` (all-or-nothing
+output directories).
 """

@@ -22,11 +22,8 @@ one, duplicated names.
 
 from dataclasses import dataclass
 import math
-from pathlib import Path
 
-import yaml
-
-from ..yaml12 import load_yaml
+from ..yaml12 import read_yaml_file
 
 #: Catalog key -> its quantity (plain numbers and units in ``_QUANTITY_UNITS``).
 UNITS = {
@@ -144,14 +141,5 @@ def catalog_from_dict(data, source='<catalog>'):
 
 def load_catalog(path):
     """Read and validate a motor catalog YAML file; returns [Motor] (``ValueError`` if bad)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) else 'not text'
-        raise ValueError(f'{path}: cannot read motor catalog: {reason}') from None
-    try:
-        data = load_yaml(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f'{path}: not valid YAML: {" ".join(str(exc).split())}') from None
+    data = read_yaml_file(path, 'motor catalog')
     return catalog_from_dict(data, source=str(path))
