@@ -327,3 +327,12 @@ def test_failure_while_writing_leaves_nothing(tmp_path, motions, monkeypatch, ca
     assert main(['size', str(motions[0]), '-o', str(out)]) == 1
     assert 'figure failed' in capsys.readouterr().err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_joints_out_of_range_warned(tmp_path, capsys):
+    path = tmp_path / 'high.csv'
+    assert main(['trajectory', '--start', '0.57', '0', '0', '15', '--end', '0.60', '0', '0',
+                 '15', '--duration', '1', '--rate', '50', '-o', str(path)]) == 0
+    assert main(['size', str(path), '-o', str(tmp_path / 'o')]) == 0
+    err = capsys.readouterr().err
+    assert 'warning' in err and 'outside its limits' in err and str(path) in err

@@ -137,3 +137,11 @@ def test_output_is_a_file(tmp_path, capsys):
     assert main(['workspace', '-o', str(target), '--z-steps', '2', '--angle-steps', '3']) == 1
     assert 'not a directory' in capsys.readouterr().err
     assert target.read_text() == 'x'
+
+
+@pytest.mark.parametrize('name', ['size', 'workspace'])
+def test_help(name, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([name, '--help'])
+    assert info.value.code == 0
+    assert '--output' in capsys.readouterr().out

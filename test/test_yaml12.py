@@ -37,3 +37,19 @@ def test_robot_yaml_with_exponent_floats(tmp_path):
     path.write_text(text.replace('gravity: 9.81', 'gravity: 981e-2'))
     params = load_parameters(path)
     assert params.rotor_inertia == 2e-6 and params.gravity == 9.81
+
+
+def test_node_thresholds_with_exponent_floats(tmp_path):
+    from upspru_dynamics.analysis.singularity_map import watchdog_thresholds
+    path = tmp_path / 'node.yaml'
+    path.write_text('dynamics_node:\n  ros__parameters:\n    watchdog:\n'
+                    '      warn_threshold: 1e-2\n      error_threshold: 4e-3\n')
+    assert watchdog_thresholds(path)[:2] == (0.01, 0.004)
+
+
+def test_unreadable_robot_file_named(tmp_path):
+    path = tmp_path / 'robot.yaml'
+    path.write_bytes(b'\xff\xfe gravity')
+    with pytest.raises(ValueError, match='cannot read robot model file') as info:
+        load_parameters(path)
+    assert str(path) in str(info.value)
