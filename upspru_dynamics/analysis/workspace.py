@@ -38,7 +38,7 @@ from ..watchdog import WatchdogConfig
 Z_STEPS = 14
 ANGLE_STEPS = 21
 MAX_ANGLE = 30.0            # [deg]
-MAX_POSES = 5_000_000       # memory bound (about 50 bytes a pose, plus the CSV text)
+MAX_POSES = 5_000_000       # memory bound (the grid keeps 49 bytes a pose)
 BLOCK = 131072              # poses per batch pass
 COLUMNS = ('z', 'roll', 'pitch', 'yaw', 'reachable', 'inverse_condition',
            'tau0', 'tau1', 'tau2', 'tau3')
@@ -68,13 +68,15 @@ class WorkspaceGrid:
         """Return the number of poses."""
         return self.reachable.size
 
-    def columns(self):
-        """(N, len(COLUMNS)) in the row order of workspace.csv (reachable as 0 / 1)."""
+    def columns(self, start=0, stop=None):
+        """Rows start..stop (default all), (n, len(COLUMNS)) in CSV order; reachable 0 or 1."""
+        stop = self.size if stop is None else min(stop, self.size)
         nz, na = self.z.shape[0], self.angles.shape[0]
-        iz, ir, ip, iy = np.unravel_index(np.arange(self.size), (nz, na, na, na))
+        iz, ir, ip, iy = np.unravel_index(np.arange(start, stop), (nz, na, na, na))
         return np.column_stack([self.z[iz], self.angles[ir], self.angles[ip], self.angles[iy],
-                                self.reachable.ravel(), self.inverse_condition.ravel(),
-                                self.tau.reshape(-1, 4)])
+                                self.reachable.ravel()[start:stop],
+                                self.inverse_condition.ravel()[start:stop],
+                                self.tau.reshape(-1, 4)[start:stop]])
 
 
 def grid_axes(model, z_steps=Z_STEPS, angle_steps=ANGLE_STEPS, max_angle_deg=MAX_ANGLE):
@@ -268,8 +270,7 @@ def run_workspace(directory, model, z_steps=Z_STEPS, angle_steps=ANGLE_STEPS,
     start = time.perf_counter()
     names = ('workspace.csv', 'workspace_reachable.png', 'workspace_torque.png')
     with staged_directory(directory) as stage:
-        matrix = grid.columns()
-        blocks = (matrix[k:k + BLOCK] for k in range(0, total, BLOCK))
+        blocks = (grid.columns(k, k + BLOCK) for k in range(0, total, BLOCK))
         with Progress('writing workspace.csv', total, stream=stream) as bar:
             write_csv_atomic(stage / names[0], COLUMNS, blocks, bar.update, format_csv_block)
         seconds['csv'] = time.perf_counter() - start
