@@ -215,9 +215,8 @@ def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
                                         + [m.rated_torque / 20.0 for m in motors]))
             right = max([needs.peak_speed[i], 1.0] + [m.max_speed for m in motors]) * 1.08
             for motion in motions:
-                ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S,
-                        np.maximum(np.abs(motion.tau[:, i]), floor), color='black',
-                        linewidth=1.0)
+                ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S, np.abs(motion.tau[:, i]),
+                        color='black', linewidth=1.0)      # runs off the bottom near 0
             ax.axhline(needs.rms_torque[i], color='black', linestyle=':', linewidth=1.5)
             ax.text(right * 0.55, needs.rms_torque[i] * 1.08, 'RMS need', ha='center',
                     va='bottom', fontsize=8)
