@@ -2,8 +2,8 @@
 Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
 
 Subcommands (INTERFACE.md "Command line"): ``analyze``, ``example``,
-``size``, ``workspace``, ``trajectory``, ``singularity-map``. This module only parses and delegates
-to ``upspru_dynamics.analysis``. Any error ends the run with exit code 1
+``size``, ``workspace``, ``trajectory``, ``singularity-map``. This module
+only parses and delegates to ``upspru_dynamics.analysis``. Any error ends the run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
 usage errors exit with 2 (argparse).
 """
