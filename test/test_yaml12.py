@@ -50,6 +50,6 @@ def test_node_thresholds_with_exponent_floats(tmp_path):
 def test_unreadable_robot_file_named(tmp_path):
     path = tmp_path / 'robot.yaml'
     path.write_bytes(b'\xff\xfe gravity')
-    with pytest.raises(ValueError, match='cannot read robot model file') as info:
+    with pytest.raises(ValueError, match='cannot read robot model file: cannot decode') as info:
         load_parameters(path)
     assert str(path) in str(info.value)

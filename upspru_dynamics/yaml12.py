@@ -53,7 +53,8 @@ def read_yaml_file(path, what):
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) else 'not UTF-8 text'
+        reason = exc.strerror if isinstance(exc, OSError) else \
+            f'cannot decode it as UTF-8 ({exc.reason} at byte {exc.start})'
         raise ValueError(f'{path}: cannot read {what}: {reason}') from None
     try:
         return load_yaml(text)
