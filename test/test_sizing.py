@@ -164,23 +164,25 @@ def test_time_reverse_same_peaks(tmp_path, motions):
                                fwd['required_work'] - fwd['regenerative_work'], rtol=1e-9)
 
 
-def model_with_rotor(helpers, inertia):
-    data = helpers.robot_dict()
+def model_with_rotor(helpers, inertia, robot='robot_dict'):
+    data = getattr(helpers, robot)()
     data['actuator']['rotor_inertia'] = inertia
     return RobotModel(parameters_from_dict(data))
 
 
-def test_rotor_inertia_changes_torque_by_jm_g_qdd_exactly(model, motions, helpers):
+@pytest.mark.parametrize('robot', ['robot_dict', 'offset_robot_dict'])   # gear 2.5, lead 5 mm
+def test_rotor_inertia_changes_torque_by_jm_g_qdd_exactly(motions, helpers, robot):
+    model = RobotModel(parameters_from_dict(getattr(helpers, robot)()))
     motion = sizing.read_motion(model, motions[0])
+    _, states, _ = read_setpoints(motions[0])
+    qdd = model.solve_batch(states).qdd
     for inertia in (0.0, 3e-6, 4e-5):
         motor = catalog_from_dict({'motors': [motor_entry('m', 1, 2, 3000, inertia)]})[0]
-        other = model_with_rotor(helpers, inertia)
-        _, states, _ = read_setpoints(motions[0])
-        want = other.solve_batch(states).tau
+        want = model_with_rotor(helpers, inertia, robot).solve_batch(states).tau
         got = sizing.motor_torque(motion, motor, model.parameters.rotor_inertia)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(got - motion.tau, (inertia - 1e-6) * model.transmission
-                                   * model.solve_batch(states).qdd, rtol=1e-12, atol=1e-16)
+        extra = (inertia - model.parameters.rotor_inertia) * model.transmission * qdd
+        np.testing.assert_allclose(got - motion.tau, extra, rtol=1e-12, atol=1e-16)
 
 
 def test_motor_margins_with_own_rotor_inertia(motions, sized, helpers):
