@@ -338,3 +338,13 @@ def test_joints_out_of_range_warned(tmp_path, capsys):
     assert main(['size', str(path), '-o', str(tmp_path / 'o')]) == 0
     err = capsys.readouterr().err
     assert 'warning' in err and 'outside its limits' in err and str(path) in err
+
+
+def test_near_singular_rows_warned(tmp_path, capsys):
+    path = tmp_path / 'through_zero_yaw.csv'
+    assert main(['trajectory', '--start', '0.45', '6', '-4', '10', '--end', '0.45', '6', '-4',
+                 '-10', '--duration', '1', '--rate', '90', '-o', str(path)]) == 0
+    assert main(['size', str(path), '-o', str(tmp_path / 'o')]) == 0
+    err = capsys.readouterr().err
+    assert "below the watchdog's error threshold 0.004" in err and str(path) in err
+    assert 'outside its limits' not in err

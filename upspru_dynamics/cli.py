@@ -50,10 +50,8 @@ def _cmd_size(args):
     print(format_report(summary, args.motors))
     print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
     for motion in summary['motions']:
-        if motion.out_of_range:
-            print(f'{PROG}: warning: {motion.out_of_range} row(s) with a joint outside its '
-                  f'limits (first at line {motion.first_out_of_range_line} of {motion.path})',
-                  file=sys.stderr)
+        for text in motion.warnings:
+            print(f'{PROG}: warning: {text}', file=sys.stderr)
     return 0
 
 

@@ -29,6 +29,7 @@ from .csv_io import CsvError, read_setpoints
 from .figures import pyplot
 from .outdir import staged_directory
 from .progress import Progress
+from ..watchdog import WatchdogConfig
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 SIZING_COLUMNS = ('actuator', 'peak_torque', 'rms_torque', 'peak_speed', 'peak_power',
@@ -47,8 +48,9 @@ class Motion:
 
     ``t`` [s]; ``tau`` motor torque [N m] with the model's rotor inertia;
     ``speed`` motor speed [rad/s]; ``rotor_acceleration`` G qdd [rad/s^2]
-    (a rotor inertia J adds J times it to tau); ``out_of_range`` rows with a
-    joint outside its limits; ``first_out_of_range_line`` (or None).
+    (a rotor inertia J adds J times it to tau); ``warnings``: rows the node
+    would refuse (a joint outside its limits, inverse condition below the
+    watchdog's error threshold), one text each, counted with the first line.
     """
 
     path: str
@@ -56,8 +58,7 @@ class Motion:
     tau: np.ndarray
     speed: np.ndarray
     rotor_acceleration: np.ndarray
-    out_of_range: int
-    first_out_of_range_line: object
+    warnings: list
 
 
 @dataclass
@@ -117,7 +118,7 @@ def read_motion(model, path, stream=None):
                        'for the RMS torque and the work')
     n = t.shape[0]
     tau, speed, qdd = (np.empty((n, 4)) for _ in range(3))
-    oor = np.zeros(n, dtype=bool)
+    oor, icond = np.zeros(n, dtype=bool), np.empty(n)
     with Progress(f'solving {Path(path).name}', n, stream=stream) as bar:
         for start, stop, sol in solve_blocks(model, states, lines, path, parts=False,
                                              progress=bar.update):
@@ -125,10 +126,16 @@ def read_motion(model, path, stream=None):
             speed[start:stop] = sol.motor_speed
             qdd[start:stop] = sol.qdd
             oor[start:stop] = ~sol.within_limits
-    first = int(lines[np.argmax(oor)]) if oor.any() else None
+            icond[start:stop] = sol.inverse_condition
+    threshold = WatchdogConfig().error_threshold
+    warnings = [f'{int(rows.sum())} row(s) {what} (first at line {lines[np.argmax(rows)]} of '
+                f'{path})' for rows, what in (
+                    (oor, 'with a joint outside its limits'),
+                    (icond < threshold, "with inverse condition below the watchdog's error "
+                     f'threshold {threshold:g}: near-singular, the node refuses them'))
+                if rows.any()]
     return Motion(path=str(path), t=t, tau=tau, speed=speed,
-                  rotor_acceleration=model.transmission * qdd, out_of_range=int(oor.sum()),
-                  first_out_of_range_line=first)
+                  rotor_acceleration=model.transmission * qdd, warnings=warnings)
 
 
 def motor_torque(motion, motor, model_inertia):
