@@ -331,20 +331,16 @@ def test_failure_while_writing_leaves_nothing(tmp_path, motions, monkeypatch, ca
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
-def test_joints_out_of_range_warned(tmp_path, capsys):
-    path = tmp_path / 'high.csv'
-    assert main(['trajectory', '--start', '0.57', '0', '0', '15', '--end', '0.60', '0', '0',
-                 '15', '--duration', '1', '--rate', '50', '-o', str(path)]) == 0
+@pytest.mark.parametrize('start, end, rate, warned, not_warned', [
+    ((0.57, 0, 0, 15), (0.60, 0, 0, 15), 50, 'with a joint outside its limits',
+     'inverse condition'),
+    ((0.45, 6, -4, 10), (0.45, 6, -4, -10), 90, "below the watchdog's error threshold 0.004",
+     'outside its limits'),                           # through zero yaw: near-singular
+])
+def test_rows_the_node_refuses_are_warned(tmp_path, capsys, start, end, rate, warned,
+                                          not_warned):
+    path = trajectory(tmp_path / 'motion.csv', start, end, 1, rate)
     assert main(['size', str(path), '-o', str(tmp_path / 'o')]) == 0
     err = capsys.readouterr().err
-    assert 'warning' in err and 'outside its limits' in err and str(path) in err
-
-
-def test_near_singular_rows_warned(tmp_path, capsys):
-    path = tmp_path / 'through_zero_yaw.csv'
-    assert main(['trajectory', '--start', '0.45', '6', '-4', '10', '--end', '0.45', '6', '-4',
-                 '-10', '--duration', '1', '--rate', '90', '-o', str(path)]) == 0
-    assert main(['size', str(path), '-o', str(tmp_path / 'o')]) == 0
-    err = capsys.readouterr().err
-    assert "below the watchdog's error threshold 0.004" in err and str(path) in err
-    assert 'outside its limits' not in err
+    assert 'warning' in err and warned in err and str(path) in err
+    assert not_warned not in err
