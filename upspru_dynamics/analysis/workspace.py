@@ -108,7 +108,7 @@ def evaluate_poses(model, z, roll, pitch, yaw, error_threshold):
                                                              np.radians(pitch),
                                                              np.radians(yaw))
     _, icond = model.singularity(states.position, states.orientation)
-    reachable = icond >= error_threshold
+    reachable = icond >= error_threshold           # well conditioned; the joints next
     tau = np.full((n, 4), np.nan)
     if reachable.any():
         rows = np.flatnonzero(reachable)
