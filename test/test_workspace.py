@@ -129,6 +129,10 @@ def test_failure_leaves_nothing(tmp_path, monkeypatch, capsys):
     assert main(['workspace', '-o', str(out), '--z-steps', '2', '--angle-steps', '3']) == 1
     assert 'figure failed' in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+    out.mkdir()                                   # an existing directory: left as it was
+    (out / 'keep.txt').write_text('mine')
+    assert main(['workspace', '-o', str(out), '--z-steps', '2', '--angle-steps', '3']) == 1
+    assert [p.name for p in out.iterdir()] == ['keep.txt']
 
 
 def test_output_is_a_file(tmp_path, capsys):

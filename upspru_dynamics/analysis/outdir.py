@@ -2,10 +2,11 @@
 All-or-nothing output directory: files are written to a staging directory, then moved in.
 
 ``with staged_directory(DIR) as stage: ... write files in stage ...``: the
-staging directory is a hidden sibling of DIR (same file system); on success
-each file is renamed into DIR (created if needed, other files in it left
-alone); on any error the staging directory is removed and DIR is untouched,
-so no partial output is ever left in DIR.
+staging directory is hidden inside DIR when DIR exists, else a hidden
+sibling of it (same file system either way); on success each file is
+renamed into DIR (created if needed, other files in it left alone); on any
+error the staging directory is removed and DIR is as it was, so no partial
+output is ever left in DIR.
 """
 
 import contextlib
@@ -21,9 +22,13 @@ def staged_directory(directory):
     target = Path(directory)
     if target.exists() and not target.is_dir():
         raise ValueError(f'{target}: exists and is not a directory')
-    parent = target.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f'.{target.name}.', suffix='.staging', dir=parent))
+    if target.is_dir():
+        stage = Path(tempfile.mkdtemp(prefix='.', suffix='.staging', dir=target))
+    else:
+        parent = target.resolve().parent
+        parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f'.{target.resolve().name}.', suffix='.staging',
+                                      dir=parent))
     try:
         yield stage
         target.mkdir(exist_ok=True)
