@@ -195,11 +195,16 @@ def motor_rows(motors, margins):
             for i in range(4) for motor, m in zip(motors, margins)]
 
 
+def _rating(margin):
+    """Words for a margin's name: 'peak_torque_margin' -> 'peak torque'."""
+    return margin.replace('_margin', '').replace('_', ' ')
+
+
 def _verdict(motor, margins, i):
     """Legend text of one motor for actuator i: a tick if it fits, else what falls short."""
     if margins['fits'][i]:
         return f'\u2713 {motor.name}'
-    short = [x.replace('_margin', '').replace('_', ' ') for x in MARGINS if margins[x][i] < 0]
+    short = [_rating(x) for x in MARGINS if margins[x][i] < 0]
     return f'\u2717 {motor.name} (short: {", ".join(short)})'
 
 
@@ -318,8 +323,7 @@ def format_report(summary, catalog_name='the catalog'):
         for i, (chosen, closest) in enumerate(summary['recommendation']):
             k = closest if chosen is None else chosen
             m = summary['margins'][k]
-            text = ', '.join(f'{x.replace("_margin", "").replace("_", " ")} {m[x][i]:+.0%}'
-                             for x in MARGINS)
+            text = ', '.join(f'{_rating(x)} {m[x][i]:+.0%}' for x in MARGINS)
             if chosen is None:
                 out.append(f'actuator {i}: NO motor fits; closest {motors[k].name} ({text})')
             else:
