@@ -149,3 +149,16 @@ def test_help(name, capsys):
         main([name, '--help'])
     assert info.value.code == 0
     assert '--output' in capsys.readouterr().out
+
+
+def test_joint_positions_equal_reference_ik(model, ref, helpers, rng):
+    z = rng.uniform(0.35, 0.55, 50)
+    quats = np.array([helpers.euler_quat(*rng.uniform(-0.4, 0.4, 3)) for _ in z])
+    position = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
+    q = model.joint_positions(position, quats)
+    assert q.shape == (50, 4)
+    np.testing.assert_allclose(q, [ref.ik(zk, qk) for zk, qk in zip(z, quats)], rtol=1e-13)
+    one = model.joint_positions((0, 0, 0.45), (0, 0, 0, 2.0))       # normalised; singular ok
+    np.testing.assert_allclose(one, ref.ik(0.45, (0, 0, 0, 1)), rtol=1e-13)
+    with pytest.raises(ValueError, match='joint_positions'):
+        model.joint_positions((0, 0, np.nan), (0, 0, 0, 1))

@@ -200,24 +200,41 @@ class RobotModel:
         ``position`` (3,) or (N, 3) [m] (only z is used), ``orientation``
         quaternion (x, y, z, w), normalised here.
         """
-        z = np.asarray(position, dtype=float).reshape(-1, 3)[:, 2]
-        quat = np.asarray(orientation, dtype=float).reshape(-1, 4)
-        if z.shape[0] != quat.shape[0]:
-            raise ValueError(f'singularity(): {z.shape[0]} positions but {quat.shape[0]} '
-                             'orientations')
-        norm = np.sqrt((quat * quat).sum(-1, keepdims=True))
-        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(quat)) and np.all(norm > 0)):
-            raise ValueError('singularity(): position and orientation must be finite, '
-                             'with a non-zero quaternion')
-        quat = quat / norm
+        _, pose = self._poses(position, orientation, 'singularity()')
         with np.errstate(all='ignore'):
-            pose = Pose(self._geo, z, tuple(quat.T))
             icond = inverse_condition(pose, self._geo.length)
         if np.ndim(position) == 1:
             return float(pose.det[0]), float(icond[0])
         return pose.det, icond
 
+    def joint_positions(self, position, orientation):
+        """
+        Actuator positions q [m] at poses, by inverse kinematics alone: (4,) or (N, 4).
+
+        Arguments as ``singularity`` (fine at a singular pose). With
+        ``joint_limits``: which poses are inside the joint ranges, before
+        solving them.
+        """
+        z, pose = self._poses(position, orientation, 'joint_positions()')
+        q = np.column_stack([z] + [limb.q for limb in pose.limbs])
+        return q[0] if np.ndim(position) == 1 else q
+
     # ------------------------------------------------------------------ internals
+    def _poses(self, position, orientation, caller):
+        """(z (N,), ``Pose`` of (N,) arrays) of positions and quaternions, checked."""
+        z = np.asarray(position, dtype=float).reshape(-1, 3)[:, 2]
+        quat = np.asarray(orientation, dtype=float).reshape(-1, 4)
+        if z.shape[0] != quat.shape[0]:
+            raise ValueError(f'{caller}: {z.shape[0]} positions but {quat.shape[0]} '
+                             'orientations')
+        norm = np.sqrt((quat * quat).sum(-1, keepdims=True))
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(quat)) and np.all(norm > 0)):
+            raise ValueError(f'{caller}: position and orientation must be finite, '
+                             'with a non-zero quaternion')
+        quat = quat / norm
+        with np.errstate(all='ignore'):
+            return z, Pose(self._geo, z, tuple(quat.T))
+
     def _singular_check(self, det, icond):
         if not icond >= self.singular_tolerance:
             raise ValueError(f'singular pose: inverse condition {icond:.3g} below '
