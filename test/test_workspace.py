@@ -151,14 +151,18 @@ def test_help(name, capsys):
     assert '--output' in capsys.readouterr().out
 
 
-def test_joint_positions_equal_reference_ik(model, ref, helpers, rng):
+def test_inverse_kinematics_equal_reference_and_singularity(model, ref, helpers, rng):
     z = rng.uniform(0.35, 0.55, 50)
     quats = np.array([helpers.euler_quat(*rng.uniform(-0.4, 0.4, 3)) for _ in z])
     position = np.column_stack([np.zeros_like(z), np.zeros_like(z), z])
-    q = model.joint_positions(position, quats)
+    q, det, icond = model.inverse_kinematics(position, quats)
     assert q.shape == (50, 4)
     np.testing.assert_allclose(q, [ref.ik(zk, qk) for zk, qk in zip(z, quats)], rtol=1e-13)
-    one = model.joint_positions((0, 0, 0.45), (0, 0, 0, 2.0))       # normalised; singular ok
+    same = model.singularity(position, quats)
+    np.testing.assert_array_equal(det, same[0])
+    np.testing.assert_array_equal(icond, same[1])
+    one, det, icond = model.inverse_kinematics((0, 0, 0.45), (0, 0, 0, 2.0))   # normalised
     np.testing.assert_allclose(one, ref.ik(0.45, (0, 0, 0, 1)), rtol=1e-13)
-    with pytest.raises(ValueError, match='joint_positions'):
-        model.joint_positions((0, 0, np.nan), (0, 0, 0, 1))
+    assert abs(det) < 1e-12 and isinstance(icond, float)      # home pose: singular, fine
+    with pytest.raises(ValueError, match='inverse_kinematics'):
+        model.inverse_kinematics((0, 0, np.nan), (0, 0, 0, 1))

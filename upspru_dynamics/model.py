@@ -200,28 +200,20 @@ class RobotModel:
         ``position`` (3,) or (N, 3) [m] (only z is used), ``orientation``
         quaternion (x, y, z, w), normalised here.
         """
-        _, pose = self._poses(position, orientation, 'singularity()')
-        with np.errstate(all='ignore'):
-            icond = inverse_condition(pose, self._geo.length)
-        if np.ndim(position) == 1:
-            return float(pose.det[0]), float(icond[0])
-        return pose.det, icond
+        return self._pose_measures(position, orientation, 'singularity()')[1:]
 
-    def joint_positions(self, position, orientation):
+    def inverse_kinematics(self, position, orientation):
         """
-        Actuator positions q [m] at poses, by inverse kinematics alone: (4,) or (N, 4).
+        (q [m], det J, inverse condition) at poses, kinematics alone: q (4,) or (N, 4).
 
-        Arguments as ``singularity`` (fine at a singular pose). With
-        ``joint_limits``: which poses are inside the joint ranges, before
-        solving them.
+        Arguments as ``singularity``, fine at a singular pose. With
+        ``joint_limits``: which poses are reachable, before solving any.
         """
-        z, pose = self._poses(position, orientation, 'joint_positions()')
-        q = np.column_stack([z] + [limb.q for limb in pose.limbs])
-        return q[0] if np.ndim(position) == 1 else q
+        return self._pose_measures(position, orientation, 'inverse_kinematics()')
 
     # ------------------------------------------------------------------ internals
-    def _poses(self, position, orientation, caller):
-        """(z (N,), ``Pose`` of (N,) arrays) of positions and quaternions, checked."""
+    def _pose_measures(self, position, orientation, caller):
+        """(q, det J, inverse condition) of positions and quaternions, checked (``caller``)."""
         z = np.asarray(position, dtype=float).reshape(-1, 3)[:, 2]
         quat = np.asarray(orientation, dtype=float).reshape(-1, 4)
         if z.shape[0] != quat.shape[0]:
@@ -233,7 +225,12 @@ class RobotModel:
                              'with a non-zero quaternion')
         quat = quat / norm
         with np.errstate(all='ignore'):
-            return z, Pose(self._geo, z, tuple(quat.T))
+            pose = Pose(self._geo, z, tuple(quat.T))
+            icond = inverse_condition(pose, self._geo.length)
+        q = np.column_stack([z] + [limb.q for limb in pose.limbs])
+        if np.ndim(position) == 1:
+            return q[0], float(pose.det[0]), float(icond[0])
+        return q, pose.det, icond
 
     def _singular_check(self, det, icond):
         if not icond >= self.singular_tolerance:

@@ -16,10 +16,10 @@ apart over the packaged [0.32, 0.58] m) x 21^3 angles (3 deg apart over
 +-30 deg, zero included, so the singular home orientation shows), 129,654
 poses: about a second, and fine enough to see the boundary of the reach.
 
-The batch path only: ``model.singularity`` and ``model.joint_positions``
-screen the whole grid, then ``solve_batch`` solves (at rest, totals only)
-the reachable poses alone, in blocks of ``BLOCK`` poses; no per-pose Python
-loop.
+The batch path only: ``model.inverse_kinematics`` (q, and the inverse
+condition as ``model.singularity``) screens the whole grid, then
+``solve_batch`` solves (at rest, totals only) the reachable poses alone, in
+blocks of ``BLOCK`` poses; no per-pose Python loop.
 """
 
 from dataclasses import dataclass
@@ -108,8 +108,7 @@ def evaluate_poses(model, z, roll, pitch, yaw, error_threshold):
     states.data[:, Column.ORIENTATION] = euler_to_quaternion(np.radians(roll),
                                                              np.radians(pitch),
                                                              np.radians(yaw))
-    _, icond = model.singularity(states.position, states.orientation)
-    q = model.joint_positions(states.position, states.orientation)
+    q, _, icond = model.inverse_kinematics(states.position, states.orientation)
     limits = model.joint_limits
     reachable = (icond >= error_threshold) & np.all((q >= limits[:, 0]) & (q <= limits[:, 1]),
                                                     axis=1)
