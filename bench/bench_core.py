@@ -7,7 +7,8 @@ Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
 >= 1,000,000 states/s at N = 100,000 (into fresh memory, and into a reused
 ``out=`` Solution: the result's first touch is part of the fresh number).
 Workspace (issue 13): a grid of 16 x 40^3 = 1,024,000 poses in a few
-seconds: the grid alone (singularity screen + solve_batch at rest), and the
+seconds: the grid alone (inverse_kinematics screen + solve_batch at rest of
+the reachable half), and the
 whole ``workspace`` command (grid, workspace.csv, figures) into a temp dir.
 """
 
