@@ -130,3 +130,17 @@ def test_example_csv(example):
     n = max(int(r['n']) for r in example[2])
     assert (len(rows) - 1) % 2 ** n == 0
     np.testing.assert_allclose(np.diff(t), 4.0 / (len(rows) - 1), rtol=1e-9)
+
+
+def test_example_failing_late_leaves_the_directory_as_it_was(tmp_path, monkeypatch, model):
+    """An error while drawing (after the CSVs are written) leaves no file of the example."""
+    from upspru_dynamics.analysis import example as example_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError('figure backend failed')
+
+    monkeypatch.setattr(example_module, 'example_figures', broken)
+    (tmp_path / 'keep.txt').write_text('mine')
+    with pytest.raises(RuntimeError, match='figure backend'):
+        example_module.run_example(tmp_path, model, error=1e-3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['keep.txt']

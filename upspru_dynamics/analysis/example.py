@@ -17,6 +17,7 @@ from .analyze import solve_rows
 from .columns import RESULT
 from .csv_io import write_csv_atomic
 from .figures import example_figures
+from .outdir import staged_directory
 from .progress import Progress
 from ..trajectory import reference_example
 from ..work import DEFAULT_ERROR, motion_work
@@ -62,10 +63,17 @@ def run_example(directory, model, error=DEFAULT_ERROR, stream=None):
     Write example.csv, work.csv, fig4..fig8.png in ``directory``; return a summary dict.
 
     Summary keys: ``work`` (``WorkResult``), ``rows`` (of example.csv),
-    ``paths``, ``seconds`` (per stage).
+    ``paths``, ``seconds`` (per stage). All or nothing: on an error
+    ``directory`` is left as it was.
     """
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
+    with staged_directory(directory) as stage:
+        summary = _write_example(stage, model, error, stream)
+    summary['paths'] = [Path(directory) / path.name for path in summary['paths']]
+    return summary
+
+
+def _write_example(d, model, error, stream):
+    """Write the example's files into the (staging) directory ``d``; the summary dict."""
     motion = reference_example()
     seconds = {}
     start = time.perf_counter()
