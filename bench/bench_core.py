@@ -6,6 +6,8 @@ Prints the median and the spread over several runs (this machine's noise).
 Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
 >= 1,000,000 states/s at N = 100,000 (into fresh memory, and into a reused
 ``out=`` Solution: the result's first touch is part of the fresh number).
+Issue 10: forward_dynamics one state <= 150 us, forward_kinematics <= 200 us
+(from the last pose, and from the default guess).
 """
 
 import argparse
@@ -55,6 +57,25 @@ def main():
     _report('solve, full decomposition', _per_call_us(one(True), 2000, args.runs), 'us', '<= 100')
     _report('solve, totals (parts=False)', _per_call_us(one(False), 2000, args.runs), 'us',
             '<= 50')
+    sols = [model.solve(s) for s in states]
+    tau = [sol.tau * 1.1 for sol in sols]
+
+    def fd():
+        k = next(cycle) % len(states)
+        return model.forward_dynamics(states[k], tau[k])
+
+    def fk(from_last):
+        def run():
+            k = next(cycle) % len(states)
+            guess = states[k - 1].orientation if from_last else None
+            return model.forward_kinematics(sols[k].q, sols[k].qd, guess=guess)
+        return run
+
+    _report('forward_dynamics, one state', _per_call_us(fd, 2000, args.runs), 'us', '<= 150')
+    _report('forward_kinematics, from last pose', _per_call_us(fk(True), 2000, args.runs), 'us',
+            '<= 200')
+    _report('forward_kinematics, default guess', _per_call_us(fk(False), 2000, args.runs), 'us',
+            '<= 200')
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
     reused = model.solve_batch(batch)
     for parts, name, target, out in ((True, 'full', '>= 1000', None),

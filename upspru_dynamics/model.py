@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 
+from . import forward
 from . import solution as layout
 from .allocator import keep_freed_heap
 from .dynamics import motor_torques
@@ -192,6 +193,31 @@ class RobotModel:
         sol = self.solve_batch(PlatformState.from_array(unit))
         m = sol.tau_by_cause[0].reshape(n, 4, 4).transpose(0, 2, 1)
         return m if state.data.ndim == 2 else m[0]
+
+    def forward_kinematics(self, q, qd=None, guess=None):
+        """
+        Platform state from actuator positions q [m] (and rates qd [m/s]), MODEL.md 9.
+
+        ``q`` (4,) or (N, 4) (each batch row continued from the previous
+        result); ``guess`` the orientation (x, y, z, w) to start from (default:
+        the reference example's start). Of the orientations that give q (yaw
+        of either sign nearly does), the result is the one reached from
+        ``guess``: pass the last pose when following a motion. Orientation
+        with w >= 0; the twist solves J xd = qd; accelerations zero. Raises
+        ``ValueError``: bad shape, non-finite, unreachable lengths, no
+        convergence, singular solution.
+        """
+        return forward.forward_kinematics(self, q, qd, guess)
+
+    def forward_dynamics(self, state, tau):
+        """
+        Copy of ``state`` with the task acceleration caused by motor torques tau [N m].
+
+        xdd = M^-1 (tau - h), so ``solve(result).tau == tau``. ``state``'s
+        accelerations and jerks are ignored, its external wrench acts; a batch
+        state takes tau (N, 4). Raises ``ValueError`` as ``solve``.
+        """
+        return forward.forward_dynamics(self, state, tau)
 
     def singularity(self, position, orientation):
         """
