@@ -2,7 +2,7 @@
 Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
 
 Subcommands (INTERFACE.md "Command line"): ``analyze``, ``example``,
-``trajectory``, ``singularity-map``. This module only parses and delegates
+``trajectory``, ``singularity-map``, ``simulate``. This module only parses and delegates
 to ``upspru_dynamics.analysis``. Any error ends the run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
 usage errors exit with 2 (argparse).
@@ -67,6 +67,36 @@ def _cmd_singularity_map(args):
     return 0
 
 
+def _cmd_simulate(args):
+    import time
+    from .analysis.closed_loop import format_summary, simulate_file
+    start = time.perf_counter()
+    summary = simulate_file(_model(args.config), args.setpoints, args.output,
+                            plant_model=_model(args.plant) if args.plant else None,
+                            plot=args.plot, kp=args.kp, kd=args.kd,
+                            feedforward=not args.no_feedforward, torque_limit=args.torque_limit)
+    result = summary['result']
+    mode = 'PD alone (no feedforward)' if args.no_feedforward else 'feedforward + PD'
+    print(f'{args.output}: {summary["rows"]} rows, {mode}, kp = {args.kp:g} N m/rad, '
+          f'kd = {args.kd:g} N m s/rad, plant {args.plant or "= model"}')
+    print(format_summary(result))
+    if summary['other'] is not None:
+        with_ff, without = (summary['other'], result) if args.no_feedforward else \
+            (result, summary['other'])
+        ratio = without.rms_error / with_ff.rms_error
+        print(f'{args.plot}: RMS without / with feedforward: '
+              + ', '.join(f'{r:,.0f}x' if r >= 10 else f'{r:.2f}x' for r in ratio))
+    print(f'in {time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _non_negative(text):
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
+    return value
+
+
 def _positive(text):
     value = float(text)
     if not (math.isfinite(value) and value > 0):
@@ -128,6 +158,31 @@ def build_parser():
                    help='node parameter file for the thresholds (default: the packaged '
                    'config/dynamics_node.yaml, else 0.01 / 0.004)')
     p.set_defaults(func=_cmd_singularity_map)
+
+    from .simulation import KD, KP, TORQUE_LIMIT
+    p = sub.add_parser('simulate', parents=[config],
+                       help='closed loop: servo drives on a simulated robot (MODEL.md 9)',
+                       description='Each setpoint row is a command to one servo drive per '
+                       'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
+                       'clamped to +-T and held until the next row, on a simulated robot '
+                       '(RK4) that starts at row 0. Writes the plant and the error per row; '
+                       'prints RMS and max |error| per actuator.')
+    p.add_argument('setpoints', metavar='SETPOINTS.csv')
+    p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    p.add_argument('--plant', metavar='plant.yaml',
+                   help='robot file of the simulated plant (default: the --config model)')
+    p.add_argument('--kp', type=_non_negative, default=KP, metavar='KP',
+                   help=f'drive position gain on the motor angle [N m/rad] (default {KP:g})')
+    p.add_argument('--kd', type=_non_negative, default=KD, metavar='KD',
+                   help=f'drive velocity gain [N m s/rad] (default {KD:g}; the defaults are '
+                   'stable at 1 kHz on the packaged robot)')
+    p.add_argument('--no-feedforward', action='store_true',
+                   help='drives without the model torque (PD alone)')
+    p.add_argument('--torque-limit', type=_positive, default=TORQUE_LIMIT, metavar='T',
+                   help=f'drive torque limit [N m] (default {TORQUE_LIMIT:g})')
+    p.add_argument('--plot', metavar='FIG.png',
+                   help='error of each actuator over time, with and without feedforward')
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 
