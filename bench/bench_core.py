@@ -7,7 +7,8 @@ Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
 >= 1,000,000 states/s at N = 100,000 (into fresh memory, and into a reused
 ``out=`` Solution: the result's first touch is part of the fresh number).
 Issue 10: forward_dynamics one state <= 150 us, forward_kinematics <= 200 us
-(from the last pose, and from the default guess).
+(from the last pose, and from the default guess); simulate of the reference
+example at 1 kHz (4,001 rows) <= 5 s.
 """
 
 import argparse
@@ -18,6 +19,7 @@ import time
 import numpy as np
 
 from upspru_dynamics import RobotModel
+from upspru_dynamics.simulation import simulate
 from upspru_dynamics.trajectory import reference_example
 
 
@@ -76,6 +78,13 @@ def main():
             '<= 200')
     _report('forward_kinematics, default guess', _per_call_us(fk(False), 2000, args.runs), 'us',
             '<= 200')
+    t_ref, ref_states = motion.sample(1000.0)
+    seconds = []
+    for _ in range(max(3, args.runs // 3)):
+        start = time.perf_counter()
+        simulate(model, t_ref, ref_states)
+        seconds.append(time.perf_counter() - start)
+    _report('simulate, reference example 1 kHz', seconds, 's ', '<= 5')
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
     reused = model.solve_batch(batch)
     for parts, name, target, out in ((True, 'full', '>= 1000', None),
