@@ -28,6 +28,7 @@ setup(
             'upspru_dynamics = upspru_dynamics.cli:main',
             'dynamics_node = upspru_dynamics.nodes.dynamics_node:main',
             'demo_setpoints = upspru_dynamics.nodes.demo_setpoints:main',
+            'plant_node = upspru_dynamics.nodes.plant_node:main',
         ],
     },
 )

@@ -6,16 +6,21 @@ Conversions between ROS 2 messages and the dynamics core's types (no node logic)
   setpoint messages (``fill_setpoint``, for publishers).
 - ``command``: results into sensor_msgs/JointState and the effort
   breakdown std_msgs/Float64MultiArray (preallocated, refilled in place).
-- ``diagnostics``: the watchdog's status into diagnostic_msgs/DiagnosticStatus.
+- ``diagnostics``: the watchdog's and the plant's status into
+  diagnostic_msgs/DiagnosticStatus.
+- ``joint_state``: JointState commands by name into actuator order, and the
+  simulated platform pose into a PoseStamped (plant_node).
 """
 
 from .command import (BREAKDOWN_ROWS, fill_breakdown, fill_joint_state, new_breakdown,
                       new_joint_state)
-from .diagnostics import diagnostic_array, watchdog_status
+from .diagnostics import diagnostic_array, plant_status, watchdog_status
+from .joint_state import command_values, fill_pose, joint_order
 from .setpoint import (accel_into, fill_setpoint, NS_PER_S, pose_into, setpoint_into, stamp_ns,
                        twist_into, wrench_into, zero_accel, zero_twist)
 
-__all__ = ['accel_into', 'BREAKDOWN_ROWS', 'diagnostic_array', 'fill_breakdown',
-           'fill_joint_state', 'fill_setpoint', 'new_breakdown', 'new_joint_state', 'NS_PER_S',
-           'pose_into', 'setpoint_into', 'stamp_ns', 'twist_into', 'watchdog_status',
-           'wrench_into', 'zero_accel', 'zero_twist']
+__all__ = ['accel_into', 'BREAKDOWN_ROWS', 'command_values', 'diagnostic_array',
+           'fill_breakdown', 'fill_joint_state', 'fill_pose', 'fill_setpoint', 'joint_order',
+           'new_breakdown', 'new_joint_state', 'NS_PER_S', 'plant_status', 'pose_into',
+           'setpoint_into', 'stamp_ns', 'twist_into', 'watchdog_status', 'wrench_into',
+           'zero_accel', 'zero_twist']

@@ -12,8 +12,18 @@ def status_name(node_name):
 
 def watchdog_status(node_name, level, message, key_values):
     """Build the DiagnosticStatus from a level (0 OK, 1 WARN, 2 ERROR), message, key values."""
-    return DiagnosticStatus(level=bytes([level]), name=status_name(node_name),
-                            message=message, hardware_id=HARDWARE_ID,
+    return diagnostic_status(status_name(node_name), level, message, key_values)
+
+
+def plant_status(node_name, level, message, key_values):
+    """Build the plant's DiagnosticStatus, named ``<node name>: plant``."""
+    return diagnostic_status(f'{node_name}: plant', level, message, key_values)
+
+
+def diagnostic_status(name, level, message, key_values):
+    """Build a DiagnosticStatus (hardware ``upspru``): level 0 OK, 1 WARN, 2 ERROR."""
+    return DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                            hardware_id=HARDWARE_ID,
                             values=[KeyValue(key=k, value=v) for k, v in key_values])
 
 

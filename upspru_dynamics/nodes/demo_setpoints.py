@@ -15,10 +15,10 @@ from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 import msg_adapters as adapt
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from upspru_dynamics.nodes.shutdown import run_node
 from upspru_dynamics.trajectory import reference_example
 
 NODE_NAME = 'demo_setpoints'
@@ -79,7 +79,12 @@ class DemoSetpoints(Node):
         next_tick = time.monotonic()
         next_poll = next_tick
         while context.ok():
-            self.tick()
+            try:
+                self.tick()
+            except Exception:
+                if context.ok():
+                    raise
+                break           # SIGINT / SIGTERM shut the context down mid-publish
             next_tick += period
             now = time.monotonic()
             if now >= next_poll:
@@ -107,20 +112,12 @@ class DemoSetpoints(Node):
 
 def main(args=None):
     """Run demo_setpoints until Ctrl-C, SIGTERM or external shutdown (exit 0)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DemoSetpoints()
+    def spin(node):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    return run_node(NODE_NAME, DemoSetpoints, spin, args)
 
 
 if __name__ == '__main__':

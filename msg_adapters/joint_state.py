@@ -1,0 +1,56 @@
+"""
+sensor_msgs/JointState commands into actuator order, and plant outputs into messages.
+
+``command_values`` reads an ``actuator/command`` message by name into the
+order of ``joint_names`` (q [m], qd [m/s], effort [N m]); ``fill_pose``
+writes the platform pose (A0 = (0, 0, z) [m], quaternion (x, y, z, w)) into
+a PoseStamped. Conversions only: the plant's rules live in the core.
+"""
+
+from .setpoint import stamp_ns
+
+
+def joint_order(msg_names, joint_names):
+    """
+    Index into the message's arrays of each of ``joint_names`` (a tuple), or a reason (str).
+
+    The message must name each joint exactly once and nothing else.
+    """
+    names = list(msg_names)
+    if names == list(joint_names):
+        return tuple(range(len(names)))
+    if len(names) != len(joint_names) or set(names) != set(joint_names):
+        return f'names {names} are not the joints {list(joint_names)}'
+    return tuple(names.index(name) for name in joint_names)
+
+
+def command_values(msg, joint_names):
+    """
+    (stamp [ns], q, qd, effort) of a JointState, each a list in ``joint_names`` order.
+
+    Empty ``velocity`` or ``effort`` arrays mean zero (the JointState
+    convention for a field not given). Returns a reason (str) instead when the
+    names or the array lengths do not fit.
+    """
+    order = joint_order(msg.name, joint_names)
+    if isinstance(order, str):
+        return order
+    n = len(order)
+    values = []
+    for field, arr in (('position', msg.position), ('velocity', msg.velocity),
+                       ('effort', msg.effort)):
+        if len(arr) == 0 and field != 'position':
+            values.append([0.0] * n)
+        elif len(arr) != n:
+            return f'{field} has {len(arr)} values for {n} names'
+        else:
+            values.append([float(arr[k]) for k in order])
+    return (stamp_ns(msg.header.stamp), *values)
+
+
+def fill_pose(msg, z, quat):
+    """Write the platform pose into a PoseStamped: position (0, 0, z) [m], orientation quat."""
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x = p.y = 0.0
+    p.z = float(z)
+    o.x, o.y, o.z, o.w = (float(v) for v in quat)

@@ -1,0 +1,263 @@
+"""
+plant_node: a simulated 3UPS-PRU with one servo drive per motor (INTERFACE.md).
+
+Subscribes ``actuator/command`` (JointState by name: q_cmd [m], qd_cmd [m/s],
+feedforward motor torque [N m]); after each command publishes
+``joint_states`` (the plant's q, qd and the new drive torque, stamped with
+the command's stamp, the plant's time) and ``sim/platform_pose`` (ground
+truth), and a status ``<node name>: plant`` on ``/diagnostics``. Time
+follows the command stamps (deterministic): the callbacks translate
+(``msg_adapters``) and delegate to ``simulation.ServoLoop``.
+"""
+
+import math
+import os
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+import msg_adapters as adapt
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from upspru_dynamics import PlatformState
+from upspru_dynamics.nodes import plant_parameters as params
+from upspru_dynamics.nodes.dynamics_node import (
+    diagnostics_period_ns, load_model, make_spinner, ParameterError)
+from upspru_dynamics.nodes.lean_spin import lean_group
+from upspru_dynamics.nodes.shutdown import run_node
+from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
+
+NODE_NAME = 'plant_node'
+OK, WARN, ERROR = 0, 1, 2
+_QOS_DEPTH = 10
+
+
+class StepTimes:
+    """
+    Distribution of step times [s] since start: a log histogram, O(1) per step, no allocation.
+
+    ``BINS_PER_DECADE`` bins from 1 us to 10 s (resolution ~5 %); quantiles
+    are bin centres.
+    """
+
+    BINS_PER_DECADE = 50
+    LOW = 1e-6
+
+    def __init__(self):
+        self.counts = [0] * (7 * self.BINS_PER_DECADE)
+        self.total = 0
+        self._scale = self.BINS_PER_DECADE / math.log(10.0)
+
+    def add(self, seconds):
+        """Count one step of ``seconds``."""
+        k = int(math.log(max(seconds, self.LOW) / self.LOW) * self._scale)
+        self.counts[min(k, len(self.counts) - 1)] += 1
+        self.total += 1
+
+    def quantile(self, p):
+        """Return the ``p``-quantile [s] (0 < p < 1), NaN before the first step."""
+        if not self.total:
+            return math.nan
+        rank, seen = p * self.total, 0
+        for k, count in enumerate(self.counts):
+            seen += count
+            if seen >= rank:
+                return self.LOW * 10.0 ** ((k + 0.5) / self.BINS_PER_DECADE)
+        return math.inf
+
+
+class PlantNode(Node):
+    """Simulated robot and drives; see the module docstring."""
+
+    def __init__(self, lean=False, **kwargs):
+        """Declare and validate the parameters, build the plant, create the topics."""
+        super().__init__(NODE_NAME, **kwargs)
+        values = self._declare_parameters()
+        problem = params.check_all(values)
+        if problem:
+            raise ParameterError(problem)
+        self._model = load_model(values['model_file'])
+        z, *quat = values['initial_pose']
+        self._initial = PlatformState(position=(0.0, 0.0, z), orientation=quat)
+        try:
+            plant = Plant(self._model, self._initial)
+        except ValueError as exc:
+            raise ParameterError(f"parameter 'initial_pose' = {values['initial_pose']!r} is "
+                                 f'invalid ({exc}); allowed: '
+                                 f"{params.BY_NAME['initial_pose'].allowed}") from None
+        self._loop = ServoLoop(plant, ServoDrives(self._model.transmission))
+        self._origin = None                     # stamp [ns] of the clock's zero
+        self._stamp = None                      # stamp [ns] of the plant's time
+        self._received = self._ignored = self._saturated = self._diverged = 0
+        self._parameters_rejected = 0
+        self._tracking = 0.0                    # max |q - q_cmd| [m] since the last status
+        self._level, self._reason = OK, 'waiting for the first command'
+        self._times = StepTimes()
+        self._apply(values)
+
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_QOS_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self._state_pub = self.create_publisher(JointState, 'joint_states', qos)
+        self._pose_pub = self.create_publisher(PoseStamped, 'sim/platform_pose', qos)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._pose = PoseStamped()
+        self.realtime_subscriptions = [self.create_subscription(
+            JointState, 'actuator/command', self._on_command, qos,
+            callback_group=lean_group() if lean else None)]
+        self._diagnostics_timer = self.create_timer(
+            diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
+            self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(lambda changes: self._apply(self._values()))
+        self.get_logger().info(
+            f'simulating {self._model.parameters.source}: '
+            f"{self.resolve_topic_name('actuator/command')} -> "
+            f"{self.resolve_topic_name('joint_states')} (kp {values['drive.kp']:g}, "
+            f"kd {values['drive.kd']:g}, feedforward {values['use_feedforward']})")
+
+    # ---------------------------------------------------------------- parameters
+    def _declare_parameters(self):
+        values = {}
+        for param in params.PARAMETERS:
+            try:
+                value = self.declare_parameter(param.name, param.default,
+                                               params.descriptor(param)).value
+            except Exception as exc:  # rclpy's type / range exceptions
+                raise ParameterError(f"parameter '{param.name}': {exc}; allowed: "
+                                     f'{param.allowed}') from None
+            values[param.name] = params.as_python(param, value)
+        unknown = sorted(set(self._parameter_overrides) - set(values) - {'use_sim_time'})
+        if unknown:
+            self.get_logger().warn(f'ignoring unknown parameter(s): {", ".join(unknown)}')
+        return values
+
+    def _values(self):
+        return {p.name: params.as_python(p, self.get_parameter(p.name).value)
+                for p in params.PARAMETERS}
+
+    def _on_set_parameters(self, changes):
+        """Validate a run-time change as a whole; refused ones are counted."""
+        values = self._values()
+        for change in changes:
+            if change.name in params.BY_NAME:
+                values[change.name] = params.as_python(params.BY_NAME[change.name],
+                                                       change.value)
+        problem = params.check_all(values)
+        if problem:
+            self._parameters_rejected += 1
+            self.get_logger().warn(f'parameter change rejected: {problem}')
+            return SetParametersResult(successful=False, reason=problem)
+        return SetParametersResult(successful=True)
+
+    def _apply(self, values):
+        """Take a validated parameter set into the loop."""
+        self._loop.drives = ServoDrives(self._model.transmission, values['drive.kp'],
+                                        values['drive.kd'], values['drive.torque_limit'])
+        self._loop.max_gap = values['max_gap']
+        self._feedforward = values['use_feedforward']
+        self._joint_names = tuple(values['joint_names'])
+        self._frame = values['base_frame']
+        self._joint_state = adapt.new_joint_state(self._joint_names)
+        self._pose.header.frame_id = self._frame
+        timer = getattr(self, '_diagnostics_timer', None)
+        if timer is not None:
+            timer.timer_period_ns = diagnostics_period_ns(values['diagnostics_rate'])
+            timer.reset()
+
+    # ------------------------------------------------------------ the real-time path
+    def _on_command(self, msg):
+        start = time.perf_counter()
+        self._received += 1
+        values = adapt.command_values(msg, self._joint_names)
+        if isinstance(values, str):
+            self._ignore(values)
+            return
+        stamp, q_cmd, qd_cmd, effort = values
+        if self._origin is None:
+            self._origin = stamp
+        t = (stamp - self._origin) * 1e-9
+        if not self._feedforward:
+            effort = [0.0, 0.0, 0.0, 0.0]
+        loop = self._loop
+        reason = loop.check(t, q_cmd, qd_cmd, effort)
+        if reason is not None:
+            if 'before the plant time' in reason:
+                reason = (f'stamp {stamp} ns is before the plant time {self._stamp} ns')
+            self._ignore(reason)
+            return
+        try:
+            q, qd, tau = loop.command(t, q_cmd, qd_cmd, effort)
+        except PlantDiverged as exc:
+            self._restart(f'plant diverged ({exc}) at stamp {stamp} ns: reset to initial_pose')
+            return
+        self._stamp = stamp
+        self._tracking = max(self._tracking, *(abs(a - b) for a, b in zip(q, q_cmd)))
+        saturated = any(loop.saturated)
+        self._saturated += saturated
+        adapt.fill_joint_state(self._joint_state, msg.header.stamp, q, qd, tau)
+        self._state_pub.publish(self._joint_state)
+        y = loop.plant.y
+        self._pose.header.stamp = msg.header.stamp
+        adapt.fill_pose(self._pose, y[0], y[1:5])
+        self._pose_pub.publish(self._pose)
+        level = WARN if saturated else OK
+        self._set_level(level, 'drive torque saturated' if saturated else 'ok')
+        self._times.add(time.perf_counter() - start)
+
+    def _ignore(self, reason):
+        self._ignored += 1
+        self.get_logger().warn(f'command ignored: {reason}', throttle_duration_sec=1.0)
+        self._set_level(WARN, f'command ignored: {reason}')
+
+    def _restart(self, reason):
+        """After a divergence: the plant back at initial_pose, the clock at the next command."""
+        self._diverged += 1
+        self._loop.plant.reset(self._initial)
+        self._loop.time = None
+        self._loop.torque = [0.0, 0.0, 0.0, 0.0]
+        self.get_logger().error(reason, throttle_duration_sec=1.0)
+        self._set_level(ERROR, reason)
+
+    def _set_level(self, level, reason):
+        changed = level != self._level
+        self._level, self._reason = level, reason
+        if changed:
+            self._publish_diagnostics()
+
+    # --------------------------------------------------------------- diagnostics
+    def _publish_diagnostics(self):
+        loop = self._loop
+        stamp = self._stamp
+        values = [
+            ('time', 'none' if stamp is None else f'{stamp / adapt.NS_PER_S:.9f}'),
+            ('commands_received', str(self._received)),
+            ('commands_ignored', str(self._ignored)),
+            ('steps', str(loop.steps)),
+            ('tracking_error', f'{self._tracking:.6e}'),
+            ('saturated', str(self._saturated)),
+            ('reason', self._reason),
+            ('clock_restarts', str(loop.restarts)),
+            ('diverged', str(self._diverged)),
+            ('parameters_rejected', str(self._parameters_rejected)),
+            ('step_time_median_ms', f'{self._times.quantile(0.5) * 1e3:.4f}'),
+            ('step_time_p99_ms', f'{self._times.quantile(0.99) * 1e3:.4f}'),
+        ]
+        self._tracking = 0.0
+        status = adapt.plant_status(self.get_name(), self._level, self._reason, values)
+        self._diagnostics_pub.publish(
+            adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+
+def main(args=None):
+    """Run plant_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
+    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
+    return run_node(NODE_NAME, lambda: PlantNode(lean=kind == 'lean'),
+                    lambda node: make_spinner(node, kind).spin(), args,
+                    fatal=(ParameterError,))
+
+
+if __name__ == '__main__':
+    sys.exit(main())
