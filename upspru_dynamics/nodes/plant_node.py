@@ -96,6 +96,7 @@ class PlantNode(Node):
         self._tracking = 0.0                    # max |q - q_cmd| [m] since the last status
         self._level, self._reason = OK, 'waiting for the first command'
         self._times = StepTimes()
+        self._pose = PoseStamped()
         self._apply(values)
 
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_QOS_DEPTH,
@@ -103,13 +104,13 @@ class PlantNode(Node):
         self._state_pub = self.create_publisher(JointState, 'joint_states', qos)
         self._pose_pub = self.create_publisher(PoseStamped, 'sim/platform_pose', qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._pose = PoseStamped()
         self.realtime_subscriptions = [self.create_subscription(
             JointState, 'actuator/command', self._on_command, qos,
             callback_group=lean_group() if lean else None)]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._publish_diagnostics)
+        self.add_pre_set_parameters_callback(self._count_invalid)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(lambda changes: self._apply(self._values()))
         self.get_logger().info(
@@ -138,16 +139,25 @@ class PlantNode(Node):
         return {p.name: params.as_python(p, self.get_parameter(p.name).value)
                 for p in params.PARAMETERS}
 
-    def _on_set_parameters(self, changes):
-        """Validate a run-time change as a whole; refused ones are counted."""
+    def _check_change(self, changes):
+        """The first problem of a run-time change as a whole (a message), or None."""
         values = self._values()
         for change in changes:
             if change.name in params.BY_NAME:
                 values[change.name] = params.as_python(params.BY_NAME[change.name],
                                                        change.value)
-        problem = params.check_all(values)
-        if problem:
+        return params.check_all(values)
+
+    def _count_invalid(self, changes):
+        """Count a change that will be refused (here or by rclpy's declared ranges)."""
+        if self._check_change(changes):
             self._parameters_rejected += 1
+        return changes
+
+    def _on_set_parameters(self, changes):
+        """Validate a run-time change as a whole; nothing is applied here."""
+        problem = self._check_change(changes)
+        if problem:
             self.get_logger().warn(f'parameter change rejected: {problem}')
             return SetParametersResult(successful=False, reason=problem)
         return SetParametersResult(successful=True)

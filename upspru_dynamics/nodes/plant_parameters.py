@@ -45,7 +45,7 @@ PARAMETERS = (
     Param('initial_pose', INITIAL_POSE,
           '[z, qx, qy, qz, qw] [m, -] pose of the plant at rest before the first command '
           "(default the reference example's start; start-up only)",
-          '5 finite numbers, |quaternion| within 1e-3 of 1, a pose the model solves', _pose,
+          '5 finite numbers, |quaternion| within 1e-3 of 1', _pose,
           read_only=True),
     Param('drive.kp', KP, '[N m/rad] drive position gain on the motor angle', '>= 0',
           _non_negative, float_range=(0.0, _MAX)),
