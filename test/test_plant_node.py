@@ -125,15 +125,16 @@ def test_bad_commands_are_ignored_and_counted(plant):
     assert plant.step(T0, q, qd, tau) is not None
     stamp = T0 + 10_000_000
     bad = [
-        (dict(q=[math.nan, *q[1:]]), 'non-finite position'),
-        (dict(effort=[0.0, math.inf, 0.0, 0.0]), 'non-finite effort'),
-        (dict(names=['act0', 'act1', 'act2', 'wrong']), 'are not the joints'),
-        (dict(names=NAMES[:3], q=q[:3], qd=qd[:3], effort=tau[:3]), 'are not the joints'),
-        (dict(qd=qd[:2]), 'velocity has 2 values'),
-        (dict(stamp=T0 - 1_000_000), 'before the plant time'),
+        ({'q': [math.nan, *q[1:]]}, 'non-finite position'),
+        ({'effort': [0.0, math.inf, 0.0, 0.0]}, 'non-finite effort'),
+        ({'names': ['act0', 'act1', 'act2', 'wrong']}, 'are not the joints'),
+        ({'names': NAMES[:3], 'q': q[:3], 'qd': qd[:3], 'effort': tau[:3]},
+         'are not the joints'),
+        ({'qd': qd[:2]}, 'velocity has 2 values'),
+        ({'stamp': T0 - 1_000_000}, 'before the plant time'),
     ]
     for count, (change, reason) in enumerate(bad, start=1):
-        args = dict(stamp=stamp, q=q, qd=qd, effort=tau, names=NAMES)
+        args = {'stamp': stamp, 'q': q, 'qd': qd, 'effort': tau, 'names': NAMES}
         args.update(change)
         plant.send(args['stamp'], args['q'], args['qd'], args['effort'], args['names'])
         status = plant.status(lambda v: v['commands_ignored'] == str(count))

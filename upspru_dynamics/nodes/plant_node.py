@@ -140,7 +140,7 @@ class PlantNode(Node):
                 for p in params.PARAMETERS}
 
     def _check_change(self, changes):
-        """The first problem of a run-time change as a whole (a message), or None."""
+        """Return the first problem of a run-time change as a whole (a message), or None."""
         values = self._values()
         for change in changes:
             if change.name in params.BY_NAME:
