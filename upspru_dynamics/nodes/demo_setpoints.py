@@ -2,10 +2,17 @@
 demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
 
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
-(one stamp per set, the node clock's now) at ``rate`` [Hz], paced by sleeping, looping back
+(one stamp per set) at ``rate`` [Hz], paced by sleeping, looping back
 and forth over the 4 s motion (on the way back velocities change sign,
 accelerations do not). Parameters: ``rate`` (default 1000 Hz, > 0),
-``frame_id`` (default ``base``), ``qos.depth`` (10).
+``frame_id`` (default ``base``), ``qos.depth`` (10), ``stamps``: ``clock``
+(default: the node clock's now at publication) or ``schedule`` (start +
+k / rate for the k-th set: a jitter-free time axis, as a cyclic synchronous
+controller has, for plant_node's time in the closed loop; after a stall the
+stamps stay on that axis and fall behind the clock), ``start_hold`` [s]
+(default 0: the first row, at rest, is repeated this long before the
+motion, counted from when all three topics have a subscriber, so a loop
+that connects late still starts at rest).
 """
 
 import sys
@@ -52,8 +59,23 @@ class DemoSetpoints(Node):
                 integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)])).value
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
+        stamps = self.declare_parameter(
+            'stamps', 'clock', ParameterDescriptor(
+                description="'clock': now at publication; 'schedule': start + k / rate for "
+                'the k-th set', read_only=True,
+                additional_constraints="allowed: 'clock' or 'schedule'")).value
+        if stamps not in ('clock', 'schedule'):
+            raise ValueError(f"parameter 'stamps' = {stamps!r} is invalid; allowed: 'clock' or "
+                             "'schedule'")
+        self._schedule = stamps == 'schedule'
+        self._period_ns = int(round(adapt.NS_PER_S / rate))
+        hold = self.declare_parameter(
+            'start_hold', 0.0, ParameterDescriptor(
+                description='[s] repeat the first row (at rest) this long before the motion',
+                read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])).value
         self._rows = back_and_forth(rate).tolist()
-        self._index = 0
+        self._index = -int(round(hold * rate))     # < 0: holding row 0
         self._pose = PoseStamped()
         self._twist = TwistStamped()
         self._accel = AccelStamped()
@@ -78,9 +100,11 @@ class DemoSetpoints(Node):
         period = self.period
         next_tick = time.monotonic()
         next_poll = next_tick
+        origin, count = self.get_clock().now().nanoseconds, 0
         while context.ok():
             try:
-                self.tick()
+                self.tick(origin + count * self._period_ns if self._schedule else None)
+                count += 1
             except Exception:
                 if context.ok():
                     raise
@@ -97,13 +121,27 @@ class DemoSetpoints(Node):
                 next_tick = time.monotonic()
         raise ExternalShutdownException()
 
-    def tick(self):
-        """Publish the next setpoint of the loop, stamped now."""
-        r = self._rows[self._index]
-        self._index = (self._index + 1) % len(self._rows)
-        stamp = self.get_clock().now().to_msg()
+    def _matched(self):
+        return all(pub.get_subscription_count() > 0
+                   for pub in (self._pose_pub, self._twist_pub, self._accel_pub))
+
+    def tick(self, stamp_ns=None):
+        """Publish the next setpoint of the loop, stamped ``stamp_ns`` [ns] (None: now)."""
+        if self._index >= 0:
+            r = self._rows[self._index]
+            self._index = (self._index + 1) % len(self._rows)
+        else:                                   # the rest phase runs once all are heard
+            r = self._rows[0]
+            if self._matched():
+                self._index += 1
         pose, twist, accel = self._pose, self._twist, self._accel
-        pose.header.stamp = twist.header.stamp = accel.header.stamp = stamp
+        if stamp_ns is None:
+            stamp = self.get_clock().now().to_msg()
+            pose.header.stamp = twist.header.stamp = accel.header.stamp = stamp
+        else:
+            sec, nanosec = divmod(stamp_ns, adapt.NS_PER_S)
+            for msg in (pose, twist, accel):
+                msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
         adapt.fill_setpoint(r, pose, twist, accel)
         self._pose_pub.publish(pose)
         self._twist_pub.publish(twist)
@@ -117,7 +155,7 @@ def main(args=None):
         executor.add_node(node)
         node.run(executor)
 
-    return run_node(NODE_NAME, DemoSetpoints, spin, args)
+    return run_node(NODE_NAME, DemoSetpoints, spin, args, fatal=(ValueError,))
 
 
 if __name__ == '__main__':

@@ -32,6 +32,9 @@ from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoL
 
 NODE_NAME = 'plant_node'
 OK, WARN, ERROR = 0, 1, 2
+#: History depth of actuator/command: a backlog after a stall is served late but in full
+#: (time follows the stamps), not dropped.
+COMMAND_DEPTH = 1000
 _QOS_DEPTH = 10
 
 
@@ -104,8 +107,10 @@ class PlantNode(Node):
         self._state_pub = self.create_publisher(JointState, 'joint_states', qos)
         self._pose_pub = self.create_publisher(PoseStamped, 'sim/platform_pose', qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        command_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=COMMAND_DEPTH,
+                                 reliability=ReliabilityPolicy.RELIABLE)
         self.realtime_subscriptions = [self.create_subscription(
-            JointState, 'actuator/command', self._on_command, qos,
+            JointState, 'actuator/command', self._on_command, command_qos,
             callback_group=lean_group() if lean else None)]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
