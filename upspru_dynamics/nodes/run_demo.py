@@ -1,11 +1,17 @@
 """
-make run: dynamics_node on the packaged defaults with demo_setpoints beside it.
+make run: the closed loop demo_setpoints -> dynamics_node -> plant_node on the packaged defaults.
 
-Starts both as subprocesses (``python -m upspru_dynamics.nodes.<exe>``),
-then prints about once a second the command rate [Hz], the latency from
-setpoint stamp to command receipt [ms] (p50 / max over the second) and the
-watchdog level, until Ctrl-C or SIGTERM, or for ``DURATION`` seconds if that
-environment variable is set. Stops its children with SIGINT (then SIGKILL).
+Starts the three as subprocesses (``python -m upspru_dynamics.nodes.<exe>``,
+as ``closed_loop.launch.py`` configures them), then prints about once a
+second the command rate [Hz], the latency from setpoint stamp to command
+receipt [ms] (p50 / max over the second; the stamps are the demo's schedule,
+so a stall shows as lasting latency), the watchdog level, the tracking error
+(max |q - q_cmd| over the second, the plant's joint state against the
+command of the same stamp) and the plant's status, until Ctrl-C or SIGTERM,
+or for ``DURATION`` seconds if that environment variable is set.
+``USE_FEEDFORWARD=false`` runs the drives as PD alone; ``PLANT_MODEL=file``
+gives the plant another robot YAML. Stops its children with SIGINT (then
+SIGKILL).
 """
 
 import os
@@ -25,6 +31,9 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.watchdog import LEVEL_NAMES
+
+#: History depth of every link of the loop (as closed_loop.launch.py).
+LOOP_DEPTH = 1000
 
 
 def packaged_node_yaml():
@@ -64,42 +73,69 @@ def stop(proc, timeout=5.0):
 
 
 class Monitor:
-    """Collects command latencies and the watchdog level; prints one line per period."""
+    """Collects latencies, tracking errors, watchdog and plant status; one line per period."""
 
     def __init__(self, node):
         self.node = node
         self.latencies = []
         self.level = None
         self.reason = ''
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+        self.plant = {}
+        self.plant_level = None
+        self.commanded = {}               # stamp [ns] -> q_cmd, until its joint state comes
+        self.tracking = 0.0
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.command_sub = node.create_subscription(JointState, 'actuator/command',
                                                     self.on_command, qos,
                                                     callback_group=lean_group())
+        self.state_sub = node.create_subscription(JointState, 'joint_states', self.on_state,
+                                                  qos, callback_group=lean_group())
         node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
         self.last = time.monotonic()
 
     def on_command(self, msg):
         now = time.time_ns()
-        self.latencies.append((now - stamp_ns(msg.header.stamp)) * 1e-6)
+        stamp = stamp_ns(msg.header.stamp)
+        self.latencies.append((now - stamp) * 1e-6)
+        if len(self.commanded) < 10 * LOOP_DEPTH:        # bounded if the plant is absent
+            self.commanded[stamp] = msg.position.tolist()
+
+    def on_state(self, msg):
+        q_cmd = self.commanded.pop(stamp_ns(msg.header.stamp), None)
+        if q_cmd is not None:
+            self.tracking = max(self.tracking, *(abs(a - b) for a, b in zip(msg.position, q_cmd)))
 
     def on_diagnostics(self, msg):
         for status in msg.status:
             if status.name.startswith('dynamics_node'):
                 self.level = status.level[0]
                 self.reason = status.message
+            elif status.name.startswith('plant_node'):
+                self.plant_level = status.level[0]
+                self.plant = {kv.key: kv.value for kv in status.values}
 
     def report(self):
         now = time.monotonic()
         period, self.last = now - self.last, now
         lat, self.latencies = np.array(self.latencies), []
         level = LEVEL_NAMES.get(self.level, 'no status yet')
+        tracking, self.tracking = self.tracking, 0.0
+        plant = self.plant
+        plant_line = (f'plant {LEVEL_NAMES.get(self.plant_level, "no status yet")} '
+                      f'(steps {plant.get("steps", "-")}, ignored '
+                      f'{plant.get("commands_ignored", "-")}, saturated '
+                      f'{plant.get("saturated", "-")}, step p50 '
+                      f'{plant.get("step_time_median_ms", "-")} ms'
+                      f'{"" if self.plant_level in (0, None) else ": " + plant.get("reason", "")})')
         if lat.size:
-            print(f'commands {lat.size / period:7.1f} Hz   latency stamp->command p50 '
-                  f'{np.median(lat):6.3f} ms  max {lat.max():7.3f} ms   watchdog {level}'
-                  f'{"" if self.level == 0 else ": " + self.reason}', flush=True)
+            print(f'commands {lat.size / period:7.1f} Hz   latency p50 {np.median(lat):6.3f} ms '
+                  f'max {lat.max():7.3f} ms   watchdog {level}'
+                  f'{"" if self.level == 0 else ": " + self.reason}   tracking max|q - q_cmd| '
+                  f'{tracking:.2e} m   {plant_line}', flush=True)
         else:
-            print(f'commands       0 Hz   watchdog {level}: {self.reason}', flush=True)
+            print(f'commands       0 Hz   watchdog {level}: {self.reason}   {plant_line}',
+                  flush=True)
 
 
 class _Done(Exception):
@@ -115,8 +151,14 @@ def main():
     duration = float(os.environ.get('DURATION', 0) or 0)
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)      # also when started with SIGINT ignored
-    children = [start('dynamics_node', '--params-file', str(packaged_node_yaml())),
-                start('demo_setpoints')]
+    plant = ['-p', f"use_feedforward:={os.environ.get('USE_FEEDFORWARD', 'true')}"]
+    if os.environ.get('PLANT_MODEL'):
+        plant += ['-p', f"model_file:={os.environ['PLANT_MODEL']}"]
+    depth = f'qos.depth:={LOOP_DEPTH}'
+    children = [start('plant_node', *plant),
+                start('dynamics_node', '--params-file', str(packaged_node_yaml()), '-p', depth),
+                start('demo_setpoints', '-p', 'stamps:=schedule', '-p', 'start_hold:=2.0',
+                      '-p', depth)]
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('run_demo_monitor')
     code = 0
@@ -134,7 +176,7 @@ def main():
                                   (f'{child.args[2]} exited with {child.returncode}',)))
 
         node.create_timer(0.1, watch)
-        spinner = LeanSpinner(node, [monitor.command_sub])
+        spinner = LeanSpinner(node, [monitor.command_sub, monitor.state_sub])
         spinner.spin()
     except _Done as done:
         if done.args:

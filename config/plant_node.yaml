@@ -1,0 +1,17 @@
+# plant_node parameters: the built-in defaults (INTERFACE.md), in --params-file form.
+#   plant_node --ros-args --params-file config/plant_node.yaml
+/**:
+  ros__parameters:
+    model_file: ''                  # the plant's robot YAML, '' = packaged (start-up only)
+    # [z, qx, qy, qz, qw]: the reference example's start (start-up only)
+    initial_pose: [0.38, -0.04721010616368058, 0.0396139826697846, 0.08888532658338243,
+                   0.9941334603418283]
+    drive:
+      kp: 0.09                      # [N m/rad] >= 0, on the motor angle (stable at 1 kHz)
+      kd: 0.00066                   # [N m s/rad] >= 0
+      torque_limit: 1.0             # [N m] > 0
+    use_feedforward: true           # false: PD alone
+    max_gap: 0.5                    # [s] > 0: a longer jump restarts the clock
+    joint_names: [act0, act1, act2, act3]
+    base_frame: base                # frame of sim/platform_pose
+    diagnostics_rate: 10.0          # [Hz] > 0
