@@ -127,7 +127,8 @@ class Monitor:
                       f'{plant.get("commands_ignored", "-")}, saturated '
                       f'{plant.get("saturated", "-")}, step p50 '
                       f'{plant.get("step_time_median_ms", "-")} ms'
-                      f'{"" if self.plant_level in (0, None) else ": " + plant.get("reason", "")})')
+                      + ('' if self.plant_level in (0, None) else ': ' + plant.get('reason', ''))
+                      + ')')
         if lat.size:
             print(f'commands {lat.size / period:7.1f} Hz   latency p50 {np.median(lat):6.3f} ms '
                   f'max {lat.max():7.3f} ms   watchdog {level}'
