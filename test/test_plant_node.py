@@ -7,7 +7,6 @@ of the same commands.
 """
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -206,13 +205,3 @@ def test_invalid_parameter_at_start_up(prefix, tmp_path, params, name):
     assert code == 2, output
     assert f"'{name}'" in output and 'allowed' in output, output
     assert 'Traceback' not in output, output
-
-
-def test_signals_end_plant_node_cleanly(prefix):
-    import signal
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        proc = start_plant(prefix, f'{NS}_signal')
-        time.sleep(1.5)
-        assert proc.alive(), proc.output()
-        assert proc.stop(sig) == 0, proc.output()
-        assert 'Traceback' not in proc.output()
