@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test run bench bench-node fuzz soak clean
+.PHONY: setup test run bench bench-node bench-loop fuzz soak clean
 
 setup: $(STAMP)
 
@@ -24,7 +24,8 @@ endif
 test: setup
 	$(PY) -m pytest -q test
 
-# Starts dynamics_node on the packaged defaults with demo_setpoints beside it (DURATION=s to stop).
+# The closed loop demo_setpoints -> dynamics_node -> plant_node on the packaged defaults
+# (DURATION=s to stop; USE_FEEDFORWARD=false: the drives as PD alone; PLANT_MODEL=robot.yaml).
 run: setup
 	$(PY) -m upspru_dynamics.nodes.run_demo
 
@@ -33,6 +34,10 @@ bench: setup
 
 bench-node: setup
 	$(PY) bench/bench_node.py
+
+# The closed loop at 1 kHz for 30 s: commands lost, real-time factor, plant step time, CPU.
+bench-loop: setup
+	$(PY) bench/bench_closed_loop.py
 
 # Topic-level fuzzing of dynamics_node, >= 100,000 hostile setpoints (SEED=n replays a run).
 fuzz: setup
