@@ -88,8 +88,8 @@ def main():
     print(f"plant step time (callback) median {status.get('step_time_median_ms')} ms, "
           f"p99 {status.get('step_time_p99_ms')} ms; of which the core "
           f'(ServoLoop.command) median {core_step_us():.0f} us')
-    print('CPU use over the run: ' + ', '.join(f'{name} {100 * c / wall:.0f} %'
-                                             for name, c in cpu.items()))
+    shares = [f'{name} {100 * c / wall:.0f} %' for name, c in cpu.items()]
+    print('CPU use over the run: ' + ', '.join(shares))
     print(f'tracking max |q - q_cmd| per actuator [m]: {np.abs(errors).max(0)} '
           f'({len(stamps)} matched stamps)')
     print(f'exit codes {loop.codes}')
