@@ -38,6 +38,11 @@ class CommandPeer:
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.pub = self.peer.node.create_publisher(JointState, 'actuator/command', qos)
+        from geometry_msgs.msg import PoseStamped
+        self.poses = {}
+        self.peer.node.create_subscription(
+            PoseStamped, 'sim/platform_pose',
+            lambda m: self.poses.__setitem__(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec, m), qos)
 
     def wait_matched(self, timeout=15.0):
         def plant_status_seen():
@@ -106,6 +111,11 @@ def test_joint_states_match_the_core_simulation(plant):
         got_tau.append(msg.effort)
     core = simulate(model, t, states)
     assert np.abs(np.array(got_q) - core.q).max() <= 1e-9
+    pose = plant.poses.get(T0 + (n - 1) * 1_000_000)
+    assert pose is not None and pose.header.frame_id == 'base'
+    p, o = pose.pose.position, pose.pose.orientation
+    assert (p.x, p.y) == (0.0, 0.0)
+    assert np.abs(np.array([p.z, o.x, o.y, o.z, o.w]) - core.plant[-1, :5]).max() <= 1e-9
     assert np.abs(np.array(got_tau) - core.tau).max() <= 1e-9
     assert np.abs(np.array(got_qd)).max() > 0.0
     status = plant.status(lambda v: v['steps'] == str(n))

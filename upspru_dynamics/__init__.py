@@ -3,7 +3,9 @@ upspru_dynamics: feedforward dynamics of the 3UPS-PRU parallel robot.
 
 The core (this package's top-level modules) is pure numpy: inverse
 kinematics to jerk, Jacobian and singularity measures, inverse rigid-body
-dynamics by virtual work split by body and by cause, power and work.
+dynamics by virtual work split by body and by cause, power and work;
+forward kinematics and dynamics, and a closed-loop simulation
+(``forward``, ``simulation``).
 Conventions: base frame {B}, z up, SI units, quaternions (x, y, z, w).
 """
 
