@@ -40,9 +40,10 @@ class CommandPeer:
         self.pub = self.peer.node.create_publisher(JointState, 'actuator/command', qos)
         from geometry_msgs.msg import PoseStamped
         self.poses = {}
-        self.peer.node.create_subscription(
-            PoseStamped, 'sim/platform_pose',
-            lambda m: self.poses.__setitem__(m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec, m), qos)
+        self.peer.node.create_subscription(PoseStamped, 'sim/platform_pose', self._on_pose, qos)
+
+    def _on_pose(self, msg):
+        self.poses[msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec] = msg
 
     def wait_matched(self, timeout=15.0):
         def plant_status_seen():

@@ -159,14 +159,16 @@ def build_parser():
                    'config/dynamics_node.yaml, else 0.01 / 0.004)')
     p.set_defaults(func=_cmd_singularity_map)
 
-    from .simulation import KD, KP, TORQUE_LIMIT
+    from .simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
     p = sub.add_parser('simulate', parents=[config],
                        help='closed loop: servo drives on a simulated robot (MODEL.md 9)',
                        description='Each setpoint row is a command to one servo drive per '
                        'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
                        'clamped to +-T and held until the next row, on a simulated robot '
                        '(RK4) that starts at row 0. Writes the plant and the error per row; '
-                       'prints RMS and max |error| per actuator.')
+                       'prints RMS and max |error| per actuator. A loop whose state stops '
+                       f'being finite or whose error passes {DIVERGENCE_ERROR:g} m is reported '
+                       'as diverged (no file).')
     p.add_argument('setpoints', metavar='SETPOINTS.csv')
     p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
     p.add_argument('--plant', metavar='plant.yaml',

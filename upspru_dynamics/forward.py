@@ -6,7 +6,10 @@ orientation, found by Newton steps on a rotation vector dphi in {B}
 (R <- exp(dphi) R) with the rows c_i = r_i x s_i of J, since
 dq_i = c_i . dphi at fixed z. Several orientations give the same lengths
 (yaw of either sign nearly so): the result is the one Newton reaches from
-the guess, so a caller following a motion passes its last pose.
+the guess, so a caller following a motion passes its last pose. Near zero
+yaw the two branches meet where det J = 0: a motion that crosses it cannot
+be told from its mirror by the lengths alone (the result then stays on the
+branch it followed).
 
 Forward dynamics: tau = M(x) xdd + h(x, xd), with M the inertia matrix
 (acceleration cause) and h the torque at xdd = 0 (velocity, gravity,

@@ -5,9 +5,12 @@ Subscribes ``actuator/command`` (JointState by name: q_cmd [m], qd_cmd [m/s],
 feedforward motor torque [N m]); after each command publishes
 ``joint_states`` (the plant's q, qd and the new drive torque, stamped with
 the command's stamp, the plant's time) and ``sim/platform_pose`` (ground
-truth), and a status ``<node name>: plant`` on ``/diagnostics``. Time
-follows the command stamps (deterministic): the callbacks translate
-(``msg_adapters``) and delegate to ``simulation.ServoLoop``.
+truth), and a status ``<node name>: plant`` on ``/diagnostics``
+(``tracking_error``: max |q - q_cmd| [m] since the previous status;
+``saturated``: commands after which a drive saturated; the step times are
+of the whole callback, since start). Time follows the command stamps
+(deterministic): the callbacks translate (``msg_adapters``) and delegate to
+``simulation.ServoLoop``.
 """
 
 import math
@@ -194,10 +197,10 @@ class PlantNode(Node):
         if self._origin is None:
             self._origin = stamp
         t = (stamp - self._origin) * 1e-9
-        if not self._feedforward:
-            effort = [0.0, 0.0, 0.0, 0.0]
         loop = self._loop
         reason = loop.check(t, q_cmd, qd_cmd, effort)
+        if not self._feedforward:
+            effort = [0.0, 0.0, 0.0, 0.0]
         if reason is not None:
             if 'before the plant time' in reason:
                 reason = (f'stamp {stamp} ns is before the plant time {self._stamp} ns')
