@@ -75,7 +75,8 @@ def error_figure(path, with_ff, without):
                                      (with_ff, 'feedforward + PD', 'tab:blue')):
                 ax.semilogy(run.t, np.maximum(np.abs(run.error[:, i]), tiny), color=color,
                             linewidth=1.0, label=f'{name}: RMS {_metres(run.rms_error[i])}')
-            ax.set_title(f'actuator {i}: feedforward {ratio[i]:,.0f}x smaller RMS', fontsize=10)
+            times = f'{ratio[i]:,.0f}' if ratio[i] >= 10 else f'{ratio[i]:.1f}'
+            ax.set_title(f'actuator {i}: feedforward {times}x smaller RMS', fontsize=10)
             ax.grid(True, which='major', alpha=0.3)
             ax.legend(fontsize=8, loc='lower center')
         floor = 10.0 ** (np.floor(np.log10(max(with_ff.rms_error.min(), tiny))) - 2)

@@ -1,0 +1,54 @@
+"""msg_adapters.joint_state: JointState commands by name, the plant pose into a PoseStamped."""
+
+from array import array
+
+from geometry_msgs.msg import PoseStamped
+import msg_adapters as adapt
+from sensor_msgs.msg import JointState
+
+NAMES = ('act0', 'act1', 'act2', 'act3')
+
+
+def _msg(names, position, velocity=(), effort=(), stamp=(12, 345)):
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.name = list(names)
+    msg.position = array('d', position)
+    msg.velocity = array('d', velocity)
+    msg.effort = array('d', effort)
+    return msg
+
+
+def test_in_order_and_reordered_by_name():
+    got = adapt.command_values(_msg(NAMES, [1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12]), NAMES)
+    assert got == (12_000_000_345, [1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12])
+    names = ('act2', 'act0', 'act3', 'act1')
+    got = adapt.command_values(_msg(names, [3, 1, 4, 2], [7, 5, 8, 6], [11, 9, 12, 10]), NAMES)
+    assert got[1:] == ([1, 2, 3, 4], [5, 6, 7, 8], [9, 10, 11, 12])
+
+
+def test_empty_velocity_and_effort_are_zero():
+    got = adapt.command_values(_msg(NAMES, [1, 2, 3, 4]), NAMES)
+    assert got[2] == [0.0] * 4 and got[3] == [0.0] * 4
+
+
+def test_wrong_names_or_lengths_give_a_reason():
+    assert 'are not the joints' in adapt.command_values(
+        _msg(('act0', 'act1', 'act2', 'x'), [1, 2, 3, 4]), NAMES)
+    assert 'are not the joints' in adapt.command_values(_msg(NAMES[:3], [1, 2, 3]), NAMES)
+    assert 'are not the joints' in adapt.command_values(
+        _msg(('act0', 'act0', 'act1', 'act2'), [1, 2, 3, 4]), NAMES)
+    assert adapt.command_values(_msg(NAMES, [1, 2, 3]), NAMES) == \
+        'position has 3 values for 4 names'
+    assert adapt.command_values(_msg(NAMES, [1, 2, 3, 4], effort=[1, 2]), NAMES) == \
+        'effort has 2 values for 4 names'
+    assert adapt.command_values(_msg(NAMES, []), NAMES) == 'position has 0 values for 4 names'
+
+
+def test_fill_pose():
+    msg = PoseStamped()
+    msg.pose.position.x = 5.0
+    adapt.fill_pose(msg, 0.42, (0.1, -0.2, 0.3, 0.9))
+    p, o = msg.pose.position, msg.pose.orientation
+    assert (p.x, p.y, p.z) == (0.0, 0.0, 0.42)
+    assert (o.x, o.y, o.z, o.w) == (0.1, -0.2, 0.3, 0.9)
