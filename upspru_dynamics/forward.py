@@ -28,6 +28,7 @@ import numpy as np
 from .dynamics import generalized_forces
 from .kinematics import inverse_condition, LimbRates, Pose
 from .state import Column, PlatformState, TASK_COLUMNS, WIDTH
+from .trajectory import euler_to_quaternion, REFERENCE_START
 
 #: Newton's stopping rule on the largest length residual [m], and its iteration budget.
 FK_TOLERANCE = 1e-13
@@ -35,12 +36,7 @@ FK_MAX_ITERATIONS = 40
 #: Largest Newton rotation step [rad] (keeps a far guess from overshooting to another branch).
 FK_MAX_STEP = 0.3
 #: Default guess: the reference example's start, roll -5, pitch 5, yaw 10 deg (x, y, z, w).
-_R, _P, _Y = (math.radians(a) / 2.0 for a in (-5.0, 5.0, 10.0))
-DEFAULT_GUESS = (
-    math.cos(_Y) * math.cos(_P) * math.sin(_R) - math.sin(_Y) * math.sin(_P) * math.cos(_R),
-    math.cos(_Y) * math.sin(_P) * math.cos(_R) + math.sin(_Y) * math.cos(_P) * math.sin(_R),
-    math.sin(_Y) * math.cos(_P) * math.cos(_R) - math.cos(_Y) * math.sin(_P) * math.sin(_R),
-    math.cos(_Y) * math.cos(_P) * math.cos(_R) + math.sin(_Y) * math.sin(_P) * math.sin(_R))
+DEFAULT_GUESS = tuple(euler_to_quaternion(*REFERENCE_START[1:]).tolist())
 _ZERO3 = (0.0, 0.0, 0.0)
 _ACC_COLUMNS = TASK_COLUMNS['acceleration']
 
