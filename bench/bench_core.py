@@ -10,6 +10,9 @@ Workspace (issue 13): a grid of 16 x 40^3 = 1,024,000 poses in a few
 seconds: the grid alone (inverse_kinematics screen + solve_batch at rest of
 the reachable half), and the
 whole ``workspace`` command (grid, workspace.csv, figures) into a temp dir.
+Issue 10: forward_dynamics one state <= 150 us, forward_kinematics <= 200 us
+(from the last pose, and from the default guess); simulate of the reference
+example at 1 kHz (4,001 rows) <= 5 s.
 """
 
 import argparse
@@ -23,6 +26,7 @@ import numpy as np
 
 from upspru_dynamics import RobotModel
 from upspru_dynamics.analysis import workspace
+from upspru_dynamics.simulation import simulate
 from upspru_dynamics.trajectory import reference_example
 
 
@@ -64,6 +68,32 @@ def main():
     _report('solve, full decomposition', _per_call_us(one(True), 2000, args.runs), 'us', '<= 100')
     _report('solve, totals (parts=False)', _per_call_us(one(False), 2000, args.runs), 'us',
             '<= 50')
+    sols = [model.solve(s) for s in states]
+    tau = [sol.tau * 1.1 for sol in sols]
+
+    def fd():
+        k = next(cycle) % len(states)
+        return model.forward_dynamics(states[k], tau[k])
+
+    def fk(from_last):
+        def run():
+            k = next(cycle) % len(states)
+            guess = states[k - 1].orientation if from_last else None
+            return model.forward_kinematics(sols[k].q, sols[k].qd, guess=guess)
+        return run
+
+    _report('forward_dynamics, one state', _per_call_us(fd, 2000, args.runs), 'us', '<= 150')
+    _report('forward_kinematics, from last pose', _per_call_us(fk(True), 2000, args.runs), 'us',
+            '<= 200')
+    _report('forward_kinematics, default guess', _per_call_us(fk(False), 2000, args.runs), 'us',
+            '<= 200')
+    t_ref, ref_states = motion.sample(1000.0)
+    seconds = []
+    for _ in range(max(3, args.runs // 3)):
+        start = time.perf_counter()
+        simulate(model, t_ref, ref_states)
+        seconds.append(time.perf_counter() - start)
+    _report('simulate, reference example 1 kHz', seconds, 's ', '<= 5')
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
     reused = model.solve_batch(batch)
     for parts, name, target, out in ((True, 'full', '>= 1000', None),
