@@ -43,7 +43,21 @@ def test_reject_latches_singular_pose():
     assert wd.reject('singular pose', det_jacobian=0.0, inverse_condition=1e-17)
     assert wd.singular_latched
     assert judge(wd, 0.0045) == ERROR
-    assert not wd.reject('nan') or wd.level == ERROR
+    rejected = wd.setpoints_rejected
+    assert not wd.reject('non-finite input: position[z] = nan')     # ERROR already
+    assert wd.level == ERROR and wd.reason == 'non-finite input: position[z] = nan'
+    assert wd.setpoints_rejected == rejected + 1 and wd.setpoints_received == 3
+    assert math.isnan(wd.inverse_condition) and math.isnan(wd.q_min)
+
+
+def test_reject_from_ok_is_a_change_and_counts():
+    wd = Watchdog()
+    assert judge(wd, 0.05) == OK
+    assert wd.reject('wrong frame', now=1.0) is True
+    assert (wd.level, wd.reason) == (ERROR, 'wrong frame')
+    assert (wd.setpoints_received, wd.setpoints_rejected) == (2, 1)
+    assert not wd.singular_latched                 # no singularity measure: no latch
+    assert judge(wd, 0.05) == OK
 
 
 def test_joint_limits_and_margin():
