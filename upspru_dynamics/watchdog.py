@@ -13,37 +13,52 @@ solved result: ERROR, WARN or OK). ERROR from the singularity latches until
 the inverse condition is back above ``error_threshold * (1 + hysteresis)``.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 import math
 
 import numpy as np
 
-from .state import field_of_column, FIELDS
+from .dynamics_node_parameters import DEFAULTS
+from .state import Column, field_of_column
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 
-_QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
-#: (column, label) of the x/y components the mechanism cannot have (m, m/s, m/s^2).
-_PLANAR = ((0, 'position.x'), (1, 'position.y'), (7, 'linear_velocity.x'),
-           (8, 'linear_velocity.y'), (13, 'linear_acceleration.x'),
-           (14, 'linear_acceleration.y'))
+_QUAT = Column.ORIENTATION
+#: (column, label) of the x/y components a setpoint carries and the mechanism cannot
+#: have (m, m/s, m/s^2); the jerk columns are never set by a setpoint (they stay 0).
+_PLANAR = ((Column.X, 'position.x'), (Column.Y, 'position.y'),
+           (Column.VX, 'linear_velocity.x'), (Column.VY, 'linear_velocity.y'),
+           (Column.AX, 'linear_acceleration.x'), (Column.AY, 'linear_acceleration.y'))
 
 
 @dataclass(frozen=True)
 class WatchdogConfig:
-    """Thresholds of the watchdog (the node's parameters of the same names)."""
+    """
+    Thresholds of the watchdog: the node's parameters of the same names.
 
-    warn_threshold: float = 0.01        # inverse condition below it: WARN
-    error_threshold: float = 0.004      # inverse condition below it: ERROR (latched)
-    hysteresis: float = 0.2             # relative: ERROR clears above error * (1 + h)
-    joint_margin: float = 0.005         # [m] a joint closer than this to a limit: WARN
-    stale_timeout: float = 0.5          # [s] no setpoint for this long: WARN
-    effort_limit: float = 1.0           # [N m] |motor torque| above it: ERROR
-    position_tolerance: float = 1e-4    # x/y of A0 and its rates, in their own unit
-    quaternion_tolerance: float = 1e-3  # on | |q| - 1 |; smaller errors are normalised
+    Their defaults and meaning are the parameter table's
+    (``dynamics_node_parameters``; ``watchdog.*`` for the first four).
+    """
+
+    warn_threshold: float = DEFAULTS['watchdog.warn_threshold']
+    error_threshold: float = DEFAULTS['watchdog.error_threshold']   # latched
+    hysteresis: float = DEFAULTS['watchdog.hysteresis']
+    joint_margin: float = DEFAULTS['watchdog.joint_margin']
+    stale_timeout: float = DEFAULTS['stale_timeout']
+    effort_limit: float = DEFAULTS['effort_limit']
+    position_tolerance: float = DEFAULTS['position_tolerance']
+    quaternion_tolerance: float = DEFAULTS['quaternion_tolerance']
     joint_limits: np.ndarray = field(   # (4, 2) [m] min and max of q0..q3
         default_factory=lambda: np.array([[0.32, 0.58]] * 4))
+
+    @classmethod
+    def from_parameters(cls, values, joint_limits):
+        """Build it from a node's parameter values (name -> value) and the model's limits."""
+        names = [f.name for f in fields(cls) if f.name != 'joint_limits']
+        return cls(joint_limits=joint_limits, **{
+            name: values['watchdog.' + name if 'watchdog.' + name in values else name]
+            for name in names})
 
     @property
     def clear_threshold(self):
@@ -110,7 +125,7 @@ class Watchdog:
                             f'position_tolerance {tolerance:g}: the platform cannot '
                             'move in x or y')
                 data[col] = 0.0
-        qx, qy, qz, qw = values[3:7]
+        qx, qy, qz, qw = values[_QUAT]
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= cfg.quaternion_tolerance:
             return (f'orientation quaternion norm {norm:.9g} off 1 by more than '

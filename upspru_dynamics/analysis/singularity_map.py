@@ -4,8 +4,8 @@ Singularity map: inverse condition number of J_n over roll x pitch at a fixed z 
 Angles in degrees (R = Rz(yaw) Ry(pitch) Rx(roll)), z [m]. The watchdog's
 thresholds (``watchdog.warn_threshold`` / ``error_threshold``) are drawn as
 contours; they are read from the node's parameter file
-``config/dynamics_node.yaml`` when it exists, else the documented defaults
-0.01 / 0.004 (INTERFACE.md) are used and the source says so.
+``config/dynamics_node.yaml`` when it exists, else the node's defaults
+(its parameter table) are used and the source says so.
 """
 
 from pathlib import Path
@@ -13,10 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from .figures import pyplot
+from ..dynamics_node_parameters import DEFAULTS
 from ..parameters import packaged_robot_yaml
 from ..trajectory import euler_to_quaternion
 
-DEFAULT_THRESHOLDS = (0.01, 0.004)   # warn, error (INTERFACE.md node parameters)
+DEFAULT_THRESHOLDS = (DEFAULTS['watchdog.warn_threshold'],      # warn, error
+                      DEFAULTS['watchdog.error_threshold'])
+_DEFAULTS_TEXT = f'defaults {DEFAULT_THRESHOLDS[0]:g} / {DEFAULT_THRESHOLDS[1]:g}'
 FIGSIZE = (8.0, 6.5)
 DPI = 100
 PIXELS = (800, 650)
@@ -61,8 +64,8 @@ def watchdog_thresholds(path=None):
         if warn is not None and error is not None:
             return float(warn), float(error), str(path)
         missing = 'watchdog.warn_threshold/error_threshold not found in'
-        return DEFAULT_THRESHOLDS + (f'defaults 0.01 / 0.004 ({missing} {path})',)
-    return DEFAULT_THRESHOLDS + ('defaults 0.01 / 0.004 (config/dynamics_node.yaml not found)',)
+        return DEFAULT_THRESHOLDS + (f'{_DEFAULTS_TEXT} ({missing} {path})',)
+    return DEFAULT_THRESHOLDS + (f'{_DEFAULTS_TEXT} (config/dynamics_node.yaml not found)',)
 
 
 def inverse_condition_grid(model, z, yaw_deg, roll_deg, pitch_deg):

@@ -22,22 +22,19 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.dynamics_node_parameters import TABLE
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
+from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
-
-
-class ParameterError(ValueError):
-    """An invalid parameter at start-up; the message names it and its allowed range."""
 
 
 def load_model(model_file):
@@ -47,26 +44,12 @@ def load_model(model_file):
     except (ValueError, OSError) as exc:
         problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
         raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
-                             f"allowed: {params.BY_NAME['model_file'].allowed}") from None
+                             f"allowed: {TABLE['model_file'].allowed}") from None
 
 
 def diagnostics_period_ns(rate):
     """Timer period [ns] of ``diagnostics_rate`` [Hz] > 0, capped to what an rcl timer takes."""
     return int(min(adapt.NS_PER_S / rate, _MAX_PERIOD_NS))
-
-
-def watchdog_config(values, model):
-    """Build the WatchdogConfig from the node's parameter values and the model's joint limits."""
-    return WatchdogConfig(
-        warn_threshold=values['watchdog.warn_threshold'],
-        error_threshold=values['watchdog.error_threshold'],
-        hysteresis=values['watchdog.hysteresis'],
-        joint_margin=values['watchdog.joint_margin'],
-        stale_timeout=values['stale_timeout'],
-        effort_limit=values['effort_limit'],
-        position_tolerance=values['position_tolerance'],
-        quaternion_tolerance=values['quaternion_tolerance'],
-        joint_limits=model.joint_limits)
 
 
 class DynamicsNode(Node):
@@ -80,10 +63,7 @@ class DynamicsNode(Node):
         (``self.realtime_subscriptions``, in serving order) instead of an executor.
         """
         super().__init__(NODE_NAME, **kwargs)
-        values = self._declare_parameters()
-        problem = params.check_all(values)
-        if problem:
-            raise ParameterError(problem)
+        values = params.declare(self, TABLE)
         model = load_model(values['model_file'])
         self._state = PlatformState.zeros()
         self._data = self._state.data
@@ -129,39 +109,10 @@ class DynamicsNode(Node):
             f"qos depth {depth} {values['qos.reliability']}, model {model.parameters.source})")
 
     # ---------------------------------------------------------------- parameters
-    def _declare_parameters(self):
-        values = {}
-        for param in params.PARAMETERS:
-            try:
-                value = self.declare_parameter(param.name, param.default,
-                                               params.descriptor(param)).value
-            except Exception as exc:  # rclpy's type / range exceptions
-                raise ParameterError(f"parameter '{param.name}': {exc}; allowed: "
-                                     f'{param.allowed}') from None
-            values[param.name] = list(value) if isinstance(param.default, list) else value
-        unknown = sorted(set(self._parameter_overrides) - set(values) - {'use_sim_time'})
-        if unknown:
-            self.get_logger().warn(f'ignoring unknown parameter(s): {", ".join(unknown)}')
-        return values
-
-    def _values(self):
-        values = {}
-        for param in params.PARAMETERS:
-            value = self.get_parameter(param.name).value
-            values[param.name] = list(value) if isinstance(param.default, list) else value
-        return values
-
     def _on_set_parameters(self, changes):
         """Validate a run-time change as a whole; nothing is applied here."""
-        values = self._values()
-        for change in changes:
-            if change.name not in params.BY_NAME:
-                continue
-            value = change.value
-            if change.type_ == Parameter.Type.STRING_ARRAY:
-                value = list(value)
-            values[change.name] = value
-        problem = params.check_all(values)
+        values = params.proposed(self, TABLE, changes)
+        problem = TABLE.check_all(values)
         self._pending_model = None
         if problem is None and any(c.name == 'model_file' for c in changes):
             try:
@@ -177,7 +128,7 @@ class DynamicsNode(Node):
         names = {c.name for c in changes}
         model = self._pending_model or self._model
         self._pending_model = None
-        self._apply(self._values(), model)
+        self._apply(params.values(self, TABLE), model)
         if 'diagnostics_rate' in names:
             self._diagnostics_timer.timer_period_ns = diagnostics_period_ns(
                 self.get_parameter('diagnostics_rate').value)
@@ -200,7 +151,7 @@ class DynamicsNode(Node):
         self._parts = bool(values['publish_breakdown'])
         self._zero_effort = values['on_error'] == 'zero_effort'
         self._command = adapt.new_joint_state(values['joint_names'])
-        self._watchdog.configure(watchdog_config(values, model))
+        self._watchdog.configure(WatchdogConfig.from_parameters(values, model.joint_limits))
 
     # ------------------------------------------------------------------ inputs
     def _on_pose(self, msg):
