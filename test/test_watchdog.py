@@ -1,10 +1,10 @@
-"""Unit tests of the singularity watchdog (pure logic) and the exact-stamp sync."""
+"""Unit tests of the singularity watchdog (pure logic) and the two syncs (exact, latest)."""
 
 import math
 
 import numpy as np
 import pytest
-from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
+from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
 from upspru_dynamics.state import PlatformState
 from upspru_dynamics.watchdog import ERROR, OK, WARN, Watchdog, WatchdogConfig
 
@@ -177,3 +177,36 @@ def test_sync_is_bounded():
         sync.add(POSE, stamp, 'p')
     assert len(sync.pending) == 8
     assert sync.take_dropped() == 92
+
+
+def test_sync_exact_has_no_notes_and_counts_partial_sets():
+    sync = ExactSync(100)
+    sync.add(POSE, 10, 'p')
+    sync.add(TWIST, 11, 't')
+    assert sync.partial_sets == 2 and sync.notes == ()
+
+
+# ------------------------------------------------------------------ LatestSync
+def test_latest_serves_each_pose_with_what_is_held():
+    sync = LatestSync(100)
+    assert sync.add(TWIST, 5, 't5') is None and sync.add(ACCEL, 7, 'a7') is None
+    assert sync.add(POSE, 50, 'p50') == ['p50', 't5', 'a7'] and sync.notes == ()
+    assert sync.add(POSE, 50, 'again') == ['again', 't5', 'a7']       # every pose is served
+    sync.add(TWIST, 60, 't60')
+    assert sync.add(POSE, 55, 'p55') == ['p55', 't60', 'a7']          # from the future: used
+    assert sync.partial_sets == 0 and sync.take_dropped() == 0 and sync.dropped == 0
+
+
+def test_latest_counts_missing_or_old_as_zero_with_a_note():
+    sync = LatestSync(100)
+    assert sync.add(POSE, 0, 'p') == ['p', None, None]
+    assert len(sync.notes) == 2 and 'twist' in sync.notes[0] and 'accel' in sync.notes[1]
+    sync.add(TWIST, 1000, 't')
+    sync.add(ACCEL, 1000, 'a')
+    assert sync.add(POSE, 1100, 'p') == ['p', 't', 'a'] and sync.notes == ()   # age = max
+    assert sync.add(POSE, 1101, 'p') == ['p', None, None]                      # 1 ns beyond
+    sync.add(ACCEL, 1101, 'a2')
+    assert sync.add(POSE, 1101, 'p') == ['p', None, 'a2']
+    assert sync.notes == ('twist missing or older than max_setpoint_age: counted as zero',)
+    sync.reset()
+    assert sync.add(POSE, 1101, 'p') == ['p', None, None]

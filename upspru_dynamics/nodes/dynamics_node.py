@@ -6,10 +6,11 @@ Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 ``actuator/command`` (JointState: q [m], q_dot [m/s], motor torque [N m] or
 axial force [N]), optionally ``actuator/effort_breakdown``, and the
 singularity watchdog's status on ``/diagnostics``. The callbacks translate
-(``msg_adapters``) and delegate (``Watchdog``, ``ExactSync``, the core).
+(``msg_adapters``) and delegate: to the syncs (``ExactSync`` / ``LatestSync``)
+and to ``serving.Server``, which makes the whole serving decision.
 """
 
-import math
+from functools import partial
 import os
 import sys
 import time
@@ -17,7 +18,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -30,8 +30,9 @@ from upspru_dynamics.dynamics_node_parameters import TABLE
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.node_parameters import ParameterError
-from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
-from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
+from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
+from upspru_dynamics.serving import Server
+from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
@@ -68,12 +69,10 @@ class DynamicsNode(Node):
         self._state = PlatformState.zeros()
         self._data = self._state.data
         self._watchdog = Watchdog()
-        self._sync = ExactSync(1)
+        self._server = Server(model, self._watchdog, self._state)
+        self._sync = None
+        self._policy = None
         self._pending_model = None
-        self._last_q = np.zeros(4)
-        self._have_last_q = False
-        self._twist = self._accel = None
-        self._wrench_frame = None
         self._command = None
         self._breakdown = adapt.new_breakdown()
         self._apply(values, model)
@@ -95,9 +94,9 @@ class DynamicsNode(Node):
             self.create_subscription(kind, topic, callback, qos, callback_group=group)
             for kind, topic, callback in (
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
-                (TwistStamped, 'setpoint/twist', self._on_twist),
-                (AccelStamped, 'setpoint/accel', self._on_accel),
-                (PoseStamped, 'setpoint/pose', self._on_pose))]
+                (TwistStamped, 'setpoint/twist', partial(self._on_setpoint, TWIST)),
+                (AccelStamped, 'setpoint/accel', partial(self._on_setpoint, ACCEL)),
+                (PoseStamped, 'setpoint/pose', partial(self._on_setpoint, POSE)))]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -137,138 +136,57 @@ class DynamicsNode(Node):
     def _apply(self, values, model):
         """Take a validated parameter set into the real-time state."""
         self._model = model
-        self._base_frame = values['base_frame']
         policy = values['sync_policy']
-        if getattr(self, '_policy', None) != policy:
-            self._sync.reset()
-            self._twist = self._accel = None
+        max_age_ns = int(values['max_setpoint_age'] * adapt.NS_PER_S)
+        if self._policy != policy:
+            self._sync = ExactSync(max_age_ns) if policy == 'exact' else LatestSync(max_age_ns)
         self._policy = policy
-        self._exact = policy == 'exact'
-        self._max_age_ns = int(values['max_setpoint_age'] * adapt.NS_PER_S)
-        self._sync.max_age = self._max_age_ns
-        self._joint_force = values['effort_mode'] == 'joint_force'
-        self._effort_scale = model.transmission if self._joint_force else 1.0
+        self._sync.max_age = max_age_ns
         self._parts = bool(values['publish_breakdown'])
-        self._zero_effort = values['on_error'] == 'zero_effort'
+        self._effort_scale = (model.transmission if values['effort_mode'] == 'joint_force'
+                              else 1.0)
+        self._server.configure(model, values['base_frame'], values['on_error'],
+                               values['effort_mode'], self._parts)
         self._command = adapt.new_joint_state(values['joint_names'])
         self._watchdog.configure(WatchdogConfig.from_parameters(values, model.joint_limits))
 
     # ------------------------------------------------------------------ inputs
-    def _on_pose(self, msg):
-        if self._exact:
-            done = self._sync.add(POSE, adapt.stamp_ns(msg.header.stamp),
-                                  msg)
-            self._after_sync(done)
-            return
-        notes = []
-        stamp = adapt.stamp_ns(msg.header.stamp)
-        twist, accel = self._twist, self._accel
-        if twist is None or stamp - adapt.stamp_ns(twist.header.stamp) > self._max_age_ns:
-            twist = None
-            notes.append('twist missing or older than max_setpoint_age: counted as zero')
-        if accel is None or stamp - adapt.stamp_ns(accel.header.stamp) > self._max_age_ns:
-            accel = None
-            notes.append('accel missing or older than max_setpoint_age: counted as zero')
-        self._serve(msg, twist, accel, notes)
-
-    def _on_twist(self, msg):
-        if self._exact:
-            self._after_sync(self._sync.add(
-                TWIST, adapt.stamp_ns(msg.header.stamp), msg))
-        else:
-            self._twist = msg
-
-    def _on_accel(self, msg):
-        if self._exact:
-            self._after_sync(self._sync.add(
-                ACCEL, adapt.stamp_ns(msg.header.stamp), msg))
-        else:
-            self._accel = msg
+    def _on_setpoint(self, slot, msg):
+        """Synchronise a pose, twist or accel (``slot``); serve the set it completes."""
+        sync = self._sync
+        done = sync.add(slot, adapt.stamp_ns(msg.header.stamp), msg)
+        if sync.dropped and self._watchdog.dropped(sync.take_dropped()):
+            self._publish_diagnostics()
+        if done is not None:
+            self._serve(done[0], done[1], done[2], sync.notes)
 
     def _on_wrench(self, msg):
         """Hold the latest wrench; its frame is checked with each setpoint."""
         adapt.wrench_into(msg, self._data)
-        self._wrench_frame = msg.header.frame_id
-
-    def _after_sync(self, done):
-        if self._sync.dropped:
-            if self._watchdog.dropped(self._sync.take_dropped()):
-                self._publish_diagnostics()
-        if done is not None:
-            self._serve(done[0], done[1], done[2], ())
+        self._server.hold_wrench(msg.header.frame_id)
 
     # ------------------------------------------------------------ the real-time path
     def _serve(self, pose, twist, accel, notes):
-        """Judge and solve one setpoint (twist / accel None: zero) and publish its command."""
-        watchdog = self._watchdog
-        now = time.monotonic()
-        data = self._data
-        stamp = pose.header.stamp
-        base = self._base_frame
-        problem = None
-        if pose.header.frame_id != base:
-            problem = f"pose frame '{pose.header.frame_id}' is not base_frame '{base}'"
-        elif twist is not None and twist.header.frame_id != base:
-            problem = f"twist frame '{twist.header.frame_id}' is not base_frame '{base}'"
-        elif accel is not None and accel.header.frame_id != base:
-            problem = f"accel frame '{accel.header.frame_id}' is not base_frame '{base}'"
-        elif self._wrench_frame is not None and self._wrench_frame != base:
-            problem = f"wrench frame '{self._wrench_frame}' is not base_frame '{base}'"
-        if problem is None:
-            adapt.setpoint_into(pose, twist, accel, data)
-            problem = watchdog.screen(data)
-        if problem is not None:
-            self._rejected(stamp, problem, now)
-            return
-        try:
-            sol = self._model.solve(self._state, parts=self._parts)
-        except ValueError as exc:
-            det, icond = self._singularity()
-            self._rejected(stamp, str(exc), now, det, icond)
-            return
-        tau = sol.tau
-        changed = watchdog.judge(sol.q, sol.qd, tau, sol.det_jacobian, sol.inverse_condition,
-                                 now, notes)
-        if watchdog.level == ERROR:
-            self._on_error(stamp)
-            self._log_rejected(watchdog.reason)
-        else:
-            command = self._command
-            adapt.fill_joint_state(command, stamp, sol.q, sol.qd,
-                                   sol.force if self._joint_force else tau)
-            self._command_pub.publish(command)
-            watchdog.published()
-            if self._parts:
+        """Serve one setpoint (twist / accel None: zero): translate, judge, publish."""
+        adapt.setpoint_into(pose, twist, accel, self._data)
+        out = self._server.serve(pose.header.frame_id,
+                                 None if twist is None else twist.header.frame_id,
+                                 None if accel is None else accel.header.frame_id,
+                                 time.monotonic(), notes)
+        if out.command:
+            adapt.fill_joint_state(self._command, pose.header.stamp, out.position,
+                                   out.velocity, out.effort)
+            self._command_pub.publish(self._command)
+            if out.served and self._parts:
+                sol = out.solution
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
                                      self._effort_scale)
                 self._breakdown_pub.publish(self._breakdown)
-            self._last_q[:] = sol.q
-            self._have_last_q = True
-        if changed:
+        if out.rejected:
+            self.get_logger().warn(f'setpoint rejected: {out.reason}',
+                                   throttle_duration_sec=1.0)
+        if out.changed:
             self._publish_diagnostics()
-
-    def _singularity(self):
-        """(det J, inverse condition) of the current pose, NaN if it cannot be judged."""
-        try:
-            return self._model.singularity(self._state.position, self._state.orientation)
-        except ValueError:
-            return math.nan, math.nan
-
-    def _rejected(self, stamp, reason, now, det=math.nan, icond=math.nan):
-        changed = self._watchdog.reject(reason, now, det, icond)
-        self._on_error(stamp)
-        self._log_rejected(reason)
-        if changed:
-            self._publish_diagnostics()
-
-    def _on_error(self, stamp):
-        """on_error: hold publishes nothing; zero_effort the last valid q, zero rates."""
-        if self._zero_effort and self._have_last_q:
-            adapt.fill_joint_state(self._command, stamp, self._last_q, 0.0, 0.0)
-            self._command_pub.publish(self._command)
-
-    def _log_rejected(self, reason):
-        self.get_logger().warn(f'setpoint rejected: {reason}', throttle_duration_sec=1.0)
 
     # --------------------------------------------------------------- diagnostics
     def _on_diagnostics_timer(self):
@@ -278,7 +196,7 @@ class DynamicsNode(Node):
     def _publish_diagnostics(self):
         wd = self._watchdog
         values = wd.key_values()
-        values.append(('partial_sets', str(len(self._sync.pending))))   # bounded (capacity)
+        values.append(('partial_sets', str(self._sync.partial_sets)))   # bounded (capacity)
         values.extend((f"{sub.topic_name.rsplit('/', 1)[1]}_publishers",     # wiring check
                        str(sub.get_publisher_count())) for sub in self.realtime_subscriptions)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)

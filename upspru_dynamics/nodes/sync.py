@@ -1,11 +1,19 @@
 """
-Exact-stamp synchronisation of pose, twist and accel (pure Python, no ROS).
+Synchronisation of pose, twist and accel: the node's two ``sync_policy`` (no ROS).
 
-Stamps are integer nanoseconds (header.stamp). A set completes when all
-three slots of one stamp are filled. A partial set older than ``max_age``
-behind the newest stamp seen, or not newer than the last served stamp, is
-dropped and counted; at most ``capacity`` partial sets are kept (the oldest
-goes first).
+Both take ``add(slot, stamp, msg)`` (slot POSE, TWIST or ACCEL; stamps
+integer nanoseconds of header.stamp) and return the set to serve,
+``[pose, twist, accel]``, or None; ``notes`` are the WARN reasons of the
+set just returned, ``dropped`` / ``take_dropped()`` count partial sets
+dropped, ``partial_sets`` the sets waiting.
+
+- ``ExactSync``: a set completes when all three slots of one stamp are
+  filled. A partial set older than ``max_age`` behind the newest stamp
+  seen, or not newer than the last served stamp, is dropped and counted;
+  at most ``capacity`` partial sets are kept (the oldest goes first).
+- ``LatestSync``: each pose completes at once with the twist and accel
+  received last; one missing, or stamped more than ``max_age`` before the
+  pose, is None (counted as zero) with a note. Nothing is dropped.
 """
 
 POSE, TWIST, ACCEL = 0, 1, 2
@@ -13,6 +21,8 @@ POSE, TWIST, ACCEL = 0, 1, 2
 
 class ExactSync:
     """Matches messages by stamp; ``add`` returns the completed [pose, twist, accel] or None."""
+
+    notes = ()
 
     def __init__(self, max_age_ns, capacity=32):
         self.max_age = int(max_age_ns)
@@ -51,6 +61,11 @@ class ExactSync:
             self._prune(stamp + 1)
         return entry
 
+    @property
+    def partial_sets(self):
+        """Return how many partial sets wait for their other messages."""
+        return len(self.pending)
+
     def take_dropped(self):
         """Return the number of partial sets dropped since the last call, and reset it."""
         count, self.dropped = self.dropped, 0
@@ -67,3 +82,45 @@ class ExactSync:
         for s in stale:
             del self.pending[s]
         self.dropped += len(stale)
+
+
+_ZERO_NOTES = ('twist missing or older than max_setpoint_age: counted as zero',
+               'accel missing or older than max_setpoint_age: counted as zero')
+
+
+class LatestSync:
+    """Each pose with the newest twist and accel; ``add`` returns [pose, twist, accel] or None."""
+
+    dropped = 0
+    partial_sets = 0
+
+    def __init__(self, max_age_ns):
+        self.max_age = int(max_age_ns)
+        self.held = [None, None, None]      # per slot: (stamp, msg) of the newest twist / accel
+        self.notes = ()
+
+    def add(self, slot, stamp, msg):
+        """Hold a twist or accel; complete a pose with what is held (too old / none: None)."""
+        if slot != POSE:
+            self.held[slot] = (stamp, msg)
+            return None
+        entry = [msg, None, None]
+        notes = ()
+        max_age = self.max_age
+        for k in (TWIST, ACCEL):
+            held = self.held[k]
+            if held is None or stamp - held[0] > max_age:
+                notes += (_ZERO_NOTES[k - 1],)
+            else:
+                entry[k] = held[1]
+        self.notes = notes
+        return entry
+
+    def take_dropped(self):
+        """Return 0: the latest policy drops nothing."""
+        return 0
+
+    def reset(self):
+        """Forget the held twist and accel."""
+        self.held = [None, None, None]
+        self.notes = ()
