@@ -23,8 +23,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test support
 
-from upspru_dynamics.nodes import harness  # noqa: E402
+import harness  # noqa: E402, I100
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner  # noqa: E402
 
 NS_PER_S = 1_000_000_000

@@ -90,12 +90,13 @@ import time
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
+for _path in (REPO, REPO / 'test'):              # the checkout; harness: its test support
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
 
-from msg_adapters import fill_setpoint, stamp_ns  # noqa: E402, I100
+import harness  # noqa: E402, I100
+from msg_adapters import fill_setpoint, stamp_ns  # noqa: E402
 from upspru_dynamics import PlatformState, RobotModel  # noqa: E402
-from upspru_dynamics.nodes import harness  # noqa: E402
 from upspru_dynamics.trajectory import euler_to_quaternion, reference_example  # noqa: E402
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig  # noqa: E402
 

@@ -19,11 +19,12 @@ import time
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test support
 sys.path.insert(0, str(REPO / 'bench'))
 
 import bench_node  # noqa: E402, I100
+import harness  # noqa: E402
 import numpy as np  # noqa: E402
-from upspru_dynamics.nodes import harness  # noqa: E402
 
 DOMAIN = 32
 NS_PER_S = 1_000_000_000

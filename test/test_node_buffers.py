@@ -11,10 +11,10 @@ from pathlib import Path
 import time
 
 from geometry_msgs.msg import TwistStamped
+import harness
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 
 DOMAIN = 34

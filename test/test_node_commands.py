@@ -10,12 +10,12 @@ import itertools
 import math
 import time
 
+import harness
 import numpy as np
 import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 
 DOMAIN = 11

@@ -15,11 +15,11 @@ import signal
 import subprocess
 import time
 
+import harness
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 import yaml
 

@@ -13,10 +13,10 @@ import os
 from pathlib import Path
 import time
 
+import harness
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.nodes import harness
 
 DOMAIN = 33
 NS = '/test_node_fuzz'

@@ -3,10 +3,10 @@
 import itertools
 import time
 
+import harness
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 import yaml
 

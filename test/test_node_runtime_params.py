@@ -16,10 +16,10 @@ import math
 from pathlib import Path
 import time
 
+import harness
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
-from upspru_dynamics.nodes import harness
 from upspru_dynamics.trajectory import reference_example
 import yaml
 

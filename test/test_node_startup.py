@@ -3,8 +3,8 @@
 import signal
 import time
 
+import harness
 import pytest
-from upspru_dynamics.nodes import harness
 import yaml
 
 DOMAIN = 14

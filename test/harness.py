@@ -1,5 +1,5 @@
 """
-Process and topic harness for the node's topic-level tests and the benchmark.
+Process and topic harness of our node tests and benchmarks (needs this checkout).
 
 - ``install_prefix()``: ``colcon build`` of this repository into a temporary
   workspace (once per process), the install prefix of upspru_dynamics.
@@ -8,8 +8,8 @@ Process and topic harness for the node's topic-level tests and the benchmark.
 - ``ros_env(domain, prefix)``: the environment a sourced workspace gives,
   on a private ROS_DOMAIN_ID with discovery limited to localhost.
 - ``NodeProcess``: one executable as a child process, stopped with SIGINT.
-- ``Peer``: an rclpy node in the calling process that publishes setpoints
-  and records commands, breakdowns and watchdog statuses (spun in a thread).
+- ``Peer``: the public ``upspru_dynamics.testing.TopicPeer`` (setpoint
+  publisher and command recorder, spun in a thread) on a test domain.
 - ``ParameterClient``: the node's parameter services, called from a Peer.
 - ``wait_for(predicate, timeout)``: poll until it holds.
 - ``pose_row``, ``yaw_for``, ``solve_row``, ``assert_command``: rows to send and
@@ -26,10 +26,11 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
-REPO = Path(__file__).resolve().parents[2]
+from upspru_dynamics.testing import key_values, level, TopicPeer  # noqa: F401 (re-exported)
+
+REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'upspru_dynamics'
 _NS = 1_000_000_000
 
@@ -142,180 +143,11 @@ class NodeProcess:
         return self.proc.returncode
 
 
-class Peer:
-    """
-    Setpoint publisher and command / status recorder in the calling process.
-
-    ``send(state_row, stamp_ns, ...)`` publishes a pose, twist and accel
-    (optionally skipping some, with other frames or stamps); received
-    commands are kept by stamp [ns] in ``commands``.
-    """
+class Peer(TopicPeer):
+    """``testing.TopicPeer`` on the test domain ``domain(domain_id)``, in ``namespace``."""
 
     def __init__(self, domain_id, namespace, command_topic='actuator/command', depth=100):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
-        self._types = (PoseStamped, TwistStamped, AccelStamped, WrenchStamped)
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain(domain_id))
-        ns = namespace.rstrip('/')
-        self.node = rclpy.create_node('test_peer', namespace=ns, context=self.context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self.pubs = [self.node.create_publisher(t, f'setpoint/{name}', qos) for t, name in
-                     zip(self._types, ('pose', 'twist', 'accel', 'wrench'))]
-        self.lock = threading.Condition()
-        self.commands = {}
-        self.command_log = []
-        self.breakdowns = []
-        self.statuses = []
-        self._command_sub = self.node.create_subscription(JointState, command_topic,
-                                                          self._on_command, qos)
-        self.node.create_subscription(Float64MultiArray, 'actuator/effort_breakdown',
-                                      self._on_breakdown, qos)
-        self._diagnostics_sub = self.node.create_subscription(
-            DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        from rclpy.executors import ExternalShutdownException
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except (ExternalShutdownException, Exception):
-            pass
-
-    def _on_command(self, msg):
-        with self.lock:
-            stamp = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
-            self.commands[stamp] = msg
-            self.command_log.append(msg)
-            self.lock.notify_all()
-
-    def _on_breakdown(self, msg):
-        with self.lock:
-            self.breakdowns.append(msg)
-            self.lock.notify_all()
-
-    def _on_diagnostics(self, msg):
-        with self.lock:
-            self.statuses.extend(msg.status)
-            self.lock.notify_all()
-
-    def close(self):
-        """Shut the peer down."""
-        import rclpy
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(2.0)
-        self.executor.shutdown(0.5)
-        self.node.destroy_node()
-
-    # ----------------------------------------------------------------- sending
-    def wait_matched(self, timeout=15.0, wrench=True):
-        """
-        Wait until this peer and the node have discovered each other, both ways.
-
-        Our side: our publishers see the node's subscriptions, our subscriptions
-        its publishers. The node's side: its watchdog status counts a publisher
-        on each setpoint topic (``<topic>_publishers``); a setpoint sent before
-        that could be lost (a volatile reader skips what it has not matched).
-        """
-        end = time.monotonic() + timeout
-        pubs = self.pubs if wrench else self.pubs[:3]
-        topics = ('pose', 'twist', 'accel', 'wrench') if wrench else ('pose', 'twist', 'accel')
-        while time.monotonic() < end:
-            if all(p.get_subscription_count() > 0 for p in pubs) and \
-                    self._command_sub.get_publisher_count() > 0 and \
-                    self._diagnostics_sub.get_publisher_count() > 0:
-                break
-            time.sleep(0.05)
-        else:
-            return False
-        time.sleep(0.2)          # the only wait where several nodes share /diagnostics
-
-        def seen_by_node(status):
-            values = key_values(status)
-            return all(int(values.get(f'{t}_publishers', 0)) > 0 for t in topics)
-        return self.wait_status(seen_by_node, timeout=max(end - time.monotonic(), 0.5)) \
-            is not None
-
-    def messages(self, row, stamp_ns, frame='base'):
-        """Make pose, twist and accel messages of a state data row (31,) at ``stamp_ns``."""
-        pose, twist, accel = (t() for t in self._types[:3])
-        for msg in (pose, twist, accel):
-            msg.header.frame_id = frame
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), _NS)
-        from msg_adapters import fill_setpoint
-        fill_setpoint(row, pose, twist, accel)
-        return pose, twist, accel
-
-    def send(self, row, stamp_ns, frames=('base', 'base', 'base'), stamps=None,
-             skip=()):
-        """Publish the setpoint ``row`` (31,); ``skip`` names of 'pose', 'twist', 'accel'."""
-        msgs = self.messages(row, stamp_ns)
-        for k, (msg, name) in enumerate(zip(msgs, ('pose', 'twist', 'accel'))):
-            msg.header.frame_id = frames[k]
-            if stamps is not None:
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamps[k]), _NS)
-            if name not in skip:
-                self.pubs[k].publish(msg)
-
-    def send_wrench(self, force, moment, frame='base', settle=0.05):
-        """Publish a wrench [N, N m] and give the node ``settle`` s to take it."""
-        msg = self._types[3]()
-        msg.header.frame_id = frame
-        f, m = msg.wrench.force, msg.wrench.torque
-        f.x, f.y, f.z = (float(v) for v in force)
-        m.x, m.y, m.z = (float(v) for v in moment)
-        self.pubs[3].publish(msg)
-        time.sleep(settle)
-
-    # --------------------------------------------------------------- receiving
-    def wait_command(self, stamp_ns, timeout=5.0):
-        """Return the command with ``stamp_ns``, or None after ``timeout`` s."""
-        end = time.monotonic() + timeout
-        with self.lock:
-            while stamp_ns not in self.commands:
-                left = end - time.monotonic()
-                if left <= 0:
-                    return None
-                self.lock.wait(left)
-            return self.commands[stamp_ns]
-
-    def wait_status(self, predicate, timeout=5.0, start=0):
-        """Return the first status from index ``start`` on satisfying ``predicate``, or None."""
-        end = time.monotonic() + timeout
-        with self.lock:
-            index = start
-            while True:
-                while index < len(self.statuses):
-                    if predicate(self.statuses[index]):
-                        return self.statuses[index]
-                    index += 1
-                left = end - time.monotonic()
-                if left <= 0:
-                    return None
-                self.lock.wait(left)
-
-    def explain(self, proc=None):
-        """Return the last statuses (and a process's output tail) for an assertion message."""
-        with self.lock:
-            lines = [f'{level(s)} {s.message}' for s in self.statuses[-6:]]
-        if proc is not None:
-            lines.append(proc.output()[-2000:])
-        return '\n'.join(lines)
-
-    def status_mark(self):
-        """Return the index of the next status to arrive (for ``wait_status(start=...)``)."""
-        with self.lock:
-            return len(self.statuses)
+        super().__init__(namespace, domain(domain_id), command_topic, depth)
 
 
 @contextmanager
@@ -439,13 +271,3 @@ def yaw_for(model, icond, z=0.45):
         else:
             hi = mid
     return hi
-
-
-def key_values(status):
-    """Return a DiagnosticStatus's values as a dict."""
-    return {kv.key: kv.value for kv in status.values}
-
-
-def level(status):
-    """Return a DiagnosticStatus's level as an int."""
-    return status.level[0] if isinstance(status.level, bytes) else int(status.level)
