@@ -2,7 +2,8 @@
 Topic-level fuzzing of dynamics_node, the short CI versions (domains 33, 43, 44).
 
 The generator, oracle and checks are bench/fuzz_node.py's (``make fuzz``
-runs >= 100,000 items). The seed is printed; UPSPRU_FUZZ_SEED replays one.
+runs >= 100,000 items). Each case has a fixed seed, printed with its
+report; UPSPRU_FUZZ_SEED=n runs every case with seed n instead.
 Domain 33: ``sync_policy: exact``, no wrench (and a backlog of good sets);
 43: exact with updates of the held wrench, good and hostile; 44:
 ``sync_policy: latest`` (poses, held twist and accel) with wrench updates.
@@ -38,9 +39,14 @@ def fuzzed(tmp_path_factory):
         yield peer
 
 
+def _seed(fixed):
+    seed = int(os.environ.get('UPSPRU_FUZZ_SEED') or fixed)
+    print(f'fuzz seed {seed} (replay: UPSPRU_FUZZ_SEED={seed}; make fuzz SEED={seed})')
+    return seed
+
+
 def test_fuzz_short(fuzzed):
-    seed = int(os.environ.get('UPSPRU_FUZZ_SEED') or int.from_bytes(os.urandom(4), 'little'))
-    print(f'fuzz seed {seed} (replay: UPSPRU_FUZZ_SEED={seed})')
+    seed = _seed(3)
     res = fuzz.run(3000, seed, fuzzed, fuzzed.proc)
     print(fuzz.format_report(res, seed))
     assert not res['failures'], fuzz.format_report(res, seed)
@@ -75,12 +81,6 @@ def test_a_backlog_of_complete_sets_is_served_in_full(fuzzed):
         np.testing.assert_allclose(got[stamps[k]].effort, sol.tau, rtol=0, atol=1e-9)
 
 
-def _seed():
-    seed = int(os.environ.get('UPSPRU_FUZZ_SEED') or int.from_bytes(os.urandom(4), 'little'))
-    print(f'fuzz seed {seed} (replay: UPSPRU_FUZZ_SEED={seed})')
-    return seed
-
-
 def _fuzz_node(tmp_path_factory, domain, ns, sync_policy):
     """Start a fuzz node of its own; yield its peer (matched on the wrench topic too)."""
     prefix = harness.install_prefix()
@@ -106,7 +106,7 @@ def _updates(res, topic):
 
 def test_fuzz_short_wrench(fuzzed_wrench):
     """Exact sets with the held wrench updated between chunks: torques with it, rejections."""
-    seed = _seed()
+    seed = _seed(43)
     res = fuzz.run(3000, seed, fuzzed_wrench, fuzzed_wrench.proc, wrench=True)
     print(fuzz.format_report(res, seed))
     assert not res['failures'], fuzz.format_report(res, seed)
@@ -119,7 +119,7 @@ def test_fuzz_short_wrench(fuzzed_wrench):
 
 def test_fuzz_short_latest(fuzzed_latest):
     """sync_policy latest: poses with held (fresh, stale, hostile) twist, accel and wrench."""
-    seed = _seed()
+    seed = _seed(44)
     res = fuzz.run(3000, seed, fuzzed_latest, fuzzed_latest.proc, wrench=True,
                    sync_policy='latest')
     print(fuzz.format_report(res, seed))
