@@ -16,7 +16,6 @@ import argparse
 import os
 from pathlib import Path
 import sys
-import threading
 import time
 
 import numpy as np
@@ -27,6 +26,7 @@ sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test 
 
 import harness  # noqa: E402, I100
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner  # noqa: E402
+from upspru_dynamics.testing import spin_in_thread  # noqa: E402
 
 NS_PER_S = 1_000_000_000
 DOMAIN = 29
@@ -125,15 +125,7 @@ class Driver:
         self.recording = False
         self.executor = make_executor('single', self.context)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self):
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except Exception:
-            pass
+        self.thread = spin_in_thread(self.executor, self.context)
 
     def _on_command(self, msg):
         now = time.time_ns()

@@ -53,6 +53,20 @@ def test_invalid_parameter_exits_non_zero_naming_it(prefix, tmp_path, params, na
     assert 'allowed' in output, output
 
 
+@pytest.mark.parametrize('value', [0.0, 2e5])
+def test_demo_setpoints_refuses_a_rate_out_of_its_range(prefix, value):
+    proc = harness.NodeProcess([harness.executable(prefix, 'demo_setpoints'), '--ros-args',
+                                '-r', '__ns:=/test_node_startup_demo', '-p', f'rate:={value}'],
+                               env=harness.ros_env(DOMAIN, prefix))
+    try:
+        code = proc.wait(20.0)
+    finally:
+        proc.stop()
+    output = proc.output()
+    assert code == 2 and "'rate'" in output and 'allowed' in output, output
+    assert 'Traceback' not in output, output
+
+
 def test_a_model_file_that_is_not_a_robot_is_refused(prefix, tmp_path):
     bad = tmp_path / 'robot.yaml'
     bad.write_text('gravity: 9.81\n')

@@ -13,7 +13,8 @@ checkout of this repository, only the installed package and rclpy.
 - ``TopicPeer(namespace, domain_id)``: both on a node of its own (its own
   rclpy context, spun in a thread); a context manager;
   ``wait_matched()`` waits until the node under test hears it.
-- ``key_values(status)``, ``level(status)``: a DiagnosticStatus read.
+- ``key_values(status)``, ``level(status)``: a DiagnosticStatus read;
+  ``spin_in_thread(executor, context)``: spin until the context shuts down.
 
 This module imports rclpy (the dynamics core does not).
 """
@@ -25,7 +26,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from msg_adapters import fill_setpoint, stamp_ns
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -53,6 +54,19 @@ def key_values(status):
 def level(status):
     """Return a DiagnosticStatus's level as an int (0 OK, 1 WARN, 2 ERROR)."""
     return status.level[0] if isinstance(status.level, bytes) else int(status.level)
+
+
+def spin_in_thread(executor, context):
+    """Spin ``executor`` in a daemon thread until ``context`` shuts down; return the thread."""
+    def spin():
+        try:
+            while context.ok():
+                executor.spin_once(timeout_sec=0.05)
+        except Exception:       # ExternalShutdownException, or a context shut down mid-way
+            pass
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    return thread
 
 
 class SetpointPublisher:
@@ -196,15 +210,7 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
         CommandRecorder.__init__(self, self.node, command_topic, depth)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except (ExternalShutdownException, Exception):
-            pass
+        self._thread = spin_in_thread(self.executor, self.context)
 
     def __enter__(self):
         return self
@@ -250,4 +256,4 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
 
 
 __all__ = ['CommandRecorder', 'key_values', 'level', 'reliable', 'SetpointPublisher',
-           'set_stamp', 'TopicPeer']
+           'set_stamp', 'spin_in_thread', 'TopicPeer']

@@ -4,8 +4,8 @@ demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
 (one stamp per set, the node clock's now) at ``rate`` [Hz], paced by sleeping, looping back
 and forth over the 4 s motion (on the way back velocities change sign,
-accelerations do not). Parameters: ``rate`` (default 1000 Hz, > 0),
-``frame_id`` (default ``base``), ``qos.depth`` (10).
+accelerations do not). Parameters: ``TABLE`` (``rate``, ``frame_id``,
+``qos.depth``), declared as dynamics_node's are.
 """
 
 import sys
@@ -14,14 +14,21 @@ import time
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 import msg_adapters as adapt
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from upspru_dynamics.nodes import node_parameters as params
+from upspru_dynamics.nodes.process import run_node
+from upspru_dynamics.param_table import Check, Interval, Parameter, Table
 from upspru_dynamics.trajectory import reference_example
 
 NODE_NAME = 'demo_setpoints'
+TABLE = Table((
+    Parameter('rate', 1000.0, '[Hz] setpoint rate', Interval(1e-3, 1e5), read_only=True),
+    Parameter('frame_id', 'base', 'frame_id of the headers (any, to try wrong ones)',
+              Check(lambda v: True, 'any string'), read_only=True),
+    Parameter('qos.depth', 10, 'history depth', Interval(1, 10000), read_only=True),
+))
 
 
 def back_and_forth(rate):
@@ -39,17 +46,8 @@ class DemoSetpoints(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        rate = self.declare_parameter(
-            'rate', 1000.0, ParameterDescriptor(
-                description='[Hz] setpoint rate', read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=1e-3, to_value=1e5)])).value
-        self._frame = self.declare_parameter(
-            'frame_id', 'base', ParameterDescriptor(description='frame_id of the headers',
-                                                    read_only=True)).value
-        depth = self.declare_parameter(
-            'qos.depth', 10, ParameterDescriptor(
-                description='history depth', read_only=True,
-                integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)])).value
+        values = params.declare(self, TABLE)
+        rate, self._frame, depth = values['rate'], values['frame_id'], values['qos.depth']
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
         self._rows = back_and_forth(rate).tolist()
@@ -106,21 +104,12 @@ class DemoSetpoints(Node):
 
 
 def main(args=None):
-    """Run demo_setpoints until Ctrl-C, SIGTERM or external shutdown (exit 0)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = DemoSetpoints()
+    """Run demo_setpoints until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
+    def spin(node):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NODE_NAME, DemoSetpoints, spin, args)
 
 
 if __name__ == '__main__':

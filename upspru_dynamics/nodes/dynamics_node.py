@@ -19,8 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -30,6 +29,7 @@ from upspru_dynamics.dynamics_node_parameters import TABLE
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.node_parameters import ParameterError
+from upspru_dynamics.nodes.process import run_node
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
 from upspru_dynamics.serving import Server
 from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
@@ -219,23 +219,9 @@ def make_spinner(node, kind):
 
 def main(args=None):
     """Run dynamics_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
-        node = DynamicsNode(lean=kind == 'lean')
-        make_spinner(node, kind).spin()
-    except ParameterError as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(str(exc))
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
+    return run_node(NODE_NAME, lambda: DynamicsNode(lean=kind == 'lean'),
+                    lambda node: make_spinner(node, kind).spin(), args)
 
 
 if __name__ == '__main__':
