@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
 from upspru_dynamics.state import PlatformState
 from upspru_dynamics.watchdog import ERROR, OK, WARN, Watchdog, WatchdogConfig
@@ -86,6 +87,19 @@ def test_notes_and_drops_warn():
     assert judge(wd, 0.05) == WARN and '2 partial' in wd.reason
     assert judge(wd, 0.05) == OK
     assert wd.setpoints_dropped == 2
+
+
+def test_losses_warn_until_a_setpoint_without_new_losses():
+    wd = Watchdog()
+    assert judge(wd, 0.05) == OK
+    assert wd.lost(3) is True and wd.level == WARN and '3 setpoint(s) lost' in wd.reason
+    assert not wd.lost(2)                          # WARN already
+    assert judge(wd, 0.05) == WARN and '5 setpoint(s) lost' in wd.reason
+    assert judge(wd, 0.05) == OK
+    assert dict(wd.key_values())['setpoints_lost'] == '5'
+    assert judge(wd, 0.003) == ERROR
+    assert not wd.lost(1) and wd.level == ERROR    # an ERROR stays; the loss is counted
+    assert wd.setpoints_lost == 6
 
 
 def test_stale_only_after_commands_flowed():
@@ -210,3 +224,19 @@ def test_latest_counts_missing_or_old_as_zero_with_a_note():
     assert sync.notes == ('twist missing or older than max_setpoint_age: counted as zero',)
     sync.reset()
     assert sync.add(POSE, 1101, 'p') == ['p', None, None]
+
+
+# ---------------------------------------------------------------- SequenceGaps
+def test_sequence_gaps_count_what_one_publisher_skipped():
+    publishers = [1]
+    gaps = SequenceGaps(lambda: publishers[0])
+    assert [gaps.take(s) for s in (1, 2, 3, 7, 8, 10)] == [0, 0, 0, 3, 0, 1]
+    assert gaps.lost == 4
+    assert gaps.take(1) == 0 and gaps.take(5) == 3          # a restarted publisher
+    assert gaps.lost == 7 and gaps.unattributed == 0
+
+
+def test_sequence_gaps_with_two_publishers_are_not_guessed():
+    gaps = SequenceGaps(lambda: 2)
+    assert [gaps.take(s) for s in (40, 3, 41, 4, 50)] == [0, 0, 0, 0, 0]
+    assert gaps.lost == 0 and gaps.unattributed == 2       # 3 -> 41 and 4 -> 50

@@ -72,7 +72,8 @@ class Watchdog:
 
     Counters: ``setpoints_received`` (complete setpoints judged),
     ``commands_published``, ``setpoints_rejected`` (ERROR),
-    ``setpoints_dropped`` (partial sets dropped by synchronisation).
+    ``setpoints_dropped`` (partial sets dropped by synchronisation),
+    ``setpoints_lost`` (setpoints lost between publisher and node).
     """
 
     def __init__(self, config=None):
@@ -89,7 +90,9 @@ class Watchdog:
         self.commands_published = 0
         self.setpoints_rejected = 0
         self.setpoints_dropped = 0
+        self.setpoints_lost = 0
         self._drops_pending = 0
+        self._lost_pending = 0
         self._last_setpoint_time = None
         self._flowing = False
         self._lower = self._upper = None
@@ -197,7 +200,7 @@ class Watchdog:
         margins = [min(q[i] - lower[i], upper[i] - q[i]) for i in range(4)]
         closest = min(margins)
         if not (notes or icond < cfg.warn_threshold or closest <= cfg.joint_margin
-                or self._drops_pending):
+                or self._drops_pending or self._lost_pending):
             return self._set(OK, 'OK')
         warnings = list(notes)
         if icond < cfg.warn_threshold:
@@ -210,6 +213,9 @@ class Watchdog:
         if self._drops_pending:
             warnings.append(f'{self._drops_pending} partial setpoint(s) dropped by sync')
             self._drops_pending = 0
+        if self._lost_pending:
+            warnings.append(self._lost_reason())
+            self._lost_pending = 0
         return self._set(WARN, '; '.join(warnings))
 
     def published(self):
@@ -225,6 +231,18 @@ class Watchdog:
         if self.level == OK:
             return self._set(WARN, f'{self._drops_pending} partial setpoint(s) dropped by sync')
         return False
+
+    def lost(self, count):
+        """Setpoints lost on the way to the node: WARN now if OK. True on a level change."""
+        self.setpoints_lost += count
+        self._lost_pending += count
+        if self.level == OK:
+            return self._set(WARN, self._lost_reason())
+        return False
+
+    def _lost_reason(self):
+        return (f'{self._lost_pending} setpoint(s) lost between publisher and node '
+                '(publication sequence gaps)')
 
     def check_stale(self, now):
         """WARN if no setpoint for ``stale_timeout`` while commands flowed; True on change."""
@@ -253,6 +271,7 @@ class Watchdog:
             ('commands_published', str(self.commands_published)),
             ('setpoints_rejected', str(self.setpoints_rejected)),
             ('setpoints_dropped', str(self.setpoints_dropped)),
+            ('setpoints_lost', str(self.setpoints_lost)),
             ('singular_latched', str(self.singular_latched).lower()),
             ('stale', str(self.stale).lower()),
         ]

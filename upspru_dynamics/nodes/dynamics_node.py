@@ -28,6 +28,7 @@ from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.dynamics_node_parameters import TABLE
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
+from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
@@ -97,6 +98,13 @@ class DynamicsNode(Node):
                 (TwistStamped, 'setpoint/twist', partial(self._on_setpoint, TWIST)),
                 (AccelStamped, 'setpoint/accel', partial(self._on_setpoint, ACCEL)),
                 (PoseStamped, 'setpoint/pose', partial(self._on_setpoint, POSE)))]
+        # Losses on the way, from publication sequence gaps (the lean loop gives the
+        # infos): a lost pose is a lost setpoint; every topic's count is in the status.
+        self._lean = lean
+        self._gaps = [SequenceGaps(sub.get_publisher_count) for sub in
+                      self.realtime_subscriptions]
+        self._gaps[-1].on_gap = self._on_setpoints_lost
+        self.realtime_info = [gaps.take_info for gaps in self._gaps]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -160,6 +168,10 @@ class DynamicsNode(Node):
         if done is not None:
             self._serve(done[0], done[1], done[2], sync.notes)
 
+    def _on_setpoints_lost(self, count):
+        if self._watchdog.lost(count):
+            self._publish_diagnostics()
+
     def _on_wrench(self, msg):
         """Hold the latest wrench; its frame is checked with each setpoint."""
         adapt.wrench_into(msg, self._data)
@@ -197,17 +209,34 @@ class DynamicsNode(Node):
         wd = self._watchdog
         values = wd.key_values()
         values.append(('partial_sets', str(self._sync.partial_sets)))   # bounded (capacity)
-        values.extend((f"{sub.topic_name.rsplit('/', 1)[1]}_publishers",     # wiring check
-                       str(sub.get_publisher_count())) for sub in self.realtime_subscriptions)
+        publishers = [(sub.topic_name.rsplit('/', 1)[1], sub.get_publisher_count())
+                      for sub in self.realtime_subscriptions]
+        values.append(('messages_lost', str(sum(g.lost for g in self._gaps))))
+        values.append(('loss_attribution', self._loss_attribution(publishers)))
+        values.extend((f'{name}_publishers', str(count))      # wiring check
+                      for name, count in publishers)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def _loss_attribution(self, publishers):
+        """Say whether setpoints_lost can be trusted (one publisher per topic) or why not."""
+        if not self._lean:
+            return 'not counted (sequence numbers need the lean loop)'
+        several = [f'{count} on setpoint/{name}' for name, count in publishers if count > 1]
+        if several:
+            return 'cannot attribute gaps: publishers ' + ', '.join(several)
+        skipped = sum(g.unattributed for g in self._gaps)
+        if skipped:
+            return f'{skipped} gap(s) not counted (several publishers were matched)'
+        return 'sequence gaps, one publisher per topic'
 
 
 def make_spinner(node, kind):
     """Make what spins the node: 'lean' (LeanSpinner), 'single' or 'events' (executors)."""
     if kind == 'lean':
-        return LeanSpinner(node, node.realtime_subscriptions)
+        return LeanSpinner(node, node.realtime_subscriptions,
+                           info_callbacks=node.realtime_info)
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()

@@ -12,7 +12,9 @@ SingleThreadedExecutor polled every ``housekeeping_period`` s. All in one
 thread, so callbacks never run concurrently.
 
 Subscriptions served here must be created with ``callback_group=LEAN`` (a
-group the standard executor never takes).
+group the standard executor never takes). ``info_callbacks`` (optional, one
+per subscription, None for none) receive each message's info (a dict with
+``publication_sequence_number``, ...) just before its callback.
 """
 
 import time
@@ -43,10 +45,11 @@ def lean_group():
 class LeanSpinner:
     """Serves ``subscriptions`` (in this order) from a lean loop; the rest of ``node`` as usual."""
 
-    def __init__(self, node, subscriptions, housekeeping_period=0.01):
+    def __init__(self, node, subscriptions, housekeeping_period=0.01, info_callbacks=None):
         self.node = node
         self.context = node.context
         self.subscriptions = list(subscriptions)
+        self.info_callbacks = list(info_callbacks or [None] * len(self.subscriptions))
         self.period = float(housekeeping_period)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)
@@ -57,8 +60,8 @@ class LeanSpinner:
     def spin(self):
         """Run until the context shuts down (ExternalShutdownException) or Ctrl-C."""
         context = self.context
-        entries = [(s.handle, s.handle.pointer, s.msg_type, s.callback)
-                   for s in self.subscriptions]
+        entries = [(s.handle, s.msg_type, s.callback, info)
+                   for s, info in zip(self.subscriptions, self.info_callbacks)]
         with context.handle:
             wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
         next_housekeeping = 0.0
@@ -92,9 +95,11 @@ class LeanSpinner:
         taking = True
         while taking:
             taking = False
-            for handle, _, msg_type, callback in entries:
+            for handle, msg_type, callback, on_info in entries:
                 taken = handle.take_message(msg_type, False)
                 if taken is not None:
+                    if on_info is not None:
+                        on_info(taken[1])
                     callback(taken[0])
                     taking = True
         return next_housekeeping

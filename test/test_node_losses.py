@@ -1,0 +1,170 @@
+"""
+Setpoints lost between publisher and node (domains 50, 51): counted, warned, attributed.
+
+A burst far above what the node serves, through KEEP_LAST queues of depth
+10, makes the publisher's queue overwrite samples; the node sees the gaps
+in the publication sequence numbers. Checked: the node stays alive;
+``setpoints_received + setpoints_lost`` accounts for every set sent,
+once a later message shows the last gap (``latest``: exactly; ``exact``:
+a set whose twist or accel alone was lost is a dropped partial set
+instead); a WARN names the loss; a steady rate afterwards
+loses nothing; with two publishers on a topic the status says the gaps
+cannot be attributed.
+"""
+
+import time
+
+import harness
+import numpy as np
+import pytest
+from upspru_dynamics.testing import key_values, TopicPeer
+from upspru_dynamics.trajectory import reference_example
+import yaml
+
+DOMAIN = 50            # exact; latest on 51 (statuses on /diagnostics carry no namespace)
+DOMAINS = {'exact': DOMAIN, 'latest': DOMAIN + 1}
+ROWS = reference_example()(np.linspace(0.5, 3.5, 50)).data
+BURST = 3000
+_stamp = [time.time_ns() // 1_000_000 * 1_000_000]
+
+
+def next_stamp():
+    _stamp[0] += 1_000_000
+    return _stamp[0]
+
+
+def serving(tmp_path_factory, policy):
+    prefix = harness.install_prefix()
+    params = tmp_path_factory.mktemp(policy) / 'params.yaml'
+    params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'sync_policy': policy}}}))
+    ns = f'/test_node_losses_{policy}'
+    proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
+                                '--params-file', params, '-r', f'__ns:={ns}'],
+                               env=harness.ros_env(DOMAINS[policy], prefix))
+    return harness.peer_of(proc, DOMAINS[policy], ns, depth=10)
+
+
+@pytest.fixture(scope='module')
+def exact(tmp_path_factory):
+    with serving(tmp_path_factory, 'exact') as peer:
+        yield peer
+
+
+@pytest.fixture(scope='module')
+def latest(tmp_path_factory):
+    with serving(tmp_path_factory, 'latest') as peer:
+        yield peer
+
+
+def counters(status):
+    kv = key_values(status)
+    return {k: int(kv[k]) for k in ('setpoints_received', 'setpoints_lost',
+                                    'setpoints_dropped', 'commands_published')}
+
+
+def settled(peer, timeout=15.0):
+    """Return the status once two in a row count the same (nothing left in flight)."""
+    end = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < end:
+        status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=1.0)
+        if status is None:
+            continue
+        now = counters(status)
+        if now == last:
+            return status
+        last = now
+        time.sleep(0.3)
+    raise AssertionError('the node did not settle: ' + peer.explain(peer.proc))
+
+
+def burst(peer):
+    """
+    Send BURST complete sets back to back; return the counters before and after.
+
+    A set served first starts the count (the first message of a publisher
+    cannot show what went before); one more follows once the burst has
+    settled: sets lost at the very end show as a gap only when a later
+    message arrives.
+    """
+    first = next_stamp()
+    peer.send(ROWS[0], first)
+    assert peer.wait_command(first, 5.0) is not None, peer.explain(peer.proc)
+    before = counters(settled(peer))
+    mark = peer.status_mark()
+    for k in range(BURST):
+        peer.send(ROWS[k % len(ROWS)], next_stamp())
+    settled(peer)
+    closing = next_stamp()
+    peer.send(ROWS[0], closing)
+    assert peer.wait_command(closing, 5.0) is not None, peer.explain(peer.proc)
+    after = counters(settled(peer))
+    after['setpoints_received'] -= 1
+    warned = peer.wait_status(lambda s: 'lost between publisher and node' in s.message,
+                              start=mark, timeout=0.1)
+    return before, after, warned
+
+
+def paced(peer, count=100, rate=200.0):
+    """
+    Send ``count`` sets at ``rate`` [Hz]; return the stamps not served and the counters' change.
+
+    200 Hz, not 1 kHz: on a CI machine shared with other jobs the node cannot
+    be promised a core (``bench/overload_node.py`` measures 1 kHz after overload).
+    """
+    before = counters(settled(peer))
+    stamps = []
+    start = time.monotonic()
+    for k in range(count):
+        stamps.append(next_stamp())
+        peer.send(ROWS[k % len(ROWS)], stamps[-1])
+        delay = start + (k + 1) / rate - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    assert peer.wait_command(stamps[-1], 5.0) is not None, peer.explain(peer.proc)
+    after = counters(settled(peer))
+    missing = [s for s in stamps if s not in peer.commands]
+    return missing, {k: after[k] - before[k] for k in after}
+
+
+def test_latest_accounts_for_every_pose_of_a_burst(latest):
+    before, after, warned = burst(latest)
+    received = after['setpoints_received'] - before['setpoints_received']
+    lost = after['setpoints_lost'] - before['setpoints_lost']
+    assert latest.proc.alive()
+    assert received + lost == BURST, (received, lost)
+    if lost:
+        assert warned is not None, latest.explain()
+    missing, change = paced(latest)
+    assert not missing and change['setpoints_lost'] == 0, (missing[:5], change)
+
+
+def test_exact_accounts_for_a_burst_within_its_partial_sets(exact):
+    before, after, warned = burst(exact)
+    change = {k: after[k] - before[k] for k in after}
+    received, lost, dropped = (change['setpoints_received'], change['setpoints_lost'],
+                               change['setpoints_dropped'])
+    assert exact.proc.alive()
+    assert received + lost <= BURST <= received + lost + dropped, change
+    assert lost > 0, f'the burst lost nothing: {change} (raise BURST?)'
+    assert warned is not None, exact.explain()
+    status = exact.statuses[-1]
+    assert key_values(status)['loss_attribution'].startswith('sequence gaps'), status
+    assert int(key_values(status)['messages_lost']) >= after['setpoints_lost']
+    missing, change = paced(exact)
+    assert not missing and change['setpoints_lost'] == 0, (missing[:5], change)
+
+
+def test_two_publishers_on_a_topic_cannot_be_attributed(exact):
+    with TopicPeer(exact.node.get_namespace(), harness.domain(DOMAIN)) as second:
+        status = exact.wait_status(
+            lambda s: 'cannot attribute' in key_values(s).get('loss_attribution', ''),
+            start=exact.status_mark(), timeout=10.0)
+        assert status is not None, exact.explain()
+        assert 'setpoint/pose' in key_values(status)['loss_attribution']
+        second.send(ROWS[0], next_stamp())       # its own numbering: no gap is counted
+        before = counters(settled(exact))
+        stamp = next_stamp()
+        exact.send(ROWS[1], stamp)
+        assert exact.wait_command(stamp) is not None
+        assert counters(settled(exact))['setpoints_lost'] == before['setpoints_lost']
