@@ -7,7 +7,8 @@ Process and topic harness of our node tests and benchmarks (needs this checkout)
   would run (ament index prefix + ``lib/upspru_dynamics/<name>``).
 - ``ros_env(domain, prefix)``: the environment a sourced workspace gives,
   on a private ROS_DOMAIN_ID with discovery limited to localhost.
-- ``NodeProcess``: one executable as a child process, stopped with SIGINT.
+- ``NodeProcess``: one executable as a child process, stopped with SIGINT;
+  ``serving(...)``: dynamics_node with given parameters and its matched Peer.
 - ``Peer``: the public ``upspru_dynamics.testing.TopicPeer`` (setpoint
   publisher and command recorder, spun in a thread) on a test domain.
 - ``ParameterClient``: the node's parameter services, called from a Peer.
@@ -167,6 +168,23 @@ def peer_of(proc, domain_id, namespace, wrench=True, **peer_options):
         if peer is not None:
             peer.close()
         proc.stop()
+
+
+def serving(workdir, domain_id, namespace, parameters=None, **peer_options):
+    """
+    Start dynamics_node as ``ros2 run`` does with ``parameters`` (a dict, nested or dotted).
+
+    Returns ``peer_of`` the process: a context yielding its matched Peer.
+    """
+    import yaml
+    prefix = install_prefix()
+    argv = [executable(prefix, 'dynamics_node'), '--ros-args']
+    if parameters:
+        path = Path(workdir) / 'params.yaml'
+        path.write_text(yaml.safe_dump({'/**': {'ros__parameters': parameters}}))
+        argv += ['--params-file', path]
+    proc = NodeProcess(argv + ['-r', f'__ns:={namespace}'], env=ros_env(domain_id, prefix))
+    return peer_of(proc, domain_id, namespace, **peer_options)
 
 
 def wait_for(predicate, timeout):

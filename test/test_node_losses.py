@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 from upspru_dynamics.testing import key_values, TopicPeer
 from upspru_dynamics.trajectory import reference_example
-import yaml
 
 DOMAIN = 50            # exact; latest on 51 (statuses on /diagnostics carry no namespace)
 DOMAINS = {'exact': DOMAIN, 'latest': DOMAIN + 1}
@@ -33,27 +32,19 @@ def next_stamp():
     return _stamp[0]
 
 
-def serving(tmp_path_factory, policy):
-    prefix = harness.install_prefix()
-    params = tmp_path_factory.mktemp(policy) / 'params.yaml'
-    params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'sync_policy': policy}}}))
-    ns = f'/test_node_losses_{policy}'
-    proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
-                                '--params-file', params, '-r', f'__ns:={ns}'],
-                               env=harness.ros_env(DOMAINS[policy], prefix))
-    return harness.peer_of(proc, DOMAINS[policy], ns, depth=10)
+def _node(policy):
+    """Make a module fixture: a node with ``sync_policy: policy`` on its domain, its Peer."""
+    @pytest.fixture(scope='module')
+    def node(tmp_path_factory):
+        with harness.serving(tmp_path_factory.mktemp(policy), DOMAINS[policy],
+                             f'/test_node_losses_{policy}', {'sync_policy': policy},
+                             depth=10) as peer:
+            yield peer
+    return node
 
 
-@pytest.fixture(scope='module')
-def exact(tmp_path_factory):
-    with serving(tmp_path_factory, 'exact') as peer:
-        yield peer
-
-
-@pytest.fixture(scope='module')
-def latest(tmp_path_factory):
-    with serving(tmp_path_factory, 'latest') as peer:
-        yield peer
+exact = _node('exact')
+latest = _node('latest')
 
 
 def counters(status):

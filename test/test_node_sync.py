@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.trajectory import reference_example
-import yaml
 
 DOMAIN = 13
 MODEL = RobotModel.default()
@@ -19,14 +18,8 @@ _stamps = itertools.count(time.time_ns() // MS * MS, 10 * MS)
 
 def serving(tmp_path_factory, policy):
     """Start a node with ``sync_policy: policy``; a context yielding its Peer."""
-    prefix = harness.install_prefix()
-    params = tmp_path_factory.mktemp(policy) / 'params.yaml'
-    params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {'sync_policy': policy}}}))
-    ns = f'/test_node_sync_{policy}'
-    proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
-                                '--params-file', params, '-r', f'__ns:={ns}'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    return harness.peer_of(proc, DOMAIN, ns)
+    return harness.serving(tmp_path_factory.mktemp(policy), DOMAIN, f'/test_node_sync_{policy}',
+                           {'sync_policy': policy})
 
 
 @pytest.fixture(scope='module')
