@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test run bench bench-node fuzz soak clean
+.PHONY: setup test run bench bench-node fuzz soak overload clean
 
 setup: $(STAMP)
 
@@ -41,6 +41,10 @@ fuzz: setup
 # 10 minutes at 1 kHz: memory, loss against a bare relay, latency per minute (not in CI).
 soak: setup
 	$(PY) bench/soak_node.py
+
+# 2x, 5x, 10x the nominal 1 kHz for 10 s each, then 1 kHz: served, lost, latency (not in CI).
+overload: setup
+	$(PY) bench/overload_node.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -79,7 +79,8 @@ be lost, so the first barrier (the same messages) is resent if it is not
 served within 3 s, and an update is resent unchanged after 10 late probes.
 The node runs with ``qos.depth`` 1000 (and the fuzzer's topics too) so that
 bursts are queued rather than overwritten; a message the transport still
-loses shows as a missing command (a failure), not as silence.
+loses is a failure named as such: the node reports it (``messages_lost``,
+from publication sequence gaps), so a loss is told from a wrong answer.
 """
 
 import argparse
@@ -350,6 +351,8 @@ def report(gen, peer, node, failures, elapsed, items):
         counters = {k: int(kv[k]) for k in ('setpoints_received', 'commands_published',
                                             'setpoints_rejected', 'setpoints_dropped')}
         counters['partial_sets'] = int(kv.get('partial_sets', -1))
+        counters['setpoints_lost'] = int(kv.get('setpoints_lost', 0))
+        counters['messages_lost'] = int(kv.get('messages_lost', 0))
         want = {'setpoints_received': judged, 'commands_published': len(log),
                 'setpoints_rejected': judged - served}
         if gen.latest:                               # no synchronisation, nothing dropped
@@ -358,6 +361,10 @@ def report(gen, peer, node, failures, elapsed, items):
             if counters[key] != value:
                 failures.append(f'diagnostics {key} = {counters[key]}, the fuzzer counts '
                                 f'{value}')
+        if counters['messages_lost']:             # the transport, not the node's judgement
+            failures.append(f"the node reports {counters['messages_lost']} message(s) lost "
+                            f"on the way ({counters['setpoints_lost']} poses): a transport "
+                            'loss, not a wrong answer (deeper queues or a slower rate)')
     if not node.alive():
         failures.append(f'the node died (exit {node.proc.poll()})')
     output = node.output()

@@ -18,6 +18,7 @@ import harness
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.state import Column, WIDTH
 
 DOMAIN = 33
 NS = '/test_node_fuzz'
@@ -75,8 +76,8 @@ def test_a_backlog_of_complete_sets_is_served_in_full(fuzzed):
     assert not missing, f'{len(missing)} of 500 sets not served'
     model = RobotModel.default()
     for k in (0, 137, 499):
-        data = np.zeros(31)
-        data[:19] = rows[k % len(rows)]
+        data = np.zeros(WIDTH)
+        data[:Column.JX] = rows[k % len(rows)]          # pose, twist, accel
         sol = model.solve(PlatformState.from_array(data), parts=False)
         np.testing.assert_allclose(got[stamps[k]].effort, sol.tau, rtol=0, atol=1e-9)
 
