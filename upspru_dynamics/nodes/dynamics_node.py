@@ -19,6 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -92,7 +93,9 @@ class DynamicsNode(Node):
         # `latest` the twist and accel) before the pose, so that a set published together
         # is computed together.
         self.realtime_subscriptions = [
-            self.create_subscription(kind, topic, callback, qos, callback_group=group)
+            self.create_subscription(
+                kind, topic, callback, qos, callback_group=group,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
             for kind, topic, callback in (
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
                 (TwistStamped, 'setpoint/twist', partial(self._on_setpoint, TWIST)),
@@ -104,6 +107,7 @@ class DynamicsNode(Node):
         self._gaps = [SequenceGaps(sub.get_publisher_count) for sub in
                       self.realtime_subscriptions]
         self._gaps[-1].on_gap = self._on_setpoints_lost
+        self._dds_lost = 0                  # what DDS's message_lost events report
         self.realtime_info = [gaps.take_info for gaps in self._gaps]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
@@ -172,6 +176,10 @@ class DynamicsNode(Node):
         if self._watchdog.lost(count):
             self._publish_diagnostics()
 
+    def _on_message_lost(self, info):
+        """DDS reports messages lost (overlaps the sequence gaps: counted apart)."""
+        self._dds_lost += info.total_count_change
+
     def _on_wrench(self, msg):
         """Hold the latest wrench; its frame is checked with each setpoint."""
         adapt.wrench_into(msg, self._data)
@@ -213,6 +221,7 @@ class DynamicsNode(Node):
                       for sub in self.realtime_subscriptions]
         values.append(('messages_lost', str(sum(g.lost for g in self._gaps))))
         values.append(('loss_attribution', self._loss_attribution(publishers)))
+        values.append(('dds_messages_lost', str(self._dds_lost)))
         values.extend((f'{name}_publishers', str(count))      # wiring check
                       for name, count in publishers)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)

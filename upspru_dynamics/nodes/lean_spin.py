@@ -20,18 +20,24 @@ per subscription, None for none) receive each message's info (a dict with
 import time
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import EventHandler
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 
 class _LeanGroup(CallbackGroup):
-    """Callback group whose entities the standard executors leave alone."""
+    """
+    Callback group whose subscriptions the standard executors leave alone.
+
+    Their QoS event handlers (``message_lost``, ...) are the housekeeping
+    executor's: rare, and not worth a place in the lean wait set.
+    """
 
     def can_execute(self, entity):
-        return False
+        return isinstance(entity, EventHandler)
 
     def beginning_execution(self, entity):
-        return False
+        return isinstance(entity, EventHandler)
 
     def ending_execution(self, entity):
         pass
