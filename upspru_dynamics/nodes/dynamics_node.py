@@ -7,7 +7,9 @@ Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 axial force [N]), optionally ``actuator/effort_breakdown``, and the
 singularity watchdog's status on ``/diagnostics``. The callbacks translate
 (``msg_adapters``) and delegate: to the syncs (``ExactSync`` / ``LatestSync``)
-and to ``serving.Server``, which makes the whole serving decision.
+and to ``serving.Server``, which makes the whole serving decision. The
+lean loop hands each message's info to ``losses.SequenceGaps``: gaps in
+the publication sequence numbers are setpoints lost on the way.
 """
 
 from functools import partial
