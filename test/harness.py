@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 
+from upspru_dynamics.state import Column, WIDTH
 from upspru_dynamics.testing import key_values, level, TopicPeer  # noqa: F401 (re-exported)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -251,10 +252,10 @@ def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
     """Return a state row (31,) at rest: A0 at height z [m], R = Rz(yaw) Ry(pitch) Rx(roll)."""
     import numpy as np
     from upspru_dynamics.trajectory import euler_to_quaternion
-    row = np.zeros(31)
-    row[2] = z
-    row[3:7] = euler_to_quaternion(np.radians(roll_deg), np.radians(pitch_deg),
-                                   np.radians(yaw_deg))
+    row = np.zeros(WIDTH)
+    row[Column.Z] = z
+    row[Column.ORIENTATION] = euler_to_quaternion(
+        np.radians(roll_deg), np.radians(pitch_deg), np.radians(yaw_deg))
     return row
 
 
@@ -264,9 +265,9 @@ def solve_row(model, row, twist=True, accel=True):
     from upspru_dynamics import PlatformState
     data = np.array(row, dtype=float)
     if not twist:
-        data[7:13] = 0.0
+        data[Column.LINEAR_VELOCITY] = data[Column.ANGULAR_VELOCITY] = 0.0
     if not accel:
-        data[13:19] = 0.0
+        data[Column.LINEAR_ACCELERATION] = data[Column.ANGULAR_ACCELERATION] = 0.0
     return model.solve(PlatformState.from_array(data), parts=False)
 
 
