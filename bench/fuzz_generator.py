@@ -40,6 +40,9 @@ KINDS = {'good': 28, 'value': 22, 'quaternion': 8, 'planar': 7, 'limits': 5, 'va
 LATEST_KINDS = {'good': 30, 'value': 16, 'quaternion': 8, 'planar': 5, 'limits': 5,
                 'valley': 7, 'random_pose': 4, 'frame': 5, 'duplicate': 4, 'reordered': 4,
                 'zero_stamp': 2, 'age_edge': 5, 'motion_repeat': 5}
+#: Most messages one setpoint topic may be ahead of another within a chunk (the
+#: node's sync keeps 32 partial sets).
+SKEW_LIMIT = 16
 #: Added with --wrench: the held wrench resent unchanged within a chunk.
 WRENCH_REPEAT = 3
 #: Kind of wrench update -> weight.
@@ -106,6 +109,7 @@ class Generator:
         self.served_with_zeroed = 0                   # latest: served, twist/accel as zero
         self.sent_sets = 0
         self.previous = None                          # messages of the previous complete set
+        self.chunk_sent = [0, 0, 0]                   # messages per setpoint topic, this chunk
         self._field = 0                               # cycles through all WIDTH fields
         names = list(kinds)
         weights = np.array([kinds[k] for k in names], dtype=float)
@@ -159,9 +163,23 @@ class Generator:
         """Make a known-good set the runner waits for."""
         return self.complete('good', self.good_row())
 
+    def new_chunk(self):
+        """Start a chunk (sent back to back, ending on a barrier the node drains)."""
+        self.chunk_sent = [0, 0, 0]
+
     def item(self):
-        """One item of a random kind."""
+        """
+        One item of a random kind.
+
+        Partial sets are held back while one topic's queue is ``SKEW_LIMIT``
+        messages ahead of another's within the chunk: the node takes one
+        message per topic a round, so a pose that far ahead meets its twist
+        only after the sync's 32 partial sets (or max_setpoint_age) have
+        dropped a complete set that was still being taken.
+        """
         kind = self._names[int(self.rng.choice(len(self._names), p=self._p))]
+        if kind == 'partial' and max(self.chunk_sent) - min(self.chunk_sent) >= SKEW_LIMIT:
+            kind = 'good'
         if kind in ('duplicate', 'reordered', 'zero_stamp') and (
                 self.previous is None or self.barrier_stamp is None):
             kind = 'good'
@@ -170,7 +188,11 @@ class Generator:
                 and held[ACCEL] is None) or (kind == 'wrench_repeat' and held[WRENCH] is None):
             kind = 'good'
         self.kinds[kind] += 1
-        return getattr(self, '_' + kind)(kind)
+        item = getattr(self, '_' + kind)(kind)
+        for topic, _ in item[1]:
+            if topic < len(self.chunk_sent):
+                self.chunk_sent[topic] += 1
+        return item
 
     def _good(self, kind):
         return self.complete(kind, self.good_row())

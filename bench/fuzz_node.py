@@ -15,12 +15,23 @@ Three parts: ``fuzz_generator`` (the seeded items and held-input updates),
 ``serving.Server`` and ``LatestSync``, so the fuzzer models only the
 transport, the synchronisation and the held inputs) and this runner (sends,
 waits on barriers and probes, checks). The oracle judges every complete
-set as the node must, in send order: sets with strictly increasing stamps complete in send order
-whatever the interleaving of the three topics, so the outcome is
-deterministic. Checked after a run: no NaN or infinity on
-``actuator/command``; no command for a rejected or never-complete set;
-every set the oracle serves (every good one among them) is served as often
-as the oracle serves it (once; in ``latest`` a resent pose is judged
+set as the node must, in send order: sets with strictly increasing stamps
+complete in send order whatever the interleaving of the three topics, so
+the outcome is deterministic, as long as the sync keeps every set until it
+completes. It keeps at most 32 partial sets, none more than
+max_setpoint_age (100 ms of stamps) behind the newest, and the node takes
+one message per topic a round from what DDS has delivered: a topic whose
+delivery lags (a busy machine) lets the others run ahead, and a longer
+burst then loses complete sets to the bound (they are counted as dropped,
+not lost). So a chunk, sent back to back and ended by a barrier the node
+must serve before the next is sent, holds at most ``MAX_CHUNK`` items
+(31 sets, 33 ms of stamps), and within it no topic runs more than
+``SKEW_LIMIT`` messages ahead by what is sent: the verdict does not depend
+on the machine's speed.
+Checked after a run: no NaN or infinity on ``actuator/command``; no
+command for a rejected or never-complete set; every set the oracle
+serves (every good one among them) is served as often as the oracle
+serves it (once; in ``latest`` a resent pose is judged
 again), in the oracle's order, and matches the core to 1e-9; the node is
 alive; the watchdog's counters equal the fuzzer's: ``setpoints_received``
 = sets judged, ``commands_published`` = commands seen,
@@ -107,6 +118,8 @@ DEPTH = 1000
 #: Probes sent for one update before giving up; late probes before it is resent.
 PROBE_LIMIT = 50
 RESEND_AFTER = 10
+#: Most items in a chunk (+ its barrier): within the sync's 32 partial sets.
+MAX_CHUNK = 31
 #: The first barrier: attempts (the same messages) and seconds to wait for each.
 FIRST_ATTEMPTS, FIRST_WAIT = 4, 3.0
 
@@ -246,7 +259,7 @@ def finalize(gen, peer, failures):
         time.sleep(1.0)                              # could not restore: let commands land
 
 
-def run(count, seed, peer, node, rate=5000.0, burst=(50, 400), log=None, wrench=False,
+def run(count, seed, peer, node, rate=5000.0, burst=(24, MAX_CHUNK + 1), log=None, wrench=False,
         sync_policy='exact'):
     """
     Send ``count`` complete-or-not items through ``peer``; return the report dict.
@@ -274,7 +287,7 @@ def run(count, seed, peer, node, rate=5000.0, burst=(50, 400), log=None, wrench=
         return report(gen, peer, node, failures, time.monotonic() - start, items)
     gen.barrier_stamp = first[2]
     while items < count and not failures:
-        size = int(rng.integers(*burst)) if rng.random() < 0.1 else int(rng.integers(5, 40))
+        size = int(rng.integers(*burst)) if rng.random() < 0.1 else int(rng.integers(5, 24))
         size = min(size, count - items)
         for topic in gen.due_updates():              # the node is idle: the barrier is in
             update = gen.update(topic)
@@ -282,6 +295,7 @@ def run(count, seed, peer, node, rate=5000.0, burst=(50, 400), log=None, wrench=
                 transition(gen, peer, *update, failures)
         if failures:
             break
+        gen.new_chunk()
         chunk = [gen.item() for _ in range(size)]
         chunk.append(gen.barrier())
         t0 = time.monotonic()
