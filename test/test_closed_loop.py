@@ -9,10 +9,10 @@ false``, for an exact plant and one whose platform is 20 % heavier.
 
 import time
 
+import harness
+from loop_harness import ClosedLoop
 import numpy as np
 import pytest
-from upspru_dynamics.nodes import harness
-from upspru_dynamics.nodes.loop_harness import ClosedLoop
 import yaml
 
 DOMAIN = 71

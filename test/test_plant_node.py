@@ -8,10 +8,10 @@ of the same commands.
 
 import math
 
+import harness
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
-from upspru_dynamics.nodes import harness
 from upspru_dynamics.simulation import simulate
 from upspru_dynamics.trajectory import reference_example
 import yaml

@@ -9,8 +9,8 @@ demo_setpoints at its full 1 kHz, where a signal often lands mid-publish.
 import signal
 import time
 
+import harness
 import pytest
-from upspru_dynamics.nodes import harness
 
 DOMAIN = 72
 

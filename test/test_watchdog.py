@@ -1,10 +1,11 @@
-"""Unit tests of the singularity watchdog (pure logic) and the exact-stamp sync."""
+"""Unit tests of the singularity watchdog (pure logic) and the two syncs (exact, latest)."""
 
 import math
 
 import numpy as np
 import pytest
-from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
+from upspru_dynamics.nodes.losses import SequenceGaps
+from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
 from upspru_dynamics.state import PlatformState
 from upspru_dynamics.watchdog import ERROR, OK, WARN, Watchdog, WatchdogConfig
 
@@ -43,7 +44,21 @@ def test_reject_latches_singular_pose():
     assert wd.reject('singular pose', det_jacobian=0.0, inverse_condition=1e-17)
     assert wd.singular_latched
     assert judge(wd, 0.0045) == ERROR
-    assert not wd.reject('nan') or wd.level == ERROR
+    rejected = wd.setpoints_rejected
+    assert not wd.reject('non-finite input: position[z] = nan')     # ERROR already
+    assert wd.level == ERROR and wd.reason == 'non-finite input: position[z] = nan'
+    assert wd.setpoints_rejected == rejected + 1 and wd.setpoints_received == 3
+    assert math.isnan(wd.inverse_condition) and math.isnan(wd.q_min)
+
+
+def test_reject_from_ok_is_a_change_and_counts():
+    wd = Watchdog()
+    assert judge(wd, 0.05) == OK
+    assert wd.reject('wrong frame', now=1.0) is True
+    assert (wd.level, wd.reason) == (ERROR, 'wrong frame')
+    assert (wd.setpoints_received, wd.setpoints_rejected) == (2, 1)
+    assert not wd.singular_latched                 # no singularity measure: no latch
+    assert judge(wd, 0.05) == OK
 
 
 def test_joint_limits_and_margin():
@@ -72,6 +87,19 @@ def test_notes_and_drops_warn():
     assert judge(wd, 0.05) == WARN and '2 partial' in wd.reason
     assert judge(wd, 0.05) == OK
     assert wd.setpoints_dropped == 2
+
+
+def test_losses_warn_until_a_setpoint_without_new_losses():
+    wd = Watchdog()
+    assert judge(wd, 0.05) == OK
+    assert wd.lost(3) is True and wd.level == WARN and '3 setpoint(s) lost' in wd.reason
+    assert not wd.lost(2)                          # WARN already
+    assert judge(wd, 0.05) == WARN and '5 setpoint(s) lost' in wd.reason
+    assert judge(wd, 0.05) == OK
+    assert dict(wd.key_values())['setpoints_lost'] == '5'
+    assert judge(wd, 0.003) == ERROR
+    assert not wd.lost(1) and wd.level == ERROR    # an ERROR stays; the loss is counted
+    assert wd.setpoints_lost == 6
 
 
 def test_stale_only_after_commands_flowed():
@@ -163,3 +191,52 @@ def test_sync_is_bounded():
         sync.add(POSE, stamp, 'p')
     assert len(sync.pending) == 8
     assert sync.take_dropped() == 92
+
+
+def test_sync_exact_has_no_notes_and_counts_partial_sets():
+    sync = ExactSync(100)
+    sync.add(POSE, 10, 'p')
+    sync.add(TWIST, 11, 't')
+    assert sync.partial_sets == 2 and sync.notes == ()
+
+
+# ------------------------------------------------------------------ LatestSync
+def test_latest_serves_each_pose_with_what_is_held():
+    sync = LatestSync(100)
+    assert sync.add(TWIST, 5, 't5') is None and sync.add(ACCEL, 7, 'a7') is None
+    assert sync.add(POSE, 50, 'p50') == ['p50', 't5', 'a7'] and sync.notes == ()
+    assert sync.add(POSE, 50, 'again') == ['again', 't5', 'a7']       # every pose is served
+    sync.add(TWIST, 60, 't60')
+    assert sync.add(POSE, 55, 'p55') == ['p55', 't60', 'a7']          # from the future: used
+    assert sync.partial_sets == 0 and sync.take_dropped() == 0 and sync.dropped == 0
+
+
+def test_latest_counts_missing_or_old_as_zero_with_a_note():
+    sync = LatestSync(100)
+    assert sync.add(POSE, 0, 'p') == ['p', None, None]
+    assert len(sync.notes) == 2 and 'twist' in sync.notes[0] and 'accel' in sync.notes[1]
+    sync.add(TWIST, 1000, 't')
+    sync.add(ACCEL, 1000, 'a')
+    assert sync.add(POSE, 1100, 'p') == ['p', 't', 'a'] and sync.notes == ()   # age = max
+    assert sync.add(POSE, 1101, 'p') == ['p', None, None]                      # 1 ns beyond
+    sync.add(ACCEL, 1101, 'a2')
+    assert sync.add(POSE, 1101, 'p') == ['p', None, 'a2']
+    assert sync.notes == ('twist missing or older than max_setpoint_age: counted as zero',)
+    sync.reset()
+    assert sync.add(POSE, 1101, 'p') == ['p', None, None]
+
+
+# ---------------------------------------------------------------- SequenceGaps
+def test_sequence_gaps_count_what_one_publisher_skipped():
+    publishers = [1]
+    gaps = SequenceGaps(lambda: publishers[0])
+    assert [gaps.take(s) for s in (1, 2, 3, 7, 8, 10)] == [0, 0, 0, 3, 0, 1]
+    assert gaps.lost == 4
+    assert gaps.take(1) == 0 and gaps.take(5) == 3          # a restarted publisher
+    assert gaps.lost == 7 and gaps.unattributed == 0
+
+
+def test_sequence_gaps_with_two_publishers_are_not_guessed():
+    gaps = SequenceGaps(lambda: 2)
+    assert [gaps.take(s) for s in (40, 3, 41, 4, 50)] == [0, 0, 0, 0, 0]
+    assert gaps.lost == 0 and gaps.unattributed == 2       # 3 -> 41 and 4 -> 50

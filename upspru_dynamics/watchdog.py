@@ -13,37 +13,52 @@ solved result: ERROR, WARN or OK). ERROR from the singularity latches until
 the inverse condition is back above ``error_threshold * (1 + hysteresis)``.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 import math
 
 import numpy as np
 
-from .state import field_of_column, FIELDS
+from .dynamics_node_parameters import DEFAULTS
+from .state import Column, field_of_column
 
 OK, WARN, ERROR = 0, 1, 2
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 
-_QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
-#: (column, label) of the x/y components the mechanism cannot have (m, m/s, m/s^2).
-_PLANAR = ((0, 'position.x'), (1, 'position.y'), (7, 'linear_velocity.x'),
-           (8, 'linear_velocity.y'), (13, 'linear_acceleration.x'),
-           (14, 'linear_acceleration.y'))
+_QUAT = Column.ORIENTATION
+#: (column, label) of the x/y components a setpoint carries and the mechanism cannot
+#: have (m, m/s, m/s^2); the jerk columns are never set by a setpoint (they stay 0).
+_PLANAR = ((Column.X, 'position.x'), (Column.Y, 'position.y'),
+           (Column.VX, 'linear_velocity.x'), (Column.VY, 'linear_velocity.y'),
+           (Column.AX, 'linear_acceleration.x'), (Column.AY, 'linear_acceleration.y'))
 
 
 @dataclass(frozen=True)
 class WatchdogConfig:
-    """Thresholds of the watchdog (the node's parameters of the same names)."""
+    """
+    Thresholds of the watchdog: the node's parameters of the same names.
 
-    warn_threshold: float = 0.01        # inverse condition below it: WARN
-    error_threshold: float = 0.004      # inverse condition below it: ERROR (latched)
-    hysteresis: float = 0.2             # relative: ERROR clears above error * (1 + h)
-    joint_margin: float = 0.005         # [m] a joint closer than this to a limit: WARN
-    stale_timeout: float = 0.5          # [s] no setpoint for this long: WARN
-    effort_limit: float = 1.0           # [N m] |motor torque| above it: ERROR
-    position_tolerance: float = 1e-4    # x/y of A0 and its rates, in their own unit
-    quaternion_tolerance: float = 1e-3  # on | |q| - 1 |; smaller errors are normalised
+    Their defaults and meaning are the parameter table's
+    (``dynamics_node_parameters``; ``watchdog.*`` for the first four).
+    """
+
+    warn_threshold: float = DEFAULTS['watchdog.warn_threshold']
+    error_threshold: float = DEFAULTS['watchdog.error_threshold']   # latched
+    hysteresis: float = DEFAULTS['watchdog.hysteresis']
+    joint_margin: float = DEFAULTS['watchdog.joint_margin']
+    stale_timeout: float = DEFAULTS['stale_timeout']
+    effort_limit: float = DEFAULTS['effort_limit']
+    position_tolerance: float = DEFAULTS['position_tolerance']
+    quaternion_tolerance: float = DEFAULTS['quaternion_tolerance']
     joint_limits: np.ndarray = field(   # (4, 2) [m] min and max of q0..q3
         default_factory=lambda: np.array([[0.32, 0.58]] * 4))
+
+    @classmethod
+    def from_parameters(cls, values, joint_limits):
+        """Build it from a node's parameter values (name -> value) and the model's limits."""
+        names = [f.name for f in fields(cls) if f.name != 'joint_limits']
+        return cls(joint_limits=joint_limits, **{
+            name: values['watchdog.' + name if 'watchdog.' + name in values else name]
+            for name in names})
 
     @property
     def clear_threshold(self):
@@ -57,7 +72,8 @@ class Watchdog:
 
     Counters: ``setpoints_received`` (complete setpoints judged),
     ``commands_published``, ``setpoints_rejected`` (ERROR),
-    ``setpoints_dropped`` (partial sets dropped by synchronisation).
+    ``setpoints_dropped`` (partial sets dropped by synchronisation),
+    ``setpoints_lost`` (setpoints lost between publisher and node).
     """
 
     def __init__(self, config=None):
@@ -74,7 +90,9 @@ class Watchdog:
         self.commands_published = 0
         self.setpoints_rejected = 0
         self.setpoints_dropped = 0
+        self.setpoints_lost = 0
         self._drops_pending = 0
+        self._lost_pending = 0
         self._last_setpoint_time = None
         self._flowing = False
         self._lower = self._upper = None
@@ -110,7 +128,7 @@ class Watchdog:
                             f'position_tolerance {tolerance:g}: the platform cannot '
                             'move in x or y')
                 data[col] = 0.0
-        qx, qy, qz, qw = values[3:7]
+        qx, qy, qz, qw = values[_QUAT]
         norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
         if not abs(norm - 1.0) <= cfg.quaternion_tolerance:
             return (f'orientation quaternion norm {norm:.9g} off 1 by more than '
@@ -182,7 +200,7 @@ class Watchdog:
         margins = [min(q[i] - lower[i], upper[i] - q[i]) for i in range(4)]
         closest = min(margins)
         if not (notes or icond < cfg.warn_threshold or closest <= cfg.joint_margin
-                or self._drops_pending):
+                or self._drops_pending or self._lost_pending):
             return self._set(OK, 'OK')
         warnings = list(notes)
         if icond < cfg.warn_threshold:
@@ -195,6 +213,9 @@ class Watchdog:
         if self._drops_pending:
             warnings.append(f'{self._drops_pending} partial setpoint(s) dropped by sync')
             self._drops_pending = 0
+        if self._lost_pending:
+            warnings.append(self._lost_reason())
+            self._lost_pending = 0
         return self._set(WARN, '; '.join(warnings))
 
     def published(self):
@@ -210,6 +231,18 @@ class Watchdog:
         if self.level == OK:
             return self._set(WARN, f'{self._drops_pending} partial setpoint(s) dropped by sync')
         return False
+
+    def lost(self, count):
+        """Setpoints lost on the way to the node: WARN now if OK. True on a level change."""
+        self.setpoints_lost += count
+        self._lost_pending += count
+        if self.level == OK:
+            return self._set(WARN, self._lost_reason())
+        return False
+
+    def _lost_reason(self):
+        return (f'{self._lost_pending} setpoint(s) lost between publisher and node '
+                '(publication sequence gaps)')
 
     def check_stale(self, now):
         """WARN if no setpoint for ``stale_timeout`` while commands flowed; True on change."""
@@ -238,6 +271,7 @@ class Watchdog:
             ('commands_published', str(self.commands_published)),
             ('setpoints_rejected', str(self.setpoints_rejected)),
             ('setpoints_dropped', str(self.setpoints_dropped)),
+            ('setpoints_lost', str(self.setpoints_lost)),
             ('singular_latched', str(self.singular_latched).lower()),
             ('stale', str(self.stale).lower()),
         ]

@@ -4,8 +4,8 @@ demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
 (one stamp per set) at ``rate`` [Hz], paced by sleeping, looping back
 and forth over the 4 s motion (on the way back velocities change sign,
-accelerations do not). Parameters: ``rate`` (default 1000 Hz, > 0),
-``frame_id`` (default ``base``), ``qos.depth`` (10), ``stamps``: ``clock``
+accelerations do not). Parameters (``TABLE``, declared as dynamics_node's
+are): ``rate`` [Hz], ``frame_id``, ``qos.depth``, ``stamps``: ``clock``
 (default: the node clock's now at publication) or ``schedule`` (start +
 k / rate for the k-th set: a jitter-free time axis, as a cyclic synchronous
 controller has, for plant_node's time in the closed loop; after a stall the
@@ -21,23 +21,38 @@ import time
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 import msg_adapters as adapt
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from upspru_dynamics.nodes.shutdown import run_node
+from upspru_dynamics.nodes import node_parameters as params
+from upspru_dynamics.nodes.process import run_node
+from upspru_dynamics.param_table import Check, Interval, OneOf, Parameter, Table
+from upspru_dynamics.state import Column
 from upspru_dynamics.trajectory import reference_example
 
 NODE_NAME = 'demo_setpoints'
+TABLE = Table((
+    Parameter('rate', 1000.0, '[Hz] setpoint rate', Interval(1e-3, 1e5), read_only=True),
+    Parameter('frame_id', 'base', 'frame_id of the headers (any, to try wrong ones)',
+              Check(lambda v: True, 'any string'), read_only=True),
+    Parameter('qos.depth', 10, 'history depth', Interval(1, 10000), read_only=True),
+    Parameter('stamps', 'clock', "'clock': the node clock's now at publication; 'schedule': "
+              'start + k / rate for the k-th set (a jitter-free time axis)',
+              OneOf('clock', 'schedule'), read_only=True),
+    Parameter('start_hold', 0.0, '[s] repeat the first row (at rest) this long before the '
+              'motion, once all three topics have a subscriber', Interval(0.0, 3600.0),
+              read_only=True),
+))
 
 
 def back_and_forth(rate):
     """(M, 19) rows of the loop at ``rate``: z, quaternion, twist (6), accel (6) per tick."""
     traj = reference_example()
     times, states = traj.sample(rate)
-    fwd = states.data[:, :19]
+    fwd = states.data[:, :Column.ANGULAR_ACCELERATION.stop]
     back = fwd[::-1].copy()
-    back[:, 7:13] *= -1.0             # time reversal: velocities change sign
+    # time reversal: velocities change sign
+    back[:, Column.LINEAR_VELOCITY.start:Column.ANGULAR_VELOCITY.stop] *= -1.0
     return np.concatenate([fwd, back[1:-1]])
 
 
@@ -46,34 +61,13 @@ class DemoSetpoints(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        rate = self.declare_parameter(
-            'rate', 1000.0, ParameterDescriptor(
-                description='[Hz] setpoint rate', read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=1e-3, to_value=1e5)])).value
-        self._frame = self.declare_parameter(
-            'frame_id', 'base', ParameterDescriptor(description='frame_id of the headers',
-                                                    read_only=True)).value
-        depth = self.declare_parameter(
-            'qos.depth', 10, ParameterDescriptor(
-                description='history depth', read_only=True,
-                integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)])).value
+        values = params.declare(self, TABLE)
+        rate, self._frame, depth = values['rate'], values['frame_id'], values['qos.depth']
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
-        stamps = self.declare_parameter(
-            'stamps', 'clock', ParameterDescriptor(
-                description="'clock': now at publication; 'schedule': start + k / rate for "
-                'the k-th set', read_only=True,
-                additional_constraints="allowed: 'clock' or 'schedule'")).value
-        if stamps not in ('clock', 'schedule'):
-            raise ValueError(f"parameter 'stamps' = {stamps!r} is invalid; allowed: 'clock' or "
-                             "'schedule'")
-        self._schedule = stamps == 'schedule'
+        self._schedule = values['stamps'] == 'schedule'
         self._period_ns = int(round(adapt.NS_PER_S / rate))
-        hold = self.declare_parameter(
-            'start_hold', 0.0, ParameterDescriptor(
-                description='[s] repeat the first row (at rest) this long before the motion',
-                read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])).value
+        hold = values['start_hold']
         self._rows = back_and_forth(rate).tolist()
         self._index = -int(round(hold * rate))     # < 0: holding row 0
         self._pose = PoseStamped()
@@ -149,13 +143,12 @@ class DemoSetpoints(Node):
 
 
 def main(args=None):
-    """Run demo_setpoints until Ctrl-C, SIGTERM or external shutdown (exit 0)."""
+    """Run demo_setpoints until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
     def spin(node):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         node.run(executor)
-
-    return run_node(NODE_NAME, DemoSetpoints, spin, args, fatal=(ValueError,))
+    return run_node(NODE_NAME, DemoSetpoints, spin, args)
 
 
 if __name__ == '__main__':

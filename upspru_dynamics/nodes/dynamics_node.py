@@ -6,10 +6,13 @@ Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 ``actuator/command`` (JointState: q [m], q_dot [m/s], motor torque [N m] or
 axial force [N]), optionally ``actuator/effort_breakdown``, and the
 singularity watchdog's status on ``/diagnostics``. The callbacks translate
-(``msg_adapters``) and delegate (``Watchdog``, ``ExactSync``, the core).
+(``msg_adapters``) and delegate: to the syncs (``ExactSync`` / ``LatestSync``)
+and to ``serving.Server``, which makes the whole serving decision. The
+lean loop hands each message's info to ``losses.SequenceGaps``: gaps in
+the publication sequence numbers are setpoints lost on the way.
 """
 
-import math
+from functools import partial
 import os
 import sys
 import time
@@ -17,27 +20,26 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.dynamics_node_parameters import TABLE
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
-from upspru_dynamics.nodes.shutdown import run_node
-from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
-from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
+from upspru_dynamics.nodes.losses import SequenceGaps
+from upspru_dynamics.nodes.node_parameters import ParameterError
+from upspru_dynamics.nodes.process import run_node
+from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
+from upspru_dynamics.serving import Server
+from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
-
-
-class ParameterError(ValueError):
-    """An invalid parameter at start-up; the message names it and its allowed range."""
 
 
 def load_model(model_file):
@@ -47,26 +49,12 @@ def load_model(model_file):
     except (ValueError, OSError) as exc:
         problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
         raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
-                             f"allowed: {params.BY_NAME['model_file'].allowed}") from None
+                             f"allowed: {TABLE['model_file'].allowed}") from None
 
 
 def diagnostics_period_ns(rate):
     """Timer period [ns] of ``diagnostics_rate`` [Hz] > 0, capped to what an rcl timer takes."""
     return int(min(adapt.NS_PER_S / rate, _MAX_PERIOD_NS))
-
-
-def watchdog_config(values, model):
-    """Build the WatchdogConfig from the node's parameter values and the model's joint limits."""
-    return WatchdogConfig(
-        warn_threshold=values['watchdog.warn_threshold'],
-        error_threshold=values['watchdog.error_threshold'],
-        hysteresis=values['watchdog.hysteresis'],
-        joint_margin=values['watchdog.joint_margin'],
-        stale_timeout=values['stale_timeout'],
-        effort_limit=values['effort_limit'],
-        position_tolerance=values['position_tolerance'],
-        quaternion_tolerance=values['quaternion_tolerance'],
-        joint_limits=model.joint_limits)
 
 
 class DynamicsNode(Node):
@@ -80,20 +68,15 @@ class DynamicsNode(Node):
         (``self.realtime_subscriptions``, in serving order) instead of an executor.
         """
         super().__init__(NODE_NAME, **kwargs)
-        values = self._declare_parameters()
-        problem = params.check_all(values)
-        if problem:
-            raise ParameterError(problem)
+        values = params.declare(self, TABLE)
         model = load_model(values['model_file'])
         self._state = PlatformState.zeros()
         self._data = self._state.data
         self._watchdog = Watchdog()
-        self._sync = ExactSync(1)
+        self._server = Server(model, self._watchdog, self._state)
+        self._sync = None
+        self._policy = None
         self._pending_model = None
-        self._last_q = np.zeros(4)
-        self._have_last_q = False
-        self._twist = self._accel = None
-        self._wrench_frame = None
         self._command = None
         self._breakdown = adapt.new_breakdown()
         self._apply(values, model)
@@ -112,12 +95,22 @@ class DynamicsNode(Node):
         # `latest` the twist and accel) before the pose, so that a set published together
         # is computed together.
         self.realtime_subscriptions = [
-            self.create_subscription(kind, topic, callback, qos, callback_group=group)
+            self.create_subscription(
+                kind, topic, callback, qos, callback_group=group,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
             for kind, topic, callback in (
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
-                (TwistStamped, 'setpoint/twist', self._on_twist),
-                (AccelStamped, 'setpoint/accel', self._on_accel),
-                (PoseStamped, 'setpoint/pose', self._on_pose))]
+                (TwistStamped, 'setpoint/twist', partial(self._on_setpoint, TWIST)),
+                (AccelStamped, 'setpoint/accel', partial(self._on_setpoint, ACCEL)),
+                (PoseStamped, 'setpoint/pose', partial(self._on_setpoint, POSE)))]
+        # Losses on the way, from publication sequence gaps (the lean loop gives the
+        # infos): a lost pose is a lost setpoint; every topic's count is in the status.
+        self._lean = lean
+        self._gaps = [SequenceGaps(sub.get_publisher_count) for sub in
+                      self.realtime_subscriptions]
+        self._gaps[-1].on_gap = self._on_setpoints_lost
+        self._dds_lost = 0                  # what DDS's message_lost events report
+        self.realtime_info = [gaps.take_info for gaps in self._gaps]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -129,39 +122,10 @@ class DynamicsNode(Node):
             f"qos depth {depth} {values['qos.reliability']}, model {model.parameters.source})")
 
     # ---------------------------------------------------------------- parameters
-    def _declare_parameters(self):
-        values = {}
-        for param in params.PARAMETERS:
-            try:
-                value = self.declare_parameter(param.name, param.default,
-                                               params.descriptor(param)).value
-            except Exception as exc:  # rclpy's type / range exceptions
-                raise ParameterError(f"parameter '{param.name}': {exc}; allowed: "
-                                     f'{param.allowed}') from None
-            values[param.name] = list(value) if isinstance(param.default, list) else value
-        unknown = sorted(set(self._parameter_overrides) - set(values) - {'use_sim_time'})
-        if unknown:
-            self.get_logger().warn(f'ignoring unknown parameter(s): {", ".join(unknown)}')
-        return values
-
-    def _values(self):
-        values = {}
-        for param in params.PARAMETERS:
-            value = self.get_parameter(param.name).value
-            values[param.name] = list(value) if isinstance(param.default, list) else value
-        return values
-
     def _on_set_parameters(self, changes):
         """Validate a run-time change as a whole; nothing is applied here."""
-        values = self._values()
-        for change in changes:
-            if change.name not in params.BY_NAME:
-                continue
-            value = change.value
-            if change.type_ == Parameter.Type.STRING_ARRAY:
-                value = list(value)
-            values[change.name] = value
-        problem = params.check_all(values)
+        values = params.proposed(self, TABLE, changes)
+        problem = TABLE.check_all(values)
         self._pending_model = None
         if problem is None and any(c.name == 'model_file' for c in changes):
             try:
@@ -177,7 +141,7 @@ class DynamicsNode(Node):
         names = {c.name for c in changes}
         model = self._pending_model or self._model
         self._pending_model = None
-        self._apply(self._values(), model)
+        self._apply(params.values(self, TABLE), model)
         if 'diagnostics_rate' in names:
             self._diagnostics_timer.timer_period_ns = diagnostics_period_ns(
                 self.get_parameter('diagnostics_rate').value)
@@ -186,138 +150,65 @@ class DynamicsNode(Node):
     def _apply(self, values, model):
         """Take a validated parameter set into the real-time state."""
         self._model = model
-        self._base_frame = values['base_frame']
         policy = values['sync_policy']
-        if getattr(self, '_policy', None) != policy:
-            self._sync.reset()
-            self._twist = self._accel = None
+        max_age_ns = int(values['max_setpoint_age'] * adapt.NS_PER_S)
+        if self._policy != policy:
+            self._sync = ExactSync(max_age_ns) if policy == 'exact' else LatestSync(max_age_ns)
         self._policy = policy
-        self._exact = policy == 'exact'
-        self._max_age_ns = int(values['max_setpoint_age'] * adapt.NS_PER_S)
-        self._sync.max_age = self._max_age_ns
-        self._joint_force = values['effort_mode'] == 'joint_force'
-        self._effort_scale = model.transmission if self._joint_force else 1.0
+        self._sync.max_age = max_age_ns
         self._parts = bool(values['publish_breakdown'])
-        self._zero_effort = values['on_error'] == 'zero_effort'
+        self._effort_scale = (model.transmission if values['effort_mode'] == 'joint_force'
+                              else 1.0)
+        self._server.configure(model, values['base_frame'], values['on_error'],
+                               values['effort_mode'], self._parts)
         self._command = adapt.new_joint_state(values['joint_names'])
-        self._watchdog.configure(watchdog_config(values, model))
+        self._watchdog.configure(WatchdogConfig.from_parameters(values, model.joint_limits))
 
     # ------------------------------------------------------------------ inputs
-    def _on_pose(self, msg):
-        if self._exact:
-            done = self._sync.add(POSE, adapt.stamp_ns(msg.header.stamp),
-                                  msg)
-            self._after_sync(done)
-            return
-        notes = []
-        stamp = adapt.stamp_ns(msg.header.stamp)
-        twist, accel = self._twist, self._accel
-        if twist is None or stamp - adapt.stamp_ns(twist.header.stamp) > self._max_age_ns:
-            twist = None
-            notes.append('twist missing or older than max_setpoint_age: counted as zero')
-        if accel is None or stamp - adapt.stamp_ns(accel.header.stamp) > self._max_age_ns:
-            accel = None
-            notes.append('accel missing or older than max_setpoint_age: counted as zero')
-        self._serve(msg, twist, accel, notes)
+    def _on_setpoint(self, slot, msg):
+        """Synchronise a pose, twist or accel (``slot``); serve the set it completes."""
+        sync = self._sync
+        done = sync.add(slot, adapt.stamp_ns(msg.header.stamp), msg)
+        if sync.dropped and self._watchdog.dropped(sync.take_dropped()):
+            self._publish_diagnostics()
+        if done is not None:
+            self._serve(done[0], done[1], done[2], sync.notes)
 
-    def _on_twist(self, msg):
-        if self._exact:
-            self._after_sync(self._sync.add(
-                TWIST, adapt.stamp_ns(msg.header.stamp), msg))
-        else:
-            self._twist = msg
+    def _on_setpoints_lost(self, count):
+        if self._watchdog.lost(count):
+            self._publish_diagnostics()
 
-    def _on_accel(self, msg):
-        if self._exact:
-            self._after_sync(self._sync.add(
-                ACCEL, adapt.stamp_ns(msg.header.stamp), msg))
-        else:
-            self._accel = msg
+    def _on_message_lost(self, info):
+        """DDS reports messages lost (overlaps the sequence gaps: counted apart)."""
+        self._dds_lost += info.total_count_change
 
     def _on_wrench(self, msg):
         """Hold the latest wrench; its frame is checked with each setpoint."""
         adapt.wrench_into(msg, self._data)
-        self._wrench_frame = msg.header.frame_id
-
-    def _after_sync(self, done):
-        if self._sync.dropped:
-            if self._watchdog.dropped(self._sync.take_dropped()):
-                self._publish_diagnostics()
-        if done is not None:
-            self._serve(done[0], done[1], done[2], ())
+        self._server.hold_wrench(msg.header.frame_id)
 
     # ------------------------------------------------------------ the real-time path
     def _serve(self, pose, twist, accel, notes):
-        """Judge and solve one setpoint (twist / accel None: zero) and publish its command."""
-        watchdog = self._watchdog
-        now = time.monotonic()
-        data = self._data
-        stamp = pose.header.stamp
-        base = self._base_frame
-        problem = None
-        if pose.header.frame_id != base:
-            problem = f"pose frame '{pose.header.frame_id}' is not base_frame '{base}'"
-        elif twist is not None and twist.header.frame_id != base:
-            problem = f"twist frame '{twist.header.frame_id}' is not base_frame '{base}'"
-        elif accel is not None and accel.header.frame_id != base:
-            problem = f"accel frame '{accel.header.frame_id}' is not base_frame '{base}'"
-        elif self._wrench_frame is not None and self._wrench_frame != base:
-            problem = f"wrench frame '{self._wrench_frame}' is not base_frame '{base}'"
-        if problem is None:
-            adapt.setpoint_into(pose, twist, accel, data)
-            problem = watchdog.screen(data)
-        if problem is not None:
-            self._rejected(stamp, problem, now)
-            return
-        try:
-            sol = self._model.solve(self._state, parts=self._parts)
-        except ValueError as exc:
-            det, icond = self._singularity()
-            self._rejected(stamp, str(exc), now, det, icond)
-            return
-        tau = sol.tau
-        changed = watchdog.judge(sol.q, sol.qd, tau, sol.det_jacobian, sol.inverse_condition,
-                                 now, notes)
-        if watchdog.level == ERROR:
-            self._on_error(stamp)
-            self._log_rejected(watchdog.reason)
-        else:
-            command = self._command
-            adapt.fill_joint_state(command, stamp, sol.q, sol.qd,
-                                   sol.force if self._joint_force else tau)
-            self._command_pub.publish(command)
-            watchdog.published()
-            if self._parts:
+        """Serve one setpoint (twist / accel None: zero): translate, judge, publish."""
+        adapt.setpoint_into(pose, twist, accel, self._data)
+        out = self._server.serve(pose.header.frame_id,
+                                 None if twist is None else twist.header.frame_id,
+                                 None if accel is None else accel.header.frame_id,
+                                 time.monotonic(), notes)
+        if out.command:
+            adapt.fill_joint_state(self._command, pose.header.stamp, out.position,
+                                   out.velocity, out.effort)
+            self._command_pub.publish(self._command)
+            if out.served and self._parts:
+                sol = out.solution
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
                                      self._effort_scale)
                 self._breakdown_pub.publish(self._breakdown)
-            self._last_q[:] = sol.q
-            self._have_last_q = True
-        if changed:
+        if out.rejected:
+            self.get_logger().warn(f'setpoint rejected: {out.reason}',
+                                   throttle_duration_sec=1.0)
+        if out.changed:
             self._publish_diagnostics()
-
-    def _singularity(self):
-        """(det J, inverse condition) of the current pose, NaN if it cannot be judged."""
-        try:
-            return self._model.singularity(self._state.position, self._state.orientation)
-        except ValueError:
-            return math.nan, math.nan
-
-    def _rejected(self, stamp, reason, now, det=math.nan, icond=math.nan):
-        changed = self._watchdog.reject(reason, now, det, icond)
-        self._on_error(stamp)
-        self._log_rejected(reason)
-        if changed:
-            self._publish_diagnostics()
-
-    def _on_error(self, stamp):
-        """on_error: hold publishes nothing; zero_effort the last valid q, zero rates."""
-        if self._zero_effort and self._have_last_q:
-            adapt.fill_joint_state(self._command, stamp, self._last_q, 0.0, 0.0)
-            self._command_pub.publish(self._command)
-
-    def _log_rejected(self, reason):
-        self.get_logger().warn(f'setpoint rejected: {reason}', throttle_duration_sec=1.0)
 
     # --------------------------------------------------------------- diagnostics
     def _on_diagnostics_timer(self):
@@ -327,18 +218,36 @@ class DynamicsNode(Node):
     def _publish_diagnostics(self):
         wd = self._watchdog
         values = wd.key_values()
-        values.append(('partial_sets', str(len(self._sync.pending))))   # bounded (capacity)
-        values.extend((f"{sub.topic_name.rsplit('/', 1)[1]}_publishers",     # wiring check
-                       str(sub.get_publisher_count())) for sub in self.realtime_subscriptions)
+        values.append(('partial_sets', str(self._sync.partial_sets)))   # bounded (capacity)
+        publishers = [(sub.topic_name.rsplit('/', 1)[1], sub.get_publisher_count())
+                      for sub in self.realtime_subscriptions]
+        values.append(('messages_lost', str(sum(g.lost for g in self._gaps))))
+        values.append(('loss_attribution', self._loss_attribution(publishers)))
+        values.append(('dds_messages_lost', str(self._dds_lost)))
+        values.extend((f'{name}_publishers', str(count))      # wiring check
+                      for name, count in publishers)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
+
+    def _loss_attribution(self, publishers):
+        """Say whether setpoints_lost can be trusted (one publisher per topic) or why not."""
+        if not self._lean:
+            return 'not counted (sequence numbers need the lean loop)'
+        several = [f'{count} on setpoint/{name}' for name, count in publishers if count > 1]
+        if several:
+            return 'cannot attribute gaps: publishers ' + ', '.join(several)
+        skipped = sum(g.unattributed for g in self._gaps)
+        if skipped:
+            return f'{skipped} gap(s) not counted (several publishers were matched)'
+        return 'sequence gaps, one publisher per topic'
 
 
 def make_spinner(node, kind):
     """Make what spins the node: 'lean' (LeanSpinner), 'single' or 'events' (executors)."""
     if kind == 'lean':
-        return LeanSpinner(node, node.realtime_subscriptions)
+        return LeanSpinner(node, node.realtime_subscriptions,
+                           info_callbacks=node.realtime_info)
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()
@@ -352,8 +261,7 @@ def main(args=None):
     """Run dynamics_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
     kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
     return run_node(NODE_NAME, lambda: DynamicsNode(lean=kind == 'lean'),
-                    lambda node: make_spinner(node, kind).spin(), args,
-                    fatal=(ParameterError,))
+                    lambda node: make_spinner(node, kind).spin(), args)
 
 
 if __name__ == '__main__':

@@ -30,7 +30,7 @@ from upspru_dynamics.nodes import plant_parameters as params
 from upspru_dynamics.nodes.dynamics_node import (
     diagnostics_period_ns, load_model, make_spinner, ParameterError)
 from upspru_dynamics.nodes.lean_spin import lean_group
-from upspru_dynamics.nodes.shutdown import run_node
+from upspru_dynamics.nodes.process import run_node
 from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
 
 NODE_NAME = 'plant_node'

@@ -11,7 +11,7 @@ every joint state's q by stamp, and the plant's statuses.
 import threading
 import time
 
-from upspru_dynamics.nodes import harness
+import harness
 
 #: History depth used on every link of the loop (a backlog is served late, not dropped).
 DEPTH = 1000

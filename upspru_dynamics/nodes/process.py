@@ -1,0 +1,48 @@
+"""
+The life of a node's process: init, make the node, spin, shut down cleanly (every main()).
+
+``run_node(name, make_node, spin)``: Ctrl-C, SIGTERM and an external
+shutdown end it with exit code 0 and no traceback (rclpy's handlers shut the
+context down, ``ExternalShutdownException``, or raise ``KeyboardInterrupt``;
+both are the normal end). From then on both signals are ignored, so a second
+one (``ros2 launch`` signals the process group and then each child) cannot
+interrupt ``destroy_node``. A ``ParameterError`` (or another of ``fatal``)
+while making the node or spinning is logged as one FATAL line naming the
+parameter and its range, and gives exit code 2.
+"""
+
+import signal
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from upspru_dynamics.nodes.node_parameters import ParameterError
+
+
+def quiet_signals():
+    """Ignore SIGINT and SIGTERM from now on (the process is shutting down)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
+def run_node(name, make_node, spin, args=None, fatal=(ParameterError,)):
+    """Run ``spin(make_node())`` in a fresh rclpy context; return the exit code (0 or 2)."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        spin(node)
+    except fatal as exc:
+        rclpy.logging.get_logger(name).fatal(str(exc))
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        quiet_signals()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+__all__ = ['quiet_signals', 'run_node']
