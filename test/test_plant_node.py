@@ -49,7 +49,7 @@ class CommandPeer:
         def plant_status_seen():
             return any(s.name == 'plant_node: plant' for s in self.peer.statuses)
         return harness.wait_for(lambda: self.pub.get_subscription_count() > 0
-                                and self.peer._command_sub.get_publisher_count() > 0
+                                and self.peer.command_sub.get_publisher_count() > 0
                                 and plant_status_seen(), timeout)
 
     def send(self, stamp_ns, q, qd, effort, names=NAMES):

@@ -4,7 +4,7 @@ import math
 from pathlib import Path
 
 import pytest
-from upspru_dynamics.nodes import plant_parameters as params
+from upspru_dynamics import plant_node_parameters as params
 from upspru_dynamics.trajectory import euler_to_quaternion
 import yaml
 
@@ -32,10 +32,9 @@ def test_defaults_are_the_interface_ones_and_the_yaml_repeats_them():
     assert params.DEFAULTS['initial_pose'] == pytest.approx([0.38, *quat], abs=1e-15)
     packaged = yaml.safe_load((REPO / 'config' / 'plant_node.yaml').read_text())
     assert _flatten(packaged['/**']['ros__parameters']) == params.DEFAULTS
-    for param in params.PARAMETERS:
-        desc = params.descriptor(param)
-        assert desc.description and 'allowed: ' in desc.additional_constraints
-        assert params.check_value(param.name, param.default) is None
+    for param in params.TABLE:
+        assert param.description and param.allowed
+        assert params.TABLE.check_value(param.name, param.default) is None
 
 
 @pytest.mark.parametrize('name, value', [
@@ -46,6 +45,6 @@ def test_defaults_are_the_interface_ones_and_the_yaml_repeats_them():
     ('initial_pose', [math.nan, 0.0, 0.0, 0.0, 1.0]), ('drive.kp', 1),
 ])
 def test_invalid_values_are_named_with_their_range(name, value):
-    problem = params.check_value(name, value)
+    problem = params.TABLE.check_value(name, value)
     assert problem is not None and f"'{name}'" in problem
-    assert 'allowed: ' + params.BY_NAME[name].allowed in problem
+    assert 'allowed: ' + params.TABLE[name].allowed in problem

@@ -244,10 +244,15 @@ class DynamicsNode(Node):
 
 
 def make_spinner(node, kind):
-    """Make what spins the node: 'lean' (LeanSpinner), 'single' or 'events' (executors)."""
+    """
+    Make what spins the node: 'lean' (LeanSpinner), 'single' or 'events' (executors).
+
+    The lean spinner serves ``node.realtime_subscriptions`` (with
+    ``node.realtime_info`` callbacks, when the node has them: message infos).
+    """
     if kind == 'lean':
         return LeanSpinner(node, node.realtime_subscriptions,
-                           info_callbacks=node.realtime_info)
+                           info_callbacks=getattr(node, 'realtime_info', None))
     if kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()

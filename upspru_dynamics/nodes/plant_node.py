@@ -26,11 +26,12 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from upspru_dynamics import PlatformState
-from upspru_dynamics.nodes import plant_parameters as params
+from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.dynamics_node import (
     diagnostics_period_ns, load_model, make_spinner, ParameterError)
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.process import run_node
+from upspru_dynamics.plant_node_parameters import TABLE
 from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
 
 NODE_NAME = 'plant_node'
@@ -81,10 +82,7 @@ class PlantNode(Node):
     def __init__(self, lean=False, **kwargs):
         """Declare and validate the parameters, build the plant, create the topics."""
         super().__init__(NODE_NAME, **kwargs)
-        values = self._declare_parameters()
-        problem = params.check_all(values)
-        if problem:
-            raise ParameterError(problem)
+        values = params.declare(self, TABLE)
         self._model = load_model(values['model_file'])
         z, *quat = values['initial_pose']
         self._initial = PlatformState(position=(0.0, 0.0, z), orientation=quat)
@@ -93,7 +91,7 @@ class PlantNode(Node):
         except ValueError as exc:
             raise ParameterError(f"parameter 'initial_pose' = {values['initial_pose']!r} is "
                                  f'invalid ({exc}); allowed: '
-                                 f"{params.BY_NAME['initial_pose'].allowed}") from None
+                                 f"{TABLE['initial_pose'].allowed}") from None
         self._loop = ServoLoop(plant, ServoDrives(self._model.transmission))
         self._origin = None                     # stamp [ns] of the clock's zero
         self._stamp = None                      # stamp [ns] of the plant's time
@@ -128,33 +126,12 @@ class PlantNode(Node):
             f"kd {values['drive.kd']:g}, feedforward {values['use_feedforward']})")
 
     # ---------------------------------------------------------------- parameters
-    def _declare_parameters(self):
-        values = {}
-        for param in params.PARAMETERS:
-            try:
-                value = self.declare_parameter(param.name, param.default,
-                                               params.descriptor(param)).value
-            except Exception as exc:  # rclpy's type / range exceptions
-                raise ParameterError(f"parameter '{param.name}': {exc}; allowed: "
-                                     f'{param.allowed}') from None
-            values[param.name] = params.as_python(param, value)
-        unknown = sorted(set(self._parameter_overrides) - set(values) - {'use_sim_time'})
-        if unknown:
-            self.get_logger().warn(f'ignoring unknown parameter(s): {", ".join(unknown)}')
-        return values
-
     def _values(self):
-        return {p.name: params.as_python(p, self.get_parameter(p.name).value)
-                for p in params.PARAMETERS}
+        return params.values(self, TABLE)
 
     def _check_change(self, changes):
         """Return the first problem of a run-time change as a whole (a message), or None."""
-        values = self._values()
-        for change in changes:
-            if change.name in params.BY_NAME:
-                values[change.name] = params.as_python(params.BY_NAME[change.name],
-                                                       change.value)
-        return params.check_all(values)
+        return TABLE.check_all(params.proposed(self, TABLE, changes))
 
     def _count_invalid(self, changes):
         """Count a change that will be refused (here or by rclpy's declared ranges)."""
