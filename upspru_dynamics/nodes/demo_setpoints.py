@@ -102,7 +102,7 @@ class DemoSetpoints(Node):
             except Exception:
                 if context.ok():
                     raise
-                break           # SIGINT / SIGTERM shut the context down mid-publish
+                break           # the context was shut down (externally) mid-publish
             next_tick += period
             now = time.monotonic()
             if now >= next_poll:
@@ -148,7 +148,7 @@ def main(args=None):
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         node.run(executor)
-    return run_node(NODE_NAME, DemoSetpoints, spin, args)
+    return run_node(NODE_NAME, DemoSetpoints, spin, args, python_signals=True)
 
 
 if __name__ == '__main__':

@@ -6,15 +6,25 @@ shutdown end it with exit code 0 and no traceback (rclpy's handlers shut the
 context down, ``ExternalShutdownException``, or raise ``KeyboardInterrupt``;
 both are the normal end). From then on both signals are ignored, so a second
 one (``ros2 launch`` signals the process group and then each child) cannot
-interrupt ``destroy_node``. A ``ParameterError`` (or another of ``fatal``)
-while making the node or spinning is logged as one FATAL line naming the
-parameter and its range, and gives exit code 2.
+interrupt ``destroy_node``.
+
+``python_signals=True`` is for a node whose main thread publishes in its own
+loop (``demo_setpoints``): rclpy's signal handler shuts the context down
+from another thread, which can free a publisher while the main thread is
+inside ``publish`` (seen: SIGSEGV on Ctrl-C). Instead SIGINT and SIGTERM then
+raise ``KeyboardInterrupt`` in the main thread, between two Python
+statements, and the context is shut down here, after the loop.
+
+A ``ParameterError`` (or another of ``fatal``) while making the node or
+spinning is logged as one FATAL line naming the parameter and its range,
+and gives exit code 2.
 """
 
 import signal
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 from upspru_dynamics.nodes.node_parameters import ParameterError
 
 
@@ -24,9 +34,18 @@ def quiet_signals():
         signal.signal(sig, signal.SIG_IGN)
 
 
-def run_node(name, make_node, spin, args=None, fatal=(ParameterError,)):
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def run_node(name, make_node, spin, args=None, fatal=(ParameterError,), python_signals=False):
     """Run ``spin(make_node())`` in a fresh rclpy context; return the exit code (0 or 2)."""
-    rclpy.init(args=args)
+    if python_signals:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, _interrupt)
+    else:
+        rclpy.init(args=args)
     node = None
     code = 0
     try:
