@@ -151,6 +151,7 @@ class Driver:
 
     def publish(self, rate, duration, record):
         """Publish for ``duration`` s at ``rate``; the stamps sent (when recording)."""
+        from msg_adapters import fill_setpoint
         pose, twist, accel = self.msgs
         rows = self.rows
         period = 1.0 / rate
@@ -159,14 +160,7 @@ class Driver:
         self.recording = record
         start = time.monotonic()
         for i in range(count):
-            r = rows[i % len(rows)]
-            p, o = pose.pose.position, pose.pose.orientation
-            p.z = r[2]
-            o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
-            v, w = twist.twist.linear, twist.twist.angular
-            v.z, w.x, w.y, w.z = r[9], r[10], r[11], r[12]
-            a, e = accel.accel.linear, accel.accel.angular
-            a.z, e.x, e.y, e.z = r[15], r[16], r[17], r[18]
+            fill_setpoint(rows[i % len(rows)], pose, twist, accel)
             stamp_ns = time.time_ns()
             sec, nsec = divmod(stamp_ns, NS_PER_S)
             for msg in self.msgs:

@@ -1,11 +1,15 @@
 """
-Setpoint messages into a ``PlatformState.data`` row (31,), in place (layout: state.FIELDS).
+Setpoint messages into a ``PlatformState.data`` row (31,), in place (columns: state.Column).
 
 All in the base frame, SI units; orientation (x, y, z, w). Nothing is
 checked here (the watchdog does that); the jerk columns are never written.
 """
 
+from upspru_dynamics.state import Column
+
 NS_PER_S = 1_000_000_000
+_POSITION, _ORIENTATION = Column.POSITION.start, Column.ORIENTATION.start
+_TWIST, _ACCEL, _WRENCH = Column.TWIST, Column.ACCEL, Column.WRENCH
 
 
 def stamp_ns(stamp):
@@ -14,16 +18,17 @@ def stamp_ns(stamp):
 
 
 def pose_into(msg, data):
-    """PoseStamped: position of A0 [m] -> data[0:3], orientation -> data[3:7]."""
+    """PoseStamped: position of A0 [m] -> Column.POSITION, orientation -> Column.ORIENTATION."""
     p = msg.pose.position
     o = msg.pose.orientation
-    data[0] = p.x
-    data[1] = p.y
-    data[2] = p.z
-    data[3] = o.x
-    data[4] = o.y
-    data[5] = o.z
-    data[6] = o.w
+    k, j = _POSITION, _ORIENTATION
+    data[k] = p.x
+    data[k + 1] = p.y
+    data[k + 2] = p.z
+    data[j] = o.x
+    data[j + 1] = o.y
+    data[j + 2] = o.z
+    data[j + 3] = o.w
 
 
 def _pair_into(u, v, data, k):
@@ -37,18 +42,18 @@ def _pair_into(u, v, data, k):
 
 
 def twist_into(msg, data):
-    """TwistStamped: velocity of A0 [m/s] -> data[7:10], angular [rad/s] -> data[10:13]."""
-    _pair_into(msg.twist.linear, msg.twist.angular, data, 7)
+    """TwistStamped: velocity of A0 [m/s], angular [rad/s] -> Column.TWIST."""
+    _pair_into(msg.twist.linear, msg.twist.angular, data, _TWIST.start)
 
 
 def accel_into(msg, data):
-    """AccelStamped: acceleration of A0 [m/s^2] -> data[13:16], angular -> data[16:19]."""
-    _pair_into(msg.accel.linear, msg.accel.angular, data, 13)
+    """AccelStamped: acceleration of A0 [m/s^2], angular [rad/s^2] -> Column.ACCEL."""
+    _pair_into(msg.accel.linear, msg.accel.angular, data, _ACCEL.start)
 
 
 def wrench_into(msg, data):
-    """WrenchStamped: external force [N] -> data[25:28], moment [N m] -> data[28:31]."""
-    _pair_into(msg.wrench.force, msg.wrench.torque, data, 25)
+    """WrenchStamped: external force [N], moment [N m] -> Column.WRENCH."""
+    _pair_into(msg.wrench.force, msg.wrench.torque, data, _WRENCH.start)
 
 
 def setpoint_into(pose, twist, accel, data):
@@ -71,20 +76,19 @@ def fill_setpoint(row, pose, twist, accel):
     The inverse of ``pose_into``, ``twist_into`` and ``accel_into``, for
     publishers of setpoints; headers are left to the caller.
     """
-    r = [float(v) for v in row[:19]]
     p, o = pose.pose.position, pose.pose.orientation
-    p.x, p.y, p.z, o.x, o.y, o.z, o.w = r[0:7]
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = map(float, row[Column.POSE])
     v, w = twist.twist.linear, twist.twist.angular
-    v.x, v.y, v.z, w.x, w.y, w.z = r[7:13]
+    v.x, v.y, v.z, w.x, w.y, w.z = map(float, row[_TWIST])
     a, e = accel.accel.linear, accel.accel.angular
-    a.x, a.y, a.z, e.x, e.y, e.z = r[13:19]
+    a.x, a.y, a.z, e.x, e.y, e.z = map(float, row[_ACCEL])
 
 
 def zero_twist(data):
     """Velocity and angular velocity to zero."""
-    data[7:13] = 0.0
+    data[_TWIST] = 0.0
 
 
 def zero_accel(data):
     """Acceleration and angular acceleration to zero."""
-    data[13:19] = 0.0
+    data[_ACCEL] = 0.0

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from upspru_dynamics import model as model_module, PlatformState, RobotModel
+from upspru_dynamics.state import Column
 from upspru_dynamics.trajectory import reference_example
 
 
@@ -43,11 +44,11 @@ def test_column_major_and_row_major_batches_agree(robot, motion_states):
 def test_the_first_bad_row_is_named_whatever_the_chunk(robot, motion_states, workers):
     data = motion_states.data.copy(order='F')
     late = 2 * CHUNK + 7
-    data[late, 0] = 0.01                            # x of A0: infeasible
-    data[late + 1, 9] = np.nan
+    data[late, Column.X] = 0.01                     # x of A0: infeasible
+    data[late + 1, Column.VZ] = np.nan
     with pytest.raises(ValueError, match=rf'position\[x\].*row {late}\)'):
         robot.solve_batch(PlatformState.from_array(data), workers=workers)
-    data[CHUNK + 3, 3:7] = (0.0, 0.0, 0.0, 1.0)     # home pose: singular
+    data[CHUNK + 3, Column.ORIENTATION] = (0.0, 0.0, 0.0, 1.0)     # home pose: singular
     with pytest.raises(ValueError, match=rf'singular.*row {CHUNK + 3}\)'):
         robot.solve_batch(PlatformState.from_array(data), workers=workers)
 

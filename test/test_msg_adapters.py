@@ -5,7 +5,7 @@ import geometry_msgs.msg as geometry_msgs
 import msg_adapters as adapt
 import numpy as np
 from upspru_dynamics import BODIES, CAUSES, RobotModel
-from upspru_dynamics.state import FIELDS, PlatformState
+from upspru_dynamics.state import Column, PlatformState, WIDTH
 from upspru_dynamics.trajectory import reference_example
 
 
@@ -14,14 +14,15 @@ def _vec(v, values):
 
 
 def test_fill_setpoint_is_the_inverse_of_the_into_functions():
-    row = np.arange(1.0, 32.0)
+    row = np.arange(1.0, WIDTH + 1.0)
     msgs = geometry_msgs.PoseStamped(), geometry_msgs.TwistStamped(), geometry_msgs.AccelStamped()
     adapt.fill_setpoint(row, *msgs)
-    data = np.zeros(31)
+    data = np.zeros(WIDTH)
     for into, msg in zip((adapt.pose_into, adapt.twist_into, adapt.accel_into), msgs):
         into(msg, data)
-    assert data[:19].tolist() == row[:19].tolist()
-    assert not data[19:].any()                  # jerk and wrench are not setpoint fields
+    setpoint = slice(Column.POSE.start, Column.ACCEL.stop)
+    assert data[setpoint].tolist() == row[setpoint].tolist()
+    assert not data[setpoint.stop:].any()       # jerk and wrench are not setpoint fields
 
 
 def test_setpoints_fill_the_state_layout():
@@ -36,7 +37,7 @@ def test_setpoints_fill_the_state_layout():
     _vec(accel.accel.angular, (17, 18, 19))
     _vec(wrench.wrench.force, (26, 27, 28))
     _vec(wrench.wrench.torque, (29, 30, 31))
-    data = np.full(31, -1.0)
+    data = np.full(WIDTH, -1.0)
     adapt.pose_into(pose, data)
     adapt.twist_into(twist, data)
     adapt.accel_into(accel, data)
@@ -50,11 +51,11 @@ def test_setpoints_fill_the_state_layout():
     assert state.angular_acceleration.tolist() == [17, 18, 19]
     assert state.external_force.tolist() == [26, 27, 28]
     assert state.external_moment.tolist() == [29, 30, 31]
-    start, width = FIELDS['linear_jerk'][0], 6
-    assert np.all(data[start:start + width] == -1.0)      # jerk columns untouched
+    assert np.all(data[Column.JERK] == -1.0)      # jerk columns untouched
     adapt.zero_twist(data)
     adapt.zero_accel(data)
-    assert not data[7:19].any()
+    assert not data[Column.TWIST].any() and not data[Column.ACCEL].any()
+    assert data[Column.POSE].tolist() == [1, 2, 3, 4, 5, 6, 7]
 
 
 def test_stamp_ns():
@@ -105,9 +106,9 @@ def test_setpoint_into_zeroes_a_missing_twist_or_accel():
     pose.pose.position.z = 0.45
     _vec(twist.twist.angular, (0.1, 0.2, 0.3))
     _vec(accel.accel.linear, (0.0, 0.0, 2.0))
-    data = np.full(31, -1.0)
+    data = np.full(WIDTH, -1.0)
     adapt.setpoint_into(pose, twist, None, data)
-    assert data[2] == 0.45 and data[10:13].tolist() == [0.1, 0.2, 0.3]
-    assert not data[13:19].any() and np.all(data[19:] == -1.0)
+    assert data[Column.Z] == 0.45 and data[Column.ANGULAR_VELOCITY].tolist() == [0.1, 0.2, 0.3]
+    assert not data[Column.ACCEL].any() and np.all(data[Column.ACCEL.stop:] == -1.0)
     adapt.setpoint_into(pose, None, accel, data)
-    assert not data[7:13].any() and data[15] == 2.0
+    assert not data[Column.TWIST].any() and data[Column.AZ] == 2.0

@@ -19,11 +19,15 @@ from .dynamics import motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
 from .solution import Solution
-from .state import field_of_column, FIELDS, PLANAR_COLUMNS, PlatformState, WIDTH
+from .state import Column, field_of_column, PLANAR_COLUMNS, PlatformState, TASK_COLUMNS, WIDTH
 
-_QUAT = slice(FIELDS['orientation'][0], FIELDS['orientation'][0] + 4)
-_ACC = FIELDS['linear_acceleration'][0]
+_QUAT, _WRENCH = Column.ORIENTATION, Column.WRENCH
 _planar = operator.itemgetter(*PLANAR_COLUMNS)
+#: The state columns ``_evaluate`` reads, as module constants (read faster than Column's).
+_Z, _QX, _QY, _QZ, _QW = Column.Z, Column.QX, Column.QY, Column.QZ, Column.QW
+_VZ, _WX, _WY, _WZ = TASK_COLUMNS['velocity'].tolist()
+_AZ, _DWX, _DWY, _DWZ = TASK_COLUMNS['acceleration'].tolist()
+_JZ, _DDWX, _DDWY, _DDWZ = TASK_COLUMNS['jerk'].tolist()
 _MAX_CHUNK = 16000  # batch rows per pass: (N,) temporaries stay below glibc's mmap threshold
 _MAX_WORKERS = 4
 _pools = {}
@@ -187,8 +191,8 @@ class RobotModel:
         self._check(data)
         n = data.shape[0]
         unit = np.repeat(data, 4, axis=0)
-        unit[:, FIELDS['linear_velocity'][0]:] = 0.0
-        unit[:, [_ACC + 2, _ACC + 3, _ACC + 4, _ACC + 5]] = np.tile(np.eye(4), (n, 1))
+        unit[:, Column.POSE.stop:] = 0.0                  # rates and wrench
+        unit[:, TASK_COLUMNS['acceleration']] = np.tile(np.eye(4), (n, 1))
         sol = self.solve_batch(PlatformState.from_array(unit))
         m = sol.tau_by_cause[0].reshape(n, 4, 4).transpose(0, 2, 1)
         return m if state.data.ndim == 2 else m[0]
@@ -322,28 +326,28 @@ def _evaluate(geo, c, parts, singular_check):
 
     ``singular_check(det, icond)`` raises before the dynamics for a singular pose.
     """
-    qx, qy, qz, qw = c[3], c[4], c[5], c[6]
+    z, qx, qy, qz, qw = c[_Z], c[_QX], c[_QY], c[_QZ], c[_QW]
     k = 1.0 / (qx * qx + qy * qy + qz * qz + qw * qw) ** 0.5
-    pose = Pose(geo, c[2], (qx * k, qy * k, qz * k, qw * k))
+    pose = Pose(geo, z, (qx * k, qy * k, qz * k, qw * k))
     icond = inverse_condition(pose, geo.length)
     singular_check(pose.det, icond)
-    vz, omega = c[9], (c[10], c[11], c[12])
-    az, alpha = c[15], (c[16], c[17], c[18])
-    jz, eps = c[21], (c[22], c[23], c[24])
-    w2 = c[10] * c[10] + c[11] * c[11] + c[12] * c[12]
+    vz, wx, wy, wz = c[_VZ], c[_WX], c[_WY], c[_WZ]
+    az, alpha = c[_AZ], (c[_DWX], c[_DWY], c[_DWZ])
+    jz, eps = c[_JZ], (c[_DDWX], c[_DDWY], c[_DDWZ])
+    omega, w2 = (wx, wy, wz), wx * wx + wy * wy + wz * wz
     l1, l2, l3 = pose.limbs
     rates = r1, r2, r3 = (LimbRates(l1, vz, omega, w2, az, alpha, jz, eps),
                           LimbRates(l2, vz, omega, w2, az, alpha, jz, eps),
                           LimbRates(l3, vz, omega, w2, az, alpha, jz, eps))
-    q = (c[2], l1.q, l2.q, l3.q)
+    q = (z, l1.q, l2.q, l3.q)
     qd = (vz, r1.qd, r2.qd, r3.qd)
     qdd_acc = (az, r1.qdd_acc, r2.qdd_acc, r3.qdd_acc)
     qdd_vel = (0.0, r1.qdd_vel, r2.qdd_vel, r3.qdd_vel)
     qddd_jerk = (jz, r1.qddd_jerk, r2.qddd_jerk, r3.qddd_jerk)
     qddd_acc = (0.0, r1.qddd_acc, r2.qddd_acc, r3.qddd_acc)
     qddd_vel = (0.0, r1.qddd_vel, r2.qddd_vel, r3.qddd_vel)
-    batch = type(c[2]) is not float
-    applied = c[25:31]
+    batch = type(z) is not float
+    applied = c[_WRENCH]
     loaded = any(x.any() for x in applied) if batch else any(applied)
     wrench = ((applied[0], applied[1], applied[2]), (applied[3], applied[4], applied[5])) \
         if loaded else None

@@ -34,7 +34,10 @@ class Column:
     velocity, ``A`` linear acceleration, ``DW`` angular acceleration, ``J``
     linear jerk, ``DDW`` angular jerk, ``F`` external force, ``M`` external
     moment (``VZ``, ``WX``, ``DDWY``, ...). Slices: one per field, named as
-    the field in capitals (``ORIENTATION``, ``ANGULAR_VELOCITY``, ...).
+    the field in capitals (``ORIENTATION``, ``ANGULAR_VELOCITY``, ...), and
+    the contiguous pairs a message carries: ``POSE`` (position, orientation),
+    ``TWIST``, ``ACCEL``, ``JERK`` (linear, angular) and ``WRENCH`` (force,
+    moment).
     """
 
 
@@ -51,6 +54,14 @@ def _name_columns():
         else:
             for k, axis in enumerate('XYZ'):
                 setattr(Column, prefixes[name] + axis, start + k)
+    for pair, (first, last) in {'POSE': ('POSITION', 'ORIENTATION'),
+                                'TWIST': ('LINEAR_VELOCITY', 'ANGULAR_VELOCITY'),
+                                'ACCEL': ('LINEAR_ACCELERATION', 'ANGULAR_ACCELERATION'),
+                                'JERK': ('LINEAR_JERK', 'ANGULAR_JERK'),
+                                'WRENCH': ('EXTERNAL_FORCE', 'EXTERNAL_MOMENT')}.items():
+        first, last = getattr(Column, first), getattr(Column, last)
+        assert first.stop == last.start              # the two fields are adjacent
+        setattr(Column, pair, slice(first.start, last.stop))
 
 
 _name_columns()
@@ -130,7 +141,7 @@ class PlatformState:
     def zeros(cls, n=None):
         """Make a state at the origin with identity orientation (one, or a batch of n)."""
         obj = cls.from_array(np.zeros((WIDTH,) if n is None else (n, WIDTH)))
-        obj.data[..., 6] = 1.0
+        obj.data[..., Column.QW] = 1.0
         return obj
 
     @property

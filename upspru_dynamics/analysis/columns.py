@@ -9,7 +9,7 @@ Setpoint columns: ``t`` [s], ``z`` [m], quaternion ``qx, qy, qz, qw``,
 """
 
 from ..dynamics import BODIES, CAUSES
-from ..state import FIELDS
+from ..state import Column, field_of_column
 
 REQUIRED = ('t', 'z', 'qx', 'qy', 'qz', 'qw', 'vz', 'wx', 'wy', 'wz',
             'az', 'dwx', 'dwy', 'dwz')
@@ -17,32 +17,11 @@ OPTIONAL = ('jz', 'ddwx', 'ddwy', 'ddwz', 'fx', 'fy', 'fz', 'mx', 'my', 'mz')
 SETPOINT = REQUIRED + OPTIONAL
 
 
-def _state_columns():
-    def col(field, k):
-        return FIELDS[field][0] + k
-
-    xyz = {'x': 0, 'y': 1, 'z': 2}
-    out = {'z': col('position', 2), 'vz': col('linear_velocity', 2),
-           'az': col('linear_acceleration', 2), 'jz': col('linear_jerk', 2)}
-    for k, axis in enumerate('xyzw'):
-        out['q' + axis] = col('orientation', k)
-    for axis, k in xyz.items():
-        out['w' + axis] = col('angular_velocity', k)
-        out['dw' + axis] = col('angular_acceleration', k)
-        out['ddw' + axis] = col('angular_jerk', k)
-        out['f' + axis] = col('external_force', k)
-        out['m' + axis] = col('external_moment', k)
-    return out
-
-
-#: Setpoint column (all but t) -> column of ``PlatformState.data``.
-STATE_COLUMN = _state_columns()
+#: Setpoint column (all but t) -> column of ``PlatformState.data``: the CSV
+#: names are the ``Column`` names in lower case (``vz`` is ``Column.VZ``).
+STATE_COLUMN = {name: getattr(Column, name.upper()) for name in SETPOINT[1:]}
 #: Core field name as in its messages (e.g. ``'orientation[w]'``) -> setpoint column.
-FIELD_TO_CSV = {}
-for _name, _col in STATE_COLUMN.items():
-    for _field, (_start, _width) in FIELDS.items():
-        if _start <= _col < _start + _width:
-            FIELD_TO_CSV[f'{_field}[{("xyzw" if _width == 4 else "xyz")[_col - _start]}]'] = _name
+FIELD_TO_CSV = {field_of_column(col): name for name, col in STATE_COLUMN.items()}
 
 #: Per actuator i, the result quantities in their order (i outer).
 PER_ACTUATOR = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power')
