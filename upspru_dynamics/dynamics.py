@@ -184,7 +184,9 @@ def motor_torques(geo, pose, rates, qdd_acc, qdd_vel, xd, xdd, wrench, parts):
     if not parts:
         tau = group_torques(geo, pose, generalized_forces(geo, pose, rates, omega, xdd, True,
                                                           wrench, by_group=False))
-        return [t + rotor * (qa + qv) for t, qa, qv in zip(tau, qdd_acc, qdd_vel)]
+        t0, t1, t2, t3 = tau
+        return (t0 + rotor * (qdd_acc[0] + qdd_vel[0]), t1 + rotor * (qdd_acc[1] + qdd_vel[1]),
+                t2 + rotor * (qdd_acc[2] + qdd_vel[2]), t3 + rotor * (qdd_acc[3] + qdd_vel[3]))
     zero = (0.0, 0.0, 0.0, 0.0)
     by_cause = [generalized_forces(geo, pose, rates, None, xdd, False, None),
                 generalized_forces(geo, pose, rates, omega, None, False, None),

@@ -42,9 +42,11 @@ class Pose:
     __slots__ = ('rot', 'limbs', 'det', 'dual')
 
     def __init__(self, geo, z, quat):
-        self.rot = rotation(*quat)
-        self.limbs = [LimbPose(self.rot, a, b, z) for a, b in geo.outer_points]
-        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (limb.c for limb in self.limbs)
+        self.rot = rot = rotation(*quat)
+        (a1, b1), (a2, b2), (a3, b3) = geo.outer_points
+        self.limbs = l1, l2, l3 = (LimbPose(rot, a1, b1, z), LimbPose(rot, a2, b2, z),
+                                   LimbPose(rot, a3, b3, z))
+        (ax, ay, az), (bx, by, bz), (cx, cy, cz) = l1.c, l2.c, l3.c
         # det J = c1 . (c2 x c3)
         self.det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
         self.dual = None
@@ -57,12 +59,13 @@ class Pose:
         C^-T = (c2 x c3, c3 x c1, c1 x c2) / det. J must be regular. Cached.
         """
         if self.dual is None or self.dual[0] != k:
-            (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (limb.c for limb in self.limbs)
+            l1, l2, l3 = self.limbs
+            (ax, ay, az), (bx, by, bz), (cx, cy, cz) = l1.c, l2.c, l3.c
             kd = k / self.det
             w1 = (kd * (by * cz - bz * cy), kd * (bz * cx - bx * cz), kd * (bx * cy - by * cx))
             w2 = (kd * (cy * az - cz * ay), kd * (cz * ax - cx * az), kd * (cx * ay - cy * ax))
             w3 = (kd * (ay * bz - az * by), kd * (az * bx - ax * bz), kd * (ax * by - ay * bx))
-            u1, u2, u3 = (limb.s[2] for limb in self.limbs)
+            u1, u2, u3 = l1.s[2], l2.s[2], l3.s[2]
             w0 = (-(u1 * w1[0] + u2 * w2[0] + u3 * w3[0]), -(u1 * w1[1] + u2 * w2[1] + u3 * w3[1]),
                   -(u1 * w1[2] + u2 * w2[2] + u3 * w3[2]))
             self.dual = (k, w0, w1, w2, w3)

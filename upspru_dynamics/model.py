@@ -23,6 +23,7 @@ from .state import Column, field_of_column, PLANAR_COLUMNS, PlatformState, TASK_
 
 _QUAT, _WRENCH = Column.ORIENTATION, Column.WRENCH
 _planar = operator.itemgetter(*PLANAR_COLUMNS)
+_PACK, _SIZE = layout.PACK, layout.SIZE
 #: The state columns ``_evaluate`` reads, as module constants (read faster than Column's).
 _Z, _QX, _QY, _QZ, _QW = Column.Z, Column.QX, Column.QY, Column.QZ, Column.QW
 _VZ, _WX, _WY, _WZ = TASK_COLUMNS['velocity'].tolist()
@@ -146,7 +147,7 @@ class RobotModel:
         if data.shape[0] == 0:
             raise ValueError('solve_batch() got an empty batch')
         n = data.shape[0]
-        result = np.empty((layout.size(parts), n)) if out is None else _reusable(out, n, parts)
+        result = np.empty((_SIZE[parts], n)) if out is None else _reusable(out, n, parts)
         by_column = data.T if data.flags.f_contiguous else np.ascontiguousarray(data.T)
         pool, count = _thread_pool(workers)
         rows = _chunk_rows(n, count)
@@ -308,7 +309,7 @@ def _reusable(out, n, parts):
         raise ValueError('out must be a batch Solution (from solve_batch), not one from solve')
     if not flat.flags.writeable:
         raise ValueError('out is read-only')
-    if flat.shape != (layout.size(parts), n):
+    if flat.shape != (_SIZE[parts], n):
         def what(count, with_parts):
             return f'{count} states {"with" if with_parts else "without"} parts'
         raise ValueError(f'out holds {what(flat.shape[1], out.parts)}; this batch needs '
@@ -324,7 +325,9 @@ def _evaluate(geo, c, parts, singular_check):
     """
     All results for the 31 state components ``c`` (floats or (N,) arrays), flat.
 
-    ``singular_check(det, icond)`` raises before the dynamics for a singular pose.
+    Laid out by ``solution.LAYOUT`` (the values are passed by name to its
+    ``PACK``). ``singular_check(det, icond)`` raises before the dynamics for a
+    singular pose.
     """
     z, qx, qy, qz, qw = c[_Z], c[_QX], c[_QY], c[_QZ], c[_QW]
     k = 1.0 / (qx * qx + qy * qy + qz * qz + qw * qw) ** 0.5
@@ -357,15 +360,18 @@ def _evaluate(geo, c, parts, singular_check):
         tau = [sum([x for x in cells[a + 4::4] if type(x) is not float or x], cells[a])
                for a in range(4)]
     elif parts:
-        tau = [sum(cells[a::4]) for a in range(4)]
+        tau = (sum(cells[0::4]), sum(cells[1::4]), sum(cells[2::4]), sum(cells[3::4]))
     else:
         tau, cells = cells, ()
-    return [*q, *qd,
-            qdd_acc[0], r1.qdd_acc + r1.qdd_vel, r2.qdd_acc + r2.qdd_vel, r3.qdd_acc + r3.qdd_vel,
-            qddd_jerk[0], qddd_jerk[1] + qddd_acc[1] + qddd_vel[1],
-            qddd_jerk[2] + qddd_acc[2] + qddd_vel[2], qddd_jerk[3] + qddd_acc[3] + qddd_vel[3],
-            *tau, *qdd_acc, *qdd_vel, *qddd_jerk, *qddd_acc, *qddd_vel,
-            pose.det, icond, l1.s[2], *l1.c, l2.s[2], *l2.c, l3.s[2], *l3.c, *cells]
+    return _PACK[parts](
+        q=q, qd=qd,
+        qdd=(az, r1.qdd_acc + r1.qdd_vel, r2.qdd_acc + r2.qdd_vel, r3.qdd_acc + r3.qdd_vel),
+        qddd=(jz, r1.qddd_jerk + r1.qddd_acc + r1.qddd_vel,
+              r2.qddd_jerk + r2.qddd_acc + r2.qddd_vel, r3.qddd_jerk + r3.qddd_acc + r3.qddd_vel),
+        tau=tau, qdd_acceleration=qdd_acc, qdd_velocity=qdd_vel, qddd_jerk=qddd_jerk,
+        qddd_acceleration=qddd_acc, qddd_velocity=qddd_vel, det_jacobian=(pose.det,),
+        inverse_condition=(icond,),
+        jacobian_rows=(l1.s[2], *l1.c, l2.s[2], *l2.c, l3.s[2], *l3.c), tau_cells=cells)
 
 
 class _Constants:

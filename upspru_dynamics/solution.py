@@ -6,26 +6,64 @@ batch). Units: q [m], qd [m/s], qdd [m/s^2], qddd [m/s^3], tau [N m] (motor
 torque), force [N] (axial, = G tau), power [W] (= tau * motor_speed),
 motor_angle [rad] (= G q), motor_speed [rad/s].
 
-Every field is a view into one flat result array (``FLAT`` gives the layout).
+Every field is a view into one flat result array, laid out by ``LAYOUT``.
 """
 
 import numpy as np
 
 from .dynamics import BODIES, CAUSES
 
-#: Fields of four (one per actuator), in the order of the flat result array.
-FLAT = ('q', 'qd', 'qdd', 'qddd', 'tau', 'qdd_acceleration', 'qdd_velocity', 'qddd_jerk',
-        'qddd_acceleration', 'qddd_velocity')
-_DET = 4 * len(FLAT)
-#: Rows holding the totals (q .. tau); any non-finite part shows in them.
-TOTALS = 4 * FLAT.index('qdd_acceleration')
-_JACOBIAN = _DET + 2     # rows 1..3 of J: (s_iz, c_i) for the outer limbs
-_CELLS = _JACOBIAN + 12
+#: The flat result array, in order: (name, width). Every offset below, and the
+#: order in which ``PACK`` joins the values ``model._evaluate`` names, derive from it.
+LAYOUT = (
+    ('q', 4), ('qd', 4), ('qdd', 4), ('qddd', 4), ('tau', 4),       # the totals
+    ('qdd_acceleration', 4), ('qdd_velocity', 4),
+    ('qddd_jerk', 4), ('qddd_acceleration', 4), ('qddd_velocity', 4),
+    ('det_jacobian', 1), ('inverse_condition', 1),
+    ('jacobian_rows', 12),          # rows 1..3 of J: (s_iz, c_i) of the outer limbs
+    ('tau_cells', 64),              # (body, cause, actuator); with parts only, so last
+)
 
 
-def size(parts):
-    """Length of the flat result: fields, det, icond, J rows, and 64 torque cells with parts."""
-    return _CELLS + (64 if parts else 0)
+def _slices():
+    start, out = 0, {}
+    for name, width in LAYOUT:
+        out[name] = slice(start, start + width)
+        start += width
+    return out
+
+
+#: Name -> its slice of the flat array.
+SLICE = _slices()
+#: Length of the flat result with parts (True) and without (False: no ``tau_cells``).
+SIZE = {True: SLICE['tau_cells'].stop, False: SLICE['tau_cells'].start}
+#: Fields of four (one per actuator), the ``Solution`` attributes of the same name.
+FLAT = tuple(name for name, width in LAYOUT if width == 4)
+#: End of the totals (q .. tau); any non-finite part shows in them.
+TOTALS = SLICE['tau'].stop
+_DET, _ICOND = SLICE['det_jacobian'].start, SLICE['inverse_condition'].start
+
+
+def _packer(parts):
+    """
+    Build ``pack(*, q, qd, ...) -> list``: the values of every ``LAYOUT`` name, flat.
+
+    Each keyword takes a sequence of its width; they are joined in layout
+    order (``tau_cells`` only with parts; without, it is ignored). A missing
+    or unknown name is a TypeError. The function is generated from ``LAYOUT``
+    once, as ``collections.namedtuple`` builds its ``__new__``: at run time
+    one keyword call and one list display (measured: ~4,000 instructions,
+    1 % of a solve; a list filled by slices, or a dict by name, cost 3 and 5 %).
+    """
+    names = [name for name, _ in LAYOUT]
+    joined = ', '.join(f'*{name}' for name in (names if parts else names[:-1]))
+    namespace = {}
+    exec(f'def pack(*, {", ".join(names)}):\n    return [{joined}]\n', namespace)
+    return namespace['pack']
+
+
+#: ``PACK[parts](**values)``: the flat result of ``model._evaluate``'s values.
+PACK = {parts: _packer(parts) for parts in (True, False)}
 
 
 class Solution:
@@ -48,8 +86,8 @@ class Solution:
         self.parts = parts
         self._lazy = {}
 
-    def _field(self, k):
-        view = self.flat[4 * k:4 * k + 4]
+    def _field(self, rows):
+        view = self.flat[rows]
         return view.T if view.ndim == 2 else view
 
     def _derived(self, name, make):
@@ -86,7 +124,7 @@ class Solution:
     @property
     def inverse_condition(self):
         """Inverse condition number of J diag(1, 1/L_c, 1/L_c, 1/L_c), in [0, 1]."""
-        value = self.flat[_DET + 1]
+        value = self.flat[_ICOND]
         return value if self.flat.ndim == 2 else float(value)
 
     @property
@@ -94,7 +132,7 @@ class Solution:
         """Torque cells [N m] as (body, cause, [N,] actuator), or None without parts."""
         if not self.parts:
             return None
-        cells = self.flat[_CELLS:].reshape((4, 4, 4) + self.flat.shape[1:])
+        cells = self.flat[SLICE['tau_cells']].reshape((4, 4, 4) + self.flat.shape[1:])
         return cells.transpose(0, 1, 3, 2) if self.flat.ndim == 2 else cells
 
     @property
@@ -165,16 +203,17 @@ class Solution:
         return None if self.tau_cells is None else self.tau_cells.sum(0)
 
 
-def _field_property(k, name):
-    return property(lambda self: self._field(k), doc=f'{name} (4,) or (N, 4); see module doc')
+def _field_property(name):
+    rows = SLICE[name]
+    return property(lambda self: self._field(rows), doc=f'{name} (4,) or (N, 4); see module doc')
 
 
-for _k, _name in enumerate(FLAT):
-    setattr(Solution, _name, _field_property(_k, _name))
+for _name in FLAT:
+    setattr(Solution, _name, _field_property(_name))
 
 
 def _jacobian_from(sol):
-    rows = sol.flat[_JACOBIAN:_CELLS]
+    rows = sol.flat[SLICE['jacobian_rows']]
     if rows.ndim == 2:
         rows = rows.T
     jac = np.zeros(rows.shape[:-1] + (4, 4))
