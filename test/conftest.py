@@ -298,6 +298,28 @@ def offset_robot_dict():
     return data
 
 
+def skew_robot_dict():
+    """Return a robot off the packaged geometry: joint points out of plane, irregular, r_c != 0."""
+    data = offset_robot_dict()
+    data['geometry']['base_points'] = [[0.0, 0.0, 0.0], [0.21, 0.012, 0.025],
+                                       [-0.112, 0.168, -0.018], [-0.094, -0.181, 0.011]]
+    data['geometry']['platform_points'] = [[0.0, 0.0, 0.0], [0.168, -0.01, -0.014],
+                                           [-0.081, 0.158, 0.021], [-0.097, -0.142, 0.006]]
+    data['platform']['mass'] = 3.1
+    data['platform']['com'] = [-0.009, 0.014, 0.031]
+    data['platform_strut']['mass'] = 0.19
+    data['platform_strut']['solid']['length'] = 0.34
+    data['base_strut']['mass'] = 0.08
+    data['base_strut']['solid']['length'] = 0.27
+    return data
+
+
+@pytest.fixture(scope='session')
+def skew_model():
+    """Build the robot of ``skew_robot_dict`` (non-planar, irregular joints; COM offset)."""
+    return RobotModel(parameters_from_dict(skew_robot_dict(), source='skew'))
+
+
 @pytest.fixture(scope='session')
 def model():
     """Build the packaged default robot."""
@@ -323,7 +345,8 @@ def helpers():
         skew=skew, quat_to_rot=quat_to_rot, axis_angle_quat=axis_angle_quat,
         quat_mul=quat_mul, rot_vec_quat=rot_vec_quat, euler_quat=euler_quat,
         Reference=Reference, AxisMotion=AxisMotion, generic_motion=generic_motion,
-        robot_dict=robot_dict, offset_robot_dict=offset_robot_dict, ROBOT_YAML=ROBOT_YAML)
+        robot_dict=robot_dict, offset_robot_dict=offset_robot_dict,
+        skew_robot_dict=skew_robot_dict, ROBOT_YAML=ROBOT_YAML)
 
 
 @pytest.fixture

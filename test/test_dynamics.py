@@ -73,16 +73,19 @@ def with_changes(helpers, **changes):
 
 
 # ----------------------------------------------------------------------------- energy
-def models(model, offset_model, helpers):
+def models(model, offset_model, helpers, skew_model=None):
     """Pair each model with an independent reference of its parameters."""
-    return [(model, helpers.Reference(model.parameters)),
-            (offset_model, helpers.Reference(offset_model.parameters))]
+    return [(m, helpers.Reference(m.parameters)) for m in (model, offset_model, skew_model)
+            if m is not None]
 
 
-@pytest.mark.parametrize('which', ['default', 'offset'])
-def test_energy_balance_along_axis_motion(model, offset_model, helpers, which):
+WHICH = ['default', 'offset', 'skew']
+
+
+@pytest.mark.parametrize('which', WHICH)
+def test_energy_balance_along_axis_motion(model, offset_model, skew_model, helpers, which):
     """Check sum_i P_i = d(T + V)/dt on a hand-built motion (no external wrench)."""
-    mdl, ref = models(model, offset_model, helpers)[which == 'offset']
+    mdl, ref = models(model, offset_model, helpers, skew_model)[WHICH.index(which)]
     fast = helpers.AxisMotion(z_coef=[0.45, -0.3, 0.4, 0.5], theta_coef=[0.0, 2.5, -3.0, 2.0],
                               axis=(0.3, 0.9, -0.4), quat0=helpers.euler_quat(0.1, 0.05, 0.35))
     for motion in (helpers.generic_motion(), fast):
@@ -94,7 +97,7 @@ def test_energy_balance_along_axis_motion(model, offset_model, helpers, which):
             assert abs(power) > 0.1      # the check is not vacuous
 
 
-def test_energy_balance_along_trajectory(model, offset_model, helpers):
+def test_energy_balance_along_trajectory(model, offset_model, skew_model, helpers):
     """Check sum_i P_i = d(T + V)/dt along trajectory.py's motion (rotating w axis)."""
     motion = PointToPoint((0.4, math.radians(8), math.radians(-6), math.radians(12)),
                           (0.5, math.radians(-7), math.radians(9), math.radians(30)), 1.0)
@@ -103,7 +106,7 @@ def test_energy_balance_along_trajectory(model, offset_model, helpers):
         st = motion(np.array([t]))
         return float(st.position[0, 2]), st.orientation[0]
 
-    for mdl, ref in models(model, offset_model, helpers):
+    for mdl, ref in models(model, offset_model, helpers, skew_model):
         for t in (0.2, 0.5, 0.8):
             power = mdl.solve(motion(np.array([t]))[0]).power.sum()
             h = 1e-3
@@ -111,8 +114,9 @@ def test_energy_balance_along_trajectory(model, offset_model, helpers):
             assert abs(power - rate) <= 1e-7 * (1.0 + abs(power)), (t, power, rate)
 
 
-@pytest.mark.parametrize('which', ['default', 'offset'])
-def test_forces_by_dalembert_finite_differences(model, offset_model, rng, helpers, which):
+@pytest.mark.parametrize('which', WHICH)
+def test_forces_by_dalembert_finite_differences(model, offset_model, skew_model, rng, helpers,
+                                                which):
     """
     Check force and its body split against d'Alembert + virtual work done by FD.
 
@@ -121,7 +125,7 @@ def test_forces_by_dalembert_finite_differences(model, offset_model, rng, helper
     of MODEL.md section 3 is shared with the core. This also covers the
     gyroscopic and centripetal terms, which do no work (energy cannot see them).
     """
-    mdl, ref = models(model, offset_model, helpers)[which == 'offset']
+    mdl, ref = models(model, offset_model, helpers, skew_model)[WHICH.index(which)]
     fast = helpers.AxisMotion(z_coef=[0.45, -0.3, 0.4, 0.5], theta_coef=[0.0, 2.5, -3.0, 2.0],
                               axis=(0.3, 0.9, -0.4), quat0=helpers.euler_quat(0.1, 0.05, 0.35))
     traj = PointToPoint((0.4, math.radians(8), math.radians(-6), math.radians(12)),
@@ -174,7 +178,7 @@ def axis_batch(motion, times):
                          angular_jerk=np.outer(motion.theta.deriv(3)(times), axis))
 
 
-def test_rest_to_rest_work_equals_potential_change(model, offset_model, helpers):
+def test_rest_to_rest_work_equals_potential_change(model, offset_model, skew_model, helpers):
     """Check that sum_i int P_i dt = Delta V over rest-to-rest motions (fine trapezoid)."""
     duration = 1.5
     coef = np.array([0, 0, 0, 0, 35, -84, 70, -20]) / duration ** np.arange(8)
@@ -182,7 +186,7 @@ def test_rest_to_rest_work_equals_potential_change(model, offset_model, helpers)
                                      theta_coef=np.r_[-0.15, 0.4 * coef[1:]], axis=(0.6, 0.4, 0.7),
                                      quat0=helpers.euler_quat(0.05, -0.1, 0.3))
     times = np.linspace(0.0, duration, 3001)
-    for mdl, ref in models(model, offset_model, helpers):
+    for mdl, ref in models(model, offset_model, helpers, skew_model):
         # hand-built motion: solve at every sample via a batch of its states
         batch = axis_batch(axis_motion, times)
         np.testing.assert_allclose(batch[1234].data, axis_motion.state(times[1234]).data,
@@ -307,9 +311,9 @@ def potential_gradient(ref, helpers, z, quat, which='all', eps=1e-6):
     return grad
 
 
-def test_gravity_force_is_gradient_of_potential(model, offset_model, rng, helpers):
+def test_gravity_force_is_gradient_of_potential(model, offset_model, skew_model, rng, helpers):
     """Check force_gravity = J^-T dV/dx in total and per body, at random poses at rest."""
-    for mdl in (model, offset_model):
+    for mdl in (model, offset_model, skew_model):
         ref = helpers.Reference(mdl.parameters)
         for _ in range(6):
             z, quat = random_pose(rng, helpers, min_yaw_deg=2.0)
@@ -327,9 +331,9 @@ def test_gravity_force_is_gradient_of_potential(model, offset_model, rng, helper
             np.testing.assert_array_equal(sol.force_parts['rotor']['gravity'], 0.0)
 
 
-def test_statics_by_hand(model, offset_model, rng, helpers):
+def test_statics_by_hand(model, offset_model, skew_model, rng, helpers):
     """Check the axial forces at rest against Newton-Euler statics of limbs and platform."""
-    for mdl in (model, offset_model):
+    for mdl in (model, offset_model, skew_model):
         ref = helpers.Reference(mdl.parameters)
         for _ in range(6):
             z, quat = random_pose(rng, helpers, min_yaw_deg=2.0)
@@ -523,3 +527,16 @@ def test_solve_batch_equals_solve_row_by_row(model, offset_model, rng, helpers):
         lean = mdl.solve_batch(batch, parts=False)
         np.testing.assert_allclose(lean.tau, res.tau, rtol=1e-11,
                                    atol=1e-12 * np.max(np.abs(res.tau)))
+
+
+def test_quaternion_is_normalised_before_use(model, skew_model, rng, helpers):
+    """Check that a quaternion off unit length (within tolerance) solves as its unit one."""
+    for mdl in (model, skew_model):
+        z, quat, xd, xdd, xddd, force, moment = random_state(rng, helpers)
+        unit = mdl.solve(state_at(z, quat, xd, xdd, xddd, force, moment))
+        for scale in (1.0 + 0.9e-6, 1.0 - 0.9e-6):
+            off = mdl.solve(state_at(z, scale * quat, xd, xdd, xddd, force, moment))
+            for name in ('q', 'qd', 'qdd', 'qddd', 'tau'):
+                np.testing.assert_allclose(getattr(off, name), getattr(unit, name), rtol=1e-12,
+                                           atol=1e-12 * np.max(np.abs(getattr(unit, name))),
+                                           err_msg=name)
