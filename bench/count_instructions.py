@@ -4,12 +4,12 @@ Instructions per ``RobotModel.solve`` call, counted by valgrind's callgrind.
 
 Runs this file under ``valgrind --tool=callgrind`` twice, with 0 and with
 ``--calls`` solves of the reference example's states (parts=True or
-False) and prints the difference per call. Repeatable to the instruction
-on a noisy machine, unlike a time: the hash seed is fixed, the garbage
-collector off and BLAS single-threaded (its idle threads spin). What is left
-(a few hundred instructions) comes with the addresses (caches hashed by
-address): ``--layouts`` runs shift them through the environment's size and
-the median is reported. Needs valgrind.
+False) and prints the difference per call. Repeatable on a noisy machine,
+unlike a time: the hash seed is fixed, the garbage collector off and BLAS
+single-threaded (its idle threads spin). What is left (a few hundred
+instructions) comes with the addresses (caches hashed by address):
+``--layouts`` runs shift them through the environment's size and the median
+is reported. Needs valgrind.
 """
 
 import argparse
