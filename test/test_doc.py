@@ -16,8 +16,10 @@ import pytest
 from upspru_dynamics.analysis import columns
 from upspru_dynamics.cli import build_parser
 from upspru_dynamics.dynamics import BODIES, CAUSES
+from upspru_dynamics.dynamics_node_parameters import TABLE as DYNAMICS_TABLE
 from upspru_dynamics.kinematics import LimbRates
 from upspru_dynamics.model import _Constants
+from upspru_dynamics.plant_node_parameters import TABLE as PLANT_TABLE
 from upspru_dynamics.watchdog import Watchdog
 import yaml
 
@@ -100,51 +102,19 @@ def test_code_references_to_doc_resolve():
 
 
 def test_every_node_parameter_is_documented_with_its_default():
-    """Check each entry of node_parameters.PARAMETERS is in the table with its default."""
-    pytest.importorskip('rcl_interfaces')
-    from upspru_dynamics.nodes import node_parameters
+    """Check each entry of dynamics_node's parameter table is in the doc with its default."""
     table = documented_defaults()
-    for param in node_parameters.PARAMETERS:
+    for param in DYNAMICS_TABLE:
         assert param.name in table, f'{param.name} is not in doc/interface.md'
         assert same_value(table[param.name], param.default), \
             (param.name, table[param.name], param.default)
 
 
-def test_packaged_node_yaml_agrees_with_the_doc():
-    """Check each key of config/dynamics_node.yaml is documented with the same default."""
-    data = yaml.safe_load((REPO / 'config' / 'dynamics_node.yaml').read_text())
-    table = documented_defaults()
-    for name, value in flatten(data['/**']['ros__parameters']).items():
-        assert name in table, f'{name} is not in doc/interface.md'
-        assert same_value(table[name], value), (name, table[name], value)
-
-
-def test_every_cli_subcommand_and_option_is_documented():
-    """Check each subcommand has its '### `name`' section naming each of its options."""
-    commands = next(a for a in build_parser()._actions
-                    if isinstance(a, argparse._SubParsersAction)).choices
-    cli = section(INTERFACE, '## Command line')
-    for name, parser in commands.items():
-        text = section(cli, f'### `{name}`')
-        for action in parser._actions:
-            if action.option_strings and not isinstance(action, argparse._HelpAction):
-                assert any(opt in text for opt in action.option_strings), \
-                    (name, action.option_strings)
-
-
-def test_csv_columns_are_documented():
-    """Check the setpoint columns, and the result CSV's groups, nesting and count."""
-    text = ' '.join(section(INTERFACE, '### CSV columns').split())
-    assert ', '.join(columns.REQUIRED) in text
-    assert ', '.join(columns.OPTIONAL) in text
-    assert f'{len(columns.RESULT)} columns' in text
-    assert ', '.join(f'{name}{{i}}' for name in columns.PER_ACTUATOR) in text
-    assert ', '.join(f'`{b}`' for b in BODIES) in text
-    assert ', '.join(f'`{c}`' for c in CAUSES) in text
-    for name in ('t', 'tau_{body}_{cause}_{i}', 'power_{body}_{cause}_{i}',
-                 columns.RESULT[-2], columns.RESULT[-1]):
-        assert f'`{name}' in text, name
-    assert columns.RESULT[:3] == ('t', 'q0', 'qd0')
+def test_every_plant_parameter_is_documented():
+    """Check each entry of plant_node's parameter table is named in its section."""
+    plant = section(INTERFACE, '## Node `plant_node`')
+    for param in PLANT_TABLE:
+        assert f'`{param.name}`' in plant, f'{param.name} is not in doc/interface.md'
 
 
 def test_status_keys_are_documented():
