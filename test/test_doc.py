@@ -12,7 +12,6 @@ import math
 from pathlib import Path
 import re
 
-import pytest
 from upspru_dynamics.analysis import columns
 from upspru_dynamics.cli import build_parser
 from upspru_dynamics.dynamics import BODIES, CAUSES
@@ -115,6 +114,43 @@ def test_every_plant_parameter_is_documented():
     plant = section(INTERFACE, '## Node `plant_node`')
     for param in PLANT_TABLE:
         assert f'`{param.name}`' in plant, f'{param.name} is not in doc/interface.md'
+
+
+def test_packaged_node_yaml_agrees_with_the_doc():
+    """Check each key of config/dynamics_node.yaml is documented with the same default."""
+    data = yaml.safe_load((REPO / 'config' / 'dynamics_node.yaml').read_text())
+    table = documented_defaults()
+    for name, value in flatten(data['/**']['ros__parameters']).items():
+        assert name in table, f'{name} is not in doc/interface.md'
+        assert same_value(table[name], value), (name, table[name], value)
+
+
+def test_every_cli_subcommand_and_option_is_documented():
+    """Check each subcommand has its '### `name`' section naming each of its options."""
+    commands = next(a for a in build_parser()._actions
+                    if isinstance(a, argparse._SubParsersAction)).choices
+    cli = section(INTERFACE, '## Command line')
+    for name, parser in commands.items():
+        text = section(cli, f'### `{name}`')
+        for action in parser._actions:
+            if action.option_strings and not isinstance(action, argparse._HelpAction):
+                assert any(opt in text for opt in action.option_strings), \
+                    (name, action.option_strings)
+
+
+def test_csv_columns_are_documented():
+    """Check the setpoint columns, and the result CSV's groups, nesting and count."""
+    text = ' '.join(section(INTERFACE, '### CSV columns').split())
+    assert ', '.join(columns.REQUIRED) in text
+    assert ', '.join(columns.OPTIONAL) in text
+    assert f'{len(columns.RESULT)} columns' in text
+    assert ', '.join(f'{name}{{i}}' for name in columns.PER_ACTUATOR) in text
+    assert ', '.join(f'`{b}`' for b in BODIES) in text
+    assert ', '.join(f'`{c}`' for c in CAUSES) in text
+    for name in ('t', 'tau_{body}_{cause}_{i}', 'power_{body}_{cause}_{i}',
+                 columns.RESULT[-2], columns.RESULT[-1]):
+        assert f'`{name}' in text, name
+    assert columns.RESULT[:3] == ('t', 'q0', 'qd0')
 
 
 def test_status_keys_are_documented():
