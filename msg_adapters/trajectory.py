@@ -1,0 +1,221 @@
+"""
+The integration topics' messages <-> the core's arrays (INTERFACE.md, "Integration topics").
+
+- ``point_setpoint``: a one-point MultiDOFJointTrajectory (``setpoint/point``)
+  as the pose, twist and accel of a setpoint (objects with the attribute paths
+  of PoseStamped, TwistStamped, AccelStamped), so it is served as a set is.
+- ``trajectory_rows``: the points of a serialized platform trajectory
+  (``cdr.read_multi_dof_trajectory``) as state rows (N, 31) and times [ns].
+- ``joint_trajectory_bytes``: the actuators' trajectory, serialized.
+- ``joint_positions``: a sensor_msgs/JointState matched by name to our joints.
+- ``fill_pose``, ``fill_twist``: a measured PlatformState into PoseStamped /
+  TwistStamped; ``new_effort_command`` / ``fill_effort_command``: the efforts
+  of a command as std_msgs/Float64MultiArray.
+
+Structural problems (a wrong count, a missing name) raise ``ValueError``
+saying what is wrong; values are judged by the node's watchdog, not here.
+"""
+
+from array import array
+import math
+
+import numpy as np
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from . import cdr
+from .setpoint import NS_PER_S
+
+ACTUATORS = 4
+
+
+# ------------------------------------------------------------------ setpoint/point
+class _Stamp:
+    __slots__ = ('sec', 'nanosec')
+
+    def __init__(self, sec, nanosec):
+        self.sec, self.nanosec = sec, nanosec
+
+
+class _Header:
+    __slots__ = ('frame_id', 'stamp')
+
+    def __init__(self, frame_id, stamp):
+        self.frame_id, self.stamp = frame_id, stamp
+
+
+class _Pose:
+    __slots__ = ('position', 'orientation')
+
+    def __init__(self, transform):
+        self.position, self.orientation = transform.translation, transform.rotation
+
+
+class _Stamped:
+    """A view with ``header`` and one payload attribute (``pose``, ``twist`` or ``accel``)."""
+
+    __slots__ = ('header', 'pose', 'twist', 'accel')
+
+    def __init__(self, header, **payload):
+        self.header = header
+        for name, value in payload.items():
+            setattr(self, name, value)
+
+
+def point_time_ns(header_stamp, time_from_start):
+    """A point's time [ns]: header.stamp + time_from_start."""
+    return ((header_stamp.sec + time_from_start.sec) * NS_PER_S
+            + header_stamp.nanosec + time_from_start.nanosec)
+
+
+def point_setpoint(msg):
+    """
+    (pose, twist, accel) of a single-point MultiDOFJointTrajectory; twist / accel None: zero.
+
+    Each shares one header: ``frame_id`` the trajectory's, ``stamp`` its
+    header.stamp + the point's time_from_start. ValueError if the message does
+    not hold exactly one point with one transform and at most one velocity and
+    acceleration, or if that time is before 0.
+    """
+    points = msg.points
+    if len(points) != 1:
+        raise ValueError(f'setpoint/point has {len(points)} points; exactly 1 allowed')
+    point = points[0]
+    _check_point_lists(len(point.transforms), len(point.velocities),
+                       len(point.accelerations), 'setpoint/point')
+    stamp = point_time_ns(msg.header.stamp, point.time_from_start)
+    if stamp < 0:
+        raise ValueError(f'setpoint/point time {stamp / NS_PER_S:.9g} s '
+                         '(header.stamp + time_from_start) is before 0')
+    header = _Header(msg.header.frame_id, _Stamp(*divmod(stamp, NS_PER_S)))
+    velocities, accelerations = point.velocities, point.accelerations
+    return (_Stamped(header, pose=_Pose(point.transforms[0])),
+            _Stamped(header, twist=velocities[0]) if velocities else None,
+            _Stamped(header, accel=accelerations[0]) if accelerations else None)
+
+
+def _check_point_lists(transforms, velocities, accelerations, where):
+    if transforms != 1:
+        raise ValueError(f'{where} has {transforms} transforms; exactly 1 (the platform) '
+                         'allowed')
+    if velocities > 1:
+        raise ValueError(f'{where} has {velocities} velocities; 0 (zero) or 1 allowed')
+    if accelerations > 1:
+        raise ValueError(f'{where} has {accelerations} accelerations; 0 (zero) or 1 allowed')
+
+
+# ------------------------------------------------------------- trajectory/platform
+class PlatformTrajectory:
+    """
+    A platform trajectory as the core's rows.
+
+    ``stamp`` (sec, nanosec) and ``frame_id`` of its header; ``rows`` (N, 31)
+    state rows (pose, twist, accel; jerk and wrench 0); ``time_from_start``
+    (N, 2) sec, nanosec, as received; ``times_ns`` (N,) int64 of it.
+    """
+
+    __slots__ = ('stamp', 'frame_id', 'rows', 'time_from_start', 'times_ns')
+
+    def __len__(self):
+        return self.rows.shape[0]
+
+
+def trajectory_rows(buffer):
+    """
+    Read a serialized MultiDOFJointTrajectory into a ``PlatformTrajectory``.
+
+    ValueError naming the point for a point that is not one transform with at
+    most one velocity and acceleration, or for bytes that are no such message.
+    """
+    points = cdr.read_multi_dof_trajectory(buffer)
+    counts = points.counts
+    bad = (counts[:, 0] != 1) | (counts[:, 1] > 1) | (counts[:, 2] > 1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        _check_point_lists(*counts[k].tolist(), f'point {k}')
+    out = PlatformTrajectory()
+    out.stamp, out.frame_id = points.stamp, points.frame_id
+    out.rows = np.zeros((len(points), 31))
+    out.rows[:, :19] = points.values
+    out.time_from_start = points.time_from_start
+    out.times_ns = points.time_from_start[:, 0] * NS_PER_S + points.time_from_start[:, 1]
+    return out
+
+
+def joint_trajectory_bytes(stamp, joint_names, solution, effort, time_from_start):
+    """
+    The serialized JointTrajectory of a batch solution: q, qd, qdd and ``effort`` per point.
+
+    ``stamp`` (sec, nanosec) and ``time_from_start`` (N, 2) are copied.
+    """
+    return cdr.write_joint_trajectory(stamp, '', joint_names,
+                                      (solution.q, solution.qd, solution.qdd, effort),
+                                      time_from_start)
+
+
+# ------------------------------------------------------------------- joint_states
+def joint_positions(msg, joint_names):
+    """
+    (q (4,), qd (4,) or None) of our ``joint_names`` in a JointState; other names ignored.
+
+    ValueError saying what is wrong: a name missing or repeated, position (or a
+    non-empty velocity) of another length than name, a non-finite value.
+    """
+    names = list(msg.name)
+    position, velocity = msg.position, msg.velocity
+    if len(position) != len(names):
+        raise ValueError(f'joint_states has {len(names)} names but {len(position)} positions')
+    if len(velocity) not in (0, len(names)):
+        raise ValueError(f'joint_states has {len(names)} names but {len(velocity)} velocities '
+                         '(0 or one per name allowed)')
+    index = []
+    for joint in joint_names:
+        count = names.count(joint)
+        if count != 1:
+            raise ValueError(f"joint_states {'lacks' if count == 0 else 'repeats'} joint "
+                             f"'{joint}'" + (f' ({count} times)' if count else ''))
+        index.append(names.index(joint))
+    q = [position[i] for i in index]
+    qd = [velocity[i] for i in index] if len(velocity) else None
+    for what, values in (('position', q), ('velocity', qd or ())):
+        for joint, value in zip(joint_names, values):
+            if not math.isfinite(value):
+                raise ValueError(f"joint_states {what} of '{joint}' is {value}")
+    return np.array(q), (None if qd is None else np.array(qd))
+
+
+def fill_pose(msg, stamp, frame_id, position, orientation):
+    """Write a measured pose into a PoseStamped (stamp: builtin_interfaces/Time)."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    p, o = msg.pose.position, msg.pose.orientation
+    p.x, p.y, p.z = (float(v) for v in position)
+    o.x, o.y, o.z, o.w = (float(v) for v in orientation)
+
+
+def fill_twist(msg, stamp, frame_id, linear, angular):
+    """Write a measured twist into a TwistStamped."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    v, w = msg.twist.linear, msg.twist.angular
+    v.x, v.y, v.z = (float(x) for x in linear)
+    w.x, w.y, w.z = (float(x) for x in angular)
+
+
+# ---------------------------------------------------------- actuator/effort_command
+def new_effort_command():
+    """Make the Float64MultiArray of ``actuator/effort_command``: 4 efforts, one dimension."""
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='actuator', size=ACTUATORS, stride=ACTUATORS)]
+    msg.data = array('d', bytes(8 * ACTUATORS))
+    return msg
+
+
+def fill_effort_command(msg, effort):
+    """Copy a command's 4 efforts (a JointState's ``effort``) into ``msg`` in place."""
+    data = msg.data
+    data[0], data[1], data[2], data[3] = effort
+
+
+__all__ = ['joint_positions', 'joint_trajectory_bytes', 'fill_effort_command', 'fill_pose',
+           'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_setpoint',
+           'point_time_ns', 'trajectory_rows']
