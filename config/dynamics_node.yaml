@@ -23,3 +23,7 @@
     qos:
       depth: 10                     # >= 1 (start-up only)
       reliability: reliable         # reliable | best_effort (start-up only)
+    publish_effort_command: false   # actuator/effort_command (Float64MultiArray, 4 efforts)
+    max_trajectory_points: 100000   # >= 1, points of one trajectory/platform message
+    measured_state:
+      max_rate: 100.0               # [Hz] >= 0, joint_states -> platform/pose (0: every one)

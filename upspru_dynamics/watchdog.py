@@ -57,7 +57,11 @@ class Watchdog:
 
     Counters: ``setpoints_received`` (complete setpoints judged),
     ``commands_published``, ``setpoints_rejected`` (ERROR),
-    ``setpoints_dropped`` (partial sets dropped by synchronisation).
+    ``setpoints_dropped`` (partial sets dropped by synchronisation),
+    ``trajectories_converted``, ``trajectories_rejected`` (whole trajectories,
+    see ``trajectory``). Measured state (``measured``): the last measured
+    pose's inverse condition and the tracking error; a problem with it is a
+    WARN note on every setpoint until a good measured state clears it.
     """
 
     def __init__(self, config=None):
@@ -74,6 +78,11 @@ class Watchdog:
         self.commands_published = 0
         self.setpoints_rejected = 0
         self.setpoints_dropped = 0
+        self.trajectories_converted = 0
+        self.trajectories_rejected = 0
+        self.measured_inverse_condition = math.nan
+        self.tracking_error = math.nan
+        self.measured_problem = None
         self._drops_pending = 0
         self._last_setpoint_time = None
         self._flowing = False
@@ -182,9 +191,11 @@ class Watchdog:
         margins = [min(q[i] - lower[i], upper[i] - q[i]) for i in range(4)]
         closest = min(margins)
         if not (notes or icond < cfg.warn_threshold or closest <= cfg.joint_margin
-                or self._drops_pending):
+                or self._drops_pending or self.measured_problem):
             return self._set(OK, 'OK')
         warnings = list(notes)
+        if self.measured_problem:
+            warnings.append(self.measured_problem)
         if icond < cfg.warn_threshold:
             warnings.append(f'near singular: inverse condition {icond:.4g} below '
                             f'warn_threshold {cfg.warn_threshold:g}')
@@ -201,6 +212,47 @@ class Watchdog:
         """Count a published command (commands are flowing)."""
         self.commands_published += 1
         self._flowing = True
+
+    # --------------------------------------------------- trajectories, measured state
+    def trajectory(self, error=None, warning=None):
+        """
+        Status of a whole trajectory just judged: ERROR (``error``), WARN or OK.
+
+        Not a setpoint: the setpoint counters, the singularity latch and the
+        stale timer stay. True on a level change.
+        """
+        if error is not None:
+            self.trajectories_rejected += 1
+            return self._set(ERROR, f'trajectory rejected: {error}')
+        self.trajectories_converted += 1
+        if warning is not None:
+            return self._set(WARN, f'trajectory converted: {warning}')
+        return self._set(OK, 'OK')
+
+    def measured(self, problem=None, inverse_condition=math.nan, tracking_error=math.nan):
+        """
+        A measured state taken: its measures, or ``problem`` (a WARN reason; None: fine).
+
+        The problem shows at once if the level is OK, and as a WARN note with
+        every setpoint while it lasts. True on a level change.
+        """
+        if problem is None and self.measured_problem is None:
+            self.measured_inverse_condition = float(inverse_condition)
+            self.tracking_error = float(tracking_error)
+            return False
+        previous, self.measured_problem = self.measured_problem, problem
+        if problem is None:
+            self.measured_inverse_condition = float(inverse_condition)
+            self.tracking_error = float(tracking_error)
+            if self.level == WARN and self.reason == previous:
+                return self._set(OK, 'OK')
+            return False
+        if inverse_condition == inverse_condition:      # a pose was found
+            self.measured_inverse_condition = float(inverse_condition)
+            self.tracking_error = float(tracking_error)
+        if self.level == OK or (self.level == WARN and self.reason == previous):
+            return self._set(WARN, problem)
+        return False
 
     # ------------------------------------------------------ between setpoints
     def dropped(self, count=1):
@@ -240,6 +292,10 @@ class Watchdog:
             ('setpoints_dropped', str(self.setpoints_dropped)),
             ('singular_latched', str(self.singular_latched).lower()),
             ('stale', str(self.stale).lower()),
+            ('trajectories_converted', str(self.trajectories_converted)),
+            ('trajectories_rejected', str(self.trajectories_rejected)),
+            ('measured_inverse_condition', f'{self.measured_inverse_condition:.6g}'),
+            ('tracking_error', f'{self.tracking_error:.6g}'),
         ]
 
     def _arrived(self, now):

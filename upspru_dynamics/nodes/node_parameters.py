@@ -98,6 +98,15 @@ PARAMETERS = (
     Param('qos.reliability', 'reliable', 'reliability of the setpoint and command topics '
           '(start-up only)', "'reliable' or 'best_effort'", _one_of('reliable', 'best_effort'),
           read_only=True),
+    Param('publish_effort_command', False,
+          "publish actuator/effort_command (each command's 4 efforts, for "
+          'JointGroupEffortController)', 'true or false', lambda v: isinstance(v, bool)),
+    Param('max_trajectory_points', 100000,
+          'most points a trajectory/platform message may have (more: rejected)', '>= 1',
+          lambda v: v >= 1, int_range=(1, 2 ** 31 - 1)),
+    Param('measured_state.max_rate', 100.0,
+          '[Hz] most joint_states per second turned into platform/pose (0: every one)',
+          '>= 0', _non_negative, float_range=(0.0, _MAX)),
 )
 BY_NAME = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
