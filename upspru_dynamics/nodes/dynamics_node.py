@@ -7,6 +7,11 @@ Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 axial force [N]), optionally ``actuator/effort_breakdown``, and the
 singularity watchdog's status on ``/diagnostics``. The callbacks translate
 (``msg_adapters``) and delegate (``Watchdog``, ``ExactSync``, the core).
+
+Integration topics (INTERFACE.md): ``setpoint/point`` (one message, served as
+a set), ``trajectory/platform`` -> ``trajectory/actuators`` (taken and
+published serialized; ``judge_trajectory``), ``actuator/effort_command``, and
+``joint_states`` -> ``platform/pose``, ``platform/twist`` (``MeasuredState``).
 """
 
 import math
@@ -17,6 +22,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
+from msg_adapters import trajectory as adapt_traj
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -26,10 +32,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.measured import MeasuredState
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
+from upspru_dynamics.trajectory_judge import judge_trajectory
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
@@ -96,6 +105,9 @@ class DynamicsNode(Node):
         self._wrench_frame = None
         self._command = None
         self._breakdown = adapt.new_breakdown()
+        self._effort_command = adapt_traj.new_effort_command()
+        self._measured = MeasuredState(model)
+        self._measured_pose, self._measured_twist = PoseStamped(), TwistStamped()
         self._apply(values, model)
 
         depth = values['qos.depth']
@@ -107,6 +119,12 @@ class DynamicsNode(Node):
         self._breakdown_pub = self.create_publisher(Float64MultiArray,
                                                     'actuator/effort_breakdown', qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._effort_pub = self.create_publisher(Float64MultiArray, 'actuator/effort_command',
+                                                 qos)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'trajectory/actuators',
+                                                     qos)
+        self._pose_pub = self.create_publisher(PoseStamped, 'platform/pose', qos)
+        self._twist_pub = self.create_publisher(TwistStamped, 'platform/twist', qos)
         group = lean_group() if lean else None
         # Served in this order each round: what a pose is computed with (wrench, and in
         # `latest` the twist and accel) before the pose, so that a set published together
@@ -117,7 +135,12 @@ class DynamicsNode(Node):
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
                 (TwistStamped, 'setpoint/twist', self._on_twist),
                 (AccelStamped, 'setpoint/accel', self._on_accel),
-                (PoseStamped, 'setpoint/pose', self._on_pose))]
+                (PoseStamped, 'setpoint/pose', self._on_pose),
+                (MultiDOFJointTrajectory, 'setpoint/point', self._on_point),
+                (JointState, 'joint_states', self._on_joint_states))]
+        self.realtime_subscriptions.append(self.create_subscription(   # taken serialized
+            MultiDOFJointTrajectory, 'trajectory/platform', self._on_trajectory, qos,
+            callback_group=group, raw=True))
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -200,6 +223,10 @@ class DynamicsNode(Node):
         self._parts = bool(values['publish_breakdown'])
         self._zero_effort = values['on_error'] == 'zero_effort'
         self._command = adapt.new_joint_state(values['joint_names'])
+        self._joint_names = list(values['joint_names'])
+        self._publish_effort = bool(values['publish_effort_command'])
+        self._max_points = values['max_trajectory_points']
+        self._measured.configure(model, values['measured_state.max_rate'])
         self._watchdog.configure(watchdog_config(values, model))
 
     # ------------------------------------------------------------------ inputs
@@ -238,6 +265,68 @@ class DynamicsNode(Node):
         """Hold the latest wrench; its frame is checked with each setpoint."""
         adapt.wrench_into(msg, self._data)
         self._wrench_frame = msg.header.frame_id
+
+    def _on_point(self, msg):
+        """setpoint/point: one message, served at once as a pose / twist / accel set is."""
+        try:
+            pose, twist, accel = adapt_traj.point_setpoint(msg)
+        except ValueError as exc:
+            self._rejected(msg.header.stamp, str(exc), time.monotonic())
+            return
+        self._serve(pose, twist, accel, ())
+
+    def _on_trajectory(self, raw):
+        """trajectory/platform (serialized): judged whole; trajectory/actuators, or ERROR."""
+        verdict, base = None, self._base_frame
+        try:
+            traj = adapt_traj.trajectory_rows(raw)
+        except ValueError as exc:
+            error = f'trajectory/platform: {exc}'
+        else:
+            error = (None if traj.frame_id == base else
+                     f"trajectory frame '{traj.frame_id}' is not base_frame '{base}'")
+        if error is None:
+            verdict = judge_trajectory(self._model, traj.rows, traj.times_ns,
+                                       self._watchdog.config, self._max_points)
+            error = verdict.error
+        if error is None:
+            sol = verdict.solution
+            self._trajectory_pub.publish(adapt_traj.joint_trajectory_bytes(
+                traj.stamp, self._joint_names, sol, sol.force if self._joint_force else sol.tau,
+                traj.time_from_start))
+            self._watchdog.trajectory(warning=verdict.warning)
+        else:
+            self._watchdog.trajectory(error=error)
+            self.get_logger().warn(f'trajectory rejected: {error}', throttle_duration_sec=1.0)
+        self._publish_diagnostics()            # rare: its outcome at once
+
+    def _on_joint_states(self, msg):
+        """joint_states: measured pose (and twist) by forward kinematics, the measures."""
+        measured = self._measured
+        if not measured.due(time.monotonic()):
+            return
+        try:
+            q, qd = adapt_traj.joint_positions(msg, self._joint_names)
+            state, icond = measured.solve(q, qd)
+        except ValueError as exc:
+            if self._watchdog.measured(f'measured state: {exc}'):
+                self._publish_diagnostics()
+            return
+        stamp, base = msg.header.stamp, self._base_frame
+        adapt_traj.fill_pose(self._measured_pose, stamp, base, state.position,
+                             state.orientation)
+        self._pose_pub.publish(self._measured_pose)
+        if qd is not None:
+            adapt_traj.fill_twist(self._measured_twist, stamp, base, state.linear_velocity,
+                                  state.angular_velocity)
+            self._twist_pub.publish(self._measured_twist)
+        warn = self._watchdog.config.warn_threshold
+        problem = None if icond >= warn else (
+            f'measured pose near singular: inverse condition {icond:.4g} below '
+            f'warn_threshold {warn:g}')
+        if self._watchdog.measured(problem, icond,
+                                   measured.tracking_error(adapt.stamp_ns(stamp), q)):
+            self._publish_diagnostics()
 
     def _after_sync(self, done):
         if self._sync.dropped:
@@ -286,6 +375,7 @@ class DynamicsNode(Node):
             adapt.fill_joint_state(command, stamp, sol.q, sol.qd,
                                    sol.force if self._joint_force else tau)
             self._command_pub.publish(command)
+            self._command_sent(stamp, sol.q)
             watchdog.published()
             if self._parts:
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
@@ -315,6 +405,14 @@ class DynamicsNode(Node):
         if self._zero_effort and self._have_last_q:
             adapt.fill_joint_state(self._command, stamp, self._last_q, 0.0, 0.0)
             self._command_pub.publish(self._command)
+            self._command_sent(stamp, self._last_q)
+
+    def _command_sent(self, stamp, q):
+        """With each command: actuator/effort_command (when enabled), the tracking history."""
+        if self._publish_effort:
+            adapt_traj.fill_effort_command(self._effort_command, self._command.effort)
+            self._effort_pub.publish(self._effort_command)
+        self._measured.history.add(adapt.stamp_ns(stamp), q)
 
     def _log_rejected(self, reason):
         self.get_logger().warn(f'setpoint rejected: {reason}', throttle_duration_sec=1.0)
@@ -328,6 +426,7 @@ class DynamicsNode(Node):
         wd = self._watchdog
         values = wd.key_values()
         values.append(('partial_sets', str(len(self._sync.pending))))   # bounded (capacity)
+        values.append(('joint_states_received', str(self._measured.received)))
         values.extend((f"{sub.topic_name.rsplit('/', 1)[1]}_publishers",     # wiring check
                        str(sub.get_publisher_count())) for sub in self.realtime_subscriptions)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)

@@ -12,7 +12,8 @@ SingleThreadedExecutor polled every ``housekeeping_period`` s. All in one
 thread, so callbacks never run concurrently.
 
 Subscriptions served here must be created with ``callback_group=LEAN`` (a
-group the standard executor never takes).
+group the standard executor never takes). A subscription created with
+``raw=True`` gets the serialized message (bytes), as from an executor.
 """
 
 import time
@@ -57,8 +58,7 @@ class LeanSpinner:
     def spin(self):
         """Run until the context shuts down (ExternalShutdownException) or Ctrl-C."""
         context = self.context
-        entries = [(s.handle, s.handle.pointer, s.msg_type, s.callback)
-                   for s in self.subscriptions]
+        entries = [(s.handle, s.raw, s.msg_type, s.callback) for s in self.subscriptions]
         with context.handle:
             wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
         next_housekeeping = 0.0
@@ -92,8 +92,8 @@ class LeanSpinner:
         taking = True
         while taking:
             taking = False
-            for handle, _, msg_type, callback in entries:
-                taken = handle.take_message(msg_type, False)
+            for handle, raw, msg_type, callback in entries:
+                taken = handle.take_message(msg_type, raw)
                 if taken is not None:
                     callback(taken[0])
                     taking = True
