@@ -62,7 +62,7 @@ class _Stamped:
 
 
 def point_time_ns(header_stamp, time_from_start):
-    """A point's time [ns]: header.stamp + time_from_start."""
+    """Return a point's time [ns]: header.stamp + time_from_start."""
     return ((header_stamp.sec + time_from_start.sec) * NS_PER_S
             + header_stamp.nanosec + time_from_start.nanosec)
 
@@ -143,7 +143,7 @@ def trajectory_rows(buffer):
 
 def joint_trajectory_bytes(stamp, joint_names, solution, effort, time_from_start):
     """
-    The serialized JointTrajectory of a batch solution: q, qd, qdd and ``effort`` per point.
+    Serialize the JointTrajectory of a batch solution: q, qd, qdd and ``effort`` per point.
 
     ``stamp`` (sec, nanosec) and ``time_from_start`` (N, 2) are copied.
     """

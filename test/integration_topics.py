@@ -146,5 +146,5 @@ class Integration:
 
 
 def rows_of(sol_field):
-    """(N, 4) array of a JointTrajectory's per-point field, e.g. ``rows_of([p.positions ...])``."""
+    """Stack per-point sequences (e.g. each point's ``positions``) into an (N, k) array."""
     return np.array([list(v) for v in sol_field])

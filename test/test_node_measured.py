@@ -132,7 +132,7 @@ def test_measured_inverse_condition_and_tracking_error(peer):
 
 
 def assert_measured_warns(peer, reason, names, position, velocity=()):
-    """A bad joint state: WARN naming ``reason``, no pose from it, commands still flow."""
+    """Check a bad joint state: WARN naming ``reason``, no pose from it, commands still flow."""
     mark = peer.status_mark()
     mark_pose = peer.integration.count('pose')
     send_joints(peer, names, position, velocity)
@@ -160,7 +160,7 @@ def test_bad_joint_states(peer):
     assert_measured_warns(peer, '4 names but 3 positions', JOINTS, q[:3])
     assert_measured_warns(peer, '4 names but 2 velocities', JOINTS, q, [0.0, 0.0])
     far = [q[0], 5.0, q[2], q[3]]
-    assert_measured_warns(peer, 'measured state:', JOINTS, far)
+    assert_measured_warns(peer, 'measured state: unreachable lengths: q1 = 5.0 m', JOINTS, far)
 
 
 def test_rate_limit(peer):

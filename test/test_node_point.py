@@ -38,7 +38,7 @@ def peer():
 
 
 def expected(row):
-    """The core's solve of a raw row as the node judges it (quaternion normalised)."""
+    """Solve a raw row as the node judges it (quaternion normalised)."""
     data = np.array(row, dtype=float)
     data[3:7] /= np.linalg.norm(data[3:7])
     return MODEL.solve(PlatformState.from_array(data), parts=False)
@@ -73,7 +73,7 @@ def assert_point_served(peer, row, **options):
 
 
 def assert_point_rejected(peer, msg_or_row, reason, **options):
-    """A bad point: ERROR naming ``reason``, no command from it, the next one served."""
+    """Check a bad point: ERROR naming ``reason``, no command from it, the next one served."""
     mark = peer.status_mark()
     if isinstance(msg_or_row, np.ndarray):
         stamp = send_point(peer, msg_or_row, **options)

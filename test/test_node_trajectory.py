@@ -70,11 +70,12 @@ def assert_matches_solve(out, rows, times, stamp_ns, effort='tau'):
                            ('accelerations', sol.qdd), ('effort', getattr(sol, effort))):
             np.testing.assert_allclose(getattr(point, name), want, rtol=1e-12, atol=1e-9,
                                        err_msg=f'point {k} {name}')
-        assert (point.time_from_start.sec, point.time_from_start.nanosec) == divmod(int(t), 10 ** 9)
+        tfs = point.time_from_start
+        assert (tfs.sec, tfs.nanosec) == divmod(int(t), 10 ** 9)
 
 
 def assert_rejected(peer, msg, reason):
-    """A bad trajectory: ERROR naming ``reason``, nothing published, streaming unaffected."""
+    """Check a bad trajectory: ERROR naming ``reason``, nothing published, streaming unaffected."""
     mark = peer.status_mark()
     converted, rejected = counters(peer)
     out_mark = peer.integration.count('trajectory')

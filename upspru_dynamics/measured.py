@@ -58,7 +58,7 @@ class MeasuredState:
         self._last = -math.inf
 
     def configure(self, model, max_rate):
-        """A parameter change; a new model forgets the last pose."""
+        """Take a parameter change; a new model forgets the last pose."""
         if model is not self.model:
             self.guess = None
         self.model = model

@@ -53,7 +53,7 @@ def judge_trajectory(model, rows, times_ns, config, max_points):
     if n > 1 and not (steps > 0).all():
         k = int(np.argmax(steps <= 0)) + 1
         return TrajectoryVerdict(error=f'point {k}: time_from_start {times_ns[k] * 1e-9:.9g} s '
-                                 f'is not after point {k - 1}\'s {times_ns[k - 1] * 1e-9:.9g} s')
+                                 f"is not after point {k - 1}'s {times_ns[k - 1] * 1e-9:.9g} s")
     first_bad = _first_unscreened(model, rows, config)
     solved = n if first_bad is None else first_bad
     while solved:
@@ -99,7 +99,7 @@ def _first_singular(model, rows, config):
 
 
 def _screen_reason(model, rows, k, config):
-    """The reason point k is rejected before solving, in the watchdog's words."""
+    """Say why point k is rejected before solving, in the watchdog's words."""
     row = rows[k].copy()
     reason = Watchdog(config).screen(row)
     if reason is None:

@@ -231,7 +231,7 @@ class Watchdog:
 
     def measured(self, problem=None, inverse_condition=math.nan, tracking_error=math.nan):
         """
-        A measured state taken: its measures, or ``problem`` (a WARN reason; None: fine).
+        Take a measured state: its measures, or ``problem`` (a WARN reason; None: fine).
 
         The problem shows at once if the level is OK, and as a WARN note with
         every setpoint while it lasts. True on a level change.
