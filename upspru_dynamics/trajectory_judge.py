@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .state import Column, field_of_column, PlatformState
+from .state import Column, PlatformState
 from .watchdog import Watchdog
 
 _PLANAR = [Column.X, Column.Y, Column.VX, Column.VY, Column.AX, Column.AY]
@@ -99,19 +99,18 @@ def _first_singular(model, rows, config):
 
 
 def _screen_reason(model, rows, k, config):
-    """Say why point k is rejected before solving, in the watchdog's words."""
+    """Say why point k is refused before its batch is solved: as the node says it of a setpoint."""
     row = rows[k].copy()
-    reason = Watchdog(config).screen(row)
+    watchdog = Watchdog(config)
+    reason = watchdog.screen(row)
     if reason is None:
-        big = np.abs(row) > model.max_magnitude
-        if big.any():
-            col = int(np.argmax(big))
-            reason = (f'{field_of_column(col)} is too large (|value| > '
-                      f'{model.max_magnitude:g}): {row[col]}')
+        try:
+            sol = model.solve(PlatformState.from_array(row), parts=False)
+        except ValueError as exc:       # beyond max_magnitude, or singular for the core
+            reason = str(exc)
         else:
-            det, icond = model.singularity(row[Column.POSITION], row[Column.ORIENTATION])
-            reason = (f'singular: inverse condition {icond:.4g} below error_threshold '
-                      f'{config.error_threshold:g} (det J = {det:.3g})')
+            watchdog.judge(sol.q, sol.qd, sol.tau, sol.det_jacobian, sol.inverse_condition)
+            reason = watchdog.reason
     return f'point {k}: {reason}'
 
 
