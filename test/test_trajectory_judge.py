@@ -34,7 +34,7 @@ def level_pose(z, yaw_deg):
 
 
 def watchdog_verdict(row):
-    """What the watchdog says of ``row`` as one setpoint: None (served) or its reason."""
+    """Judge ``row`` as one setpoint, as the node would: None (served) or the reason."""
     dog = Watchdog(CONFIG)
     data = row.copy()
     reason = dog.screen(data)
