@@ -10,6 +10,15 @@ subscriptions matched by stamp, one JointState published per set, no
 dynamics). Reported per target and ``qos.depth``: commands received /
 setpoints sent, latency publish -> command receipt p50 / p99 / max [ms], and
 the target's CPU time per setpoint [us].
+
+The integration suite (``--suites integration``, INTERFACE.md "Integration
+topics") drives one dynamics_node (``measured_state.max_rate`` 0) and prints:
+``setpoint/point`` against the three-topic path in the same process, phases
+alternated (CPU per setpoint, p50; aim <= 0.6 x the CPU); a 10,000-point
+``trajectory/platform`` published serialized until its ``trajectory/actuators``
+arrives (median and max over the repeats; aim <= 100 ms); ``joint_states`` at
+``--rate`` beside setpoints at ``--rate`` (commands and measured poses
+received / sent: nothing may be lost).
 """
 
 import argparse
@@ -189,6 +198,189 @@ class Driver:
         self.node.destroy_node()
 
 
+class IntegrationDriver(Driver):
+    """The Driver plus setpoint/point, trajectory/platform (raw) and joint_states."""
+
+    def __init__(self, namespace, depth, rows, q):
+        super().__init__(namespace, depth, rows)
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import (JointTrajectory, MultiDOFJointTrajectory,
+                                         MultiDOFJointTrajectoryPoint)
+        from geometry_msgs.msg import Transform, Twist
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        self.q = q
+        self.point = MultiDOFJointTrajectory()
+        self.point.header.frame_id = 'base'
+        self.point.joint_names = ['platform']
+        self.point.points = [MultiDOFJointTrajectoryPoint(
+            transforms=[Transform()], velocities=[Twist()], accelerations=[Twist()])]
+        self.joints = JointState(name=['act0', 'act1', 'act2', 'act3'],
+                                 position=[0.0] * 4, velocity=[0.0] * 4)
+        self.point_pub = self.node.create_publisher(MultiDOFJointTrajectory, 'setpoint/point',
+                                                    qos)
+        self.trajectory_pub = self.node.create_publisher(MultiDOFJointTrajectory,
+                                                         'trajectory/platform', qos)
+        self.joint_pub = self.node.create_publisher(JointState, 'joint_states', qos)
+        self.poses = []
+        self.trajectories = []
+        self.extra_subs = [
+            self.node.create_subscription(PoseStamped, 'platform/pose', self._on_pose, qos),
+            self.node.create_subscription(JointTrajectory, 'trajectory/actuators',
+                                          self._on_trajectory, qos, raw=True)]
+
+    def _on_pose(self, msg):
+        if self.recording:
+            self.poses.append(msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec)
+
+    def _on_trajectory(self, raw):
+        self.trajectories.append((time.time_ns(), len(raw)))
+
+    def matched(self, timeout=20.0):
+        end = time.monotonic() + timeout
+        pubs = self.pubs + [self.point_pub, self.trajectory_pub, self.joint_pub]
+        subs = [self.sub] + self.extra_subs
+        while time.monotonic() < end:
+            if all(p.get_subscription_count() for p in pubs) and \
+                    all(s.get_publisher_count() for s in subs):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def publish_points(self, rate, duration, record, joints=False):
+        """Like ``publish`` with one setpoint/point per setpoint (and a joint state each)."""
+        msg = self.point
+        point = msg.points[0]
+        tr, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
+        rows, q = self.rows, self.q
+        period = 1.0 / rate
+        count = int(round(rate * duration))
+        sent = []
+        self.recording = record
+        start = time.monotonic()
+        for i in range(count):
+            r = rows[i % len(rows)]
+            tr.translation.z = r[2]
+            o = tr.rotation
+            o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
+            vel.linear.z, vel.angular.x, vel.angular.y, vel.angular.z = r[9], r[10], r[11], r[12]
+            acc.linear.z, acc.angular.x, acc.angular.y, acc.angular.z = r[15], r[16], r[17], r[18]
+            stamp_ns = time.time_ns()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+            self.point_pub.publish(msg)
+            if joints:
+                self._publish_joints(i, stamp_ns)
+            if record:
+                sent.append(stamp_ns)
+            delay = start + (i + 1) * period - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        return sent
+
+    def _publish_joints(self, i, stamp_ns):
+        js = self.joints
+        js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
+        js.position = self.q[i % len(self.q)]
+        self.joint_pub.publish(js)
+
+
+def integration_suite(args, prefix, rows):
+    """setpoint/point vs three topics, a 10,000-point trajectory, joint_states beside."""
+    import statistics
+    from rclpy.serialization import serialize_message
+    from upspru_dynamics import PlatformState, RobotModel
+    sys.path.insert(0, str(REPO / 'test'))
+    from integration_topics import trajectory_msg
+    model = RobotModel.default()
+    full = np.zeros((len(rows), 31))
+    full[:, :19] = rows
+    q = model.solve_batch(PlatformState.from_array(full), parts=False).q.tolist()
+    ns = '/bench_integration'
+    env = harness.ros_env(DOMAIN, prefix)
+    env['UPSPRU_EXECUTOR'] = args.executor
+    params = Path(args.workdir) / 'node_integration.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    measured_state:\n      max_rate: 0.0\n')
+    proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
+                                '--params-file', params, '-r', f'__ns:={ns}'], env=env)
+    driver = IntegrationDriver(ns, 10, rows, q)
+    phases = {'three topics': [], 'setpoint/point': []}
+    try:
+        if not driver.matched():
+            raise RuntimeError(f'node not matched:\n{proc.output()}')
+        driver.publish(args.rate, args.warmup, record=False)
+        driver.publish_points(args.rate, args.warmup, record=False)
+        half = args.integration_duration / 2
+        for name in ['three topics', 'setpoint/point'] * 2:
+            time.sleep(0.3)
+            driver.received = []
+            cpu0 = cpu_seconds(proc.proc.pid)
+            send = driver.publish if name == 'three topics' else driver.publish_points
+            sent = send(args.rate, half, record=True)
+            time.sleep(0.5)
+            cpu1 = cpu_seconds(proc.proc.pid)
+            driver.recording = False
+            sent_set = set(sent)
+            lat = [(r - s) * 1e-6 for s, r in driver.received if s in sent_set]
+            phases[name].append((len(sent), lat, cpu1 - cpu0))
+        print(f'integration: one dynamics_node, {args.rate:g} Hz, 2 x {half:g} s per path, '
+              'alternated', flush=True)
+        summary = {}
+        for name, runs in phases.items():
+            sent = sum(r[0] for r in runs)
+            lat = np.concatenate([r[1] for r in runs])
+            cpu = sum(r[2] for r in runs) / max(sent, 1) * 1e6
+            summary[name] = (cpu, np.percentile(lat, 50))
+            print(f'  {name:>15}: received {lat.size:>6} / sent {sent:>6}  latency p50 '
+                  f'{np.percentile(lat, 50):7.3f} ms  p99 {np.percentile(lat, 99):8.3f} ms  '
+                  f'cpu {cpu:6.1f} us/setpoint', flush=True)
+        (c3, p3), (c1, p1) = summary['three topics'], summary['setpoint/point']
+        print(f'  setpoint/point: {c1 / c3:.2f} x the CPU ({"<=" if c1 / c3 <= 0.6 else ">"} '
+              f'0.6), p50 {p1 / p3:.2f} x ({"<" if p1 < p3 else ">="} 1)', flush=True)
+
+        # A 10,000-point trajectory, serialized once, published raw; repeated.
+        times = np.linspace(0.0, 10.0, args.trajectory_points)
+        traj = trajectory_msg(full[np.arange(args.trajectory_points) % len(full)],
+                              np.round(times * 1e9).astype(np.int64))
+        data = serialize_message(traj)
+        latencies = []
+        for _ in range(args.trajectory_repeats):
+            driver.trajectories = []
+            t0 = time.time_ns()
+            driver.trajectory_pub.publish(data)
+            end = time.monotonic() + 10.0
+            while not driver.trajectories and time.monotonic() < end:
+                time.sleep(0.001)
+            if driver.trajectories:
+                latencies.append((driver.trajectories[0][0] - t0) * 1e-6)
+            time.sleep(0.2)
+        med = statistics.median(latencies) if latencies else float('nan')
+        print(f'  trajectory of {args.trajectory_points} points ({len(data) / 1e6:.2f} MB in): '
+              f'{len(latencies)} / {args.trajectory_repeats} converted, publish -> '
+              f'trajectory/actuators received median {med:.1f} ms, max '
+              f'{max(latencies, default=float("nan")):.1f} ms ({"<=" if med <= 100 else ">"} '
+              '100 ms)', flush=True)
+
+        # joint_states at rate beside setpoints at rate.
+        time.sleep(0.3)
+        driver.received, driver.poses = [], []
+        sent = driver.publish_points(args.rate, args.integration_duration / 2, record=True,
+                                     joints=True)
+        time.sleep(1.0)
+        driver.recording = False
+        sent_set = set(sent)
+        commands = sum(1 for s, _ in driver.received if s in sent_set)
+        poses = sum(1 for s in driver.poses if s in sent_set)
+        print(f'  joint_states at {args.rate:g} Hz beside setpoint/point at {args.rate:g} Hz: '
+              f'commands {commands} / {len(sent)}, platform/pose {poses} / {len(sent)} '
+              f'({"nothing lost" if commands == poses == len(sent) else "LOST SOME"})',
+              flush=True)
+    finally:
+        driver.close()
+        proc.stop()
+
+
 def cpu_seconds(pid):
     """Return utime + stime of a process [s], from /proc."""
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
@@ -248,6 +440,13 @@ def main():
                         choices=['lean', 'single', 'multi', 'events'],
                         help='executor of the node and the relay')
     parser.add_argument('--workdir', default='/tmp')
+    parser.add_argument('--suites', nargs='+', default=['relay', 'integration'],
+                        choices=['relay', 'integration'],
+                        help='relay: node vs bare relay; integration: the integration topics')
+    parser.add_argument('--integration-duration', type=float, default=20.0,
+                        help='measured seconds per path of the point / three-topic comparison')
+    parser.add_argument('--trajectory-points', type=int, default=10000)
+    parser.add_argument('--trajectory-repeats', type=int, default=11)
     args, _ = parser.parse_known_args()
     if args.mode == 'relay':
         return relay_main(args.depth, args.executor)
@@ -257,6 +456,11 @@ def main():
     prefix = harness.install_prefix()
     print(f'driving at {args.rate:g} Hz for {args.duration:g} s per run, reliable QoS, '
           f'executor {args.executor}, {os.cpu_count()} CPUs', flush=True)
+    if 'integration' in args.suites:
+        integration_suite(args, prefix, rows)
+        print()
+    if 'relay' not in args.suites:
+        return 0
     results = []
     for depth in args.depths:
         for target in args.targets:

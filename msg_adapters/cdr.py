@@ -201,6 +201,63 @@ def _store_point(out, k, seqs, tfs, buf):
     out.time_from_start[k] = tfs
 
 
+_D7 = struct.Struct('<7d')
+_D6 = struct.Struct('<6d')
+
+
+def read_single_point(buffer):
+    """
+    Read a serialized MultiDOFJointTrajectory expected to hold one point, without numpy.
+
+    Returns ``(stamp, frame_id, points, counts, values, time_from_start)``:
+    ``points`` the number of points, and for the first point (if any) ``counts``
+    (transforms, velocities, accelerations) and ``values``: 19 floats as in
+    ``MultiDOFPoints.values`` (its first transform, velocity, acceleration; 0
+    for an empty list); ``time_from_start`` (sec, nanosec). CdrError if malformed.
+    """
+    buf = buffer
+    size = len(buf)
+    try:
+        if buf[0] != 0 or buf[1] != 1:
+            raise CdrError(f'not little-endian CDR (encapsulation {bytes(buf[:4]).hex()})')
+        sec, nanosec = _TIME.unpack_from(buf, 4)
+        length = _U32.unpack_from(buf, 12)[0]
+        if length == 0 or 16 + length > size:
+            raise CdrError('bad string in message')
+        frame_id = bytes(buf[16:15 + length]).decode('utf-8', 'replace')
+        off = 16 + length
+        off += (-(off - _BASE)) % 4
+        names = _U32.unpack_from(buf, off)[0]
+        off += 4
+        for _ in range(min(names, size)):
+            off += (-(off - _BASE)) % 4
+            off += 4 + _U32.unpack_from(buf, off)[0]
+        off += (-(off - _BASE)) % 4
+        points = _U32.unpack_from(buf, off)[0]
+        off += 4
+        if not points:
+            return (sec, nanosec), frame_id, 0, (0, 0, 0), None, (0, 0)
+        values = [0.0] * 19
+        counts = []
+        for lo, codec in ((0, _D7), (7, _D6), (13, _D6)):
+            off += (-(off - _BASE)) % 4
+            count = _U32.unpack_from(buf, off)[0]
+            off += 4
+            counts.append(count)
+            if count:
+                off += (-(off - _BASE)) % 8
+                if count == 1:
+                    values[lo:lo + codec.size // 8] = codec.unpack_from(buf, off)
+                off += codec.size * count
+        off += (-(off - _BASE)) % 4
+        tfs = _TIME.unpack_from(buf, off)
+        if off + 8 > size:
+            raise CdrError('message truncated')
+    except (struct.error, IndexError):
+        raise CdrError('message truncated') from None
+    return (sec, nanosec), frame_id, points, tuple(counts), values, tfs
+
+
 # ------------------------------------------------------------------- writing
 def _write_string(parts, offset, text):
     data = text.encode() + b'\x00'
@@ -266,4 +323,5 @@ def write_joint_trajectory(stamp, frame_id, joint_names, columns, time_from_star
     return out.tobytes()
 
 
-__all__ = ['CdrError', 'MultiDOFPoints', 'read_multi_dof_trajectory', 'write_joint_trajectory']
+__all__ = ['CdrError', 'MultiDOFPoints', 'read_multi_dof_trajectory', 'read_single_point',
+           'write_joint_trajectory']

@@ -1,9 +1,11 @@
 """
 The integration topics' messages <-> the core's arrays (INTERFACE.md, "Integration topics").
 
-- ``point_setpoint``: a one-point MultiDOFJointTrajectory (``setpoint/point``)
-  as the pose, twist and accel of a setpoint (objects with the attribute paths
-  of PoseStamped, TwistStamped, AccelStamped), so it is served as a set is.
+- ``point_setpoint``: a serialized one-point MultiDOFJointTrajectory
+  (``setpoint/point``) as the pose, twist and accel of a setpoint (objects
+  with the attribute paths of PoseStamped, TwistStamped, AccelStamped), so it
+  is served as a set is; read with struct (rclpy's deserialization of it costs
+  about as much as the node's solve).
 - ``trajectory_rows``: the points of a serialized platform trajectory
   (``cdr.read_multi_dof_trajectory``) as state rows (N, 31) and times [ns].
 - ``joint_trajectory_bytes``: the actuators' trajectory, serialized.
@@ -43,11 +45,17 @@ class _Header:
         self.frame_id, self.stamp = frame_id, stamp
 
 
-class _Pose:
-    __slots__ = ('position', 'orientation')
+class _Vector:
+    """x, y, z (and w): what setpoint_into reads of a Vector3, Point or Quaternion."""
 
-    def __init__(self, transform):
-        self.position, self.orientation = transform.translation, transform.rotation
+    __slots__ = ('x', 'y', 'z', 'w')
+
+    def __init__(self, x, y, z, w=0.0):
+        self.x, self.y, self.z, self.w = x, y, z, w
+
+
+class _Pair:
+    __slots__ = ('position', 'orientation', 'linear', 'angular')
 
 
 class _Stamped:
@@ -61,36 +69,62 @@ class _Stamped:
             setattr(self, name, value)
 
 
-def point_time_ns(header_stamp, time_from_start):
-    """Return a point's time [ns]: header.stamp + time_from_start."""
-    return ((header_stamp.sec + time_from_start.sec) * NS_PER_S
-            + header_stamp.nanosec + time_from_start.nanosec)
+def _pose(v):
+    pair = _Pair()
+    pair.position, pair.orientation = _Vector(v[0], v[1], v[2]), _Vector(v[3], v[4], v[5], v[6])
+    return pair
 
 
-def point_setpoint(msg):
+def _twist(v, lo):
+    pair = _Pair()
+    pair.linear = _Vector(v[lo], v[lo + 1], v[lo + 2])
+    pair.angular = _Vector(v[lo + 3], v[lo + 4], v[lo + 5])
+    return pair
+
+
+def point_time_ns(stamp, time_from_start):
+    """Return a point's time [ns]: header.stamp + time_from_start, each (sec, nanosec)."""
+    return (stamp[0] + time_from_start[0]) * NS_PER_S + stamp[1] + time_from_start[1]
+
+
+class PointError(ValueError):
+    """A setpoint/point that is not one; ``stamp``: its time as far as it could be read."""
+
+    def __init__(self, reason, stamp):
+        super().__init__(reason)
+        self.stamp = stamp
+
+
+def point_setpoint(buffer):
     """
-    (pose, twist, accel) of a single-point MultiDOFJointTrajectory; twist / accel None: zero.
+    (pose, twist, accel) of a serialized single-point MultiDOFJointTrajectory.
 
-    Each shares one header: ``frame_id`` the trajectory's, ``stamp`` its
-    header.stamp + the point's time_from_start. ValueError if the message does
-    not hold exactly one point with one transform and at most one velocity and
-    acceleration, or if that time is before 0.
+    Objects with the attribute paths of PoseStamped, TwistStamped and
+    AccelStamped (twist / accel None: an empty list, zero), sharing one header:
+    ``frame_id`` the trajectory's, ``stamp`` its header.stamp + the point's
+    time_from_start. ``PointError`` if the message does not hold exactly one
+    point with one transform and at most one velocity and acceleration, if
+    that time is before 0, or if the bytes are no such message.
     """
-    points = msg.points
-    if len(points) != 1:
-        raise ValueError(f'setpoint/point has {len(points)} points; exactly 1 allowed')
-    point = points[0]
-    _check_point_lists(len(point.transforms), len(point.velocities),
-                       len(point.accelerations), 'setpoint/point')
-    stamp = point_time_ns(msg.header.stamp, point.time_from_start)
-    if stamp < 0:
-        raise ValueError(f'setpoint/point time {stamp / NS_PER_S:.9g} s '
-                         '(header.stamp + time_from_start) is before 0')
-    header = _Header(msg.header.frame_id, _Stamp(*divmod(stamp, NS_PER_S)))
-    velocities, accelerations = point.velocities, point.accelerations
-    return (_Stamped(header, pose=_Pose(point.transforms[0])),
-            _Stamped(header, twist=velocities[0]) if velocities else None,
-            _Stamped(header, accel=accelerations[0]) if accelerations else None)
+    try:
+        stamp, frame_id, points, counts, values, tfs = cdr.read_single_point(buffer)
+    except cdr.CdrError as exc:
+        raise PointError(f'setpoint/point: {exc}', _Stamp(0, 0)) from None
+    time_ns = point_time_ns(stamp, tfs)
+    when = _Stamp(*divmod(max(time_ns, 0), NS_PER_S))
+    try:
+        if points != 1:
+            raise ValueError(f'setpoint/point has {points} points; exactly 1 allowed')
+        _check_point_lists(*counts, 'setpoint/point')
+        if time_ns < 0:
+            raise ValueError(f'setpoint/point time {time_ns / NS_PER_S:.9g} s '
+                             '(header.stamp + time_from_start) is before 0')
+    except ValueError as exc:
+        raise PointError(str(exc), when) from None
+    header = _Header(frame_id, when)
+    return (_Stamped(header, pose=_pose(values)),
+            _Stamped(header, twist=_twist(values, 7)) if counts[1] else None,
+            _Stamped(header, accel=_twist(values, 13)) if counts[2] else None)
 
 
 def _check_point_lists(transforms, velocities, accelerations, where):
@@ -218,4 +252,4 @@ def fill_effort_command(msg, effort):
 
 __all__ = ['joint_positions', 'joint_trajectory_bytes', 'fill_effort_command', 'fill_pose',
            'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_setpoint',
-           'point_time_ns', 'trajectory_rows']
+           'point_time_ns', 'PointError', 'trajectory_rows']

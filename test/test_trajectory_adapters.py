@@ -9,7 +9,7 @@ corrupted bytes (which must raise ``CdrError``, nothing else).
 import math
 
 from geometry_msgs.msg import Transform, Twist
-from msg_adapters import cdr
+from msg_adapters import cdr, setpoint_into
 from msg_adapters import trajectory as adapt
 import numpy as np
 import pytest
@@ -136,27 +136,38 @@ def test_trajectory_rows_and_structure_reasons():
 
 
 def test_point_setpoint_views():
-    msg = multi_dof([(1, 1, 1)])
+    msg = multi_dof([(1, 1, 1)], frame='bas')
     msg.header.stamp.sec, msg.header.stamp.nanosec = 10, 600_000_000
     msg.points[0].time_from_start.sec, msg.points[0].time_from_start.nanosec = 1, 500_000_000
-    pose, twist, accel = adapt.point_setpoint(msg)
+    pose, twist, accel = adapt.point_setpoint(serialize_message(msg))
     assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == (12, 100_000_000)
-    assert pose.header.frame_id == twist.header.frame_id == accel.header.frame_id == 'base'
-    point = msg.points[0]
-    assert pose.pose.position is point.transforms[0].translation
-    assert pose.pose.orientation is point.transforms[0].rotation
-    assert twist.twist is point.velocities[0] and accel.accel is point.accelerations[0]
-    pose, twist, accel = adapt.point_setpoint(multi_dof([(1, 0, 0)]))
+    assert pose.header.frame_id == twist.header.frame_id == accel.header.frame_id == 'bas'
+    row = np.zeros(31)
+    setpoint_into(pose, twist, accel, row)
+    np.testing.assert_array_equal(row[:19], expected_values(msg)[0])
+    pose, twist, accel = adapt.point_setpoint(serialize_message(multi_dof([(1, 0, 0)])))
     assert twist is None and accel is None
+    for names in ([], ['a'], ['ab', 'abcde', 'abc']):          # every string phase
+        msg = multi_dof([(1, 1, 0)], names=names)
+        pose, twist, accel = adapt.point_setpoint(serialize_message(msg))
+        setpoint_into(pose, twist, accel, row)
+        np.testing.assert_array_equal(row[:19], expected_values(msg)[0])
     for shapes, reason in (([], 'has 0 points'), ([(1, 1, 1)] * 2, 'has 2 points'),
-                           ([(0, 1, 1)], '0 transforms'), ([(1, 2, 0)], '2 velocities')):
-        with pytest.raises(ValueError, match=reason):
-            adapt.point_setpoint(multi_dof(shapes))
+                           ([(0, 1, 1)], '0 transforms'), ([(1, 2, 0)], '2 velocities'),
+                           ([(2, 0, 0)], '2 transforms'), ([(1, 0, 3)], '3 accelerations')):
+        with pytest.raises(adapt.PointError, match=reason) as err:
+            adapt.point_setpoint(serialize_message(multi_dof(shapes)))
+        assert (err.value.stamp.sec, err.value.stamp.nanosec) == \
+            ((15 if shapes else 17), 999_999_999)
     early = multi_dof([(1, 1, 1)])
     early.header.stamp.sec = 0
     early.points[0].time_from_start.sec = -1
-    with pytest.raises(ValueError, match='before 0'):
-        adapt.point_setpoint(early)
+    with pytest.raises(adapt.PointError, match='before 0'):
+        adapt.point_setpoint(serialize_message(early))
+    data = serialize_message(multi_dof([(1, 1, 1)]))
+    for cut in range(len(data) - 1):
+        with pytest.raises(adapt.PointError):
+            adapt.point_setpoint(data[:cut])
 
 
 def joint_state(names, position, velocity=()):

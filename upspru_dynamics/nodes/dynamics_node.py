@@ -136,11 +136,12 @@ class DynamicsNode(Node):
                 (TwistStamped, 'setpoint/twist', self._on_twist),
                 (AccelStamped, 'setpoint/accel', self._on_accel),
                 (PoseStamped, 'setpoint/pose', self._on_pose),
-                (MultiDOFJointTrajectory, 'setpoint/point', self._on_point),
                 (JointState, 'joint_states', self._on_joint_states))]
-        self.realtime_subscriptions.append(self.create_subscription(   # taken serialized
-            MultiDOFJointTrajectory, 'trajectory/platform', self._on_trajectory, qos,
-            callback_group=group, raw=True))
+        self.realtime_subscriptions[4:4] = [      # taken serialized (msg_adapters.cdr)
+            self.create_subscription(MultiDOFJointTrajectory, topic, callback, qos,
+                                     callback_group=group, raw=True)
+            for topic, callback in (('setpoint/point', self._on_point),
+                                    ('trajectory/platform', self._on_trajectory))]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -266,12 +267,12 @@ class DynamicsNode(Node):
         adapt.wrench_into(msg, self._data)
         self._wrench_frame = msg.header.frame_id
 
-    def _on_point(self, msg):
-        """setpoint/point: one message, served at once as a pose / twist / accel set is."""
+    def _on_point(self, raw):
+        """setpoint/point (serialized): served at once as a pose / twist / accel set is."""
         try:
-            pose, twist, accel = adapt_traj.point_setpoint(msg)
-        except ValueError as exc:
-            self._rejected(msg.header.stamp, str(exc), time.monotonic())
+            pose, twist, accel = adapt_traj.point_setpoint(raw)
+        except adapt_traj.PointError as exc:
+            self._rejected(exc.stamp, str(exc), time.monotonic())
             return
         self._serve(pose, twist, accel, ())
 
