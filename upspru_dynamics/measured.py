@@ -81,9 +81,10 @@ class MeasuredState:
         kinematics saying why no pose was found.
         """
         state = self.model.forward_kinematics(q, qd, guess=self.guess)
-        self.guess = np.array(state.orientation, dtype=float)
-        icond = self.model.singularity(state.position, state.orientation)[1]
-        return state, icond
+        self.guess = state.orientation.copy()
+        # The one-state solve (Python floats) gives the inverse condition in ~1/4 of the
+        # time singularity() takes on arrays of one.
+        return state, self.model.solve(state, parts=False).inverse_condition
 
     def tracking_error(self, stamp_ns, q):
         """max_i |q_i - q_i commanded| for the command nearest ``stamp_ns``; NaN if none yet."""
