@@ -161,14 +161,8 @@ class Driver:
     def publish(self, rate, duration, record):
         """Publish for ``duration`` s at ``rate``; the stamps sent (when recording)."""
         pose, twist, accel = self.msgs
-        rows = self.rows
-        period = 1.0 / rate
-        count = int(round(rate * duration))
-        sent = []
-        self.recording = record
-        start = time.monotonic()
-        for i in range(count):
-            r = rows[i % len(rows)]
+
+        def send(r, stamp_ns):
             p, o = pose.pose.position, pose.pose.orientation
             p.z = r[2]
             o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
@@ -176,7 +170,6 @@ class Driver:
             v.z, w.x, w.y, w.z = r[9], r[10], r[11], r[12]
             a, e = accel.accel.linear, accel.accel.angular
             a.z, e.x, e.y, e.z = r[15], r[16], r[17], r[18]
-            stamp_ns = time.time_ns()
             sec, nsec = divmod(stamp_ns, NS_PER_S)
             for msg in self.msgs:
                 msg.header.stamp.sec = sec
@@ -184,6 +177,19 @@ class Driver:
             self.pubs[0].publish(pose)
             self.pubs[1].publish(twist)
             self.pubs[2].publish(accel)
+        return self.paced(rate, duration, record, send)
+
+    def paced(self, rate, duration, record, send):
+        """Call ``send(row, stamp_ns)`` at ``rate`` for ``duration`` s; the stamps (recording)."""
+        rows = self.rows
+        period = 1.0 / rate
+        count = int(round(rate * duration))
+        sent = []
+        self.recording = record
+        start = time.monotonic()
+        for i in range(count):
+            stamp_ns = time.time_ns()
+            send(rows[i % len(rows)], stamp_ns)
             if record:
                 sent.append(stamp_ns)
             delay = start + (i + 1) * period - time.monotonic()
@@ -254,36 +260,22 @@ class IntegrationDriver(Driver):
         msg = self.point
         point = msg.points[0]
         tr, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
-        rows, q = self.rows, self.q
-        period = 1.0 / rate
-        count = int(round(rate * duration))
-        sent = []
-        self.recording = record
-        start = time.monotonic()
-        for i in range(count):
-            r = rows[i % len(rows)]
+        q = iter(self.q * (int(rate * duration) // len(self.q) + 1))
+
+        def send(r, stamp_ns):
             tr.translation.z = r[2]
             o = tr.rotation
             o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
             vel.linear.z, vel.angular.x, vel.angular.y, vel.angular.z = r[9], r[10], r[11], r[12]
             acc.linear.z, acc.angular.x, acc.angular.y, acc.angular.z = r[15], r[16], r[17], r[18]
-            stamp_ns = time.time_ns()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
             self.point_pub.publish(msg)
             if joints:
-                self._publish_joints(i, stamp_ns)
-            if record:
-                sent.append(stamp_ns)
-            delay = start + (i + 1) * period - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-        return sent
-
-    def _publish_joints(self, i, stamp_ns):
-        js = self.joints
-        js.header.stamp.sec, js.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
-        js.position = self.q[i % len(self.q)]
-        self.joint_pub.publish(js)
+                js = self.joints
+                js.header.stamp = msg.header.stamp
+                js.position = next(q)
+                self.joint_pub.publish(js)
+        return self.paced(rate, duration, record, send)
 
 
 def integration_suite(args, prefix, rows):

@@ -4,16 +4,31 @@ The integration topics for topic-level tests, beside a ``harness.Peer``.
 ``Integration(peer)`` adds to the peer's node publishers of ``setpoint/point``,
 ``trajectory/platform`` and ``joint_states`` and recorders of
 ``trajectory/actuators``, ``actuator/effort_command``, ``platform/pose`` and
-``platform/twist``. ``point_msg``, ``trajectory_msg`` and ``joint_state_msg``
-build the messages from state rows (31,) and actuator positions.
+``platform/twist``; ``node_peer`` starts dynamics_node and yields such a peer.
+``point_msg``, ``trajectory_msg`` and ``joint_state_msg`` build the messages
+from state rows (31,) and actuator positions.
 """
 
+from contextlib import contextmanager
 import threading
 import time
 
-import numpy as np
+from upspru_dynamics.nodes import harness
 
 NS = 1_000_000_000
+
+
+@contextmanager
+def node_peer(domain_id, namespace, *ros_args):
+    """Start dynamics_node in ``namespace`` (more ``ros_args``); yield its matched peer."""
+    prefix = harness.install_prefix()
+    proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
+                                '-r', f'__ns:={namespace}', *ros_args],
+                               env=harness.ros_env(domain_id, prefix))
+    with harness.peer_of(proc, domain_id, namespace) as peer:
+        peer.integration = Integration(peer)
+        assert peer.integration.matched(), proc.output()
+        yield peer
 
 
 def _stamp(msg_stamp, stamp_ns):
@@ -143,8 +158,3 @@ class Integration:
         """Wait ``quiet`` s; True if nothing of ``key`` arrived from index ``start``."""
         time.sleep(quiet)
         return self.count(key) == start
-
-
-def rows_of(sol_field):
-    """Stack per-point sequences (e.g. each point's ``positions``) into an (N, k) array."""
-    return np.array([list(v) for v in sol_field])

@@ -10,7 +10,7 @@ import itertools
 import math
 import time
 
-from integration_topics import Integration, joint_state_msg
+from integration_topics import joint_state_msg, node_peer
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
@@ -27,14 +27,7 @@ _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
 @pytest.fixture(scope='module')
 def peer():
-    prefix = harness.install_prefix()
-    exe = harness.executable(prefix, 'dynamics_node')
-    proc = harness.NodeProcess([exe, '--ros-args', '-r', f'__ns:={NS}',
-                                '-p', 'measured_state.max_rate:=0.0'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    with harness.peer_of(proc, DOMAIN, NS) as client:
-        client.integration = Integration(client)
-        assert client.integration.matched(), proc.output()
+    with node_peer(DOMAIN, NS, '-p', 'measured_state.max_rate:=0.0') as client:
         yield client
 
 

@@ -10,7 +10,7 @@ import itertools
 import math
 import time
 
-from integration_topics import Integration, point_msg
+from integration_topics import node_peer, point_msg
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
@@ -26,14 +26,7 @@ _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
 @pytest.fixture(scope='module')
 def peer():
-    prefix = harness.install_prefix()
-    exe = harness.executable(prefix, 'dynamics_node')
-    proc = harness.NodeProcess([exe, '--ros-args', '-r', f'__ns:={NS}',
-                                '-p', 'publish_effort_command:=true'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    with harness.peer_of(proc, DOMAIN, NS) as client:
-        client.integration = Integration(client)
-        assert client.integration.matched(), proc.output()
+    with node_peer(DOMAIN, NS, '-p', 'publish_effort_command:=true') as client:
         yield client
 
 

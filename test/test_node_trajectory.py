@@ -12,7 +12,7 @@ import itertools
 import math
 import time
 
-from integration_topics import Integration, trajectory_msg
+from integration_topics import node_peer, trajectory_msg
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
@@ -28,13 +28,7 @@ _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
 @pytest.fixture(scope='module')
 def peer():
-    prefix = harness.install_prefix()
-    exe = harness.executable(prefix, 'dynamics_node')
-    proc = harness.NodeProcess([exe, '--ros-args', '-r', f'__ns:={NS}'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    with harness.peer_of(proc, DOMAIN, NS) as client:
-        client.integration = Integration(client)
-        assert client.integration.matched(), proc.output()
+    with node_peer(DOMAIN, NS) as client:
         yield client
 
 
