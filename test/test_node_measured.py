@@ -156,6 +156,17 @@ def test_bad_joint_states(peer):
     assert_measured_warns(peer, 'measured state: unreachable lengths: q1 = 5.0 m', JOINTS, far)
 
 
+def test_a_near_singular_measured_pose_warns_and_is_published(peer):
+    row = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.007))
+    mark = peer.status_mark()
+    pose, _, stamp = measure(peer, row, velocities=False)
+    assert_pose(pose, row, stamp)
+    status = peer.wait_status(lambda s: 'measured pose near singular' in s.message, start=mark)
+    assert status is not None and harness.level(status) == 1
+    pose, _, stamp = measure(peer, ROWS[10])
+    assert_pose(pose, ROWS[10], stamp)
+
+
 def test_rate_limit(peer):
     client = harness.ParameterClient(peer, NS)
     client.set_ok('measured_state.max_rate', 2.0)

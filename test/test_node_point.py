@@ -186,6 +186,25 @@ def test_effort_command_off(peer):
     assert_point_served(peer, ROWS[7])
 
 
+def test_zero_effort_answers_a_bad_point_like_a_bad_set(peer):
+    client = harness.ParameterClient(peer, NS)
+    last = assert_point_served(peer, ROWS[15])
+    client.set_ok('on_error', 'zero_effort')
+    try:
+        mark = peer.integration.count('effort')
+        row = ROWS[16].copy()
+        row[0] = 0.01                                  # x motion: ERROR
+        stamp = send_point(peer, row)
+        cmd = peer.wait_command(stamp)
+        assert cmd is not None, 'zero_effort sent nothing'
+        np.testing.assert_array_equal(cmd.position, last.position)
+        assert list(cmd.velocity) == [0.0] * 4 and list(cmd.effort) == [0.0] * 4
+        efforts = peer.integration.wait('effort', mark)
+        assert list(efforts[-1].data) == [0.0] * 4
+    finally:
+        client.set_ok('on_error', 'hold')
+
+
 def test_never_a_non_finite_command(peer):
     assert peer.command_log and peer.proc.alive()
     for cmd in peer.command_log:

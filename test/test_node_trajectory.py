@@ -133,11 +133,12 @@ def bad(rows, times, k, column, value):
     return trajectory_msg(rows, times)
 
 
-@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf])
-def test_non_finite_anywhere_names_the_point(peer, value):
+@pytest.mark.parametrize('column', list(range(19)))
+def test_non_finite_anywhere_names_the_point(peer, column):
     rows, times = rows_and_times(20)
-    for k, column in ((0, 2), (7, 5), (13, 10), (19, 18)):
-        assert_rejected(peer, bad(rows, times, k, column, value), f'point {k}: non-finite')
+    value = (math.nan, math.inf, -math.inf)[column % 3]
+    k = (0, 7, 19)[column % 3]
+    assert_rejected(peer, bad(rows, times, k, column, value), f'point {k}: non-finite')
 
 
 def test_wrong_frame(peer):
