@@ -110,7 +110,7 @@ def relay_main(depth, executor_kind):
 class Driver:
     """Publishes setpoints at a fixed rate and records the commands' latencies."""
 
-    def __init__(self, namespace, depth, rows):
+    def __init__(self, namespace, depth, rows, receive_depth=None):
         import rclpy
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
@@ -127,8 +127,11 @@ class Driver:
             msg.header.frame_id = 'base'
         self.pubs = [self.node.create_publisher(type(m), f'setpoint/{t}', qos)
                      for m, t in zip(self.msgs, ('pose', 'twist', 'accel'))]
+        received = qos if receive_depth is None else QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=receive_depth,
+            reliability=ReliabilityPolicy.RELIABLE)
         self.sub = self.node.create_subscription(JointState, 'actuator/command',
-                                                 self._on_command, qos)
+                                                 self._on_command, received)
         self.received = []
         self.recording = False
         self.executor = make_executor('single', self.context)
@@ -208,7 +211,8 @@ class IntegrationDriver(Driver):
     """The Driver plus setpoint/point, trajectory/platform (raw) and joint_states."""
 
     def __init__(self, namespace, depth, rows, q):
-        super().__init__(namespace, depth, rows)
+        # What this driver receives is kept deep: a loss counted is the node's, not ours.
+        super().__init__(namespace, depth, rows, receive_depth=1000)
         from geometry_msgs.msg import PoseStamped
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
@@ -217,6 +221,8 @@ class IntegrationDriver(Driver):
         from geometry_msgs.msg import Transform, Twist
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE)
         self.q = q
         self.point = MultiDOFJointTrajectory()
         self.point.header.frame_id = 'base'
@@ -233,7 +239,7 @@ class IntegrationDriver(Driver):
         self.poses = []
         self.trajectories = []
         self.extra_subs = [
-            self.node.create_subscription(PoseStamped, 'platform/pose', self._on_pose, qos),
+            self.node.create_subscription(PoseStamped, 'platform/pose', self._on_pose, deep),
             self.node.create_subscription(JointTrajectory, 'trajectory/actuators',
                                           self._on_trajectory, qos, raw=True)]
 
