@@ -169,6 +169,8 @@ def test_a_near_singular_measured_pose_warns_and_is_published(peer):
 
 def test_rate_limit(peer):
     client = harness.ParameterClient(peer, NS)
+    refused = client.try_set('measured_state.max_rate', -1.0)
+    assert not refused.successful and 'measured_state.max_rate' in refused.reason
     client.set_ok('measured_state.max_rate', 2.0)
     try:
         time.sleep(0.6)

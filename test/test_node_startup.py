@@ -44,6 +44,9 @@ def run_with(prefix, tmp_path, params, timeout=20.0):
     ({'base_frame': ''}, 'base_frame'),
     ({'qos': {'depth': 0}}, 'qos.depth'),
     ({'qos': {'reliability': 'sometimes'}}, 'qos.reliability'),
+    ({'publish_effort_command': 'yes'}, 'publish_effort_command'),
+    ({'max_trajectory_points': 0}, 'max_trajectory_points'),
+    ({'measured_state': {'max_rate': -1.0}}, 'measured_state.max_rate'),
 ])
 def test_invalid_parameter_exits_non_zero_naming_it(prefix, tmp_path, params, name):
     code, output = run_with(prefix, tmp_path, params)
