@@ -117,8 +117,8 @@ def read_multi_dof_trajectory(buffer):
     out = MultiDOFPoints()
     sec, nanosec, out.frame_id = _header(reader)
     out.stamp = (sec, nanosec)
-    out.joint_names = [reader.string() for _ in range(_bounded(reader.u32(), reader))]
-    n = _bounded(reader.u32(), reader)
+    out.joint_names = [reader.string() for _ in range(_bounded(reader.u32(), reader, 5))]
+    n = _bounded(reader.u32(), reader, _MIN_POINT)
     out.counts = np.zeros((n, 3), dtype=np.int64)
     out.values = np.zeros((n, 19))
     out.time_from_start = np.zeros((n, 2), dtype=np.int64)
@@ -128,9 +128,14 @@ def read_multi_dof_trajectory(buffer):
     return out
 
 
-def _bounded(count, reader):
-    if count > len(reader.buf):
-        raise CdrError('bad sequence count in message')
+#: Fewest bytes a MultiDOFJointTrajectoryPoint takes: three empty lists and the time.
+_MIN_POINT = 3 * 4 + 8
+
+
+def _bounded(count, reader, element_size):
+    """A sequence's count, if that many elements of at least ``element_size`` bytes fit."""
+    if count * element_size > len(reader.buf) - reader.off:
+        raise CdrError('bad sequence count in message (more elements than bytes)')
     return count
 
 

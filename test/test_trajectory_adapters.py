@@ -119,6 +119,11 @@ def test_corrupt_bytes_raise_cdr_error_only():
             pass
     with pytest.raises(cdr.CdrError, match='little-endian'):
         cdr.read_multi_dof_trajectory(b'\x00\x00\x00\x00' + data[4:])
+    # A point count far beyond the bytes is refused before anything is allocated for it.
+    empty = serialize_message(multi_dof([]))
+    huge = empty[:-4] + (10 ** 9).to_bytes(4, 'little')
+    with pytest.raises(cdr.CdrError, match='more elements than bytes'):
+        cdr.read_multi_dof_trajectory(huge)
 
 
 def test_trajectory_rows_and_structure_reasons():
