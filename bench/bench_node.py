@@ -309,20 +309,21 @@ def integration_suite(args, prefix, rows):
             raise RuntimeError(f'node not matched:\n{proc.output()}')
         driver.publish(args.rate, args.warmup, record=False)
         driver.publish_points(args.rate, args.warmup, record=False)
-        half = args.integration_duration / 2
-        for name in ['three topics', 'setpoint/point'] * 2:
+        rounds = 4
+        phase = args.integration_duration / rounds
+        for name in ['three topics', 'setpoint/point'] * rounds:
             time.sleep(0.3)
             driver.received = []
             cpu0 = cpu_seconds(proc.proc.pid)
             send = driver.publish if name == 'three topics' else driver.publish_points
-            sent = send(args.rate, half, record=True)
+            sent = send(args.rate, phase, record=True)
             time.sleep(0.5)
             cpu1 = cpu_seconds(proc.proc.pid)
             driver.recording = False
             sent_set = set(sent)
             lat = [(r - s) * 1e-6 for s, r in driver.received if s in sent_set]
             phases[name].append((len(sent), lat, cpu1 - cpu0))
-        print(f'integration: one dynamics_node, {args.rate:g} Hz, 2 x {half:g} s per path, '
+        print(f'integration: one dynamics_node, {args.rate:g} Hz, {rounds} x {phase:g} s per path, '
               'alternated', flush=True)
         summary = {}
         for name, runs in phases.items():
