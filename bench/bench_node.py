@@ -323,8 +323,8 @@ def integration_suite(args, prefix, rows):
             sent_set = set(sent)
             lat = [(r - s) * 1e-6 for s, r in driver.received if s in sent_set]
             phases[name].append((len(sent), lat, cpu1 - cpu0))
-        print(f'integration: one dynamics_node, {args.rate:g} Hz, {rounds} x {phase:g} s per path, '
-              'alternated', flush=True)
+        print(f'integration: one dynamics_node, {args.rate:g} Hz, {rounds} x {phase:g} s per '
+              'path, alternated', flush=True)
         summary = {}
         for name, runs in phases.items():
             sent = sum(r[0] for r in runs)

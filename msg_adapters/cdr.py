@@ -133,7 +133,7 @@ _MIN_POINT = 3 * 4 + 8
 
 
 def _bounded(count, reader, element_size):
-    """A sequence's count, if that many elements of at least ``element_size`` bytes fit."""
+    """Return a sequence's count if that many elements of ``element_size`` bytes or more fit."""
     if count * element_size > len(reader.buf) - reader.off:
         raise CdrError('bad sequence count in message (more elements than bytes)')
     return count
