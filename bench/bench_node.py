@@ -299,32 +299,38 @@ def integration_suite(args, prefix, rows):
     env = harness.ros_env(DOMAIN, prefix)
     env['UPSPRU_EXECUTOR'] = args.executor
     params = Path(args.workdir) / 'node_integration.yaml'
-    params.write_text('/**:\n  ros__parameters:\n    measured_state:\n      max_rate: 0.0\n')
+    params.write_text('/**:\n  ros__parameters:\n    measured_state:\n      max_rate: 0.0\n'
+                      f'    qos:\n      depth: {args.integration_depth}\n')
     proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
                                 '--params-file', params, '-r', f'__ns:={ns}'], env=env)
-    driver = IntegrationDriver(ns, 10, rows, q)
+    driver = IntegrationDriver(ns, args.integration_depth, rows, q)
     phases = {'three topics': [], 'setpoint/point': []}
     try:
         if not driver.matched():
             raise RuntimeError(f'node not matched:\n{proc.output()}')
         driver.publish(args.rate, args.warmup, record=False)
         driver.publish_points(args.rate, args.warmup, record=False)
+        time.sleep(0.5)
+        cpu0, wall0 = cpu_seconds(proc.proc.pid), time.monotonic()
+        time.sleep(3.0)                    # the node's idle CPU (timers, housekeeping)
+        idle = (cpu_seconds(proc.proc.pid) - cpu0) / (time.monotonic() - wall0)
         rounds = 4
         phase = args.integration_duration / rounds
         for name in ['three topics', 'setpoint/point'] * rounds:
             time.sleep(0.3)
             driver.received = []
-            cpu0 = cpu_seconds(proc.proc.pid)
+            cpu0, wall0 = cpu_seconds(proc.proc.pid), time.monotonic()
             send = driver.publish if name == 'three topics' else driver.publish_points
             sent = send(args.rate, phase, record=True)
             time.sleep(0.5)
-            cpu1 = cpu_seconds(proc.proc.pid)
+            cpu = cpu_seconds(proc.proc.pid) - cpu0 - idle * (time.monotonic() - wall0)
             driver.recording = False
             sent_set = set(sent)
             lat = [(r - s) * 1e-6 for s, r in driver.received if s in sent_set]
-            phases[name].append((len(sent), lat, cpu1 - cpu0))
-        print(f'integration: one dynamics_node, {args.rate:g} Hz, {rounds} x {phase:g} s per '
-              'path, alternated', flush=True)
+            phases[name].append((len(sent), lat, cpu))
+        print(f'integration: one dynamics_node (qos.depth {args.integration_depth}), '
+              f'{args.rate:g} Hz, {rounds} x {phase:g} s per path, alternated; idle CPU '
+              f'{100 * idle:.1f} %', flush=True)
         summary = {}
         for name, runs in phases.items():
             sent = sum(r[0] for r in runs)
@@ -333,7 +339,7 @@ def integration_suite(args, prefix, rows):
             summary[name] = (cpu, np.percentile(lat, 50))
             print(f'  {name:>15}: received {lat.size:>6} / sent {sent:>6}  latency p50 '
                   f'{np.percentile(lat, 50):7.3f} ms  p99 {np.percentile(lat, 99):8.3f} ms  '
-                  f'cpu {cpu:6.1f} us/setpoint', flush=True)
+                  f'cpu {cpu:6.1f} us/setpoint (beyond idle)', flush=True)
         (c3, p3), (c1, p1) = summary['three topics'], summary['setpoint/point']
         print(f'  setpoint/point: {c1 / c3:.2f} x the CPU ({"<=" if c1 / c3 <= 0.6 else ">"} '
               f'0.6), p50 {p1 / p3:.2f} x ({"<" if p1 < p3 else ">="} 1)', flush=True)
@@ -444,6 +450,8 @@ def main():
                         help='relay: node vs bare relay; integration: the integration topics')
     parser.add_argument('--integration-duration', type=float, default=20.0,
                         help='measured seconds per path of the point / three-topic comparison')
+    parser.add_argument('--integration-depth', type=int, default=100,
+                        help='qos.depth of the integration suite (absorbs stalls of a busy host)')
     parser.add_argument('--trajectory-points', type=int, default=10000)
     parser.add_argument('--trajectory-repeats', type=int, default=11)
     args, _ = parser.parse_known_args()
