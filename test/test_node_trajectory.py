@@ -104,6 +104,28 @@ def test_a_long_trajectory(peer):
     assert_matches_solve(out, rows, times, 0)
 
 
+def test_the_latest_wrench_holds_for_every_point(peer):
+    force, moment = (0.5, -1.0, -20.0), (0.05, 0.0, -0.1)
+    peer.send_wrench(force, moment)
+    try:
+        rows, times = rows_and_times(7)
+        out = convert(peer, rows, times)
+        loaded = rows.copy()
+        loaded[:, 25:28], loaded[:, 28:31] = force, moment
+        assert_matches_solve(out, loaded, times, 123_000_000_456)
+        peer.send_wrench(force, moment, frame='world')   # refuses sets and trajectories
+        mark, out_mark = peer.status_mark(), peer.integration.count('trajectory')
+        peer.integration.trajectory_pub.publish(trajectory_msg(rows, times))
+        status = peer.wait_status(lambda s: 'trajectory rejected' in s.message, start=mark)
+        assert status is not None and harness.level(status) == 2
+        assert "wrench frame 'world' is not base_frame 'base'" in status.message
+        assert peer.integration.none_after('trajectory', out_mark, quiet=0.2)
+    finally:
+        peer.send_wrench((0, 0, 0), (0, 0, 0))
+    out = convert(peer, rows, times)
+    assert_matches_solve(out, rows, times, 123_000_000_456)
+
+
 def test_joint_force_effort_mode(peer):
     client = harness.ParameterClient(peer, NS)
     client.set_ok('effort_mode', 'joint_force')

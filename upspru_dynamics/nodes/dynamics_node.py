@@ -38,6 +38,7 @@ from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.shutdown import run_node
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, POSE, TWIST
+from upspru_dynamics.state import Column
 from upspru_dynamics.trajectory_judge import judge_trajectory
 from upspru_dynamics.watchdog import ERROR, Watchdog, WatchdogConfig
 
@@ -286,7 +287,11 @@ class DynamicsNode(Node):
         else:
             error = (None if traj.frame_id == base else
                      f"trajectory frame '{traj.frame_id}' is not base_frame '{base}'")
+            if error is None and self._wrench_frame not in (None, base):
+                error = f"wrench frame '{self._wrench_frame}' is not base_frame '{base}'"
         if error is None:
+            for wrench in (Column.EXTERNAL_FORCE, Column.EXTERNAL_MOMENT):   # the latest holds
+                traj.rows[:, wrench] = self._data[wrench]
             verdict = judge_trajectory(self._model, traj.rows, traj.times_ns,
                                        self._watchdog.config, self._max_points)
             error = verdict.error
