@@ -242,6 +242,14 @@ class IntegrationDriver(Driver):
             self.node.create_subscription(PoseStamped, 'platform/pose', self._on_pose, deep),
             self.node.create_subscription(JointTrajectory, 'trajectory/actuators',
                                           self._on_trajectory, qos, raw=True)]
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.status = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_status, 10)
+
+    def _on_status(self, msg):
+        for status in msg.status:
+            if status.name.endswith('singularity watchdog'):
+                self.status = harness.key_values(status)
 
     def _on_pose(self, msg):
         if self.recording:
@@ -367,20 +375,28 @@ def integration_suite(args, prefix, rows):
               f'{max(latencies, default=float("nan")):.1f} ms ({"<=" if med <= 100 else ">"} '
               '100 ms)', flush=True)
 
-        # joint_states at rate beside setpoints at rate.
-        time.sleep(0.3)
-        driver.received, driver.poses = [], []
-        sent = driver.publish_points(args.rate, args.integration_duration / 2, record=True,
-                                     joints=True)
-        time.sleep(1.0)
-        driver.recording = False
-        sent_set = set(sent)
-        commands = sum(1 for s, _ in driver.received if s in sent_set)
-        poses = sum(1 for s in driver.poses if s in sent_set)
-        print(f'  joint_states at {args.rate:g} Hz beside setpoint/point at {args.rate:g} Hz: '
-              f'commands {commands} / {len(sent)}, platform/pose {poses} / {len(sent)} '
-              f'({"nothing lost" if commands == poses == len(sent) else "LOST SOME"})',
-              flush=True)
+        # joint_states at rate beside setpoints at rate: every one turned into a pose
+        # (measured_state.max_rate 0), then at the packaged default rate limit.
+        for max_rate in (0.0, 100.0):
+            if max_rate:
+                harness.ParameterClient(driver, ns).set_ok('measured_state.max_rate', max_rate)
+            time.sleep(0.3)
+            before = int(driver.status.get('joint_states_received', 0))
+            driver.received, driver.poses = [], []
+            sent = driver.publish_points(args.rate, args.integration_duration / 4, record=True,
+                                         joints=True)
+            time.sleep(1.0)
+            driver.recording = False
+            sent_set = set(sent)
+            commands = sum(1 for s, _ in driver.received if s in sent_set)
+            poses = sum(1 for s in driver.poses if s in sent_set)
+            taken = int(driver.status.get('joint_states_received', 0)) - before
+            lost = commands < len(sent) or taken < len(sent) or (not max_rate and
+                                                                 poses < len(sent))
+            print(f'  joint_states at {args.rate:g} Hz beside setpoint/point at {args.rate:g} Hz, '
+                  f'measured_state.max_rate {max_rate:g}: commands {commands} / {len(sent)}, '
+                  f'joint states taken {taken} / {len(sent)}, platform/pose {poses} '
+                  f'({"LOST SOME" if lost else "nothing lost"})', flush=True)
     finally:
         driver.close()
         proc.stop()
