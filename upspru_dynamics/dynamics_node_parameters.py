@@ -67,6 +67,15 @@ TABLE = Table((
               '(start-up only)', Interval(1), read_only=True),
     Parameter('qos.reliability', 'reliable', 'reliability of the setpoint and command topics '
               '(start-up only)', OneOf('reliable', 'best_effort'), read_only=True),
+    Parameter('publish_effort_command', False,
+              "publish actuator/effort_command (each command's 4 efforts, for "
+              'JointGroupEffortController)'),
+    Parameter('max_trajectory_points', 100000,
+              'most points a trajectory/platform message may have (more: rejected)',
+              Interval(1, 2 ** 31 - 1)),
+    Parameter('measured_state.max_rate', 100.0,
+              '[Hz] most joint_states per second turned into platform/pose (0: every one)',
+              NON_NEGATIVE),
 ), cross=(Below('watchdog.error_threshold', 'watchdog.warn_threshold'),))
 DEFAULTS = TABLE.defaults
 

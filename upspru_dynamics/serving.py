@@ -129,6 +129,10 @@ class Server:
         return Outcome(True, sol.q, sol.qd, sol.force if self.joint_force else sol.tau, sol,
                        False, watchdog.reason, changed)
 
+    def reject(self, reason, now=None):
+        """Reject a setpoint that could not even be read (``reason``); its Outcome."""
+        return self._rejected(self.watchdog.reject(reason, now), reason)
+
     def _singularity(self):
         """(det J, inverse condition) of the current pose, NaN if it cannot be judged."""
         try:

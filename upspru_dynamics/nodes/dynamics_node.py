@@ -10,6 +10,12 @@ singularity watchdog's status on ``/diagnostics``. The callbacks translate
 and to ``serving.Server``, which makes the whole serving decision. The
 lean loop hands each message's info to ``losses.SequenceGaps``: gaps in
 the publication sequence numbers are setpoints lost on the way.
+
+Integration topics: ``setpoint/point`` (one message, served as a set),
+``trajectory/platform`` -> ``trajectory/actuators`` (taken and published
+serialized; judged whole by ``trajectory_judge``), ``actuator/effort_command``,
+and ``joint_states`` -> ``platform/pose``, ``platform/twist``
+(``measured.MeasuredState``: forward kinematics, tracking error).
 """
 
 from functools import partial
@@ -20,6 +26,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
+from msg_adapters import trajectory as adapt_traj
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
@@ -27,8 +34,10 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.dynamics_node_parameters import TABLE
+from upspru_dynamics.measured import MeasuredState
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.losses import SequenceGaps
@@ -36,6 +45,8 @@ from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node
 from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
 from upspru_dynamics.serving import Server
+from upspru_dynamics.state import Column
+from upspru_dynamics.trajectory_judge import judge_trajectory
 from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
@@ -79,6 +90,9 @@ class DynamicsNode(Node):
         self._pending_model = None
         self._command = None
         self._breakdown = adapt.new_breakdown()
+        self._effort_command = adapt_traj.new_effort_command()
+        self._measured = MeasuredState(model)
+        self._measured_pose, self._measured_twist = PoseStamped(), TwistStamped()
         self._apply(values, model)
 
         depth = values['qos.depth']
@@ -90,6 +104,12 @@ class DynamicsNode(Node):
         self._breakdown_pub = self.create_publisher(Float64MultiArray,
                                                     'actuator/effort_breakdown', qos)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._effort_pub = self.create_publisher(Float64MultiArray, 'actuator/effort_command',
+                                                 qos)
+        self._trajectory_pub = self.create_publisher(JointTrajectory, 'trajectory/actuators',
+                                                     qos)
+        self._pose_pub = self.create_publisher(PoseStamped, 'platform/pose', qos)
+        self._twist_pub = self.create_publisher(TwistStamped, 'platform/twist', qos)
         group = lean_group() if lean else None
         # Served in this order each round: what a pose is computed with (wrench, and in
         # `latest` the twist and accel) before the pose, so that a set published together
@@ -111,6 +131,16 @@ class DynamicsNode(Node):
         self._gaps[-1].on_gap = self._on_setpoints_lost
         self._dds_lost = 0                  # what DDS's message_lost events report
         self.realtime_info = [gaps.take_info for gaps in self._gaps]
+        # The integration inputs, after the setpoint topics (no sequence-gap counting):
+        # setpoint/point and trajectory/platform are taken serialized (msg_adapters.cdr).
+        self.realtime_subscriptions += [
+            self.create_subscription(kind, topic, callback, qos, callback_group=group,
+                                     raw=raw)
+            for kind, topic, callback, raw in (
+                (MultiDOFJointTrajectory, 'setpoint/point', self._on_point, True),
+                (MultiDOFJointTrajectory, 'trajectory/platform', self._on_trajectory, True),
+                (JointState, 'joint_states', self._on_joint_states, False))]
+        self.realtime_info += [None] * 3
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
@@ -162,6 +192,11 @@ class DynamicsNode(Node):
         self._server.configure(model, values['base_frame'], values['on_error'],
                                values['effort_mode'], self._parts)
         self._command = adapt.new_joint_state(values['joint_names'])
+        self._joint_names = list(values['joint_names'])
+        self._joint_force = values['effort_mode'] == 'joint_force'
+        self._publish_effort = bool(values['publish_effort_command'])
+        self._max_points = values['max_trajectory_points']
+        self._measured.configure(model, values['measured_state.max_rate'])
         self._watchdog.configure(WatchdogConfig.from_parameters(values, model.joint_limits))
 
     # ------------------------------------------------------------------ inputs
@@ -187,18 +222,87 @@ class DynamicsNode(Node):
         adapt.wrench_into(msg, self._data)
         self._server.hold_wrench(msg.header.frame_id)
 
+    def _on_point(self, raw):
+        """setpoint/point (serialized): served at once, as a pose / twist / accel set is."""
+        try:
+            pose, twist, accel = adapt_traj.point_setpoint(raw)
+        except adapt_traj.PointError as exc:
+            self._publish_outcome(exc.stamp, self._server.reject(str(exc), time.monotonic()))
+            return
+        self._serve(pose, twist, accel, ())
+
+    def _on_trajectory(self, raw):
+        """trajectory/platform (serialized): judged whole; trajectory/actuators, or ERROR."""
+        server = self._server
+        try:
+            traj = adapt_traj.trajectory_rows(raw)
+        except ValueError as exc:
+            error = f'trajectory/platform: {exc}'
+        else:
+            error = server.frame_problem(traj.frame_id)
+        if error is None:
+            for wrench in (Column.EXTERNAL_FORCE, Column.EXTERNAL_MOMENT):   # the latest holds
+                traj.rows[:, wrench] = self._data[wrench]
+            verdict = judge_trajectory(self._model, traj.rows, traj.times_ns,
+                                       self._watchdog.config, self._max_points)
+            error = verdict.error
+        if error is None:
+            sol = verdict.solution
+            self._trajectory_pub.publish(adapt_traj.joint_trajectory_bytes(
+                traj.stamp, self._joint_names, sol, sol.force if self._joint_force else sol.tau,
+                traj.time_from_start))
+            self._watchdog.trajectory(warning=verdict.warning)
+        else:
+            self._watchdog.trajectory(error=error)
+            self.get_logger().warn(f'trajectory rejected: {error}', throttle_duration_sec=1.0)
+        self._publish_diagnostics()            # rare: its outcome at once
+
+    def _on_joint_states(self, msg):
+        """joint_states: measured pose (and twist) by forward kinematics, the measures."""
+        measured = self._measured
+        if not measured.due(time.monotonic()):
+            return
+        try:
+            q, qd = adapt_traj.joint_positions(msg, self._joint_names)
+            state, icond = measured.solve(q, qd)
+        except ValueError as exc:
+            if self._watchdog.measured(f'measured state: {exc}'):
+                self._publish_diagnostics()
+            return
+        stamp, base = msg.header.stamp, self._server.base_frame
+        adapt_traj.fill_pose(self._measured_pose, stamp, base, state.position,
+                             state.orientation)
+        self._pose_pub.publish(self._measured_pose)
+        if qd is not None:
+            adapt_traj.fill_twist(self._measured_twist, stamp, base, state.linear_velocity,
+                                  state.angular_velocity)
+            self._twist_pub.publish(self._measured_twist)
+        warn = self._watchdog.config.warn_threshold
+        problem = None if icond >= warn else (
+            f'measured pose near singular: inverse condition {icond:.4g} below '
+            f'warn_threshold {warn:g}')
+        if self._watchdog.measured(problem, icond,
+                                   measured.tracking_error(adapt.stamp_ns(stamp), q)):
+            self._publish_diagnostics()
+
     # ------------------------------------------------------------ the real-time path
     def _serve(self, pose, twist, accel, notes):
         """Serve one setpoint (twist / accel None: zero): translate, judge, publish."""
         adapt.setpoint_into(pose, twist, accel, self._data)
-        out = self._server.serve(pose.header.frame_id,
-                                 None if twist is None else twist.header.frame_id,
-                                 None if accel is None else accel.header.frame_id,
-                                 time.monotonic(), notes)
+        self._publish_outcome(pose.header.stamp, self._server.serve(
+            pose.header.frame_id, None if twist is None else twist.header.frame_id,
+            None if accel is None else accel.header.frame_id, time.monotonic(), notes))
+
+    def _publish_outcome(self, stamp, out):
+        """Publish what ``out`` (a serving.Outcome) says, for the setpoint stamped ``stamp``."""
         if out.command:
-            adapt.fill_joint_state(self._command, pose.header.stamp, out.position,
-                                   out.velocity, out.effort)
-            self._command_pub.publish(self._command)
+            command = self._command
+            adapt.fill_joint_state(command, stamp, out.position, out.velocity, out.effort)
+            self._command_pub.publish(command)
+            if self._publish_effort:
+                adapt_traj.fill_effort_command(self._effort_command, command.effort)
+                self._effort_pub.publish(self._effort_command)
+            self._measured.history.add(adapt.stamp_ns(stamp), out.position)
             if out.served and self._parts:
                 sol = out.solution
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
@@ -219,6 +323,7 @@ class DynamicsNode(Node):
         wd = self._watchdog
         values = wd.key_values()
         values.append(('partial_sets', str(self._sync.partial_sets)))   # bounded (capacity)
+        values.append(('joint_states_received', str(self._measured.received)))
         publishers = [(sub.topic_name.rsplit('/', 1)[1], sub.get_publisher_count())
                       for sub in self.realtime_subscriptions]
         values.append(('messages_lost', str(sum(g.lost for g in self._gaps))))
@@ -234,7 +339,8 @@ class DynamicsNode(Node):
         """Say whether setpoints_lost can be trusted (one publisher per topic) or why not."""
         if not self._lean:
             return 'not counted (sequence numbers need the lean loop)'
-        several = [f'{count} on setpoint/{name}' for name, count in publishers if count > 1]
+        several = [f'{count} on setpoint/{name}' for name, count in publishers[:len(self._gaps)]
+                   if count > 1]
         if several:
             return 'cannot attribute gaps: publishers ' + ', '.join(several)
         skipped = sum(g.unattributed for g in self._gaps)

@@ -15,6 +15,8 @@ Subscriptions served here must be created with ``callback_group=LEAN`` (a
 group the standard executor never takes). ``info_callbacks`` (optional, one
 per subscription, None for none) receive each message's info (a dict with
 ``publication_sequence_number``, ...) just before its callback.
+A subscription created with
+``raw=True`` gets the serialized message (bytes), as from an executor.
 """
 
 import time
@@ -66,7 +68,7 @@ class LeanSpinner:
     def spin(self):
         """Run until the context shuts down (ExternalShutdownException) or Ctrl-C."""
         context = self.context
-        entries = [(s.handle, s.msg_type, s.callback, info)
+        entries = [(s.handle, s.raw, s.msg_type, s.callback, info)
                    for s, info in zip(self.subscriptions, self.info_callbacks)]
         with context.handle:
             wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
@@ -101,8 +103,8 @@ class LeanSpinner:
         taking = True
         while taking:
             taking = False
-            for handle, msg_type, callback, on_info in entries:
-                taken = handle.take_message(msg_type, False)
+            for handle, raw, msg_type, callback, on_info in entries:
+                taken = handle.take_message(msg_type, raw)
                 if taken is not None:
                     if on_info is not None:
                         on_info(taken[1])
