@@ -13,14 +13,14 @@ import re
 import shlex
 
 import pytest
-from upspru_dynamics.nodes import node_parameters
+from upspru_dynamics.dynamics_node_parameters import DEFAULTS
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'ros2_control'
 JTC_FILE = CONFIG / 'upspru_joint_trajectory_controller.yaml'
 EFFORT_FILE = CONFIG / 'upspru_effort_controller.yaml'
-JOINTS = node_parameters.DEFAULTS['joint_names']
+JOINTS = DEFAULTS['joint_names']
 #: Top-level parameters of joint_trajectory_controller on Jazzy (its parameter definition).
 JTC_PARAMETERS = {
     'joints', 'command_joints', 'command_interfaces', 'state_interfaces', 'speed_scaling',

@@ -88,11 +88,15 @@ class Server:
         """Hold a wrench's ``frame`` (its values are in ``state``): checked from now on."""
         self.wrench_frame = frame
 
-    def frame_problem(self, pose_frame, twist_frame=None, accel_frame=None):
-        """None if every given frame (and the held wrench's) is base_frame, else the reason."""
+    def frame_problem(self, pose_frame, twist_frame=None, accel_frame=None, what='pose'):
+        """
+        None if every given frame (and the held wrench's) is base_frame, else the reason.
+
+        ``what`` names the message of ``pose_frame`` in the reason (e.g. 'trajectory').
+        """
         base = self.base_frame
         if pose_frame != base:
-            return f"pose frame '{pose_frame}' is not base_frame '{base}'"
+            return f"{what} frame '{pose_frame}' is not base_frame '{base}'"
         if twist_frame is not None and twist_frame != base:
             return f"twist frame '{twist_frame}' is not base_frame '{base}'"
         if accel_frame is not None and accel_frame != base:

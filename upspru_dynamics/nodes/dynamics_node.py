@@ -239,7 +239,7 @@ class DynamicsNode(Node):
         except ValueError as exc:
             error = f'trajectory/platform: {exc}'
         else:
-            error = server.frame_problem(traj.frame_id)
+            error = server.frame_problem(traj.frame_id, what='trajectory')
         if error is None:
             for wrench in (Column.EXTERNAL_FORCE, Column.EXTERNAL_MOMENT):   # the latest holds
                 traj.rows[:, wrench] = self._data[wrench]

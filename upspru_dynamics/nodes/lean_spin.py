@@ -89,7 +89,7 @@ class LeanSpinner:
             self.executor.spin_once(timeout_sec=0.0)
             next_housekeeping = now + self.period
         wait_set.clear_entities()
-        for handle, _, _, _ in entries:
+        for handle, *_ in entries:
             wait_set.add_subscription(handle)
         wait_set.add_guard_condition(self._wake)
         wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
