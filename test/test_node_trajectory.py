@@ -38,7 +38,8 @@ def rows_and_times(n, duration=4.0):
 
 
 def counters(peer):
-    status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=2.0)
+    status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=10.0)
+    assert status is not None, f'no status for 10 s:\n{peer.explain(peer.proc)}'
     keys = harness.key_values(status)
     return int(keys['trajectories_converted']), int(keys['trajectories_rejected'])
 
