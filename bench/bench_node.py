@@ -11,7 +11,7 @@ dynamics). Reported per target and ``qos.depth``: commands received /
 setpoints sent, latency publish -> command receipt p50 / p99 / max [ms], and
 the target's CPU time per setpoint [us].
 
-The integration suite (``--suites integration``, INTERFACE.md "Integration
+The integration suite (``--suites integration``, doc/interface.md "Integration
 topics") drives one dynamics_node (``measured_state.max_rate`` 0) and prints:
 ``setpoint/point`` against the three-topic path in the same process, phases
 alternated (CPU per setpoint, p50; aim <= 0.6 x the CPU); a 10,000-point

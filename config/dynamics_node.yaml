@@ -1,4 +1,4 @@
-# dynamics_node parameters: the built-in defaults (INTERFACE.md), in --params-file form.
+# dynamics_node parameters: the built-in defaults (doc/interface.md, Node `dynamics_node`), in --params-file form.
 #   dynamics_node --ros-args --params-file config/dynamics_node.yaml
 /**:
   ros__parameters:

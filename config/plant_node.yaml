@@ -1,4 +1,4 @@
-# plant_node parameters: the built-in defaults (INTERFACE.md), in --params-file form.
+# plant_node parameters: the built-in defaults (doc/interface.md, Node `plant_node`), in --params-file form.
 #   plant_node --ros-args --params-file config/plant_node.yaml
 /**:
   ros__parameters:

@@ -1,4 +1,4 @@
-# 3UPS-PRU robot model (MODEL.md section 2). SI units throughout.
+# 3UPS-PRU robot model (doc/model.md §2). SI units throughout.
 # Values from the paper's Tables 1-4 unless marked ASSUMED (the paper's value was lost:
 # a documented, configurable default). Inertias are derived from the `solid` of each body
 # (aluminium solids reproduce the paper's masses exactly); give `inertia` instead to override.

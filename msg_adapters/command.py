@@ -48,7 +48,7 @@ def fill_joint_state(msg, stamp, position, velocity, effort):
 
 
 def new_breakdown():
-    """Make a Float64MultiArray 8 x 4 with the INTERFACE.md layout and zeroed data."""
+    """Make a Float64MultiArray 8 x 4 with the doc/interface.md layout and zeroed data."""
     msg = Float64MultiArray()
     rows = len(BREAKDOWN_ROWS)
     msg.layout.dim = [

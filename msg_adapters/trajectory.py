@@ -1,5 +1,5 @@
 """
-The integration topics' messages <-> the core's arrays (INTERFACE.md, "Integration topics").
+The integration topics' messages <-> the core's arrays (doc/interface.md, "Integration topics").
 
 - ``point_setpoint``: a serialized one-point MultiDOFJointTrajectory
   (``setpoint/point``) as the pose, twist and accel of a setpoint (objects

@@ -1,7 +1,7 @@
 """
 Shared fixtures of the core's tests: models and an independent reference.
 
-``ref`` is a small, separate implementation of MODEL.md's geometry (rotation
+``ref`` is a small, separate implementation of doc/model.md's geometry (rotation
 matrices, inverse kinematics, body positions, energies, Jacobian) written
 from the spec, not from the core: the tests compare the core against it and
 against finite differences of it. No ROS imports here.
@@ -87,7 +87,7 @@ class Reference:
         return np.concatenate([[z], np.linalg.norm(legs, axis=1)])
 
     def jacobian(self, z, quat):
-        """J of MODEL.md section 3: row 0 (1, 0, 0, 0), row i (s_iz, r_i x s_i)."""
+        """J of doc/model.md §3: row 0 (1, 0, 0, 0), row i (s_iz, r_i x s_i)."""
         legs, r = self.legs(z, quat)
         s = legs / np.linalg.norm(legs, axis=1)[:, None]
         jac = np.zeros((4, 4))

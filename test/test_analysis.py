@@ -14,7 +14,7 @@ REQUIRED = 't z qx qy qz qw vz wx wy wz az dwx dwy dwz'.split()
 
 
 def expected_header():
-    """Write out the result columns from INTERFACE.md's rule, independently of the package."""
+    """Write out the result columns from doc/interface.md's rule, independently of the package."""
     cols = ['t']
     for i in range(4):
         cols += [f'q{i}', f'qd{i}', f'qdd{i}', f'qddd{i}', f'tau{i}', f'force{i}', f'power{i}']
@@ -135,7 +135,7 @@ def test_values_equal_solve_batch(generated, model):
 
 def test_power_is_torque_times_motor_speed(generated, model):
     p = model.parameters
-    gear = 2.0 * math.pi * p.reduction_ratio / p.screw_lead     # G [rad/m], from MODEL.md 1
+    gear = 2.0 * math.pi * p.reduction_ratio / p.screw_lead     # G [rad/m], from doc/model.md §1
     header, rows = read_csv(generated[1])
     v = np.array(rows, dtype=float)
     col = {name: k for k, name in enumerate(header)}

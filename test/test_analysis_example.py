@@ -14,7 +14,7 @@ from upspru_dynamics.trajectory import reference_example
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = ('4.471097', '0.018114', '0.030194', '0.020261', '4.539666')
-# MODEL.md 8: start and end poses (z [m], roll, pitch, yaw [deg]) of the reference example
+# doc/model.md §8: start and end poses (z [m], roll, pitch, yaw [deg]) of the reference example
 START = (0.38, -5.0, 5.0, 10.0)
 END = (0.53, 10.0, -10.0, 20.0)
 
@@ -91,7 +91,7 @@ def rotation(roll, pitch, yaw):
 
 
 def potential_energy(params, pose):
-    """V [J] of all bodies at a pose (z, roll, pitch, yaw [deg]), from MODEL.md 1-2."""
+    """V [J] of all bodies at a pose (z, roll, pitch, yaw [deg]), from doc/model.md §1-§2."""
     z, roll, pitch, yaw = pose
     rot = rotation(roll, pitch, yaw)
     p = np.array([0.0, 0.0, z])

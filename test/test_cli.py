@@ -101,7 +101,7 @@ def test_singularity_grid_matches_core():
     from upspru_dynamics.trajectory import euler_to_quaternion
     q = euler_to_quaternion(math.radians(5.0), math.radians(7.0), math.radians(10.0))
     assert grid[1, 2] == pytest.approx(model.singularity((0, 0, 0.45), q)[1], rel=1e-12)
-    # MODEL.md 4: about 0.033 at 10 degrees of yaw, level platform
+    # doc/model.md §4: about 0.033 at 10 degrees of yaw, level platform
     flat = inverse_condition_grid(model, 0.45, 10.0, np.array([0.0]), np.array([0.0]))
     assert 0.025 < flat[0, 0] < 0.04
 

@@ -12,7 +12,7 @@ from upspru_dynamics.simulation import RESULT_COLUMNS
 from upspru_dynamics.trajectory import reference_example
 
 REPO = Path(__file__).resolve().parents[1]
-#: INTERFACE.md's columns, spelt out here (not taken from the code under test).
+#: doc/interface.md's columns, spelt out here (not taken from the code under test).
 COLUMNS = ['t', 'z', 'qx', 'qy', 'qz', 'qw', 'vz', 'wx', 'wy', 'wz'] + [
     f'{name}{i}' for i in range(4) for name in ('q_ref', 'q', 'error', 'tau', 'tau_ff')]
 

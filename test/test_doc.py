@@ -100,6 +100,18 @@ def test_code_references_to_doc_resolve():
             assert 1 <= int(number) <= len(MODEL_SECTIONS), (path, number)
 
 
+def test_no_reference_to_the_external_spec_files():
+    """Check no file outside doc/ names the spec files that are not in the repository."""
+    spec = re.compile('MODEL' r'\.md|INTERFACE' r'\.md')
+    paths = [p for d in ('upspru_dynamics', 'msg_adapters', 'test', 'bench', 'launch', 'config')
+             for p in (REPO / d).rglob('*') if p.suffix in ('.py', '.yaml', '.md')]
+    paths += [p for p in REPO.glob('*') if p.suffix in ('.py', '.md', '.cfg', '.xml')]
+    paths.append(REPO / 'Makefile')
+    for path in paths:
+        if path.is_file():
+            assert not spec.search(path.read_text()), path
+
+
 def test_every_node_parameter_is_documented_with_its_default():
     """Check each entry of dynamics_node's parameter table is in the doc with its default."""
     table = documented_defaults()

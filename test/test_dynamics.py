@@ -6,7 +6,7 @@ from the test's own positions (differentiated numerically) and, over
 rest-to-rest motions, sum of the work = Delta V; statics by the gradient of
 the potential energy (f = J^-T dV/dx) and by hand (Newton-Euler of each limb
 and of the platform); the kinetic energy as 1/2 xd^T (G J^T M) xd; the scaling
-laws and the cause split as defined in MODEL.md section 5 (each cause = the
+laws and the cause split as defined in doc/model.md §5 (each cause = the
 total with the other inputs zeroed); solve_batch against solve row by row.
 """
 
@@ -20,7 +20,7 @@ from upspru_dynamics.trajectory import PointToPoint, reference_example
 
 
 def sigma(u):
-    """Return MODEL.md section 8's rest-to-rest profile."""
+    """Return doc/model.md §8's rest-to-rest profile."""
     return 35 * u ** 4 - 84 * u ** 5 + 70 * u ** 6 - 20 * u ** 7
 
 
@@ -122,7 +122,7 @@ def test_forces_by_dalembert_finite_differences(model, offset_model, skew_model,
 
     The test's reference differentiates body positions along the motion (for
     accelerations) and over pose perturbations (for link Jacobians): no formula
-    of MODEL.md section 3 is shared with the core. This also covers the
+    of doc/model.md §3 is shared with the core. This also covers the
     gyroscopic and centripetal terms, which do no work (energy cannot see them).
     """
     mdl, ref = models(model, offset_model, helpers, skew_model)[WHICH.index(which)]
@@ -342,7 +342,7 @@ def test_statics_by_hand(model, offset_model, skew_model, rng, helpers):
 
 
 def test_default_robot_at_rest_matches_model_md(model, ref, helpers):
-    """Check MODEL.md 7: outer motors carry strut weight only; about 30.75 N on actuator 0."""
+    """Check doc/model.md §7: outer motors carry strut weight only; about 30.75 N on actuator 0."""
     p = model.parameters
     g = p.gravity
     for yaw_deg in (2.0, 10.0, 20.0):

@@ -1,5 +1,5 @@
 """
-Forward kinematics and forward dynamics (MODEL.md 9) against independent computations.
+Forward kinematics and forward dynamics (doc/model.md §9) against independent computations.
 
 FK is checked by the conftest ``Reference`` inverse kinematics and Jacobian
 (written from the spec, not from the core); FD by the core's inverse

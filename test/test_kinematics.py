@@ -4,7 +4,7 @@ Kinematics of the core (q, qd, qdd, qddd, their split, J) against independent ch
 References: the test's own inverse kinematics (conftest.Reference), finite
 differences of the position solution along motions built here with rates
 derived by hand (fixed-axis rotations; exp-map motions through a given state),
-and the scaling laws of MODEL.md section 7. trajectory.py is checked on its own
+and the scaling laws of doc/model.md §7. trajectory.py is checked on its own
 (its angular rates against finite differences of its quaternions) and as a
 second source of motions.
 """
@@ -220,7 +220,7 @@ def test_trajectory_rates_match_its_orientation(helpers):
 
 
 def sigma(u):
-    """MODEL.md section 8's profile."""
+    """doc/model.md §8's profile."""
     return 35 * u ** 4 - 84 * u ** 5 + 70 * u ** 6 - 20 * u ** 7
 
 

@@ -1,7 +1,7 @@
 """
-Robot configuration: packaged values against MODEL.md, and bad files refused.
+Robot configuration: packaged values against doc/model.md, and bad files refused.
 
-References: MODEL.md section 2's tables typed in here and its inertia
+References: doc/model.md §2's tables typed in here and its inertia
 formulas for the disc and the tubes; G = 2 pi k / l. Every bad configuration
 (missing key, wrong shape, non-finite or non-positive values, coincident
 points, unreadable file, invalid YAML) must raise ValueError naming the key.
@@ -23,7 +23,7 @@ def names_key(message, key):
 
 
 def test_packaged_values_match_model_md(model):
-    """Check the default robot against MODEL.md section 2 (typed in by hand)."""
+    """Check the default robot against doc/model.md §2 (typed in by hand)."""
     p = model.parameters
     np.testing.assert_allclose(p.base_points, [[0, 0, 0], [0.2, 0, 0], [-0.1, 0.173205, 0],
                                                [-0.1, -0.173205, 0]], atol=1e-12)
@@ -42,7 +42,7 @@ def test_packaged_values_match_model_md(model):
 
 
 def test_masses_are_aluminium_solids(model):
-    """Check MODEL.md's claim: the masses are rho = 2700 kg/m^3 disc and tubes."""
+    """Check doc/model.md's claim: the masses are rho = 2700 kg/m^3 disc and tubes."""
     p, rho = model.parameters, 2700.0
     assert rho * math.pi * 0.175 ** 2 * 0.01 == pytest.approx(p.platform_mass, rel=1e-6)
     assert (rho * math.pi * (0.011 ** 2 - 0.008 ** 2) * 0.3
@@ -52,7 +52,7 @@ def test_masses_are_aluminium_solids(model):
 
 
 def test_inertias_from_solids(model):
-    """Check the derived inertias against MODEL.md's disc and tube formulas."""
+    """Check the derived inertias against doc/model.md's disc and tube formulas."""
     p = model.parameters
     m, r, t = p.platform_mass, 0.175, 0.01
     np.testing.assert_allclose(p.platform_inertia,

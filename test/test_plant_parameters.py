@@ -1,4 +1,4 @@
-"""plant_node's parameter table: INTERFACE.md's defaults, config/plant_node.yaml, checks."""
+"""plant_node's parameter table: doc/interface.md's defaults, config/plant_node.yaml, checks."""
 
 import math
 from pathlib import Path

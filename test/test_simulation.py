@@ -1,5 +1,5 @@
 """
-The closed-loop simulation (MODEL.md 9): plant, drives, loop, against independent checks.
+The closed-loop simulation (doc/model.md §9): plant, drives, loop, against independent checks.
 
 Energies come from the conftest ``Reference`` (body positions from the spec,
 velocities by finite differences of positions), not from the core.
@@ -58,7 +58,7 @@ def test_free_motion_keeps_kinetic_energy(helpers):
 
 
 def test_falling_platform_energy_balance(helpers, model):
-    """Gravity, zero drive torque: T + V constant (MODEL.md 7, P = 0) while V drops."""
+    """Gravity, zero drive torque: T + V constant (doc/model.md §7, P = 0) while V drops."""
     plant = Plant(model, _start())
     e0, v0 = _energy(helpers, model, plant.y)
     for _ in range(10):

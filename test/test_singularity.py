@@ -1,9 +1,9 @@
 """
 Singularity measures and the Jacobian against independent computations.
 
-References: the test's own J (rows (s_iz, r_i x s_i), MODEL.md section 3), its
+References: the test's own J (rows (s_iz, r_i x s_i), doc/model.md §3), its
 determinant, and np.linalg.svd of J diag(1, 1/Lc, 1/Lc, 1/Lc) with
-Lc = |a_1| = 0.175 m; MODEL.md section 4's measured values; qd = J xd.
+Lc = |a_1| = 0.175 m; doc/model.md §4's measured values; qd = J xd.
 Checked through solve, solve_batch and model.singularity, on random poses
 including near-singular ones (small yaw).
 """
@@ -41,9 +41,9 @@ def test_home_pose_is_singular(model):
 
 def test_zero_yaw_stays_nearly_singular(model, helpers):
     """
-    Check MODEL.md 4: with zero yaw, icond stays about 0.003 or less up to 10 deg tilt.
+    Check doc/model.md §4: with zero yaw, icond stays about 0.003 or less up to 10 deg tilt.
 
-    MODEL.md says "below 0.003"; the worst corner (roll = -pitch = 10 deg at
+    doc/model.md says "below 0.003"; the worst corner (roll = -pitch = 10 deg at
     z = 0.45 m) is 0.00304 by the test's own SVD too, so the bound is 0.0031.
     """
     for roll in np.radians([-10.0, -4.0, 0.0, 6.0, 10.0]):

@@ -1,5 +1,5 @@
 """
-Input checks of solve / solve_batch / inertia_matrix (INTERFACE.md's core API).
+Input checks of solve / solve_batch / inertia_matrix (doc/interface.md, Core API (Python)).
 
 Infeasible or invalid states must raise ValueError with a message that names
 what is wrong: x or y off zero, a non-unit quaternion, a non-finite or huge
@@ -39,7 +39,7 @@ def solve_fields(model, **changes):
 
 
 def test_fields_are_the_interface_names():
-    """Check the PlatformState fields are INTERFACE.md's names, with their widths."""
+    """Check the PlatformState fields are doc/interface.md's names, with their widths."""
     assert {name: width for name, (_, width) in FIELDS.items()} == WIDTH
 
 

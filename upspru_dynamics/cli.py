@@ -1,7 +1,7 @@
 """
 Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
 
-Subcommands (INTERFACE.md "Command line"): ``analyze``, ``example``,
+Subcommands (doc/interface.md "Command line"): ``analyze``, ``example``,
 ``simulate``, ``size``, ``workspace``, ``trajectory``, ``singularity-map``. This
 module only parses and delegates to ``upspru_dynamics.analysis``. Any error ends the
 run with exit code 1
@@ -148,13 +148,13 @@ def build_parser():
                         help='robot model file (default: the packaged config/robot.yaml)')
 
     p = sub.add_parser('analyze', parents=[config], help='solve every row of a setpoint CSV',
-                       description='Solve every row of SETPOINTS.csv (columns of INTERFACE.md) '
+                       description='Solve every row of SETPOINTS.csv (columns: doc/interface.md) '
                        'and write the result CSV (full float precision).')
     p.add_argument('setpoints', metavar='SETPOINTS.csv')
     p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
     p.set_defaults(func=_cmd_analyze)
 
-    p = sub.add_parser('example', parents=[config], help='the reference example (MODEL.md 8)',
+    p = sub.add_parser('example', parents=[config], help='the reference example (doc/model.md §8)',
                        description='Reference example: DIR/example.csv, DIR/work.csv, '
                        'DIR/fig4.png..fig8.png; prints the work table beside the '
                        "paper's Table 5.")
@@ -223,7 +223,7 @@ def build_parser():
 
     from .simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
     p = sub.add_parser('simulate', parents=[config],
-                       help='closed loop: servo drives on a simulated robot (MODEL.md 9)',
+                       help='closed loop: servo drives on a simulated robot (doc/model.md §9)',
                        description='Each setpoint row is a command to one servo drive per '
                        'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
                        'clamped to +-T and held until the next row, on a simulated robot '

@@ -1,5 +1,5 @@
 """
-Inverse rigid-body dynamics by virtual work (MODEL.md section 5).
+Inverse rigid-body dynamics by virtual work (doc/model.md §5).
 
     tau = J_m G qdd - (1/G) J^-T sum_b J_b^T (F_b, N_b)
 

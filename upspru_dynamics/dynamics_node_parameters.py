@@ -1,5 +1,5 @@
 """
-The parameters of dynamics_node, each written once (INTERFACE.md, node section).
+The parameters of dynamics_node, each written once (doc/interface.md, Node `dynamics_node`).
 
 ``TABLE`` (a ``param_table.Table``) is the one source of every name,
 default, description and allowed range: the node declares it

@@ -1,5 +1,5 @@
 """
-Forward kinematics and forward dynamics (MODEL.md section 9).
+Forward kinematics and forward dynamics (doc/model.md §9).
 
 Forward kinematics: q0 gives z (A0 = q0 z); the outer lengths fix the
 orientation, found by Newton steps on a rotation vector dphi in {B}

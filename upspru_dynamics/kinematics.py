@@ -1,5 +1,5 @@
 """
-Inverse kinematics of the 3UPS-PRU robot (MODEL.md sections 3 and 4).
+Inverse kinematics of the 3UPS-PRU robot (doc/model.md §3 and §4).
 
 Written out on components: each value is a float (one state) or an (N,)
 array (a batch), see ``vec3``. The loop over the three outer limbs runs in Python:
@@ -120,7 +120,7 @@ def inverse_condition(pose, length):
 
 class LimbRates:
     """
-    Rates of one outer limb, accelerations and jerks split by cause (MODEL.md 3).
+    Rates of one outer limb, accelerations and jerks split by cause (doc/model.md §3).
 
     Written out in components: this is the innermost hot path.
     """

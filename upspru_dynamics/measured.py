@@ -4,7 +4,7 @@ Measured actuator positions -> the platform's measured state, and the tracking e
 ``CommandHistory`` keeps the last commands (stamp [ns], q) in a ring;
 ``nearest`` gives the q of the command whose stamp is nearest a time.
 ``MeasuredState`` runs forward kinematics on measured q (and q_dot), each
-solution continued from the last one (INTERFACE.md "Closing the loop"),
+solution continued from the last one (doc/interface.md "Closing the loop"),
 with the rate limit of ``measured_state.max_rate`` and the measures the
 watchdog reports: the measured pose's inverse condition and the tracking
 error max_i |q_i measured - q_i commanded|.

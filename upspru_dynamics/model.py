@@ -201,7 +201,7 @@ class RobotModel:
 
     def forward_kinematics(self, q, qd=None, guess=None):
         """
-        Platform state from actuator positions q [m] (and rates qd [m/s]), MODEL.md 9.
+        Platform state from actuator positions q [m] (and rates qd [m/s]), doc/model.md §9.
 
         ``q`` (4,) or (N, 4) (each batch row continued from the previous
         result); ``guess`` the orientation (x, y, z, w) to start from (default:

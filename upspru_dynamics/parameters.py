@@ -1,5 +1,5 @@
 """
-Robot parameters: the YAML file of MODEL.md section 2, read and validated.
+Robot parameters: the YAML file of doc/model.md §2, read and validated.
 
 Every problem raises ``ValueError`` naming the file, the key and what is wrong.
 Numbers follow YAML 1.2 (``1e-6`` is a float; see ``yaml12``).

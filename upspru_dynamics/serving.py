@@ -1,5 +1,5 @@
 """
-The node's serving decision for one setpoint, without ROS (INTERFACE.md, watchdog).
+The node's serving decision for one setpoint, without ROS (doc/interface.md, Watchdog).
 
 ``Server.serve(pose_frame, twist_frame, accel_frame, now, notes)`` judges
 the setpoint already written into ``server.state`` (the pose, twist and

@@ -1,5 +1,5 @@
 """
-Closed loop in the core (MODEL.md 9, INTERFACE.md ``simulate``): a plant, servo drives, the loop.
+Closed loop in the core (doc/model.md §9, doc/interface.md ``simulate``): plant, drives, loop.
 
 - ``Plant``: a ``RobotModel`` (possibly not the controller's) integrated
   by classical 4th-order Runge-Kutta on y = (z, quaternion, v_z, w) under
@@ -27,7 +27,7 @@ from .forward import task_acceleration
 from .kinematics import Pose
 from .state import Column, PlatformState, WIDTH
 
-#: Default drive gains on the motor angle: stable at 1 kHz on the packaged robot (MODEL.md 9).
+#: Default drive gains on the motor angle: stable at 1 kHz on the packaged robot (doc/model.md §9).
 KP = 0.09           # [N m / rad]
 KD = 6.6e-4         # [N m s / rad]
 #: Default torque limit of a drive [N m].
@@ -167,7 +167,7 @@ class ServoDrives:
 
 class ServoLoop:
     """
-    The time rule of ``plant_node`` (INTERFACE.md) on a ``Plant`` and its ``ServoDrives``.
+    The time rule of ``plant_node`` (doc/interface.md) on a ``Plant`` and its ``ServoDrives``.
 
     ``command(t, ...)``: the first command starts the clock; later ones
     advance the plant from its time to t under the torque held since the
@@ -257,7 +257,7 @@ class SimulationResult:
         return np.column_stack([self.t, self.plant, per.reshape(len(self.t), 20)])
 
 
-#: The result CSV columns of ``simulate`` (INTERFACE.md).
+#: The result CSV columns of ``simulate`` (doc/interface.md).
 RESULT_COLUMNS = (('t', 'z', 'qx', 'qy', 'qz', 'qw', 'vz', 'wx', 'wy', 'wz')
                   + tuple(f'{name}{i}' for i in range(4)
                           for name in ('q_ref', 'q', 'error', 'tau', 'tau_ff')))

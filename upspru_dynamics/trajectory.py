@@ -1,5 +1,5 @@
 """
-Point-to-point platform motions with the 7th-order rest-to-rest profile (MODEL.md 8).
+Point-to-point platform motions with the 7th-order rest-to-rest profile (doc/model.md §8).
 
 A pose is (z [m], roll, pitch, yaw [rad]) with R = Rz(yaw) Ry(pitch) Rx(roll).
 Each coordinate follows c(t) = c0 + (c1 - c0) sigma(t / T),
@@ -13,7 +13,7 @@ import numpy as np
 
 from .state import PlatformState
 
-#: The reference example of MODEL.md 8: start and end poses, duration [s].
+#: The reference example of doc/model.md §8: start and end poses, duration [s].
 REFERENCE_START = (0.38, math.radians(-5.0), math.radians(5.0), math.radians(10.0))
 REFERENCE_END = (0.53, math.radians(10.0), math.radians(-10.0), math.radians(20.0))
 REFERENCE_DURATION = 4.0
@@ -128,5 +128,5 @@ class PointToPoint:
 
 
 def reference_example():
-    """Return the reference motion of MODEL.md 8 (4 s, inside the limits, non-singular)."""
+    """Return the reference motion of doc/model.md §8 (4 s, inside the limits, non-singular)."""
     return PointToPoint(REFERENCE_START, REFERENCE_END, REFERENCE_DURATION)

@@ -1,10 +1,10 @@
 """
-Singularity watchdog of dynamics_node: pure logic, no ROS (INTERFACE.md, node section).
+Singularity watchdog of dynamics_node: pure logic, no ROS (doc/interface.md, Node `dynamics_node`).
 
 Levels (the values of diagnostic_msgs/DiagnosticStatus): ``OK`` 0, ``WARN`` 1,
 ``ERROR`` 2. The level applies to the setpoint just judged; stale input and
 sync drops raise it between setpoints. Thresholds are on the inverse
-condition number of the normalised Jacobian (MODEL.md 4, in [0, 1]); joint
+condition number of the normalised Jacobian (doc/model.md §4, in [0, 1]); joint
 values and margins in m; torques in N m; times in s (a monotonic clock).
 
 A setpoint goes through ``screen`` (the node's own input tolerances, before
@@ -312,7 +312,7 @@ class Watchdog:
 
     # ------------------------------------------------------------------ status
     def key_values(self):
-        """(key, value string) pairs of the status, the keys of INTERFACE.md first."""
+        """(key, value string) pairs of the status, the keys of doc/interface.md first."""
         return [
             ('inverse_condition', f'{self.inverse_condition:.6g}'),
             ('det_jacobian', f'{self.det_jacobian:.6g}'),

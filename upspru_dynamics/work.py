@@ -1,5 +1,5 @@
 """
-Energy of a motion: output work of each motor by the 2^n doubling rule (MODEL.md 6).
+Energy of a motion: output work of each motor by the 2^n doubling rule (doc/model.md §6).
 
 For each motor i the work over [t_start, t_end] [J]:
 ``required`` = integral of |P_i| dt (what the motor must deliver),
@@ -39,7 +39,7 @@ import warnings
 
 import numpy as np
 
-#: Default allowed error of the work integral [J] (INTERFACE.md: ``example --error``).
+#: Default allowed error of the work integral [J] (doc/interface.md: ``example --error``).
 DEFAULT_ERROR = 1e-6
 #: Default finest level for a callable: 2^20 intervals.
 DEFAULT_MAX_N = 20

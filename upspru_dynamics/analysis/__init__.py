@@ -1,9 +1,9 @@
 """
 Analysis tools: setpoint CSV in, results CSV, work table and figures out (no ROS).
 
-Modules: ``columns`` (CSV column names of INTERFACE.md), ``csv_io``
+Modules: ``columns`` (CSV column names of doc/interface.md), ``csv_io``
 (reading setpoints, writing results atomically), ``analyze`` (a setpoint
-file through the core), ``example`` (the reference example of MODEL.md 8),
+file through the core), ``example`` (the reference example of doc/model.md §8),
 ``figures`` (fig4..fig8, matplotlib Agg, imported lazily),
 ``singularity_map`` and ``progress`` (a progress bar on stderr); ``sizing``
 (motor sizing over motions), ``motors`` (the motor catalog), ``workspace``

@@ -1,5 +1,5 @@
 """
-CSV column names of INTERFACE.md ("Command line") and their place in the core's arrays.
+CSV column names of doc/interface.md ("Command line") and their place in the core's arrays.
 
 Setpoint columns: ``t`` [s], ``z`` [m], quaternion ``qx, qy, qz, qw``,
 ``vz`` [m/s], ``wx..wz`` [rad/s], ``az`` [m/s^2], ``dwx..dwz`` [rad/s^2]
@@ -28,7 +28,7 @@ PER_ACTUATOR = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power')
 
 
 def result_columns():
-    """Build the result CSV header by the rule of INTERFACE.md."""
+    """Build the result CSV header by the rule of doc/interface.md."""
     cols = ['t']
     cols += [f'{name}{i}' for i in range(4) for name in PER_ACTUATOR]
     for kind in ('tau', 'power'):

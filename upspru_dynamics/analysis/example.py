@@ -1,5 +1,5 @@
 """
-The reference example of MODEL.md 8: result CSV, work table (Table 5) and figures 4-8.
+The reference example of doc/model.md §8: result CSV, work table (Table 5) and figures 4-8.
 
 The work comes from the trajectory itself (a callable, by the 2^n doubling
 rule of ``work``). ``example.csv`` is sampled on the uniform grid of the
@@ -47,7 +47,7 @@ def format_table5(work):
     """Format the work table laid out like the paper's Table 5, beside the paper's figures."""
     head = (f'{"motor":>5}  {"W = int|P|dt [J]":>17}  {"net [J]":>11}  {"positive [J]":>12}  '
             f'{"n":>2}  {"error [J]":>9}  {"paper Table 5 [J]":>17}')
-    out = ['Table 5: output work of the motors, reference example (MODEL.md 8) beside the '
+    out = ['Table 5: output work of the motors, reference example (doc/model.md §8) beside the '
            "paper's own trajectory (different motions: same order expected)",
            head, '-' * len(head)]
     for (label, req, net, pos, n, _, err, _), paper in zip(work.rows(), PAPER_TABLE5):

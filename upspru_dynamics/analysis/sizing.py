@@ -1,5 +1,5 @@
 """
-Motor sizing over one or more motions (``size``, INTERFACE.md "Command line").
+Motor sizing over one or more motions (``size``, doc/interface.md "Command line").
 
 Per actuator i, over every row of every setpoint file (model's rotor inertia):
 ``peak_torque`` max |tau_i| [N m], ``rms_torque`` sqrt(sum of int tau_i^2 dt

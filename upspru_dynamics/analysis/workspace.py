@@ -1,5 +1,5 @@
 """
-Workspace (``workspace``, INTERFACE.md "Command line"): a pose grid, its reach and statics.
+Workspace (``workspace``, doc/interface.md "Command line"): a pose grid, its reach and statics.
 
 The grid: z over q0's joint limits (ends included), roll, pitch and yaw
 [deg] each over [-max_angle, max_angle] (ends included; R = Rz(yaw)

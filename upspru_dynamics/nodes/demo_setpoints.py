@@ -1,5 +1,5 @@
 """
-demo_setpoints: the reference example (MODEL.md 8) on the three setpoint topics.
+demo_setpoints: the reference example (doc/model.md §8) on the three setpoint topics.
 
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
 (one stamp per set) at ``rate`` [Hz], paced by sleeping, looping back

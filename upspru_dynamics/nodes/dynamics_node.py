@@ -1,5 +1,5 @@
 """
-dynamics_node: platform setpoints in, feedforward actuator commands out (INTERFACE.md).
+dynamics_node: platform setpoints in, feedforward actuator commands out (doc/interface.md).
 
 Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 ``setpoint/wrench``), synchronised by ``sync_policy``; publishes

@@ -1,5 +1,5 @@
 """
-plant_node: a simulated 3UPS-PRU with one servo drive per motor (INTERFACE.md).
+plant_node: a simulated 3UPS-PRU with one servo drive per motor (doc/interface.md).
 
 Subscribes ``actuator/command`` (JointState by name: q_cmd [m], qd_cmd [m/s],
 feedforward motor torque [N m]); after each command publishes
