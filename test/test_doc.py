@@ -190,3 +190,85 @@ def test_precomputed_constants_and_limb_rates_are_documented():
     """Check each constant of model._precompute and each LimbRates field is named in model.md."""
     for name in _Constants.__slots__ + LimbRates.__slots__:
         assert f'`{name}`' in MODEL, name
+
+
+def test_no_check_markers_left():
+    """Check every section of doc/ was checked against the code (no '<!-- check' left)."""
+    for path in (REPO / 'doc').glob('*.md'):
+        assert '<!-- check' not in path.read_text(), path
+
+
+def test_every_dynamics_node_topic_is_documented():
+    """Check each topic the node creates (publisher or subscription) is in its section."""
+    source = (REPO / 'upspru_dynamics' / 'nodes' / 'dynamics_node.py').read_text()
+    topics = set(re.findall(r"\(\w+,\s+'((?:setpoint|actuator|trajectory|platform)/\w+|"
+                            r"joint_states|/diagnostics)'", source))
+    assert len(topics) >= 14, sorted(topics)
+    node = section(INTERFACE, '## Node `dynamics_node`')
+    for topic in topics:
+        assert f'| `{topic}` |' in node, topic
+
+
+def test_every_dynamics_node_status_key_is_documented():
+    """Check the keys the node adds to the watchdog's (and each *_publishers) are documented."""
+    source = (REPO / 'upspru_dynamics' / 'nodes' / 'dynamics_node.py').read_text()
+    keys = re.findall(r"values\.append\(\('(\w+)'", source)
+    assert 'partial_sets' in keys and 'dds_messages_lost' in keys, keys
+    topics = re.findall(r"\(\w+, '(?:setpoint|trajectory)/(\w+)', [\w.(]", source)
+    topics += ['joint_states']
+    node = section(INTERFACE, '## Node `dynamics_node`')
+    for key in keys + [f'{name}_publishers' for name in topics]:
+        assert f'`{key}`' in node, key
+
+
+def test_every_plant_status_key_is_documented():
+    """Check each key of plant_node's status is named in its section."""
+    source = (REPO / 'upspru_dynamics' / 'nodes' / 'plant_node.py').read_text()
+    body = source[source.index('def _publish_diagnostics'):]
+    keys = re.findall(r"^\s+\('(\w+)', ", body[:body.index(']')], re.M)
+    assert len(keys) >= 12, keys
+    plant = section(INTERFACE, '## Node `plant_node`')
+    for key in keys:
+        assert f'`{key}`' in plant, key
+
+
+def test_plant_parameter_defaults_are_documented():
+    """Check plant_node's documented defaults (first literal of the cell) equal the table's."""
+    plant = section(INTERFACE, '## Node `plant_node`')
+    rows = dict(re.findall(r'^\| `([a-z_.]+)` \| ([^|\n]*)\|', plant, re.M))
+    for param in PLANT_TABLE:
+        literal = re.search(r'`([^`]*)`', rows.get(param.name, ''))
+        if param.name in ('model_file', 'initial_pose') or literal is None:
+            continue
+        assert same_value(yaml.safe_load(literal.group(1)), param.default), param.name
+
+
+def test_integration_parameters_are_documented_with_their_defaults():
+    """Check the three integration parameters are in the table with their defaults."""
+    table = documented_defaults()
+    for name in ('publish_effort_command', 'max_trajectory_points', 'measured_state.max_rate'):
+        assert same_value(table[name], DYNAMICS_TABLE[name].default), name
+
+
+def test_simulate_sizing_and_workspace_columns_are_documented():
+    """Check the CSV columns of simulate, size and workspace, in the code's order."""
+    from upspru_dynamics.analysis import sizing, workspace
+    from upspru_dynamics.simulation import RESULT_COLUMNS
+    text = ' '.join(section(INTERFACE, '### CSV columns').split())
+    assert ', '.join(RESULT_COLUMNS[:10]) in text
+    assert ', '.join(f'{c[:-1]}{{i}}' for c in RESULT_COLUMNS[10:15]) in text
+    assert f'{len(RESULT_COLUMNS)} columns' in text
+    assert ', '.join(sizing.SIZING_COLUMNS) in text
+    assert ', '.join(sizing.MOTOR_COLUMNS) in text
+    for name in workspace.COLUMNS:
+        assert name in text, name
+
+
+def test_demo_setpoints_parameters_are_documented():
+    """Check each demo_setpoints parameter is named in doc/interface.md."""
+    source = (REPO / 'upspru_dynamics' / 'nodes' / 'demo_setpoints.py').read_text()
+    names = re.findall(r"Parameter\('([\w.]+)'", source)
+    assert 'stamps' in names and 'start_hold' in names, names
+    node = section(INTERFACE, '## Node `dynamics_node`')
+    for name in names:
+        assert f'`{name}`' in node, name
