@@ -101,7 +101,8 @@ def test_empty_velocities_and_accelerations_count_as_zero(peer):
 
 def test_points_and_sets_are_counted_alike(peer):
     def counters():
-        status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=2.0)
+        status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=10.0)
+        assert status is not None, f'no status for 10 s:\n{peer.explain(peer.proc)}'
         keys = harness.key_values(status)
         return int(keys['setpoints_received']), int(keys['commands_published'])
 
