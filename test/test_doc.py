@@ -18,6 +18,7 @@ from upspru_dynamics.dynamics import BODIES, CAUSES
 from upspru_dynamics.dynamics_node_parameters import TABLE as DYNAMICS_TABLE
 from upspru_dynamics.kinematics import LimbRates
 from upspru_dynamics.model import _Constants
+from upspru_dynamics.param_table import dotted
 from upspru_dynamics.plant_node_parameters import TABLE as PLANT_TABLE
 from upspru_dynamics.watchdog import Watchdog
 import yaml
@@ -42,18 +43,6 @@ def section(text, heading):
     start = text.index('\n' + heading + '\n') + 1
     ends = [m.start() for m in re.finditer(r'\n#{1,%d} ' % len(level), text[start + 1:])]
     return text[start:start + 1 + ends[0]] if ends else text[start:]
-
-
-def flatten(node, prefix=''):
-    """Map of dotted key -> leaf value of nested YAML mappings."""
-    out = {}
-    for key, value in node.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, dict):
-            out.update(flatten(value, name + '.'))
-        else:
-            out[name] = value
-    return out
 
 
 def documented_defaults():
@@ -132,7 +121,7 @@ def test_packaged_node_yaml_agrees_with_the_doc():
     """Check each key of config/dynamics_node.yaml is documented with the same default."""
     data = yaml.safe_load((REPO / 'config' / 'dynamics_node.yaml').read_text())
     table = documented_defaults()
-    for name, value in flatten(data['/**']['ros__parameters']).items():
+    for name, value in dotted(data['/**']['ros__parameters']).items():
         assert name in table, f'{name} is not in doc/interface.md'
         assert same_value(table[name], value), (name, table[name], value)
 
@@ -174,7 +163,7 @@ def test_status_keys_are_documented():
 
 def test_robot_yaml_keys_and_values_are_documented():
     """Check each key of config/robot.yaml is named in doc/model.md, and each number given."""
-    data = flatten(yaml.safe_load((REPO / 'config' / 'robot.yaml').read_text()))
+    data = dotted(yaml.safe_load((REPO / 'config' / 'robot.yaml').read_text()))
     numbers = {abs(float(x)) for x in re.findall(r'\d+(?:\.\d+)?(?:[eE][-+]?\d+)?', MODEL)}
     for key, value in data.items():
         parts = key.split('.')

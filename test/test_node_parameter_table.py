@@ -13,28 +13,17 @@ from pathlib import Path
 import pytest
 from upspru_dynamics.analysis.singularity_map import DEFAULT_THRESHOLDS
 from upspru_dynamics.dynamics_node_parameters import DEFAULTS, TABLE
-from upspru_dynamics.param_table import Below, Interval, OneOf, Parameter, Table
+from upspru_dynamics.param_table import Below, dotted, Interval, OneOf, Parameter, Table
 from upspru_dynamics.watchdog import WatchdogConfig
 import yaml
 
 NODE_YAML = Path(__file__).resolve().parents[1] / 'config' / 'dynamics_node.yaml'
 
 
-def flatten(tree, prefix=''):
-    """Nested ros__parameters -> dotted names (as rclpy reads a params file)."""
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(flatten(value, f'{prefix}{key}.'))
-        else:
-            out[prefix + key] = value
-    return out
-
-
 def test_the_packaged_yaml_holds_every_default_of_the_table():
     data = yaml.safe_load(NODE_YAML.read_text())
     (params,) = [v['ros__parameters'] for v in data.values()]
-    values = flatten(params)
+    values = dotted(params)
     assert sorted(values) == sorted(DEFAULTS), 'yaml keys != table names'
     for name, default in DEFAULTS.items():
         assert values[name] == default and type(values[name]) is type(default), name

@@ -5,20 +5,11 @@ from pathlib import Path
 
 import pytest
 from upspru_dynamics import plant_node_parameters as params
+from upspru_dynamics.param_table import dotted
 from upspru_dynamics.trajectory import euler_to_quaternion
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _flatten(tree, prefix=''):
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f'{prefix}{key}.'))
-        else:
-            out[prefix + key] = value
-    return out
 
 
 def test_defaults_are_the_interface_ones_and_the_yaml_repeats_them():
@@ -31,7 +22,7 @@ def test_defaults_are_the_interface_ones_and_the_yaml_repeats_them():
         assert params.DEFAULTS[name] == value, name
     assert params.DEFAULTS['initial_pose'] == pytest.approx([0.38, *quat], abs=1e-15)
     packaged = yaml.safe_load((REPO / 'config' / 'plant_node.yaml').read_text())
-    assert _flatten(packaged['/**']['ros__parameters']) == params.DEFAULTS
+    assert dotted(packaged['/**']['ros__parameters']) == params.DEFAULTS
     for param in params.TABLE:
         assert param.description and param.allowed
         assert params.TABLE.check_value(param.name, param.default) is None

@@ -197,4 +197,15 @@ class Table:
         return None
 
 
-__all__ = ['Below', 'Check', 'FLOAT_MAX', 'Interval', 'OneOf', 'Parameter', 'Table']
+def dotted(tree, prefix=''):
+    """Nested mappings -> {dotted name: leaf value}, as rclpy reads a ``--params-file``."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(dotted(value, f'{prefix}{key}.'))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+__all__ = ['Below', 'Check', 'FLOAT_MAX', 'Interval', 'OneOf', 'Parameter', 'Table', 'dotted']
