@@ -152,6 +152,26 @@ class Peer(TopicPeer):
         super().__init__(namespace, domain(domain_id), command_topic, depth)
 
 
+def run_with_params(prefix, executable_name, params, workdir, domain_id, namespace,
+                    timeout=20.0):
+    """
+    Run an executable on a ``--params-file`` of ``params`` until it exits; (code, output).
+
+    For start-up checks: a node refusing a parameter exits by itself (stopped after
+    ``timeout`` s otherwise).
+    """
+    import yaml
+    path = Path(workdir) / 'params.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
+    proc = NodeProcess([executable(prefix, executable_name), '--ros-args', '--params-file',
+                        path, '-r', f'__ns:={namespace}'], env=ros_env(domain_id, prefix))
+    try:
+        code = proc.wait(timeout)
+    finally:
+        proc.stop()
+    return code, proc.output()
+
+
 @contextmanager
 def peer_of(proc, domain_id, namespace, wrench=True, **peer_options):
     """

@@ -5,7 +5,6 @@ import time
 
 import harness
 import pytest
-import yaml
 
 DOMAIN = 14
 
@@ -16,16 +15,8 @@ def prefix():
 
 
 def run_with(prefix, tmp_path, params, timeout=20.0):
-    path = tmp_path / 'params.yaml'
-    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
-    proc = harness.NodeProcess([harness.executable(prefix, 'dynamics_node'), '--ros-args',
-                                '--params-file', path, '-r', '__ns:=/test_node_startup'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    try:
-        code = proc.wait(timeout)
-    finally:
-        proc.stop()
-    return code, proc.output()
+    return harness.run_with_params(prefix, 'dynamics_node', params, tmp_path, DOMAIN,
+                                   '/test_node_startup', timeout)
 
 
 @pytest.mark.parametrize('params, name', [

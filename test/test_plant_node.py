@@ -14,7 +14,6 @@ import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.simulation import simulate
 from upspru_dynamics.trajectory import reference_example
-import yaml
 
 DOMAIN = 70
 NS = '/test_plant_node'
@@ -187,16 +186,8 @@ def test_run_time_parameters(plant):
 
 
 def run_with(prefix, tmp_path, params, timeout=20.0):
-    path = tmp_path / 'params.yaml'
-    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
-    proc = harness.NodeProcess([harness.executable(prefix, 'plant_node'), '--ros-args',
-                                '--params-file', path, '-r', f'__ns:={NS}_startup'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    try:
-        code = proc.wait(timeout)
-    finally:
-        proc.stop()
-    return code, proc.output()
+    return harness.run_with_params(prefix, 'plant_node', params, tmp_path, DOMAIN, f'{NS}_startup',
+                                   timeout)
 
 
 @pytest.mark.parametrize('params, name', [
