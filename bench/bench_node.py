@@ -35,7 +35,7 @@ sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test 
 
 import harness  # noqa: E402, I100
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner  # noqa: E402
-from upspru_dynamics.testing import spin_in_thread  # noqa: E402
+from upspru_dynamics.testing import reliable, spin_in_thread  # noqa: E402
 
 NS_PER_S = 1_000_000_000
 DOMAIN = 29
@@ -113,7 +113,6 @@ class Driver:
 
     def __init__(self, namespace, depth, rows, receive_depth=None):
         import rclpy
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
         self.rows = rows
@@ -121,16 +120,13 @@ class Driver:
         rclpy.init(context=self.context, domain_id=harness.domain(DOMAIN))
         self.node = rclpy.create_node('bench_driver', namespace=namespace,
                                       context=self.context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                         reliability=ReliabilityPolicy.RELIABLE)
+        qos = reliable(depth)
         self.msgs = (PoseStamped(), TwistStamped(), AccelStamped())
         for msg in self.msgs:
             msg.header.frame_id = 'base'
         self.pubs = [self.node.create_publisher(type(m), f'setpoint/{t}', qos)
                      for m, t in zip(self.msgs, ('pose', 'twist', 'accel'))]
-        received = qos if receive_depth is None else QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=receive_depth,
-            reliability=ReliabilityPolicy.RELIABLE)
+        received = qos if receive_depth is None else reliable(receive_depth)
         self.sub = self.node.create_subscription(JointState, 'actuator/command',
                                                  self._on_command, received)
         self.received = []

@@ -23,15 +23,14 @@ class Recorder:
     def __init__(self, domain_id, namespace):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from upspru_dynamics.testing import reliable
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=harness.domain(domain_id))
         self.node = rclpy.create_node('loop_recorder', namespace=namespace,
                                       context=self.context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE)
+        qos = reliable(DEPTH)
         self.lock = threading.Lock()
         self.commands, self.states, self.statuses = {}, {}, []
         self.command_sub = self.node.create_subscription(
