@@ -6,8 +6,9 @@ ros2 launch upspru_dynamics closed_loop.launch.py [use_feedforward:=false]
 
 demo_setpoints stamps its setpoints on its schedule (a jitter-free time
 axis, which plant_node's time follows) after a 2 s rest phase; every link
-keeps a history of 1000 messages, so a stall delays commands instead of
-dropping them.
+keeps a history of ``LOOP_DEPTH`` (10000) messages, so a stall or a loaded
+machine delays commands instead of dropping them (up to 10 s of backlog at
+1 kHz; beyond, plant_node counts the gaps and says so in its status).
 """
 
 import os
@@ -17,8 +18,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-
-DEPTH = 1000
+from upspru_dynamics.plant_node_parameters import LOOP_DEPTH as DEPTH
 
 
 def generate_launch_description():

@@ -5,20 +5,23 @@ For the closed-loop tests and the bench (``harness`` builds and starts the
 executables). ``ClosedLoop`` starts the plant and the controller, waits
 until they see each other, then starts ``demo_setpoints`` (stamps on its
 schedule, a rest phase first); ``Recorder`` keeps every command's q and
-every joint state's q by stamp, and the plant's statuses.
+every joint state's q by stamp, and the plant's and the controller's
+statuses; ``Recorder.diagnosis()`` puts the counters that tell a lossy run
+(a backlog beyond the history depth) from a bad controller in one line.
 """
 
 import threading
 import time
 
 import harness
+from upspru_dynamics.plant_node_parameters import LOOP_DEPTH
 
 #: History depth used on every link of the loop (a backlog is served late, not dropped).
-DEPTH = 1000
+DEPTH = LOOP_DEPTH
 
 
 class Recorder:
-    """Commands (q_cmd) and joint states (q, effort) by stamp [ns], plant statuses."""
+    """Commands (q_cmd), joint states (q, effort) by stamp [ns]; plant, controller statuses."""
 
     def __init__(self, domain_id, namespace):
         import rclpy
@@ -34,6 +37,7 @@ class Recorder:
                          reliability=ReliabilityPolicy.RELIABLE)
         self.lock = threading.Lock()
         self.commands, self.states, self.statuses = {}, {}, []
+        self.controller_statuses = []
         self.command_sub = self.node.create_subscription(
             JointState, 'actuator/command', self._on_command, qos)
         self.state_sub = self.node.create_subscription(
@@ -58,7 +62,11 @@ class Recorder:
 
     def _on_status(self, msg):
         with self.lock:
-            self.statuses.extend(s for s in msg.status if s.name.endswith(': plant'))
+            for s in msg.status:
+                if s.name.endswith(': plant'):
+                    self.statuses.append(s)
+                elif s.name.startswith('dynamics_node'):
+                    self.controller_statuses.append(s)
 
     def _spin(self):
         try:
@@ -79,6 +87,44 @@ class Recorder:
         """Return the latest plant status's key values (dict), or {}."""
         with self.lock:
             return harness.key_values(self.statuses[-1]) if self.statuses else {}
+
+    def last_controller_status(self):
+        """Return the latest dynamics_node status's key values (dict), or {}."""
+        with self.lock:
+            return (harness.key_values(self.controller_statuses[-1])
+                    if self.controller_statuses else {})
+
+    def plant_caught_up(self):
+        """Tell whether the latest plant status is at (or past) the last joint state recorded."""
+        with self.lock:
+            last = max(self.states, default=None)
+        time_ = self.last_status().get('time', 'none')
+        return last is not None and time_ != 'none' and float(time_) >= last * 1e-9 - 1e-6
+
+    def gaps(self, threshold_ns=1_500_000):
+        """(count, longest [ms]) of jumps over ``threshold_ns`` between recorded commands."""
+        with self.lock:
+            stamps = sorted(self.commands)
+        jumps = [b - a for a, b in zip(stamps, stamps[1:]) if b - a > threshold_ns]
+        return len(jumps), max(jumps, default=0) * 1e-6
+
+    def diagnosis(self):
+        """One line: the counters that say whether the loop lost anything on the way."""
+        plant, controller = self.last_status(), self.last_controller_status()
+        count, longest = self.gaps()
+        keys = (('plant', plant, ('commands_received', 'steps', 'gaps', 'longest_hold_ms',
+                                  'clock_restarts', 'commands_lost', 'commands_ignored',
+                                  'diverged', 'saturated', 'step_time_median_ms',
+                                  'step_time_p99_ms', 'reason')),
+                ('dynamics_node', controller, ('setpoints_received', 'commands_published',
+                                               'setpoints_dropped', 'setpoints_lost',
+                                               'setpoints_rejected', 'messages_lost',
+                                               'dds_messages_lost', 'reason')))
+        parts = [f'{name}: ' + ', '.join(f'{k} {values.get(k, "-")}' for k in names)
+                 for name, values, names in keys]
+        parts.append(f'recorded command stamps: {count} jump(s) over 1.5 ms, '
+                     f'longest {longest:.1f} ms')
+        return '; '.join(parts)
 
     def close(self):
         """Shut the recorder down."""

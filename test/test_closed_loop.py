@@ -5,6 +5,14 @@ Tracking error: max over the run of |q - q_cmd| per actuator, the plant's
 joint state against the controller's command of the same stamp (both
 recorded by a third process). Feedforward against ``use_feedforward:
 false``, for an exact plant and one whose platform is 20 % heavier.
+
+Precondition of every comparison: the plant got every command, one period
+apart (its ``gaps``, ``clock_restarts`` and ``commands_lost`` zero). A
+command lost on the way (a backlog deeper than the links' history, on an
+overloaded machine) makes the drives hold a torque over several periods,
+which their gains are not tuned for: the platform runs away, and that is
+no verdict on the feedforward. Each assertion carries the loop's counters
+(``Recorder.diagnosis``).
 """
 
 import time
@@ -41,31 +49,38 @@ def run_loop(prefix, name, *plant_params):
         recorder = loop.recorder
         harness.wait_for(lambda: min(len(recorder.states), len(recorder.commands)) >= COUNT,
                          120.0)
+        harness.wait_for(recorder.plant_caught_up, 10.0)    # counters cover every state
         time.sleep(0.3)
         stamps, errors = recorder.errors()
-        status = loop.recorder.last_status()
+        status = recorder.last_status()
+        diagnosis = f'{name}: {recorder.diagnosis()}'
         output = loop.output()
-    assert set(loop.codes.values()) == {0}, (loop.codes, output)
+    assert set(loop.codes.values()) == {0}, (loop.codes, diagnosis, output)
     assert 'Traceback' not in output, output
-    assert stamps.size >= 0.99 * COUNT, (stamps.size, output)
-    assert np.all(np.isfinite(errors)), output
-    assert status.get('diverged') == '0' and status.get('commands_ignored') == '0', status
-    return np.abs(errors).max(axis=0), status
+    assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, output)
+    assert np.all(np.isfinite(errors)), (diagnosis, output)
+    assert status.get('diverged') == '0' and status.get('commands_ignored') == '0', diagnosis
+    assert (status.get('gaps'), status.get('clock_restarts'), status.get('commands_lost')) \
+        == ('0', '0', '0'), f'the plant missed commands (overloaded machine?): {diagnosis}'
+    print(diagnosis)
+    return np.abs(errors).max(axis=0), diagnosis
 
 
 def test_feedforward_tracks_an_exact_plant(prefix):
-    with_ff, status = run_loop(prefix, 'exact_ff')
-    without, _ = run_loop(prefix, 'exact_pd', 'use_feedforward:=false')
-    print('max |q - q_cmd| [m] with feedforward', with_ff, 'without', without,
-          'step time median / p99 [ms]', status['step_time_median_ms'],
-          status['step_time_p99_ms'])
-    assert with_ff.max() <= 1e-5
-    assert np.all(without >= 100 * with_ff)
+    with_ff, ff_diagnosis = run_loop(prefix, 'exact_ff')
+    without, pd_diagnosis = run_loop(prefix, 'exact_pd', 'use_feedforward:=false')
+    report = (f'max |q - q_cmd| [m] with feedforward {with_ff}, without {without}\n'
+              f'{ff_diagnosis}\n{pd_diagnosis}')
+    print(report)
+    assert with_ff.max() <= 1e-5, report
+    assert np.all(without >= 100 * with_ff), report
 
 
 def test_feedforward_helps_a_heavier_plant(prefix, heavy_yaml):
-    with_ff, _ = run_loop(prefix, 'heavy_ff', f'model_file:={heavy_yaml}')
-    without, _ = run_loop(prefix, 'heavy_pd', f'model_file:={heavy_yaml}',
-                          'use_feedforward:=false')
-    print('heavy plant: max |q - q_cmd| [m] with feedforward', with_ff, 'without', without)
-    assert np.all(without >= 3 * with_ff)
+    with_ff, ff_diagnosis = run_loop(prefix, 'heavy_ff', f'model_file:={heavy_yaml}')
+    without, pd_diagnosis = run_loop(prefix, 'heavy_pd', f'model_file:={heavy_yaml}',
+                                     'use_feedforward:=false')
+    report = (f'heavy plant: max |q - q_cmd| [m] with feedforward {with_ff}, without '
+              f'{without}\n{ff_diagnosis}\n{pd_diagnosis}')
+    print(report)
+    assert np.all(without >= 3 * with_ff), report

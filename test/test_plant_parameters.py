@@ -24,7 +24,8 @@ def _flatten(tree, prefix=''):
 def test_defaults_are_the_interface_ones_and_the_yaml_repeats_them():
     quat = euler_to_quaternion(math.radians(-5), math.radians(5), math.radians(10))
     expected = {'model_file': '', 'drive.torque_limit': 1.0, 'use_feedforward': True,
-                'max_gap': 0.5, 'joint_names': ['act0', 'act1', 'act2', 'act3'],
+                'max_gap': 0.5, 'max_hold': 1.5e-3,
+                'joint_names': ['act0', 'act1', 'act2', 'act3'],
                 'base_frame': 'base', 'diagnostics_rate': 10.0, 'drive.kp': 0.09,
                 'drive.kd': 6.6e-4}
     for name, value in expected.items():
@@ -39,7 +40,8 @@ def test_defaults_are_the_interface_ones_and_the_yaml_repeats_them():
 
 @pytest.mark.parametrize('name, value', [
     ('drive.kp', -0.1), ('drive.kd', math.nan), ('drive.torque_limit', 0.0),
-    ('drive.torque_limit', math.inf), ('max_gap', 0.0), ('diagnostics_rate', -1.0),
+    ('drive.torque_limit', math.inf), ('max_gap', 0.0), ('max_hold', 0.0),
+    ('diagnostics_rate', -1.0),
     ('use_feedforward', 1), ('joint_names', ['a', 'b', 'c']), ('base_frame', ''),
     ('initial_pose', [0.4, 0.0, 0.0, 0.0]), ('initial_pose', [0.4, 0.0, 0.0, 0.6, 0.6]),
     ('initial_pose', [math.nan, 0.0, 0.0, 0.0, 1.0]), ('drive.kp', 1),

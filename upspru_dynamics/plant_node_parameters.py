@@ -11,8 +11,15 @@ import math
 
 from .dynamics_node_parameters import NON_NEGATIVE, POSITIVE, TABLE as DYNAMICS_TABLE
 from .param_table import Check, Parameter, Table
-from .simulation import KD, KP, TORQUE_LIMIT
+from .simulation import KD, KP, MAX_HOLD, TORQUE_LIMIT
 from .trajectory import euler_to_quaternion, REFERENCE_START
+
+#: History depth of every link of the closed loop (closed_loop.launch.py, ``make run``, the
+#: tests): 10 s of backlog at 1 kHz. On a loaded machine the loop runs slower than the
+#: demo's real-time schedule and a backlog builds up; a KEEP_LAST queue shorter than the
+#: backlog overwrites the oldest setpoints and commands (a gap the plant then integrates
+#: under a held torque). 10000 is demo_setpoints' largest ``qos.depth``.
+LOOP_DEPTH = 10000
 
 #: The reference example's start: z [m], then the quaternion (x, y, z, w).
 INITIAL_POSE = [REFERENCE_START[0]] + [float(v) for v in euler_to_quaternion(*REFERENCE_START[1:])]
@@ -39,6 +46,9 @@ TABLE = Table((
     Parameter('use_feedforward', True, 'add the command effort (motor torque) to the drive law'),
     Parameter('max_gap', 0.5, '[s] a command stamped later than this after the last restarts '
               'the clock without integrating the gap', POSITIVE),
+    Parameter('max_hold', MAX_HOLD, '[s] a command interval longer than this (but not than '
+              'max_gap) is integrated under the held torque but counted as a gap (commands '
+              'missing; the default gains are tuned for 1 kHz)', POSITIVE),
     Parameter('joint_names', DYNAMICS_TABLE['joint_names'].default,
               'JointState names of actuators 0..3 on actuator/command and joint_states',
               DYNAMICS_TABLE['joint_names'].rule),
@@ -49,4 +59,4 @@ TABLE = Table((
 ))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['DEFAULTS', 'INITIAL_POSE', 'TABLE']
+__all__ = ['DEFAULTS', 'INITIAL_POSE', 'LOOP_DEPTH', 'TABLE']

@@ -34,6 +34,9 @@ KD = 6.6e-4         # [N m s / rad]
 TORQUE_LIMIT = 1.0
 #: Default largest integration step [s] (one step per sample at 1 kHz).
 MAX_STEP = 1e-3
+#: Default longest command interval [s] the drives are meant to hold a torque over: the
+#: gains are tuned for 1 kHz; a longer interval (commands missing) is integrated but counted.
+MAX_HOLD = 1.5e-3
 #: |q - q_ref| [m] beyond which ``simulate`` reports the loop as diverged.
 DIVERGENCE_ERROR = 0.05
 #: Columns of the plant state y: z, quaternion (x, y, z, w), v_z, angular velocity.
@@ -174,20 +177,34 @@ class ServoLoop:
     previous command; a gap over ``max_gap`` [s] restarts the clock at t
     without integrating it. Then the drives compute the new torque from the
     command and the plant's q, qd at t.
+
+    An interval over ``max_hold`` [s] (but not over ``max_gap``) is
+    integrated, yet counted in ``gaps`` (``longest_hold``: the longest
+    interval integrated [s]): commands went missing, and the drives held
+    a torque longer than their gains are tuned for (a long hold can be
+    violently unstable without the state leaving the finite numbers).
+    ``hold``: the interval the last command closed [s] (0 for the first
+    command and after a restart).
     """
 
-    __slots__ = ('plant', 'drives', 'max_gap', 'time', 'torque', 'saturated', 'steps',
-                 'restarts')
+    __slots__ = ('plant', 'drives', 'max_gap', 'max_hold', 'time', 'torque', 'saturated',
+                 'steps', 'restarts', 'gaps', 'hold', 'longest_hold')
 
-    def __init__(self, plant, drives, max_gap=math.inf):
+    def __init__(self, plant, drives, max_gap=math.inf, max_hold=math.inf):
         if not (max_gap > 0):
             raise ValueError(f'max_gap must be > 0, got {max_gap!r}')
+        if not (max_hold > 0):
+            raise ValueError(f'max_hold must be > 0, got {max_hold!r}')
         self.plant, self.drives, self.max_gap = plant, drives, float(max_gap)
+        self.max_hold = float(max_hold)
         self.time = None
         self.torque = [0.0, 0.0, 0.0, 0.0]
         self.saturated = [False] * 4
         self.steps = 0          # commands served
         self.restarts = 0       # clock restarts after a gap over max_gap
+        self.gaps = 0           # intervals over max_hold integrated (commands missing)
+        self.hold = 0.0         # the interval the last command closed [s]
+        self.longest_hold = 0.0
 
     def check(self, t, q_cmd, qd_cmd, tau_ff):
         """Reason (str) the command would be refused, or None: time backwards, non-finite."""
@@ -212,12 +229,18 @@ class ServoLoop:
         reason = self.check(t, q_cmd, qd_cmd, tau_ff)
         if reason is not None:
             raise ValueError(reason)
+        self.hold = 0.0
         if self.time is not None:
             gap = t - self.time
             if gap > self.max_gap:
                 self.restarts += 1
             else:
                 self.plant.advance(self.torque, gap)
+                self.hold = gap
+                if gap > self.max_hold:
+                    self.gaps += 1
+                if gap > self.longest_hold:
+                    self.longest_hold = gap
         self.time = t
         q, qd = self.plant.joints()
         self.torque, self.saturated = self.drives.torque(q_cmd, qd_cmd, tau_ff, q, qd)

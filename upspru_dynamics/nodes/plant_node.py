@@ -7,10 +7,15 @@ feedforward motor torque [N m]); after each command publishes
 the command's stamp, the plant's time) and ``sim/platform_pose`` (ground
 truth), and a status ``<node name>: plant`` on ``/diagnostics``
 (``tracking_error``: max |q - q_cmd| [m] since the previous status;
-``saturated``: commands after which a drive saturated; the step times are
-of the whole callback, since start). Time follows the command stamps
-(deterministic): the callbacks translate (``msg_adapters``) and delegate to
-``simulation.ServoLoop``.
+``saturated``: commands after which a drive saturated; ``gaps``: command
+intervals over ``max_hold``, integrated under the held torque, and
+``longest_hold_ms``; ``clock_restarts``: jumps over ``max_gap``;
+``commands_lost``: commands lost on the way to this node, from the
+publication sequence numbers (lean loop only); the step times are of the
+whole callback, since start). A gap, a restart or a loss sets WARN with
+its reason: the plant never runs away silently. Time follows the command
+stamps (deterministic): the callbacks translate (``msg_adapters``) and
+delegate to ``simulation.ServoLoop``.
 """
 
 import math
@@ -30,15 +35,16 @@ from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.dynamics_node import (
     diagnostics_period_ns, load_model, make_spinner, ParameterError)
 from upspru_dynamics.nodes.lean_spin import lean_group
+from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.process import run_node
-from upspru_dynamics.plant_node_parameters import TABLE
+from upspru_dynamics.plant_node_parameters import LOOP_DEPTH, TABLE
 from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
 
 NODE_NAME = 'plant_node'
 OK, WARN, ERROR = 0, 1, 2
-#: History depth of actuator/command: a backlog after a stall is served late but in full
-#: (time follows the stamps), not dropped.
-COMMAND_DEPTH = 1000
+#: History depth of actuator/command: a backlog (a stall, a loaded machine) is served late
+#: but in full (time follows the stamps), not dropped, up to this many commands.
+COMMAND_DEPTH = LOOP_DEPTH
 _QOS_DEPTH = 10
 
 
@@ -96,6 +102,7 @@ class PlantNode(Node):
         self._origin = None                     # stamp [ns] of the clock's zero
         self._stamp = None                      # stamp [ns] of the plant's time
         self._received = self._ignored = self._saturated = self._diverged = 0
+        self._restarts = 0
         self._parameters_rejected = 0
         self._tracking = 0.0                    # max |q - q_cmd| [m] since the last status
         self._level, self._reason = OK, 'waiting for the first command'
@@ -113,6 +120,11 @@ class PlantNode(Node):
         self.realtime_subscriptions = [self.create_subscription(
             JointState, 'actuator/command', self._on_command, command_qos,
             callback_group=lean_group() if lean else None)]
+        # Commands lost on the way, from publication sequence gaps (the lean loop's infos).
+        self._lean = lean
+        self._lost = SequenceGaps(self.realtime_subscriptions[0].get_publisher_count,
+                                  on_gap=self._on_commands_lost)
+        self.realtime_info = [self._lost.take_info]
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._publish_diagnostics)
@@ -152,6 +164,7 @@ class PlantNode(Node):
         self._loop.drives = ServoDrives(self._model.transmission, values['drive.kp'],
                                         values['drive.kd'], values['drive.torque_limit'])
         self._loop.max_gap = values['max_gap']
+        self._loop.max_hold = values['max_hold']
         self._feedforward = values['use_feedforward']
         self._joint_names = tuple(values['joint_names'])
         self._frame = values['base_frame']
@@ -188,7 +201,9 @@ class PlantNode(Node):
         except PlantDiverged as exc:
             self._restart(f'plant diverged ({exc}) at stamp {stamp} ns: reset to initial_pose')
             return
-        self._stamp = stamp
+        restarted = loop.restarts != self._restarts
+        self._restarts = loop.restarts
+        previous, self._stamp = self._stamp, stamp
         self._tracking = max(self._tracking, *(abs(a - b) for a, b in zip(q, q_cmd)))
         saturated = any(loop.saturated)
         self._saturated += saturated
@@ -198,9 +213,24 @@ class PlantNode(Node):
         self._pose.header.stamp = msg.header.stamp
         adapt.fill_pose(self._pose, y[0], y[1:5])
         self._pose_pub.publish(self._pose)
-        level = WARN if saturated else OK
-        self._set_level(level, 'drive torque saturated' if saturated else 'ok')
+        if restarted:
+            self._warn(f'clock restarted: command stamp {stamp} ns is more than max_gap '
+                       f'{loop.max_gap:g} s after the plant time {previous} ns (not integrated)')
+        elif loop.hold > loop.max_hold:
+            self._warn(f'command gap: {loop.hold * 1e3:.3f} ms since the previous command '
+                       f'(> max_hold {loop.max_hold * 1e3:g} ms) integrated under the held '
+                       'torque: commands missing upstream')
+        else:
+            self._set_level(WARN if saturated else OK,
+                            'drive torque saturated' if saturated else 'ok')
         self._times.add(time.perf_counter() - start)
+
+    def _warn(self, reason):
+        self.get_logger().warn(reason, throttle_duration_sec=1.0)
+        self._set_level(WARN, reason)
+
+    def _on_commands_lost(self, count):
+        self._warn(f'{count} command(s) lost on the way (publication sequence gap)')
 
     def _ignore(self, reason):
         self._ignored += 1
@@ -235,6 +265,10 @@ class PlantNode(Node):
             ('saturated', str(self._saturated)),
             ('reason', self._reason),
             ('clock_restarts', str(loop.restarts)),
+            ('gaps', str(loop.gaps)),
+            ('longest_hold_ms', f'{loop.longest_hold * 1e3:.3f}'),
+            ('commands_lost', str(self._lost.lost) if self._lean
+             else 'not counted (sequence numbers need the lean loop)'),
             ('diverged', str(self._diverged)),
             ('parameters_rejected', str(self._parameters_rejected)),
             ('step_time_median_ms', f'{self._times.quantile(0.5) * 1e3:.4f}'),

@@ -30,10 +30,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
+from upspru_dynamics.plant_node_parameters import LOOP_DEPTH
 from upspru_dynamics.watchdog import LEVEL_NAMES
-
-#: History depth of every link of the loop (as closed_loop.launch.py).
-LOOP_DEPTH = 1000
 
 
 def packaged_node_yaml():
@@ -125,7 +123,8 @@ class Monitor:
         plant_line = (f'plant {LEVEL_NAMES.get(self.plant_level, "no status yet")} '
                       f'(steps {plant.get("steps", "-")}, ignored '
                       f'{plant.get("commands_ignored", "-")}, saturated '
-                      f'{plant.get("saturated", "-")}, step p50 '
+                      f'{plant.get("saturated", "-")}, gaps {plant.get("gaps", "-")}, '
+                      f'step p50 '
                       f'{plant.get("step_time_median_ms", "-")} ms'
                       + ('' if self.plant_level in (0, None) else ': ' + plant.get('reason', ''))
                       + ')')
