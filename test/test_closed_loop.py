@@ -49,12 +49,13 @@ def run_loop(prefix, name, *plant_params):
         recorder = loop.recorder
         harness.wait_for(lambda: min(len(recorder.states), len(recorder.commands)) >= COUNT,
                          120.0)
-        harness.wait_for(recorder.plant_caught_up, 10.0)    # counters cover every state
+        caught_up = harness.wait_for(recorder.plant_caught_up, 10.0)   # counters cover all
         time.sleep(0.3)
         stamps, errors = recorder.errors()
         status = recorder.last_status()
         diagnosis = f'{name}: {recorder.diagnosis()}'
         output = loop.output()
+    assert caught_up, f'no plant status covers the recorded states: {diagnosis}'
     assert set(loop.codes.values()) == {0}, (loop.codes, diagnosis, output)
     assert 'Traceback' not in output, output
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, output)

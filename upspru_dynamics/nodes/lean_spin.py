@@ -8,8 +8,8 @@ set holding only the real-time subscriptions, drains the ready ones round
 robin (one message of each in turn, in the order given) and calls their
 callbacks directly; the rest of the node (parameter services, the
 diagnostics timer) is served by a
-SingleThreadedExecutor polled every ``housekeeping_period`` s. All in one
-thread, so callbacks never run concurrently.
+SingleThreadedExecutor polled every ``housekeeping_period`` s, also in the
+middle of a backlog. All in one thread, so callbacks never run concurrently.
 
 Subscriptions served here must be created with ``callback_group=LEAN`` (a
 group the standard executor never takes). ``info_callbacks`` (optional, one
@@ -93,13 +93,16 @@ class LeanSpinner:
         wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
         if not wait_set.get_ready_entities('subscription'):
             return next_housekeeping
+        context_ok = self.context.ok
         # Round robin, one message per subscription a turn: a backlog of sets (after a
         # stall, or a burst) completes set by set in stamp order instead of piling up one
         # topic's messages as partial sets (bounded, then dropped). Every subscription gets
         # its turn in each round (one that had nothing may have received since), until a
-        # round takes nothing.
+        # round takes nothing or the housekeeping is due: a backlog that does not drain (the
+        # machine serves slower than the messages come) must not starve the diagnostics
+        # timer, the parameter services or the shutdown.
         taking = True
-        while taking:
+        while taking and context_ok():
             taking = False
             for handle, msg_type, callback, on_info in entries:
                 taken = handle.take_message(msg_type, False)
@@ -108,6 +111,8 @@ class LeanSpinner:
                         on_info(taken[1])
                     callback(taken[0])
                     taking = True
+            if time.monotonic() >= next_housekeeping:
+                break
         return next_housekeeping
 
     def shutdown(self):
