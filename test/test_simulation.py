@@ -138,6 +138,26 @@ def test_servo_loop_time_rule(model):
     assert tau == [0.05] * 4
 
 
+def test_servo_loop_counts_holds_over_max_hold(model):
+    """An interval over max_hold is integrated (the time rule) but counted: commands missing."""
+    start = _start()
+    loop = ServoLoop(Plant(model, start), ServoDrives(model.transmission), max_gap=0.5,
+                     max_hold=1.5e-3)
+    q0, _ = Plant(model, start).joints()
+    zero = [0.0] * 4
+    for t in (1.0, 1.001, 1.002):
+        loop.command(t, q0, zero, zero)
+    assert loop.gaps == 0 and loop.hold == pytest.approx(1e-3)
+    y = list(loop.plant.y)
+    loop.command(1.012, q0, zero, zero)                      # 9 commands missing
+    assert loop.gaps == 1 and loop.hold == pytest.approx(0.010) and loop.plant.y != y
+    assert loop.longest_hold == pytest.approx(0.010) and loop.restarts == 0
+    loop.command(2.0, q0, zero, zero)                        # over max_gap: a restart
+    assert loop.gaps == 1 and loop.restarts == 1 and loop.hold == 0.0
+    with pytest.raises(ValueError, match='max_hold must be > 0'):
+        ServoLoop(Plant(model, start), ServoDrives(model.transmission), max_hold=0.0)
+
+
 def test_bad_arguments(model):
     with pytest.raises(ValueError, match='max_step must be a positive'):
         Plant(model, _start(), max_step=0.0)
