@@ -163,6 +163,13 @@ def test_bad_commands_are_ignored_and_counted(plant):
     # still alive, finite, and serving
     nxt = plant.step(jump + 1_000_000, q, qd, tau)
     assert nxt is not None and np.all(np.isfinite(nxt.position)) and plant.proc.alive()
+    # an interval over max_hold (1.5 ms): integrated, but counted and said (commands missing)
+    assert plant.step(jump + 11_000_000, q, qd, tau) is not None
+    status = plant.status(lambda v: v['gaps'] == '1')
+    assert status is not None, plant.peer.explain(plant.proc)
+    values = harness.key_values(status)
+    assert values['longest_hold_ms'] == '10.000' and values['commands_lost'] == '0'
+    assert values['clock_restarts'] == '1' and values['steps'] == '4'
 
 
 def test_run_time_parameters(plant):
