@@ -25,7 +25,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from upspru_dynamics.nodes import node_parameters as params
-from upspru_dynamics.nodes.process import run_node
+from upspru_dynamics.nodes.process import run_node, shutting_down
 from upspru_dynamics.param_table import Check, Interval, OneOf, Parameter, Table
 from upspru_dynamics.state import Column
 from upspru_dynamics.trajectory import reference_example
@@ -100,7 +100,7 @@ class DemoSetpoints(Node):
                 self.tick(origin + count * self._period_ns if self._schedule else None)
                 count += 1
             except Exception:
-                if context.ok():
+                if not shutting_down(context):
                     raise
                 break           # SIGINT / SIGTERM shut the context down mid-publish
             next_tick += period

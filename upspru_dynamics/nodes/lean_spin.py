@@ -23,6 +23,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import EventHandler
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from upspru_dynamics.nodes.process import shutting_down
 
 
 class _LeanGroup(CallbackGroup):
@@ -75,7 +76,7 @@ class LeanSpinner:
             try:
                 next_housekeeping = self._spin_once(wait_set, entries, next_housekeeping)
             except Exception:
-                if context.ok():
+                if not shutting_down(context):
                     raise
                 break           # SIGINT / SIGTERM shut the context down mid-way (take, publish)
         raise ExternalShutdownException()

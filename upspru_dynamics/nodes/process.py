@@ -9,9 +9,13 @@ one (``ros2 launch`` signals the process group and then each child) cannot
 interrupt ``destroy_node``. A ``ParameterError`` (or another of ``fatal``)
 while making the node or spinning is logged as one FATAL line naming the
 parameter and its range, and gives exit code 2.
+
+``shutting_down(context)``: whether an exception in a spin loop is the
+signal's shutdown (the context goes down within a moment) or a real error.
 """
 
 import signal
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -22,6 +26,24 @@ def quiet_signals():
     """Ignore SIGINT and SIGTERM from now on (the process is shutting down)."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
+
+
+def shutting_down(context, timeout=1.0):
+    """
+    Tell whether ``context`` is, or within ``timeout`` s goes, down: an exception is the shutdown.
+
+    rclpy's signal handler raises KeyboardInterrupt at once but shuts the
+    contexts down from another thread: an interrupt inside a C call (a take
+    converting its message, a publish) surfaces as another exception (e.g.
+    pybind11's RuntimeError 'Unable to convert call argument') while the
+    context is still ok for a moment.
+    """
+    end = time.monotonic() + timeout
+    while context.ok():
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def run_node(name, make_node, spin, args=None, fatal=(ParameterError,)):
@@ -45,4 +67,4 @@ def run_node(name, make_node, spin, args=None, fatal=(ParameterError,)):
     return code
 
 
-__all__ = ['quiet_signals', 'run_node']
+__all__ = ['quiet_signals', 'run_node', 'shutting_down']
