@@ -186,6 +186,10 @@ BAD = {
                                          [-0.0875, -0.151554, 0]]), 'geometry.platform_points'),
     'inverted joint limits': (_set('actuator.joint_limits', [[0.58, 0.32]] * 4),
                               'actuator.joint_limits'),
+    'b0 above the origin': (_set('geometry.base_points', [[0, 0, 0.05]] + BASE[1:]),
+                            'geometry.base_points'),
+    'b0 off the z axis': (_set('geometry.base_points', [[0.01, 0, 0]] + BASE[1:]),
+                          'geometry.base_points'),
 }
 
 

@@ -165,9 +165,10 @@ def parameters_from_dict(data, source='<dict>'):
     plat = rd.array('geometry.platform_points', (_LIMBS, 3))
     if np.any(plat[0] != 0.0):
         rd.fail('geometry.platform_points', 'a0 must be (0, 0, 0): {P} has its origin at A0')
-    if np.any(base[0, :2] != 0.0):
+    if np.any(base[0] != 0.0):
         rd.fail('geometry.base_points',
-                'b0 must lie on the z axis (the central limb moves along z)')
+                'b0 must be (0, 0, 0): the central limb moves along z through the base '
+                'origin O, and q0 is the height of A0 above O')
     for name, pts in (('geometry.base_points', base), ('geometry.platform_points', plat)):
         gaps = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
         gaps[np.diag_indices(_LIMBS)] = np.inf
