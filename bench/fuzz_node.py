@@ -109,9 +109,12 @@ for _path in (REPO, REPO / 'test', REPO / 'bench'):      # harness: the checkout
         sys.path.insert(0, str(_path))
 
 from fuzz_generator import Generator, good_rows  # noqa: E402, F401, I100 (good_rows: tests)
+from fuzz_integration import (Integration, JOINTS_P, POINT_P,  # noqa: E402
+                              TRAJECTORY, TRAJECTORY_P)
 from fuzz_oracle import (command_vector, NS_PER_S, Oracle, TOLERANCE,  # noqa: E402, F401
                          TOPIC_NAMES)
 import harness  # noqa: E402
+import integration_topics  # noqa: E402
 
 DOMAIN = 30
 DEPTH = 1000
@@ -128,7 +131,8 @@ def start_node(prefix, domain, namespace, workdir, extra=None, sync_policy='exac
     """Start dynamics_node as ``ros2 run`` would, queues deep enough for the bursts."""
     tag = namespace.strip('/').replace('/', '_')
     params = Path(workdir) / f'fuzz_params_{os.getpid()}_{tag}.yaml'
-    text = f'/**:\n  ros__parameters:\n    qos:\n      depth: {DEPTH}\n'
+    text = (f'/**:\n  ros__parameters:\n    qos:\n      depth: {DEPTH}\n'
+            '    measured_state:\n      max_rate: 0.0\n')       # every joint state taken
     if sync_policy != 'exact':
         text += f'    sync_policy: {sync_policy}\n'
     params.write_text(text + (extra or ''))
@@ -259,8 +263,72 @@ def finalize(gen, peer, failures):
         time.sleep(1.0)                              # could not restore: let commands land
 
 
+def attach_integration(peer):
+    """
+    Add the integration topics to ``peer`` (once): pubs POINT, TRAJECTORY, JOINTS, recorders.
+
+    Returns the ``integration_topics.Integration``, or None if it does not match the node.
+    """
+    ext = getattr(peer, 'fuzz_integration', None)
+    if ext is None:
+        ext = integration_topics.Integration(peer, depth=DEPTH)
+        peer.fuzz_integration = ext
+        peer.pubs = list(peer.pubs[:4]) + [ext.point_pub, ext.trajectory_pub, ext.joint_pub]
+    return ext if ext.matched() else None
+
+
+def trajectory_problem(msg, expected):
+    """Say how a trajectory/actuators message differs from the oracle's; None if it does not."""
+    stamp, q, qd, qdd, effort, tfs = expected
+    if (msg.header.stamp.sec, msg.header.stamp.nanosec) != tuple(stamp):
+        return f'stamp {msg.header.stamp} is not {stamp}'
+    if len(msg.points) != len(q):
+        return f'{len(msg.points)} points, the oracle converts {len(q)}'
+    got = np.array([list(p.positions) + list(p.velocities) + list(p.accelerations)
+                    + list(p.effort) for p in msg.points], dtype=float)
+    if got.shape != (len(q), 16) or not np.isfinite(got).all():
+        return f'points of shape {got.shape}, finite: {bool(np.isfinite(got).all())}'
+    error = float(np.abs(got - np.hstack([q, qd, qdd, effort])).max())
+    if error > TOLERANCE:
+        return f'points differ from the core by up to {error:.3g}'
+    times = [[p.time_from_start.sec, p.time_from_start.nanosec] for p in msg.points]
+    if times != np.asarray(tfs).tolist():
+        return 'time_from_start not copied'
+    return None
+
+
+def send_trajectory(gen, integ, peer, ext, failures):
+    """Send one trajectory while the node is idle; check its answer (whole, or nothing)."""
+    kind, raw, expected = integ.trajectory()
+    wd = gen.oracle.watchdog
+    want = (wd.trajectories_converted, wd.trajectories_rejected)
+    mark, out_mark = peer.status_mark(), ext.count('trajectory')
+
+    def counted(status):
+        kv = harness.key_values(status)
+        return (int(kv.get('trajectories_converted', 0))
+                + int(kv.get('trajectories_rejected', 0))) >= sum(want)
+
+    peer.pubs[TRAJECTORY].publish(raw)
+    status = peer.wait_status(counted, timeout=10.0, start=mark)
+    if status is None:
+        failures.append(f'trajectory ({kind}) not judged within 10 s')
+        return
+    kv = harness.key_values(status)
+    got = (int(kv['trajectories_converted']), int(kv['trajectories_rejected']))
+    if got != want:
+        failures.append(f'trajectory ({kind}): node (converted, rejected) {got}, the oracle '
+                        f'{want}')
+        return
+    if expected is not None:
+        out = ext.wait('trajectory', out_mark, timeout=10.0)
+        problem = 'not published' if out is None else trajectory_problem(out[0], expected)
+        if problem is not None:
+            failures.append(f'trajectory ({kind}) converted: trajectory/actuators {problem}')
+
+
 def run(count, seed, peer, node, rate=5000.0, burst=(24, MAX_CHUNK + 1), log=None, wrench=False,
-        sync_policy='exact'):
+        sync_policy='exact', integration=True):
     """
     Send ``count`` complete-or-not items through ``peer``; return the report dict.
 
@@ -269,10 +337,18 @@ def run(count, seed, peer, node, rate=5000.0, burst=(24, MAX_CHUNK + 1), log=Non
     good barrier set whose command (or, rejected, whose count) is awaited.
     ``wrench``: update the held wrench between chunks; ``sync_policy`` is
     the node's (``latest``: poses only, twist and accel updated between chunks).
+    ``integration``: point chunks, trajectories and joint states too (fuzz_integration).
     """
     rng = np.random.default_rng(seed + 1)
     gen = Generator(seed, Oracle(latest=sync_policy == 'latest'), good_rows(), wrench=wrench)
     failures = []
+    integ = ext = None
+    if integration:
+        ext = attach_integration(peer)
+        if ext is None:
+            failures.append('the integration topics did not match the node')
+            return report(gen, peer, node, failures, 0.0, 0)
+        integ = Integration(gen, seed)
     items = 0
     start = time.monotonic()
     next_report = start + 5.0
@@ -295,9 +371,22 @@ def run(count, seed, peer, node, rate=5000.0, burst=(24, MAX_CHUNK + 1), log=Non
                 transition(gen, peer, *update, failures)
         if failures:
             break
+        points = False
+        if integ is not None:
+            if integ.rng.random() < JOINTS_P:          # no outcome depends on them
+                publish(peer, integ.joint_states())
+            if integ.rng.random() < TRAJECTORY_P:      # idle: the held inputs are known
+                send_trajectory(gen, integ, peer, ext, failures)
+                if failures:
+                    break
+            points = integ.rng.random() < POINT_P
         gen.new_chunk()
-        chunk = [gen.item() for _ in range(size)]
-        chunk.append(gen.barrier())
+        if points:                                     # one topic: taken in send order
+            chunk = [integ.point_item() for _ in range(size)]
+            chunk.append(integ.point_barrier())
+        else:
+            chunk = [gen.item() for _ in range(size)]
+            chunk.append(gen.barrier())
         t0 = time.monotonic()
         mark = peer.status_mark()
         for _, msgs, _ in chunk:
@@ -317,10 +406,57 @@ def run(count, seed, peer, node, rate=5000.0, burst=(24, MAX_CHUNK + 1), log=Non
             log(f'  {items} items, {len(peer.command_log)} commands, '
                 f'{time.monotonic() - start:.0f} s')
     finalize(gen, peer, failures)
-    return report(gen, peer, node, failures, time.monotonic() - start, items)
+    if integ is not None:                            # joint states still on the way?
+        peer.wait_status(lambda s: int(harness.key_values(s).get('joint_states_received', 0))
+                         >= integ.joint_states_sent, timeout=10.0)
+    return report(gen, peer, node, failures, time.monotonic() - start, items, integ)
 
 
-def report(gen, peer, node, failures, elapsed, items):
+def check_integration(integ, ext, counters, failures):
+    """Check the integration outputs: trajectories whole or not, finite measured poses."""
+    converted = sum(1 for _, e in integ.trajectories if e is not None)
+    outputs = ext.count('trajectory')
+    with ext.lock:
+        poses = list(ext.received['pose'])
+        twists = list(ext.received['twist'])
+    bad = 0
+    for msg in poses:
+        p, o = msg.pose.position, msg.pose.orientation
+        if not (np.isfinite([p.x, p.y, p.z, o.x, o.y, o.z, o.w]).all()
+                and msg.header.frame_id == 'base'):
+            bad += 1
+    for msg in twists:
+        v, w = msg.twist.linear, msg.twist.angular
+        bad += not np.isfinite([v.x, v.y, v.z, w.x, w.y, w.z]).all()
+    matched = 0
+    for msg in poses:
+        row = integ.good_joint_states.get(msg.header.stamp.sec * NS_PER_S
+                                          + msg.header.stamp.nanosec)
+        if row is not None and abs(msg.pose.position.z - row[2]) <= 1e-6:
+            matched += 1
+    info = {'trajectories': len(integ.trajectories), 'trajectories_converted': converted,
+            'trajectory_outputs': outputs, 'joint_states_sent': integ.joint_states_sent,
+            'platform_poses': len(poses), 'platform_twists': len(twists),
+            'good_joint_states': len(integ.good_joint_states), 'good_poses_matched': matched}
+    if outputs != converted:
+        failures.append(f'{outputs} trajectory/actuators message(s) for {converted} '
+                        'trajectories the oracle converts')
+    if bad:
+        failures.append(f'{bad} platform/pose or platform/twist message(s) not finite '
+                        '(or not in base)')
+    if counters:
+        for key, want in (('trajectories_converted', converted),
+                          ('trajectories_rejected', len(integ.trajectories) - converted),
+                          ('joint_states_received', integ.joint_states_sent)):
+            if counters.get(key) != want:
+                failures.append(f'diagnostics {key} = {counters.get(key)}, the fuzzer '
+                                f'counts {want}')
+    if len(poses) > integ.joint_states_sent:
+        failures.append(f'{len(poses)} platform/pose for {integ.joint_states_sent} joint states')
+    return info
+
+
+def report(gen, peer, node, failures, elapsed, items, integ=None):
     """Check everything the node did against the oracle; counts and failures."""
     judged = len(gen.judged)
     expected = [(s, e) for s, e in gen.judged if e is not None]
@@ -367,6 +503,9 @@ def report(gen, peer, node, failures, elapsed, items):
         counters['partial_sets'] = int(kv.get('partial_sets', -1))
         counters['setpoints_lost'] = int(kv.get('setpoints_lost', 0))
         counters['messages_lost'] = int(kv.get('messages_lost', 0))
+        for key in ('trajectories_converted', 'trajectories_rejected',
+                    'joint_states_received'):
+            counters[key] = int(kv.get(key, -1))
         want = {'setpoints_received': judged, 'commands_published': len(log),
                 'setpoints_rejected': judged - served}
         if gen.latest:                               # no synchronisation, nothing dropped
@@ -379,6 +518,11 @@ def report(gen, peer, node, failures, elapsed, items):
             failures.append(f"the node reports {counters['messages_lost']} message(s) lost "
                             f"on the way ({counters['setpoints_lost']} poses): a transport "
                             'loss, not a wrong answer (deeper queues or a slower rate)')
+    integration = {}
+    kinds = dict(gen.kinds)
+    if integ is not None:
+        integration = check_integration(integ, peer.fuzz_integration, counters, failures)
+        kinds.update(integ.kinds)
     if not node.alive():
         failures.append(f'the node died (exit {node.proc.poll()})')
     output = node.output()
@@ -387,7 +531,8 @@ def report(gen, peer, node, failures, elapsed, items):
     return {'items': items, 'sets_sent': gen.sent_sets, 'judged': judged,
             'served_expected': served, 'good': len(gen.good),
             'rejected_expected': judged - served, 'commands_seen': len(log),
-            'max_error': worst, 'kinds': dict(gen.kinds), 'counters': counters,
+            'max_error': worst, 'kinds': kinds, 'counters': counters,
+            'integration': integration,
             'sync_policy': 'latest' if gen.latest else 'exact', 'wrench': gen.wrench,
             'updates': dict(sorted(gen.updates.items())), 'probes': gen.probes,
             'late': gen.late, 'served_with_wrench': gen.served_with_wrench,
@@ -411,6 +556,8 @@ def format_report(res, seed):
                      f'probes {res["probes"]} (judged before their update: {res["late"]})')
         lines.append(f'  served with a non-zero wrench {res["served_with_wrench"]}, with '
                      f'twist/accel counted as zero {res["served_with_zeroed"]}')
+    if res.get('integration'):
+        lines.append(f'  integration: {res["integration"]}')
     lines += [
         f'  node diagnostics: {res["counters"]}',
         f'  node log {res["node_log_bytes"]} bytes',

@@ -16,18 +16,21 @@ import copy
 
 import msg_adapters as adapt
 from msg_adapters import stamp_ns
+from msg_adapters import trajectory as adapt_traj
 import numpy as np
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.dynamics_node_parameters import DEFAULTS
 from upspru_dynamics.nodes.sync import LatestSync
 from upspru_dynamics.serving import Server
 from upspru_dynamics.state import Column
+from upspru_dynamics.trajectory_judge import judge_trajectory
 from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NS_PER_S = 1_000_000_000
 BASE = DEFAULTS['base_frame']
 #: The node's max_setpoint_age, in ns as the node computes it.
 MAX_AGE_NS = int(DEFAULTS['max_setpoint_age'] * NS_PER_S)
+MAX_POINTS = DEFAULTS['max_trajectory_points']
 #: Topic index of a Peer's pubs (and of a held input in Oracle.held).
 POSE, TWIST, ACCEL, WRENCH = 0, 1, 2, 3
 TOPIC_NAMES = ('pose', 'twist', 'accel', 'wrench')
@@ -137,3 +140,45 @@ class Oracle:
         if self.latest:
             return self.judge_pose(msgs[0])
         return self.judge(*msgs)
+
+    def judge_point(self, raw):
+        """
+        Judge a serialized setpoint/point as the node's ``_on_point``: (stamp [ns], outcome).
+
+        Not a point (``PointError``): rejected at the time read so far; else
+        served as a pose / twist / accel set is (no notes).
+        """
+        try:
+            pose, twist, accel = adapt_traj.point_setpoint(raw)
+        except adapt_traj.PointError as exc:
+            self.notes = ()
+            self.server.reject(str(exc))
+            return stamp_ns(exc.stamp), None
+        return stamp_ns(pose.header.stamp), self.judge(pose, twist, accel)
+
+    def judge_trajectory(self, raw):
+        """
+        Judge a serialized trajectory/platform as the node's ``_on_trajectory``.
+
+        Returns None (rejected: nothing published) or what trajectory/actuators
+        must carry: ``(stamp (sec, nanosec), q, qd, qdd, effort, time_from_start)``.
+        """
+        server = self.server
+        try:
+            traj = adapt_traj.trajectory_rows(raw)
+        except ValueError as exc:
+            error = f'trajectory/platform: {exc}'
+        else:
+            error = server.frame_problem(traj.frame_id, what='trajectory')
+        if error is None:
+            for wrench in (Column.EXTERNAL_FORCE, Column.EXTERNAL_MOMENT):   # the latest holds
+                traj.rows[:, wrench] = self.data[wrench]
+            verdict = judge_trajectory(self.model, traj.rows, traj.times_ns,
+                                       self.watchdog.config, MAX_POINTS)
+            error = verdict.error
+        if error is not None:
+            self.watchdog.trajectory(error=error)
+            return None
+        sol = verdict.solution
+        self.watchdog.trajectory(warning=verdict.warning)
+        return (tuple(traj.stamp), sol.q, sol.qd, sol.qdd, sol.tau, traj.time_from_start)
