@@ -7,6 +7,10 @@ report; UPSPRU_FUZZ_SEED=n runs every case with seed n instead.
 Domain 33: ``sync_policy: exact``, no wrench (and a backlog of good sets);
 43: exact with updates of the held wrench, good and hostile; 44:
 ``sync_policy: latest`` (poses, held twist and accel) with wrench updates.
+Every case also sends the integration inputs (bench/fuzz_integration.py):
+chunks of ``setpoint/point`` messages, whole ``trajectory/platform``
+trajectories and ``joint_states``, good and hostile. plant_node's
+``actuator/command``: test_plant_fuzz.py.
 """
 
 import importlib.util
@@ -46,11 +50,23 @@ def _seed(fixed):
     return seed
 
 
+def _assert_integration(res):
+    """Points, trajectories and joint states of every kind were sent and checked."""
+    kinds, info = res['kinds'], res['integration']
+    assert kinds.get('point_good', 0) >= 20 and kinds.get('point_count', 0) > 0
+    assert sum(v for k, v in kinds.items() if k.startswith('point_')) >= 100
+    assert info['trajectories'] >= 5 and 0 < info['trajectories_converted'] < \
+        info['trajectories']
+    assert info['joint_states_sent'] >= 40 and info['platform_poses'] > 0
+    assert res['counters']['joint_states_received'] == info['joint_states_sent']
+
+
 def test_fuzz_short(fuzzed):
     seed = _seed(3)
     res = fuzz.run(3000, seed, fuzzed, fuzzed.proc)
     print(fuzz.format_report(res, seed))
     assert not res['failures'], fuzz.format_report(res, seed)
+    _assert_integration(res)
     assert res['good'] >= 500 and res['judged'] >= 2000
     assert res['commands_seen'] == res['served_expected'] > 0
     assert res['node_log_bytes'] < 20_000             # rejections are logged rate-limited
@@ -114,6 +130,7 @@ def test_fuzz_short_wrench(fuzzed_wrench):
     assert res['judged'] >= 2000 and res['good'] >= 500
     assert _updates(res, 'wrench') >= 10 and res['probes'] >= _updates(res, 'wrench')
     assert res['served_with_wrench'] >= 200 and res['kinds']['wrench_repeat'] > 0
+    _assert_integration(res)
     assert res['commands_seen'] == res['served_expected'] > 0
     assert res['node_log_bytes'] < 20_000
 
@@ -131,5 +148,6 @@ def test_fuzz_short_latest(fuzzed_latest):
     assert res['served_with_zeroed'] > 0 and res['kinds']['age_edge'] > 0
     assert res['served_with_wrench'] > 0
     assert res['counters']['setpoints_dropped'] == 0
+    _assert_integration(res)
     assert res['commands_seen'] == res['served_expected'] > 0
     assert res['node_log_bytes'] < 20_000
