@@ -597,6 +597,9 @@ def main():
         code = node.stop()
     print(format_report(res, seed))
     print(f'  node exit {code}')
+    if res['failures'] and 'Traceback' in node.output():
+        print('node output (from the first traceback):\n'
+              + node.output()[node.output().index('Traceback'):][:4000])
     return 0 if not res['failures'] and code == 0 else 1
 
 

@@ -102,6 +102,10 @@ def test_fk_small_yaw_motion_keeps_its_branch(model, ref):
     ([0.45, 0.4, 0.4, float('inf')], r'q\[3\] is non-finite'),
     ([0.45, 0.1, 0.4, 0.4], r'unreachable lengths: q1 = 0.1 m'),
     ([0.45, 0.4, 0.9, 0.4], r'unreachable lengths: q2 = 0.9 m'),
+    # huge finite lengths (a hostile joint state): a ValueError, not an OverflowError
+    ([1e308, 0.4, 0.4, 0.4], r'unreachable lengths: q1 = 0.4 m'),
+    ([-1e200, 0.4, 0.4, 0.4], r'unreachable lengths: q1 = 0.4 m'),
+    ([0.45, 1e308, 0.4, 0.4], r'unreachable lengths: q1 = 1e\+308 m'),
     ('abc', 'not numeric'),
 ])
 def test_fk_bad_input(model, q, match):

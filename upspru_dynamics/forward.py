@@ -67,7 +67,7 @@ def _c_inverse_times(pose, b1, b2, b3):
 def _reach_check(geo, z, q, where):
     """Refuse outer lengths no orientation gives at height z (|b_i - A0| -+ |a_i|)."""
     for i, ((a, b), qi) in enumerate(zip(geo.outer_points, q), start=1):
-        d = (b[0] * b[0] + b[1] * b[1] + (z - b[2]) ** 2) ** 0.5
+        d = math.hypot(b[0], b[1], z - b[2])        # no OverflowError for a huge z
         r = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) ** 0.5
         if not abs(d - r) <= qi <= d + r:
             raise ValueError(f'unreachable lengths: q{i} = {qi!r} m is outside '
