@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test run bench bench-node bench-loop fuzz soak overload clean
+.PHONY: setup test run bench bench-node bench-loop fuzz fuzz-plant soak overload clean
 
 setup: $(STAMP)
 
@@ -42,6 +42,10 @@ bench-loop: setup
 # Topic-level fuzzing of dynamics_node, >= 100,000 hostile setpoints (SEED=n replays a run).
 fuzz: setup
 	$(PY) bench/fuzz_node.py --count $${COUNT:-100000} $${SEED:+--seed $$SEED}
+
+# Hostile actuator/command JointStates to plant_node, checked against its loop (SEED=n replays).
+fuzz-plant: setup
+	$(PY) bench/fuzz_plant.py --count $${COUNT:-20000} $${SEED:+--seed $$SEED}
 
 # 10 minutes at 1 kHz: memory, loss against a bare relay, latency per minute (not in CI).
 soak: setup

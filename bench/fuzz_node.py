@@ -38,6 +38,19 @@ alive; the watchdog's counters equal the fuzzer's: ``setpoints_received``
 ``setpoints_rejected`` = the rest (``latest``: nothing dropped, no partial
 sets).
 
+Integration inputs (``fuzz_integration``, all modes): between chunks,
+now and then, joint states (good, and hostile: names missing or repeated,
+lengths that differ, NaN / inf, unreachable lengths; the node must stay
+alive, publish only finite ``platform/pose`` / ``platform/twist``, and
+count each in ``joint_states_received``) and whole trajectories on
+``trajectory/platform`` while the node is idle (judged by the oracle with
+``trajectory_judge`` and the held wrench; the node's counters must agree,
+and a converted one's ``trajectory/actuators`` match the core to 1e-9;
+one the oracle rejects publishes nothing); and, instead of a set chunk,
+a chunk of ``setpoint/point`` messages (good and hostile: values, frames,
+counts of points and lists, times before 0, truncated bytes), one topic,
+so judged in send order like sets, ending on a good point barrier.
+
 Modes. The default (``make fuzz``) is ``sync_policy: exact`` with no
 wrench. ``--wrench`` adds updates of the held external wrench
 (``setpoint/wrench``, at the platform COM) between chunks: good ones, zero,
