@@ -12,7 +12,8 @@ books the oracle's verdict in ``gen`` (fuzz_generator.Generator):
   out-of-limit poses, wrong frames, wrong counts of points, transforms,
   velocities and accelerations, times before 0, truncated bytes (cut at
   a multiple of 4: the transport pads a payload to 4 bytes with zeros,
-  so the node would read other bytes than the oracle). A point
+  so the node would read other bytes than the oracle; never empty: an
+  empty payload stops the fuzzer's own writer, for good). A point
   chunk holds points only (one topic: taken in send order) and ends on a
   good point the runner waits for; the oracle judges each as ``_on_point``
   does (``msg_adapters.trajectory.point_setpoint``, ``serving.Server``).
@@ -147,7 +148,7 @@ class Integration:
             msg.points[0].time_from_start.nanosec = 0
         raw = serialize_message(msg)
         if kind == 'point_bytes':
-            raw = raw[:4 * int(rng.integers(0, len(raw) // 4))] if rng.random() < 0.8 \
+            raw = raw[:4 * int(rng.integers(1, len(raw) // 4))] if rng.random() < 0.8 \
                 else b'\x00\x00' + raw[2:]              # big-endian encapsulation
         judged, outcome = gen.oracle.judge_point(raw)
         gen._record(judged, outcome)
@@ -202,7 +203,7 @@ class Integration:
                 point.accelerations = list(point.accelerations) * 3
         raw = serialize_message(msg)
         if kind == 'bytes':
-            raw = raw[:4 * int(rng.integers(0, len(raw) // 4))]
+            raw = raw[:4 * int(rng.integers(1, len(raw) // 4))]
         expected = gen.oracle.judge_trajectory(raw)
         self.trajectories.append((kind, expected))
         return kind, raw, expected
