@@ -169,3 +169,13 @@ def test_bad_arguments(model):
     bad.position = (0.01, 0.0, 0.42)
     with pytest.raises(ValueError, match=r'position\[x\]'):
         Plant(model, bad)
+
+
+def test_a_stage_at_a_zero_quaternion_is_diverged_not_an_error(model):
+    """A wild state (found by bench/fuzz_plant.py) whose RK4 stage has a zero quaternion."""
+    plant = Plant(model, reference_example()(np.array([0.0]))[0])
+    plant.y = [-1.349873228677742, -0.29941242905142407, -0.9347539050212575,
+               -0.18877787273193605, -0.030826111396683266, -87.6641564618182,
+               872.2642411024088, 239.65633166302533, 2525.6453412308897]
+    with pytest.raises(PlantDiverged, match='left the physical states'):
+        plant.advance([1.0, -1.0, -1.0, -1.0], 0.026482330999897385)

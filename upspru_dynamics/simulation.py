@@ -118,7 +118,8 @@ class Plant:
         Integrate ``duration`` [s] under motor torques ``tau`` (4) [N m] held constant.
 
         RK4 in ceil(duration / max_step) equal steps; the quaternion is
-        renormalised after each. Raises ``PlantDiverged`` on a non-finite state.
+        renormalised after each. Raises ``PlantDiverged`` on a non-finite state
+        (or a stage the dynamics cannot be evaluated at, e.g. a zero quaternion).
         """
         if duration <= 0.0:
             return
@@ -128,10 +129,15 @@ class Plant:
         y = self.y
         rate = self.rate
         for _ in range(steps):
-            k1 = rate(y, tau)
-            k2 = rate([a + half * b for a, b in zip(y, k1)], tau)
-            k3 = rate([a + half * b for a, b in zip(y, k2)], tau)
-            k4 = rate([a + h * b for a, b in zip(y, k3)], tau)
+            try:
+                k1 = rate(y, tau)
+                k2 = rate([a + half * b for a, b in zip(y, k1)], tau)
+                k3 = rate([a + half * b for a, b in zip(y, k2)], tau)
+                k4 = rate([a + h * b for a, b in zip(y, k3)], tau)
+            except (ArithmeticError, ValueError) as exc:
+                # A stage of a wild state (e.g. a zero quaternion between renormalisations):
+                # diverged, as a non-finite state is, not an error that ends the caller.
+                raise PlantDiverged(f'plant state left the physical states ({exc})') from None
             y = [a + sixth * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
             n = math.sqrt(y[1] * y[1] + y[2] * y[2] + y[3] * y[3] + y[4] * y[4])
             if not (math.isfinite(sum(y)) and n > 0.0):
