@@ -19,6 +19,7 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from upspru_dynamics.plant_node_parameters import LOOP_DEPTH as DEPTH
+from upspru_dynamics.plant_node_parameters import LOOP_MAX_SETPOINT_AGE
 
 
 def generate_launch_description():
@@ -44,7 +45,8 @@ def generate_launch_description():
                           'model_file': LaunchConfiguration('plant_model_file')}]),
         Node(package='upspru_dynamics', executable='dynamics_node', name='dynamics_node',
              namespace=namespace, output='screen', emulate_tty=True,
-             parameters=[LaunchConfiguration('params_file'), {'qos.depth': DEPTH}]),
+             parameters=[LaunchConfiguration('params_file'),
+                         {'qos.depth': DEPTH, 'max_setpoint_age': LOOP_MAX_SETPOINT_AGE}]),
         Node(package='upspru_dynamics', executable='demo_setpoints', name='demo_setpoints',
              namespace=namespace, output='screen',
              parameters=[{'stamps': 'schedule', 'start_hold': 2.0, 'qos.depth': DEPTH}]),

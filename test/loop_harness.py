@@ -14,7 +14,7 @@ import threading
 import time
 
 import harness
-from upspru_dynamics.plant_node_parameters import LOOP_DEPTH
+from upspru_dynamics.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
 
 #: History depth used on every link of the loop (a backlog is served late, not dropped).
 DEPTH = LOOP_DEPTH
@@ -161,7 +161,8 @@ class ClosedLoop:
             self.plant = self._start('plant_node', *plant_args)
             config = self.prefix / 'share' / 'upspru_dynamics' / 'config' / 'dynamics_node.yaml'
             self.controller = self._start('dynamics_node', '--params-file', config, '-p',
-                                          f'qos.depth:={DEPTH}')
+                                          f'qos.depth:={DEPTH}', '-p',
+                                          f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}')
             self.recorder = Recorder(self.domain_id, self.namespace)
             node = self.recorder.node
             ok = harness.wait_for(lambda: node.count_publishers('actuator/command') >= 1

@@ -49,7 +49,9 @@ def run_loop(prefix, name, *plant_params):
         recorder = loop.recorder
         harness.wait_for(lambda: min(len(recorder.states), len(recorder.commands)) >= COUNT,
                          120.0)
-        caught_up = harness.wait_for(recorder.plant_caught_up, 10.0)   # counters cover all
+        # counters cover all: the recorder's own queues may lag the loop by seconds on a
+        # busy machine (seen: 10 s was not enough once), the loop keeps running meanwhile
+        caught_up = harness.wait_for(recorder.plant_caught_up, 60.0)
         time.sleep(0.3)
         stamps, errors = recorder.errors()
         status = recorder.last_status()

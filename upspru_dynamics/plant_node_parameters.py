@@ -20,6 +20,10 @@ from .trajectory import euler_to_quaternion, REFERENCE_START
 #: backlog overwrites the oldest setpoints and commands (a gap the plant then integrates
 #: under a held torque). 10000 is demo_setpoints' largest ``qos.depth``.
 LOOP_DEPTH = 10000
+#: dynamics_node's max_setpoint_age [s] in the closed loop: one setpoint topic may lag the
+#: others (a reliable repair of a lost packet, a backlog) by up to this long without its
+#: sets being dropped (the exact sync then keeps 320 partial sets per second of it).
+LOOP_MAX_SETPOINT_AGE = 5.0
 
 #: The reference example's start: z [m], then the quaternion (x, y, z, w).
 INITIAL_POSE = [REFERENCE_START[0]] + [float(v) for v in euler_to_quaternion(*REFERENCE_START[1:])]
@@ -59,4 +63,4 @@ TABLE = Table((
 ))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['DEFAULTS', 'INITIAL_POSE', 'LOOP_DEPTH', 'TABLE']
+__all__ = ['DEFAULTS', 'INITIAL_POSE', 'LOOP_DEPTH', 'LOOP_MAX_SETPOINT_AGE', 'TABLE']

@@ -43,7 +43,8 @@ from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node
-from upspru_dynamics.nodes.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
+from upspru_dynamics.nodes.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
+                                        POSE, TWIST)
 from upspru_dynamics.serving import Server
 from upspru_dynamics.state import Column
 from upspru_dynamics.trajectory_judge import judge_trajectory
@@ -186,6 +187,8 @@ class DynamicsNode(Node):
             self._sync = ExactSync(max_age_ns) if policy == 'exact' else LatestSync(max_age_ns)
         self._policy = policy
         self._sync.max_age = max_age_ns
+        if policy == 'exact':
+            self._sync.capacity = partial_set_bound(max_age_ns)
         self._parts = bool(values['publish_breakdown'])
         self._effort_scale = (model.transmission if values['effort_mode'] == 'joint_force'
                               else 1.0)

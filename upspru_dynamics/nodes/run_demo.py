@@ -30,7 +30,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
-from upspru_dynamics.plant_node_parameters import LOOP_DEPTH
+from upspru_dynamics.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
 from upspru_dynamics.watchdog import LEVEL_NAMES
 
 
@@ -156,7 +156,8 @@ def main():
         plant += ['-p', f"model_file:={os.environ['PLANT_MODEL']}"]
     depth = f'qos.depth:={LOOP_DEPTH}'
     children = [start('plant_node', *plant),
-                start('dynamics_node', '--params-file', str(packaged_node_yaml()), '-p', depth),
+                start('dynamics_node', '--params-file', str(packaged_node_yaml()), '-p', depth,
+                      '-p', f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}'),
                 start('demo_setpoints', '-p', 'stamps:=schedule', '-p', 'start_hold:=2.0',
                       '-p', depth)]
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)

@@ -19,6 +19,18 @@ dropped, ``partial_sets`` the sets waiting.
 POSE, TWIST, ACCEL = 0, 1, 2
 
 
+#: Partial sets the exact sync keeps per second of ``max_setpoint_age`` (at least
+#: ``MIN_PARTIAL_SETS``): 32 at the default 0.1 s; a longer age, for a link whose one
+#: topic can lag the others (a reliable repair, a backlog), keeps what it waits for.
+PARTIAL_SETS_PER_SECOND = 320
+MIN_PARTIAL_SETS = 32
+
+
+def partial_set_bound(max_age_ns):
+    """Most partial sets ``ExactSync`` keeps for ``max_age_ns`` [ns] (bounded memory)."""
+    return max(MIN_PARTIAL_SETS, int(round(PARTIAL_SETS_PER_SECOND * max_age_ns * 1e-9)))
+
+
 class ExactSync:
     """Matches messages by stamp; ``add`` returns the completed [pose, twist, accel] or None."""
 
