@@ -23,7 +23,6 @@ from upspru_dynamics.dynamics_node_parameters import DEFAULTS
 from upspru_dynamics.nodes.sync import LatestSync
 from upspru_dynamics.serving import Server
 from upspru_dynamics.state import Column
-from upspru_dynamics.trajectory_judge import judge_trajectory
 from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NS_PER_S = 1_000_000_000
@@ -163,22 +162,12 @@ class Oracle:
         Returns None (rejected: nothing published) or what trajectory/actuators
         must carry: ``(stamp (sec, nanosec), q, qd, qdd, effort, time_from_start)``.
         """
-        server = self.server
         try:
             traj = adapt_traj.trajectory_rows(raw)
         except ValueError as exc:
-            error = f'trajectory/platform: {exc}'
+            sol, error = self.server.trajectory_rejected(f'trajectory/platform: {exc}')
         else:
-            error = server.frame_problem(traj.frame_id, what='trajectory')
-        if error is None:
-            for wrench in (Column.EXTERNAL_FORCE, Column.EXTERNAL_MOMENT):   # the latest holds
-                traj.rows[:, wrench] = self.data[wrench]
-            verdict = judge_trajectory(self.model, traj.rows, traj.times_ns,
-                                       self.watchdog.config, MAX_POINTS)
-            error = verdict.error
+            sol, error = self.server.trajectory(traj, MAX_POINTS)
         if error is not None:
-            self.watchdog.trajectory(error=error)
             return None
-        sol = verdict.solution
-        self.watchdog.trajectory(warning=verdict.warning)
         return (tuple(traj.stamp), sol.q, sol.qd, sol.qdd, sol.tau, traj.time_from_start)

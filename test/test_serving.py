@@ -191,3 +191,35 @@ def test_a_held_wrench_beyond_the_cores_bound_is_refused_by_the_core():
     out = srv.serve('base', 'base', 'base')
     assert out.rejected and not out.command and 'external_force' in out.reason
     assert math.isfinite(srv.watchdog.inverse_condition)      # the pose's measures
+
+
+def _trajectory(rows, frame='base'):
+    from types import SimpleNamespace
+    times = np.arange(rows.shape[0], dtype=np.int64) * 10_000_000
+    return SimpleNamespace(frame_id=frame, rows=rows.copy(), times_ns=times)
+
+
+def test_a_trajectory_carries_the_held_wrench_and_is_counted():
+    srv = server()
+    rows = reference_example()(np.linspace(0.5, 3.5, 5)).data
+    srv.state.data[Column.EXTERNAL_FORCE] = (0.0, 0.0, -3.0)
+    sol, error = srv.trajectory(_trajectory(rows), 100)
+    assert error is None
+    loaded = rows.copy()
+    loaded[:, Column.EXTERNAL_FORCE] = (0.0, 0.0, -3.0)
+    assert np.allclose(sol.tau, MODEL.solve_batch(PlatformState.from_array(loaded)).tau,
+                       rtol=1e-12, atol=1e-15)
+    assert srv.watchdog.trajectories_converted == 1
+
+
+def test_a_trajectory_in_another_frame_or_with_a_wrong_wrench_frame_is_refused():
+    srv = server()
+    rows = reference_example()(np.linspace(0.5, 3.5, 3)).data
+    assert srv.trajectory(_trajectory(rows, 'world'), 100) == \
+        (None, "trajectory frame 'world' is not base_frame 'base'")
+    srv.hold_wrench('tool')
+    assert srv.trajectory(_trajectory(rows), 100)[1] == \
+        "wrench frame 'tool' is not base_frame 'base'"
+    assert srv.trajectory_rejected('unreadable') == (None, 'unreadable')
+    assert srv.watchdog.trajectories_rejected == 3
+    assert srv.watchdog.trajectories_converted == 0

@@ -25,6 +25,8 @@ this one function.
 
 import math
 
+from .state import Column
+from .trajectory_judge import judge_trajectory
 from .watchdog import ERROR
 
 
@@ -132,6 +134,30 @@ class Server:
         self.last_q = sol.q
         return Outcome(True, sol.q, sol.qd, sol.force if self.joint_force else sol.tau, sol,
                        False, watchdog.reason, changed)
+
+    def trajectory(self, traj, max_points):
+        """
+        Judge a whole platform trajectory, as read by ``trajectory_rows``; counted.
+
+        Its frame is checked and the held wrench acts on every point, as for a
+        setpoint; then ``trajectory_judge``. Returns (solution, None) to publish
+        on trajectory/actuators, or (None, reason).
+        """
+        error = self.frame_problem(traj.frame_id, what='trajectory')
+        if error is not None:
+            return self.trajectory_rejected(error)
+        traj.rows[:, Column.WRENCH] = self.state.data[Column.WRENCH]    # the latest holds
+        verdict = judge_trajectory(self.model, traj.rows, traj.times_ns, self.watchdog.config,
+                                   max_points)
+        if verdict.error is not None:
+            return self.trajectory_rejected(verdict.error)
+        self.watchdog.trajectory(warning=verdict.warning)
+        return verdict.solution, None
+
+    def trajectory_rejected(self, reason):
+        """Count a trajectory rejected for ``reason`` (e.g. unreadable); None, reason."""
+        self.watchdog.trajectory(error=reason)
+        return None, reason
 
     def reject(self, reason, now=None):
         """Reject a setpoint that could not even be read (``reason``); its Outcome."""

@@ -46,8 +46,6 @@ from upspru_dynamics.nodes.process import run_node
 from upspru_dynamics.nodes.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
                                         POSE, TWIST)
 from upspru_dynamics.serving import Server
-from upspru_dynamics.state import Column
-from upspru_dynamics.trajectory_judge import judge_trajectory
 from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
@@ -196,7 +194,6 @@ class DynamicsNode(Node):
                                values['effort_mode'], self._parts)
         self._command = adapt.new_joint_state(values['joint_names'])
         self._joint_names = list(values['joint_names'])
-        self._joint_force = values['effort_mode'] == 'joint_force'
         self._publish_effort = bool(values['publish_effort_command'])
         self._max_points = values['max_trajectory_points']
         self._measured.configure(model, values['measured_state.max_rate'])
@@ -236,27 +233,17 @@ class DynamicsNode(Node):
 
     def _on_trajectory(self, raw):
         """trajectory/platform (serialized): judged whole; trajectory/actuators, or ERROR."""
-        server = self._server
         try:
             traj = adapt_traj.trajectory_rows(raw)
         except ValueError as exc:
-            error = f'trajectory/platform: {exc}'
+            sol, error = self._server.trajectory_rejected(f'trajectory/platform: {exc}')
         else:
-            error = server.frame_problem(traj.frame_id, what='trajectory')
+            sol, error = self._server.trajectory(traj, self._max_points)
         if error is None:
-            for wrench in (Column.EXTERNAL_FORCE, Column.EXTERNAL_MOMENT):   # the latest holds
-                traj.rows[:, wrench] = self._data[wrench]
-            verdict = judge_trajectory(self._model, traj.rows, traj.times_ns,
-                                       self._watchdog.config, self._max_points)
-            error = verdict.error
-        if error is None:
-            sol = verdict.solution
+            effort = sol.force if self._server.joint_force else sol.tau
             self._trajectory_pub.publish(adapt_traj.joint_trajectory_bytes(
-                traj.stamp, self._joint_names, sol, sol.force if self._joint_force else sol.tau,
-                traj.time_from_start))
-            self._watchdog.trajectory(warning=verdict.warning)
+                traj.stamp, self._joint_names, sol, effort, traj.time_from_start))
         else:
-            self._watchdog.trajectory(error=error)
             self.get_logger().warn(f'trajectory rejected: {error}', throttle_duration_sec=1.0)
         self._publish_diagnostics()            # rare: its outcome at once
 
