@@ -207,12 +207,10 @@ class CommandPeer:
 
     def wait_matched(self, timeout=15.0):
         """Wait until the plant and this peer match both ways (and a plant status came)."""
-        ok = harness.wait_for(
+        return harness.wait_for(
             lambda: self.pub.get_subscription_count() > 0
             and self.peer.command_sub.get_publisher_count() > 0
-            and any(s.name == STATUS for s in self.peer.statuses), timeout)
-        time.sleep(0.2)
-        return ok
+            and harness.plant_sees_peer(self.peer.statuses), timeout)
 
     def close(self):
         """Close the peer."""

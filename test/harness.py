@@ -208,6 +208,17 @@ def serving(workdir, domain_id, namespace, parameters=None, **peer_options):
     return peer_of(proc, domain_id, namespace, **peer_options)
 
 
+PLANT_STATUS = 'plant_node: plant'
+PLANT_WIRING = ('command_publishers', 'joint_states_subscribers', 'sim_platform_pose_subscribers')
+
+
+def plant_sees_peer(statuses):
+    """True if one of ``statuses`` is plant_node's, matched with a peer on each topic."""
+    return any(s.name == PLANT_STATUS and
+               all(int(key_values(s).get(key, 0)) > 0 for key in PLANT_WIRING)
+               for s in list(statuses))
+
+
 def wait_for(predicate, timeout):
     """Poll ``predicate`` until it holds or ``timeout`` s have passed; its last value."""
     end = time.monotonic() + timeout

@@ -127,16 +127,25 @@ class Integration:
         return record
 
     def matched(self, timeout=15.0):
-        """Wait until every publisher and recorder here has matched the node."""
+        """Wait until every publisher and recorder here has matched the node, on both sides."""
         end = time.monotonic() + timeout
         pubs = (self.point_pub, self.trajectory_pub, self.joint_pub)
         while time.monotonic() < end:
             if all(p.get_subscription_count() > 0 for p in pubs) and \
                     all(s.get_publisher_count() > 0 for s in self.subs):
-                time.sleep(0.2)
-                return True
+                break
             time.sleep(0.05)
-        return False
+        else:
+            return False
+        keys = ('point_publishers', 'platform_publishers', 'joint_states_publishers',
+                'trajectory_actuators_subscribers', 'actuator_effort_command_subscribers',
+                'platform_pose_subscribers', 'platform_twist_subscribers')
+
+        def seen_by_node(status):
+            values = harness.key_values(status)
+            return all(int(values.get(key, 0)) > 0 for key in keys)
+        return self.peer.wait_status(seen_by_node, timeout=max(end - time.monotonic(), 2.0)) \
+            is not None
 
     def count(self, key):
         """Return how many messages of ``key`` have arrived so far."""

@@ -206,7 +206,10 @@ def test_every_dynamics_node_status_key_is_documented():
     topics = re.findall(r"\(\w+, '(?:setpoint|trajectory)/(\w+)', [\w.(]", source)
     topics += ['joint_states']
     node = section(INTERFACE, '## Node `dynamics_node`')
-    for key in keys + [f'{name}_publishers' for name in topics]:
+    outputs = re.findall(r"\('([\w/]+)', self\._\w+_pub\)", source)
+    assert 'actuator/command' in outputs and len(outputs) >= 6, outputs
+    for key in keys + [f'{name}_publishers' for name in topics] + \
+            [f"{topic.replace('/', '_')}_subscribers" for topic in outputs]:
         assert f'`{key}`' in node, key
 
 

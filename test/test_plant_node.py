@@ -45,11 +45,9 @@ class CommandPeer:
         self.poses[msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec] = msg
 
     def wait_matched(self, timeout=15.0):
-        def plant_status_seen():
-            return any(s.name == 'plant_node: plant' for s in self.peer.statuses)
         return harness.wait_for(lambda: self.pub.get_subscription_count() > 0
                                 and self.peer.command_sub.get_publisher_count() > 0
-                                and plant_status_seen(), timeout)
+                                and harness.plant_sees_peer(self.peer.statuses), timeout)
 
     def send(self, stamp_ns, q, qd, effort, names=NAMES):
         msg = self.JointState()

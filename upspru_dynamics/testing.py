@@ -33,6 +33,8 @@ from std_msgs.msg import Float64MultiArray
 
 NS_PER_S = 1_000_000_000
 SETPOINT_TOPICS = ('pose', 'twist', 'accel', 'wrench')
+# The node's status keys for the outputs a CommandRecorder records.
+OUTPUT_KEYS = ('actuator_command_subscribers', 'actuator_effort_breakdown_subscribers')
 
 
 def reliable(depth):
@@ -230,10 +232,11 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
         Wait until this peer and the node have discovered each other, both ways; True if so.
 
         Our side: our publishers see the node's subscriptions, our subscriptions
-        its publishers. The node's side: its watchdog status counts a publisher
-        on each setpoint topic (``<topic>_publishers``); a setpoint sent before
-        that could be lost (a volatile reader skips what it has not matched).
-        ``wrench``: the wrench topic too.
+        its publishers. The node's side: its status counts a publisher on each
+        setpoint topic (``<topic>_publishers``) and a subscription on each output
+        we record (``actuator_command_subscribers``, ...); a message sent before
+        that could be lost (DDS matches each side on its own, and a volatile
+        reader skips what it has not matched). ``wrench``: the wrench topic too.
         """
         end = time.monotonic() + timeout
         topics = SETPOINT_TOPICS if wrench else SETPOINT_TOPICS[:3]
@@ -248,9 +251,11 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
             return False
         time.sleep(0.2)          # the only wait where several nodes share /diagnostics
 
+        keys = [f'{t}_publishers' for t in topics] + list(OUTPUT_KEYS)
+
         def seen_by_node(status):
             values = key_values(status)
-            return all(int(values.get(f'{t}_publishers', 0)) > 0 for t in topics)
+            return all(int(values.get(key, 0)) > 0 for key in keys)
         return self.wait_status(seen_by_node, timeout=max(end - time.monotonic(), 0.5)) \
             is not None
 

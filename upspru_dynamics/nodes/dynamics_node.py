@@ -109,6 +109,15 @@ class DynamicsNode(Node):
                                                      qos)
         self._pose_pub = self.create_publisher(PoseStamped, 'platform/pose', qos)
         self._twist_pub = self.create_publisher(TwistStamped, 'platform/twist', qos)
+        # Subscriptions matched on each output, in the status: a wiring check, and what a
+        # peer waits for before its first setpoint (matching is discovered on each side).
+        self._output_keys = [
+            (f"{topic.replace('/', '_')}_subscribers", pub) for topic, pub in (
+                ('actuator/command', self._command_pub),
+                ('actuator/effort_breakdown', self._breakdown_pub),
+                ('actuator/effort_command', self._effort_pub),
+                ('trajectory/actuators', self._trajectory_pub),
+                ('platform/pose', self._pose_pub), ('platform/twist', self._twist_pub))]
         group = lean_group() if lean else None
         # Served in this order each round: what a pose is computed with (wrench, and in
         # `latest` the twist and accel) before the pose, so that a set published together
@@ -321,6 +330,7 @@ class DynamicsNode(Node):
         values.append(('dds_messages_lost', str(self._dds_lost)))
         values.extend((f'{name}_publishers', str(count))      # wiring check
                       for name, count in publishers)
+        values.extend((key, str(pub.get_subscription_count())) for key, pub in self._output_keys)
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))

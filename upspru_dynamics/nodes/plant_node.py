@@ -273,6 +273,9 @@ class PlantNode(Node):
             ('parameters_rejected', str(self._parameters_rejected)),
             ('step_time_median_ms', f'{self._times.quantile(0.5) * 1e3:.4f}'),
             ('step_time_p99_ms', f'{self._times.quantile(0.99) * 1e3:.4f}'),
+            ('command_publishers', str(self.realtime_subscriptions[0].get_publisher_count())),
+            ('joint_states_subscribers', str(self._state_pub.get_subscription_count())),
+            ('sim_platform_pose_subscribers', str(self._pose_pub.get_subscription_count())),
         ]
         self._tracking = 0.0
         status = adapt.plant_status(self.get_name(), self._level, self._reason, values)
