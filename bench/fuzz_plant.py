@@ -210,7 +210,7 @@ class CommandPeer:
         return harness.wait_for(
             lambda: self.pub.get_subscription_count() > 0
             and self.peer.command_sub.get_publisher_count() > 0
-            and harness.plant_sees_peer(self.peer.statuses), timeout)
+            and harness.plant_sees_peer(self.peer.statuses, harness.PLANT_WIRING[:2]), timeout)
 
     def close(self):
         """Close the peer."""

@@ -4,14 +4,16 @@ Overload of dynamics_node: 2x, 5x and 10x the nominal 1 kHz, then 1 kHz again (n
 The driver is bench_node.py's (pose + twist + accel with one stamp = the
 publish time, reliable KEEP_LAST ``--depth``, the node on its defaults
 otherwise). Phases: 1 kHz (warm-up, not reported), then ``--factors`` x
-1 kHz for ``--duration`` s each, then 1 kHz for ``--duration`` s. Per
+1 kHz for ``--duration`` s each, then 1 kHz for ``--duration`` s, then a
+burst of ``--burst`` complete sets as fast as the driver publishes, then
+1 kHz again. Per
 phase: the rate the driver reached, sets sent, commands received, the
 node's own counters over the phase (``setpoints_received``,
 ``setpoints_lost``, ``setpoints_dropped``), the sets neither received nor
 reported lost (``unaccounted``: dropped partial sets, or still in flight),
 latency publish -> command p50 / p99 [ms] and the node's CPU per set sent
 [us]. What it must show: the node stays alive, reports what it loses, and
-the last 1 kHz phase loses nothing.
+each 1 kHz phase after an overload loses nothing.
 """
 
 import argparse
@@ -29,6 +31,7 @@ import bench_node  # noqa: E402, I100
 import harness  # noqa: E402
 import numpy as np  # noqa: E402
 
+BURST_RATE = 1e9             # [1/s]: the driver's pacing never sleeps
 COUNTERS = ('setpoints_received', 'setpoints_lost', 'setpoints_dropped')
 
 
@@ -83,6 +86,8 @@ def main():
     parser.add_argument('--factors', type=float, nargs='+', default=[2.0, 5.0, 10.0])
     parser.add_argument('--duration', type=float, default=10.0, help='seconds per phase')
     parser.add_argument('--depth', type=int, default=10)
+    parser.add_argument('--burst', type=int, default=20000,
+                        help='complete sets sent back to back (0: no burst phase)')
     args = parser.parse_args()
     from upspru_dynamics.nodes.demo_setpoints import back_and_forth
     rows = back_and_forth(args.rate).tolist()
@@ -98,11 +103,15 @@ def main():
         if not driver.matched():
             raise RuntimeError(f'node not matched:\n{proc.output()}')
         driver.publish(args.rate, 3.0, record=False)
-        for factor in list(args.factors) + [1.0]:
-            results.append(phase(driver, status, proc.proc.pid, args.rate * factor,
-                                 args.duration))
+        phases = [(args.rate * f, args.duration) for f in args.factors] + \
+            [(args.rate, args.duration)]
+        if args.burst > 0:        # as fast as the driver goes: it never waits at 1e9/s
+            phases += [(BURST_RATE, args.burst / BURST_RATE), (args.rate, args.duration)]
+        for rate, duration in phases:
+            results.append(phase(driver, status, proc.proc.pid, rate, duration))
             res = results[-1]
-            print(f"{res['rate']:7.0f}/s asked, {res['reached']:7.0f}/s reached: sent "
+            asked = 'burst' if rate == BURST_RATE else f"{res['rate']:5.0f}/s"
+            print(f"{asked:>7} asked, {res['reached']:7.0f}/s reached: sent "
                   f"{res['sent']:6d}, commands {res['commands']:6d}; node received "
                   f"{res['setpoints_received']:6d}, lost {res['setpoints_lost']:6d}, dropped "
                   f"{res['setpoints_dropped']:5d}, unaccounted {res['unaccounted']:5d}; "
@@ -112,11 +121,14 @@ def main():
     finally:
         driver.close()
         code = proc.stop()
-    last = results[-1]
-    ok = alive and code == 0 and last['setpoints_lost'] == 0 and last['commands'] == last['sent']
-    print(f'node alive through the overload: {alive}, exit {code}; the last 1 kHz phase: '
-          f"{last['sent'] - last['commands']} set(s) without a command, "
-          f"{last['setpoints_lost']} reported lost -> {'PASS' if ok else 'FAIL'}")
+    after = [r for before, r in zip(results, results[1:])
+             if r['rate'] == args.rate and before['rate'] != args.rate]
+    ok = alive and code == 0 and \
+        all(r['setpoints_lost'] == 0 and r['commands'] == r['sent'] for r in after)
+    print(f'node alive through the overload: {alive}, exit {code}; the 1 kHz phases after '
+          f'an overload: ' + ', '.join(f"{r['sent'] - r['commands']} set(s) without a "
+                                       f"command, {r['setpoints_lost']} reported lost"
+                                       for r in after) + f" -> {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 
 

@@ -1,20 +1,30 @@
 """
-Soak of dynamics_node: 10 minutes at 1 kHz against a bare relay baseline (make soak).
+Soak of dynamics_node: 10 minutes at 1 kHz, interleaved minute by minute with a bare relay.
 
-The driver and the relay are bench_node.py's (the same harness): the relay
-runs first for ``--relay-duration`` s as the loss baseline, then the node for
-``--duration`` s, both at ``--rate`` with reliable QoS of depth ``--depth``.
-Reported: the node's resident memory (VmRSS, sampled each second) at 1 min
-and at the end, its growth after warm-up (target < 1 MB); commands lost by
-the node and by the relay (target: node <= relay + 0.1 %); p50 / p99
-latency publish -> command per minute (target: no upward drift of p50).
+Why interleaved: a latency that rises over 10 minutes can be the node (a
+growing structure, garbage collection, timer drift) or the machine (other
+jobs, clocks, the driver itself). Both targets run from the start to the
+end as separate processes; the driver (bench_node.py's) drives one of them
+per slot of ``--slot`` s, in the order node, relay, relay, node, node, ...
+(ABBA: a steady trend weighs both alike). The idle one stays alive, so its
+state keeps whatever it grew. A drift that both show is the machine's (or
+the driver's); one that only the node shows is ours.
+
+Reported per slot: target, sets sent / received, loss, latency publish ->
+command p50 / p99 [ms], the target's CPU per set [us] (from
+/proc/PID/stat) and its resident memory; the driver's own full garbage
+collections in the slot (count, longest [ms]). Then per target the trend
+of p50, p99 and CPU per set (least squares over its slots, per minute of
+the run) and the node's memory growth after the first minute (target
+< 1 MB), its loss against the relay's (target <= relay + 0.1 %). The
+driver keeps one slot's receipts at a time (bounded memory).
 """
 
 import argparse
+import gc
 import os
 from pathlib import Path
 import sys
-import threading
 import time
 
 REPO = Path(__file__).resolve().parents[1]
@@ -28,6 +38,7 @@ import numpy as np  # noqa: E402
 
 DOMAIN = 32
 NS_PER_S = 1_000_000_000
+TICKS = os.sysconf('SC_CLK_TCK')
 
 
 def rss_kib(pid):
@@ -41,130 +52,158 @@ def rss_kib(pid):
     return None
 
 
-class RssSampler(threading.Thread):
-    """Samples a process's VmRSS every ``period`` s: ``samples`` [(t since start, KiB)]."""
-
-    def __init__(self, pid, period=1.0):
-        super().__init__(daemon=True)
-        self.pid, self.period = pid, period
-        self.samples = []
-        self.start_time = None
-        self._halt = threading.Event()
-
-    def run(self):
-        self.start_time = time.monotonic()
-        while not self._halt.is_set():
-            value = rss_kib(self.pid)
-            if value is not None:
-                self.samples.append((time.monotonic() - self.start_time, value))
-            self._halt.wait(self.period)
-
-    def stop(self):
-        self._halt.set()
-        self.join(2.0)
-
-    def at(self, t):
-        """Return the sample nearest ``t`` s."""
-        return min(self.samples, key=lambda s: abs(s[0] - t))[1]
+def cpu_s(pid):
+    """Return the user + system CPU time of a process [s] (its threads included)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
 
 
-def drive(target, args, prefix, rows, duration):
-    """Start ``target`` ('node' or 'relay'), drive it; sent stamps, receipts, RSS samples."""
-    ns = f'/soak_{target}_{os.getpid()}'
-    env = harness.ros_env(DOMAIN, prefix)
-    if target == 'node':
-        params = Path(args.workdir) / f'soak_node_{os.getpid()}.yaml'
-        params.write_text(f'/**:\n  ros__parameters:\n    qos:\n      depth: {args.depth}\n')
-        argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '--params-file',
-                params, '-r', f'__ns:={ns}']
-    else:
-        argv = [sys.executable, bench_node.__file__, 'relay', '--depth', str(args.depth),
-                '--ros-args', '-r', f'__ns:={ns}']
-    proc = harness.NodeProcess(argv, env=env)
-    bench_node.DOMAIN = DOMAIN
-    driver = bench_node.Driver(ns, args.depth, rows)
-    sampler = RssSampler(proc.proc.pid)
-    try:
-        if not driver.matched():
-            raise RuntimeError(f'{target} not matched:\n{proc.output()}')
-        driver.publish(args.rate, 2.0, record=False)
-        time.sleep(0.3)
-        sampler.start()
-        t0 = time.time_ns()
-        sent = driver.publish(args.rate, duration, record=True)
-        time.sleep(1.0)
-        driver.recording = False
-    finally:
-        sampler.stop()
-        driver.close()
-        code = proc.stop()
-    return {'t0': t0, 'sent': sent, 'received': dict(driver.received), 'rss': sampler.samples,
-            'sampler': sampler, 'exit': code, 'alive_to_end': code == 0}
+class FullCollections:
+    """Times the driver's own generation-2 collections (gc.callbacks)."""
+
+    def __init__(self):
+        self.pauses = []
+        self._start = None
+        gc.callbacks.append(self._callback)
+
+    def _callback(self, phase, info):
+        if info['generation'] != 2:
+            return
+        if phase == 'start':
+            self._start = time.perf_counter()
+        elif self._start is not None:
+            self.pauses.append(time.perf_counter() - self._start)
+            self._start = None
+
+    def take(self):
+        """Return (count, longest [ms]) since the last take."""
+        pauses, self.pauses = self.pauses, []
+        return len(pauses), 1e3 * max(pauses, default=0.0)
 
 
-def summary(run):
-    """Loss and per-minute latency of one run."""
-    sent = np.array(run['sent'], dtype=np.int64)
-    received = run['received']
-    got = np.array([s in received for s in run['sent']])
-    lat = np.array([(received[s] - s) * 1e-6 if s in received else np.nan for s in run['sent']])
-    minute = (sent - run['t0']) // (60 * NS_PER_S)
-    rows = []
-    for m in range(int(minute.max()) + 1):
-        sel = minute == m
-        ok = lat[sel & got]
-        rows.append((m + 1, int(sel.sum()), int(got[sel].sum()),
-                     float(np.percentile(ok, 50)) if ok.size else float('nan'),
-                     float(np.percentile(ok, 99)) if ok.size else float('nan')))
-    return {'sent': sent.size, 'received': int(got.sum()), 'loss': 1.0 - got.mean(),
-            'minutes': rows,
-            'p50': float(np.nanpercentile(lat, 50)) if got.any() else float('nan')}
+class Target:
+    """A node or relay process and the driver of its topics."""
+
+    def __init__(self, kind, args, prefix, rows):
+        self.kind = kind
+        ns = f'/soak_{kind}_{os.getpid()}'
+        env = harness.ros_env(DOMAIN, prefix)
+        if kind == 'node':
+            params = Path(args.workdir) / f'soak_node_{os.getpid()}.yaml'
+            params.write_text(f'/**:\n  ros__parameters:\n    qos:\n      depth: {args.depth}\n')
+            argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args',
+                    '--params-file', params, '-r', f'__ns:={ns}']
+        else:
+            argv = [sys.executable, bench_node.__file__, 'relay', '--depth', str(args.depth),
+                    '--ros-args', '-r', f'__ns:={ns}']
+        self.proc = harness.NodeProcess(argv, env=env)
+        self.driver = bench_node.Driver(ns, args.depth, rows)
+        self.rows = []
+
+    def slot(self, rate, duration, t0):
+        """Drive one slot; append and return its row."""
+        pid = self.proc.proc.pid
+        self.driver.received.clear()
+        cpu0 = cpu_s(pid)
+        start = time.time_ns()
+        sent = np.array(self.driver.publish(rate, duration, record=True), dtype=np.int64)
+        time.sleep(0.3)                                 # the last commands in flight
+        self.driver.recording = False
+        cpu = cpu_s(pid) - cpu0
+        received = dict(self.driver.received)
+        got = np.array([s in received for s in sent.tolist()])
+        lat = np.array([(received[s] - s) * 1e-6 for s in sent[got].tolist()])
+        row = {'target': self.kind, 'minute': (start - t0) / (60 * NS_PER_S),
+               'sent': int(sent.size), 'received': int(got.sum()),
+               'p50': float(np.percentile(lat, 50)) if lat.size else float('nan'),
+               'p99': float(np.percentile(lat, 99)) if lat.size else float('nan'),
+               'cpu_us': 1e6 * cpu / max(sent.size, 1), 'rss_kib': rss_kib(pid) or 0}
+        self.rows.append(row)
+        return row
+
+    def close(self):
+        self.driver.close()
+        return self.proc.stop()
+
+
+def trend(rows, key):
+    """Least-squares slope of ``key`` per minute of the run over ``rows``."""
+    x = np.array([r['minute'] for r in rows])
+    y = np.array([r[key] for r in rows])
+    ok = np.isfinite(y)
+    return float(np.polyfit(x[ok], y[ok], 1)[0]) if ok.sum() >= 2 else float('nan')
+
+
+def report(targets):
+    """Print the trends, memory and loss verdicts; return the node's exit-worthy summary."""
+    node, relay = targets['node'].rows, targets['relay'].rows
+    print('\ntrend per minute of the run (least squares over the target\'s slots):')
+    print(' target   p50 us/min   p99 us/min   CPU ns/set/min   first p50 -> last p50 ms')
+    for name, rows in (('node', node), ('relay', relay)):
+        print(f' {name:<7} {1e3 * trend(rows, "p50"):>11.1f} {1e3 * trend(rows, "p99"):>12.1f} '
+              f'{1e3 * trend(rows, "cpu_us"):>16.1f}   {rows[0]["p50"]:.3f} -> '
+              f'{rows[-1]["p50"]:.3f}')
+    after_1 = [r for r in node if r['minute'] >= 1.0] or node
+    growth = (node[-1]['rss_kib'] - after_1[0]['rss_kib']) / 1024
+    print(f'node RSS: first slot {node[0]["rss_kib"] / 1024:.2f} MiB, end '
+          f'{node[-1]["rss_kib"] / 1024:.2f} MiB, growth after 1 min {growth:+.3f} MiB '
+          f'(target < 1 MB)')
+    loss = {name: 1 - sum(r['received'] for r in rows) / max(sum(r['sent'] for r in rows), 1)
+            for name, rows in (('node', node), ('relay', relay))}
+    extra = 100 * (loss['node'] - loss['relay'])
+    print(f"loss: node {100 * loss['node']:.3f} %, relay {100 * loss['relay']:.3f} %: "
+          f"{extra:+.3f} % ({'<=' if extra <= 0.1 else '>'} +0.1 %)")
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
-    parser.add_argument('--duration', type=float, default=600.0, help='node run [s]')
-    parser.add_argument('--relay-duration', type=float, default=120.0,
-                        help='relay baseline run [s] (0: none)')
+    parser.add_argument('--duration', type=float, default=600.0,
+                        help='time driven per target [s] (the run takes twice that)')
+    parser.add_argument('--slot', type=float, default=60.0, help='one slot [s]')
     parser.add_argument('--rate', type=float, default=1000.0)
     parser.add_argument('--depth', type=int, default=100, help='qos.depth of both sides')
     parser.add_argument('--workdir', default='/tmp')
     args = parser.parse_args()
+    if not (args.slot > 0 and args.duration >= 2 * args.slot and args.rate > 0):
+        parser.error('need --slot > 0, --duration >= 2 x --slot, --rate > 0')
     from upspru_dynamics.nodes.demo_setpoints import back_and_forth
     rows = back_and_forth(args.rate).tolist()
     prefix = harness.install_prefix()
-    print(f'soak: {args.rate:g} Hz, depth {args.depth}, node {args.duration:g} s, relay '
-          f'{args.relay_duration:g} s, {os.cpu_count()} CPUs', flush=True)
-    relay = None
-    if args.relay_duration > 0:
-        relay = summary(drive('relay', args, prefix, rows, args.relay_duration))
-        print(f"relay: received {relay['received']} / sent {relay['sent']} "
-              f"(loss {100 * relay['loss']:.3f} %), p50 {relay['p50']:.3f} ms", flush=True)
-    run = drive('node', args, prefix, rows, args.duration)
-    node = summary(run)
-    sampler = run['sampler']
-    print(f"node:  received {node['received']} / sent {node['sent']} "
-          f"(loss {100 * node['loss']:.3f} %), p50 {node['p50']:.3f} ms, exit {run['exit']}")
-    print(' minute    sent  received   loss %   p50 ms   p99 ms')
-    for m, sent, got, p50, p99 in node['minutes']:
-        print(f'{m:>7} {sent:>7} {got:>9} {100 * (1 - got / max(sent, 1)):>8.3f} '
-              f'{p50:>8.3f} {p99:>8.3f}')
-    if run['rss']:
-        at_1 = sampler.at(60.0)
-        end = run['rss'][-1][1]
-        print(f'RSS: start {run["rss"][0][1] / 1024:.2f} MiB, at 1 min {at_1 / 1024:.2f} MiB, '
-              f'at the end ({run["rss"][-1][0]:.0f} s) {end / 1024:.2f} MiB: growth after '
-              f'warm-up {(end - at_1) / 1024:+.3f} MiB (target < 1 MB), max '
-              f'{max(v for _, v in run["rss"]) / 1024:.2f} MiB')
-    p50s = [r[3] for r in node['minutes'] if r[2]]
-    if len(p50s) >= 2:
-        slope = np.polyfit(np.arange(len(p50s)), p50s, 1)[0]
-        print(f'p50 per minute: first {p50s[0]:.3f} ms, last {p50s[-1]:.3f} ms, trend '
-              f'{slope * 1000:+.1f} us/minute')
-    if relay is not None:
-        extra = 100 * (node['loss'] - relay['loss'])
-        print(f'loss vs relay: {extra:+.3f} % ({"<=" if extra <= 0.1 else ">"} +0.1 %)')
-    return 0 if run['exit'] == 0 else 1
+    bench_node.DOMAIN = DOMAIN
+    slots = int(round(args.duration / args.slot))
+    print(f'soak: {args.rate:g} Hz, depth {args.depth}, {slots} slots of {args.slot:g} s per '
+          f'target, interleaved ABBA, {os.cpu_count()} CPUs', flush=True)
+    targets = {}
+    codes = {}
+    try:
+        for kind in ('node', 'relay'):
+            targets[kind] = Target(kind, args, prefix, rows)
+        for target in targets.values():
+            if not target.driver.matched():
+                raise RuntimeError(f'{target.kind} not matched:\n{target.proc.output()}')
+            target.driver.publish(args.rate, 2.0, record=False)       # warm-up
+        collections = FullCollections()
+        collections.take()
+        t0 = time.time_ns()
+        order = [('node', 'relay'), ('relay', 'node')]
+        print('  slot target  minute    sent  received   loss %   p50 ms   p99 ms  CPU us/set'
+              '  RSS MiB  driver gen2 (n, max ms)', flush=True)
+        k = 0
+        for pair in range(slots):
+            for kind in order[pair % 2]:
+                row = targets[kind].slot(args.rate, args.slot, t0)
+                n, longest = collections.take()
+                k += 1
+                print(f"{k:>6} {kind:<7} {row['minute']:>6.1f} {row['sent']:>7} "
+                      f"{row['received']:>9} {100 * (1 - row['received'] / max(row['sent'], 1)):>8.3f}"
+                      f" {row['p50']:>8.3f} {row['p99']:>8.3f} {row['cpu_us']:>11.1f}"
+                      f" {row['rss_kib'] / 1024:>8.2f}  {n}, {longest:.1f}", flush=True)
+        report(targets)
+    finally:
+        for kind, target in targets.items():
+            codes[kind] = target.close()
+    print(f"exit codes: node {codes.get('node')}, relay {codes.get('relay')}")
+    return 0 if codes.get('node') == 0 else 1
 
 
 if __name__ == '__main__':

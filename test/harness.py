@@ -212,10 +212,10 @@ PLANT_STATUS = 'plant_node: plant'
 PLANT_WIRING = ('command_publishers', 'joint_states_subscribers', 'sim_platform_pose_subscribers')
 
 
-def plant_sees_peer(statuses):
-    """True if one of ``statuses`` is plant_node's, matched with a peer on each topic."""
+def plant_sees_peer(statuses, keys=PLANT_WIRING):
+    """Say whether one of ``statuses`` is plant_node's, matched on each of ``keys``."""
     return any(s.name == PLANT_STATUS and
-               all(int(key_values(s).get(key, 0)) > 0 for key in PLANT_WIRING)
+               all(int(key_values(s).get(key, 0)) > 0 for key in keys)
                for s in list(statuses))
 
 

@@ -23,7 +23,7 @@ from upspru_dynamics.trajectory import reference_example
 DOMAIN = 50            # exact; latest on 51 (statuses on /diagnostics carry no namespace)
 DOMAINS = {'exact': DOMAIN, 'latest': DOMAIN + 1}
 ROWS = reference_example()(np.linspace(0.5, 3.5, 50)).data
-BURST = 3000
+BURST = 20_000         # complete sets, back to back
 _stamp = [time.time_ns() // 1_000_000 * 1_000_000]
 
 

@@ -121,11 +121,13 @@ class CommandRecorder:
 
     ``commands``: stamp [ns] -> the last JointState with it; ``command_log``:
     every command in arrival order; ``breakdowns``; ``statuses``: every
-    DiagnosticStatus on /diagnostics.
+    DiagnosticStatus on /diagnostics, or with ``namespace`` only those of
+    nodes in it (their ``node`` key: several nodes share /diagnostics).
     """
 
-    def __init__(self, node, command_topic='actuator/command', depth=100):
+    def __init__(self, node, command_topic='actuator/command', depth=100, namespace=None):
         qos = reliable(depth)
+        self.namespace = namespace
         self.lock = threading.Condition()
         self.commands = {}
         self.command_log = []
@@ -150,8 +152,11 @@ class CommandRecorder:
             self.lock.notify_all()
 
     def _on_diagnostics(self, msg):
+        statuses = msg.status if self.namespace is None else [
+            s for s in msg.status
+            if key_values(s).get('node', '').rpartition('/')[0] == self.namespace]
         with self.lock:
-            self.statuses.extend(msg.status)
+            self.statuses.extend(statuses)
             self.lock.notify_all()
 
     def wait_command(self, stamp_ns, timeout=5.0):
@@ -198,8 +203,9 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
     """
     A SetpointPublisher and a CommandRecorder on a node of their own, spun in a thread.
 
-    ``namespace``: the node under test's; ``domain_id``: its ROS_DOMAIN_ID
-    (None: the environment's). Use as a context manager, or ``close()``.
+    ``namespace``: the node under test's (only statuses of nodes in it are
+    recorded); ``domain_id``: its ROS_DOMAIN_ID (None: the environment's).
+    Use as a context manager, or ``close()``.
     """
 
     def __init__(self, namespace='', domain_id=None, command_topic='actuator/command',
@@ -209,7 +215,9 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
         self.node = rclpy.create_node('test_peer', namespace=namespace.rstrip('/'),
                                       context=self.context)
         SetpointPublisher.__init__(self, self.node, depth)
-        CommandRecorder.__init__(self, self.node, command_topic, depth)
+        ns = self.node.get_namespace()
+        CommandRecorder.__init__(self, self.node, command_topic, depth,
+                                 namespace='' if ns == '/' else ns)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = spin_in_thread(self.executor, self.context)

@@ -331,6 +331,7 @@ class DynamicsNode(Node):
         values.extend((f'{name}_publishers', str(count))      # wiring check
                       for name, count in publishers)
         values.extend((key, str(pub.get_subscription_count())) for key, pub in self._output_keys)
+        values.append(('node', self.get_fully_qualified_name()))   # the name is the plain one
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))

@@ -276,6 +276,7 @@ class PlantNode(Node):
             ('command_publishers', str(self.realtime_subscriptions[0].get_publisher_count())),
             ('joint_states_subscribers', str(self._state_pub.get_subscription_count())),
             ('sim_platform_pose_subscribers', str(self._pose_pub.get_subscription_count())),
+            ('node', self.get_fully_qualified_name()),
         ]
         self._tracking = 0.0
         status = adapt.plant_status(self.get_name(), self._level, self._reason, values)
