@@ -137,7 +137,7 @@ def trend(rows, key):
 def report(targets):
     """Print the trends, memory and loss verdicts; return the node's exit-worthy summary."""
     node, relay = targets['node'].rows, targets['relay'].rows
-    print('\ntrend per minute of the run (least squares over the target\'s slots):')
+    print("\ntrend per minute of the run (least squares over the target's slots):")
     print(' target   p50 us/min   p99 us/min   CPU ns/set/min   first p50 -> last p50 ms')
     for name, rows in (('node', node), ('relay', relay)):
         print(f' {name:<7} {1e3 * trend(rows, "p50"):>11.1f} {1e3 * trend(rows, "p99"):>12.1f} '
@@ -194,8 +194,9 @@ def main():
                 row = targets[kind].slot(args.rate, args.slot, t0)
                 n, longest = collections.take()
                 k += 1
+                loss = 100 * (1 - row['received'] / max(row['sent'], 1))
                 print(f"{k:>6} {kind:<7} {row['minute']:>6.1f} {row['sent']:>7} "
-                      f"{row['received']:>9} {100 * (1 - row['received'] / max(row['sent'], 1)):>8.3f}"
+                      f"{row['received']:>9} {loss:>8.3f}"
                       f" {row['p50']:>8.3f} {row['p99']:>8.3f} {row['cpu_us']:>11.1f}"
                       f" {row['rss_kib'] / 1024:>8.2f}  {n}, {longest:.1f}", flush=True)
         report(targets)
