@@ -443,7 +443,7 @@ def main():
                         choices=['relay', 'node'])
     parser.add_argument('--executor', default=os.environ.get('UPSPRU_EXECUTOR', 'lean'),
                         choices=['lean', 'single', 'multi', 'events'],
-                        help='executor of the node and the relay')
+                        help='executor of the relay, and of the node (lean or single)')
     parser.add_argument('--workdir', default='/tmp')
     parser.add_argument('--suites', nargs='+', default=['relay', 'integration'],
                         choices=['relay', 'integration'],

@@ -92,3 +92,17 @@ def test_clean_shutdown_on_signal_with_demo_setpoints(prefix, sig):
         node_code = node.stop(sig)
     assert (node_code, demo_code) == (0, 0), node.output() + demo.output()
     assert 'Traceback' not in node.output() + demo.output()
+
+
+@pytest.mark.parametrize('executable', ['dynamics_node', 'plant_node'])
+def test_an_unknown_spinner_is_refused(prefix, executable):
+    env = dict(harness.ros_env(DOMAIN, prefix), UPSPRU_EXECUTOR='threads')
+    proc = harness.NodeProcess([harness.executable(prefix, executable), '--ros-args',
+                                '-r', '__ns:=/test_node_startup_spinner'], env=env)
+    try:
+        code = proc.wait(20.0)
+    finally:
+        proc.stop()
+    output = proc.output()
+    assert code == 2 and 'UPSPRU_EXECUTOR' in output and "'threads'" in output, output
+    assert 'lean, single' in output and 'Traceback' not in output, output

@@ -350,9 +350,24 @@ class DynamicsNode(Node):
         return 'sequence gaps, one publisher per topic'
 
 
+# rclpy's experimental EventsExecutor is not offered: in rclpy 7.1.6 its spin() never
+# fires a timer (measured: a 0.1 s timer 0 times in 1 s), so no status would be published.
+SPINNERS = ('lean', 'single')
+
+
+def spinner_kind():
+    """Return ``UPSPRU_EXECUTOR`` (default 'lean'); ParameterError if it is none of SPINNERS."""
+    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
+    if kind not in SPINNERS:
+        allowed = ', '.join(SPINNERS)
+        raise ParameterError(f'environment variable UPSPRU_EXECUTOR = {kind!r} is not one of '
+                             f'{allowed}')
+    return kind
+
+
 def make_spinner(node, kind):
     """
-    Make what spins the node: 'lean' (LeanSpinner), 'single' or 'events' (executors).
+    Make what spins the node: 'lean' (LeanSpinner) or 'single' (SingleThreadedExecutor).
 
     The lean spinner serves ``node.realtime_subscriptions`` (with
     ``node.realtime_info`` callbacks, when the node has them: message infos).
@@ -360,20 +375,15 @@ def make_spinner(node, kind):
     if kind == 'lean':
         return LeanSpinner(node, node.realtime_subscriptions,
                            info_callbacks=getattr(node, 'realtime_info', None))
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-    else:
-        executor = SingleThreadedExecutor()
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     return executor
 
 
 def main(args=None):
     """Run dynamics_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
-    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
-    return run_node(NODE_NAME, lambda: DynamicsNode(lean=kind == 'lean'),
-                    lambda node: make_spinner(node, kind).spin(), args)
+    return run_node(NODE_NAME, lambda: DynamicsNode(lean=spinner_kind() == 'lean'),
+                    lambda node: make_spinner(node, spinner_kind()).spin(), args)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,6 @@ delegate to ``simulation.ServoLoop``.
 """
 
 import math
-import os
 import sys
 import time
 
@@ -33,7 +32,7 @@ from sensor_msgs.msg import JointState
 from upspru_dynamics import PlatformState
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.dynamics_node import (
-    diagnostics_period_ns, load_model, make_spinner, ParameterError)
+    diagnostics_period_ns, load_model, make_spinner, ParameterError, spinner_kind)
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.process import run_node
@@ -286,9 +285,8 @@ class PlantNode(Node):
 
 def main(args=None):
     """Run plant_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
-    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
-    return run_node(NODE_NAME, lambda: PlantNode(lean=kind == 'lean'),
-                    lambda node: make_spinner(node, kind).spin(), args,
+    return run_node(NODE_NAME, lambda: PlantNode(lean=spinner_kind() == 'lean'),
+                    lambda node: make_spinner(node, spinner_kind()).spin(), args,
                     fatal=(ParameterError,))
 
 
