@@ -6,10 +6,13 @@ parameter services, timers, guard conditions) and wrap each callback in a
 task for every message. ``LeanSpinner`` instead waits on one reused wait
 set holding only the real-time subscriptions, drains the ready ones round
 robin (one message of each in turn, in the order given) and calls their
-callbacks directly; the rest of the node (parameter services, the
-diagnostics timer) is served by a
-SingleThreadedExecutor polled every ``housekeeping_period`` s, also in the
-middle of a backlog. All in one thread, so callbacks never run concurrently.
+callbacks directly; the rest of the node (parameter services, QoS events, the
+diagnostics timer) is served by a SingleThreadedExecutor polled every
+``housekeeping_period`` s, and when one of the node's timers is due, also
+in the middle of a backlog. A poll costs ~0.5 ms (rclpy rebuilds the wait
+set of every service, timer and event handler): polled every 10 ms, it was
+about 50 us of CPU per setpoint at 1 kHz. All in one thread, so callbacks
+never run concurrently.
 
 Subscriptions served here must be created with ``callback_group=LEAN`` (a
 group the standard executor never takes). ``info_callbacks`` (optional, one
@@ -26,6 +29,9 @@ from rclpy.event_handler import EventHandler
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from upspru_dynamics.nodes.process import shutting_down
+
+
+MIN_HOUSEKEEPING = 0.001     # [s]: a due timer the poll did not run is polled for again
 
 
 class _LeanGroup(CallbackGroup):
@@ -54,7 +60,7 @@ def lean_group():
 class LeanSpinner:
     """Serves ``subscriptions`` (in this order) from a lean loop; the rest of ``node`` as usual."""
 
-    def __init__(self, node, subscriptions, housekeeping_period=0.01, info_callbacks=None):
+    def __init__(self, node, subscriptions, housekeeping_period=0.05, info_callbacks=None):
         self.node = node
         self.context = node.context
         self.subscriptions = list(subscriptions)
@@ -88,7 +94,7 @@ class LeanSpinner:
         now = time.monotonic()
         if now >= next_housekeeping:
             self.executor.spin_once(timeout_sec=0.0)
-            next_housekeeping = now + self.period
+            next_housekeeping = now + self._until_housekeeping()
         wait_set.clear_entities()
         for handle, *_ in entries:
             wait_set.add_subscription(handle)
@@ -117,6 +123,15 @@ class LeanSpinner:
             if time.monotonic() >= next_housekeeping:
                 break
         return next_housekeeping
+
+    def _until_housekeeping(self):
+        """Return the seconds to the next poll: the period, or less when a timer is due."""
+        wait = self.period
+        for timer in self.node.timers:
+            left = None if timer.is_canceled() else timer.time_until_next_call()
+            if left is not None and left * 1e-9 < wait:
+                wait = max(left * 1e-9, MIN_HOUSEKEEPING)
+        return wait
 
     def shutdown(self):
         """Release the executor."""
