@@ -30,7 +30,8 @@ import tempfile
 import time
 
 from upspru_dynamics.state import Column, WIDTH
-from upspru_dynamics.testing import key_values, level, TopicPeer  # noqa: F401 (re-exported)
+from upspru_dynamics.testing import (  # noqa: F401 (re-exported)
+    counts_all, key_values, level, TopicPeer)
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'upspru_dynamics'
@@ -214,9 +215,7 @@ PLANT_WIRING = ('command_publishers', 'joint_states_subscribers', 'sim_platform_
 
 def plant_sees_peer(statuses, keys=PLANT_WIRING):
     """Say whether one of ``statuses`` is plant_node's, matched on each of ``keys``."""
-    return any(s.name == PLANT_STATUS and
-               all(int(key_values(s).get(key, 0)) > 0 for key in keys)
-               for s in list(statuses))
+    return any(s.name == PLANT_STATUS and counts_all(s, keys) for s in list(statuses))
 
 
 def wait_for(predicate, timeout):

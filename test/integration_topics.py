@@ -140,12 +140,8 @@ class Integration:
         keys = ('point_publishers', 'platform_publishers', 'joint_states_publishers',
                 'trajectory_actuators_subscribers', 'actuator_effort_command_subscribers',
                 'platform_pose_subscribers', 'platform_twist_subscribers')
-
-        def seen_by_node(status):
-            values = harness.key_values(status)
-            return all(int(values.get(key, 0)) > 0 for key in keys)
-        return self.peer.wait_status(seen_by_node, timeout=max(end - time.monotonic(), 2.0)) \
-            is not None
+        return self.peer.wait_status(lambda status: harness.counts_all(status, keys),
+                                     timeout=max(end - time.monotonic(), 2.0)) is not None
 
     def count(self, key):
         """Return how many messages of ``key`` have arrived so far."""

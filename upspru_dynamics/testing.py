@@ -13,7 +13,8 @@ checkout of this repository, only the installed package and rclpy.
 - ``TopicPeer(namespace, domain_id)``: both on a node of its own (its own
   rclpy context, spun in a thread); a context manager;
   ``wait_matched()`` waits until the node under test hears it.
-- ``key_values(status)``, ``level(status)``: a DiagnosticStatus read;
+- ``key_values(status)``, ``level(status)``, ``counts_all(status, keys)``:
+  a DiagnosticStatus read;
   ``spin_in_thread(executor, context)``: spin until the context shuts down.
 
 This module imports rclpy (the dynamics core does not).
@@ -51,6 +52,12 @@ def set_stamp(msg, stamp):
 def key_values(status):
     """Return a DiagnosticStatus's values as a dict."""
     return {kv.key: kv.value for kv in status.values}
+
+
+def counts_all(status, keys):
+    """Say whether ``status`` reports a count above 0 for each of ``keys`` (a wiring check)."""
+    values = key_values(status)
+    return all(int(values.get(key, 0)) > 0 for key in keys)
 
 
 def level(status):
@@ -261,12 +268,9 @@ class TopicPeer(SetpointPublisher, CommandRecorder):
 
         keys = [f'{t}_publishers' for t in topics] + list(OUTPUT_KEYS)
 
-        def seen_by_node(status):
-            values = key_values(status)
-            return all(int(values.get(key, 0)) > 0 for key in keys)
-        return self.wait_status(seen_by_node, timeout=max(end - time.monotonic(), 0.5)) \
-            is not None
+        return self.wait_status(lambda status: counts_all(status, keys),
+                                timeout=max(end - time.monotonic(), 0.5)) is not None
 
 
-__all__ = ['CommandRecorder', 'key_values', 'level', 'reliable', 'SetpointPublisher',
-           'set_stamp', 'spin_in_thread', 'TopicPeer']
+__all__ = ['CommandRecorder', 'counts_all', 'key_values', 'level', 'reliable',
+           'SetpointPublisher', 'set_stamp', 'spin_in_thread', 'TopicPeer']
