@@ -164,8 +164,13 @@ def run_with_params(prefix, executable_name, params, workdir, domain_id, namespa
     import yaml
     path = Path(workdir) / 'params.yaml'
     path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
-    proc = NodeProcess([executable(prefix, executable_name), '--ros-args', '--params-file',
-                        path, '-r', f'__ns:={namespace}'], env=ros_env(domain_id, prefix))
+    return run_to_exit([executable(prefix, executable_name), '--ros-args', '--params-file',
+                        path, '-r', f'__ns:={namespace}'], ros_env(domain_id, prefix), timeout)
+
+
+def run_to_exit(argv, env, timeout=20.0):
+    """Run ``argv`` until it exits (stopped after ``timeout`` s otherwise); (code, output)."""
+    proc = NodeProcess(argv, env=env)
     try:
         code = proc.wait(timeout)
     finally:

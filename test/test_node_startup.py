@@ -49,14 +49,10 @@ def test_invalid_parameter_exits_non_zero_naming_it(prefix, tmp_path, params, na
 
 @pytest.mark.parametrize('value', [0.0, 2e5])
 def test_demo_setpoints_refuses_a_rate_out_of_its_range(prefix, value):
-    proc = harness.NodeProcess([harness.executable(prefix, 'demo_setpoints'), '--ros-args',
-                                '-r', '__ns:=/test_node_startup_demo', '-p', f'rate:={value}'],
-                               env=harness.ros_env(DOMAIN, prefix))
-    try:
-        code = proc.wait(20.0)
-    finally:
-        proc.stop()
-    output = proc.output()
+    code, output = harness.run_to_exit(
+        [harness.executable(prefix, 'demo_setpoints'), '--ros-args',
+         '-r', '__ns:=/test_node_startup_demo', '-p', f'rate:={value}'],
+        harness.ros_env(DOMAIN, prefix))
     assert code == 2 and "'rate'" in output and 'allowed' in output, output
     assert 'Traceback' not in output, output
 
@@ -96,13 +92,9 @@ def test_clean_shutdown_on_signal_with_demo_setpoints(prefix, sig):
 
 @pytest.mark.parametrize('executable', ['dynamics_node', 'plant_node'])
 def test_an_unknown_spinner_is_refused(prefix, executable):
-    env = dict(harness.ros_env(DOMAIN, prefix), UPSPRU_EXECUTOR='threads')
-    proc = harness.NodeProcess([harness.executable(prefix, executable), '--ros-args',
-                                '-r', '__ns:=/test_node_startup_spinner'], env=env)
-    try:
-        code = proc.wait(20.0)
-    finally:
-        proc.stop()
-    output = proc.output()
+    code, output = harness.run_to_exit(
+        [harness.executable(prefix, executable), '--ros-args',
+         '-r', '__ns:=/test_node_startup_spinner'],
+        dict(harness.ros_env(DOMAIN, prefix), UPSPRU_EXECUTOR='threads'))
     assert code == 2 and 'UPSPRU_EXECUTOR' in output and "'threads'" in output, output
     assert 'lean, single' in output and 'Traceback' not in output, output
