@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test run bench bench-node bench-loop fuzz fuzz-plant soak overload clean
+.PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant soak overload clean
 
 setup: $(STAMP)
 
@@ -24,36 +24,40 @@ endif
 test: setup
 	$(PY) -m pytest -q test
 
+# The tests that start no ROS process (no DDS): a quick check while developing.
+test-unit: setup
+	$(PY) -m pytest -q test/unit
+
 # The closed loop demo_setpoints -> dynamics_node -> plant_node on the packaged defaults
 # (DURATION=s to stop; USE_FEEDFORWARD=false: the drives as PD alone; PLANT_MODEL=robot.yaml).
 run: setup
 	$(PY) -m upspru_dynamics.nodes.run_demo
 
 bench: setup
-	$(PY) bench/bench_core.py
+	$(PY) -m bench.bench_core
 
 bench-node: setup
-	$(PY) bench/bench_node.py
+	$(PY) -m bench.bench_node
 
 # The closed loop at 1 kHz for 30 s: commands lost, real-time factor, plant step time, CPU.
 bench-loop: setup
-	$(PY) bench/bench_closed_loop.py
+	$(PY) -m bench.bench_closed_loop
 
 # Topic-level fuzzing of dynamics_node, >= 100,000 hostile setpoints (SEED=n replays a run).
 fuzz: setup
-	$(PY) bench/fuzz_node.py --count $${COUNT:-100000} $${SEED:+--seed $$SEED}
+	$(PY) -m bench.fuzz_node --count $${COUNT:-100000} $${SEED:+--seed $$SEED}
 
 # Hostile actuator/command JointStates to plant_node, checked against its loop (SEED=n replays).
 fuzz-plant: setup
-	$(PY) bench/fuzz_plant.py --count $${COUNT:-20000} $${SEED:+--seed $$SEED}
+	$(PY) -m bench.fuzz_plant --count $${COUNT:-20000} $${SEED:+--seed $$SEED}
 
 # 10 minutes at 1 kHz: memory, loss against a bare relay, latency per minute (not in CI).
 soak: setup
-	$(PY) bench/soak_node.py
+	$(PY) -m bench.soak_node
 
 # 2x, 5x, 10x the nominal 1 kHz for 10 s each, then 1 kHz: served, lost, latency (not in CI).
 overload: setup
-	$(PY) bench/overload_node.py
+	$(PY) -m bench.overload_node
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -26,7 +26,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'upspru_dynamics = upspru_dynamics.cli:main',
+            'upspru_dynamics = upspru_dynamics.analysis.cli:main',
             'dynamics_node = upspru_dynamics.nodes.dynamics_node:main',
             'demo_setpoints = upspru_dynamics.nodes.demo_setpoints:main',
             'plant_node = upspru_dynamics.nodes.plant_node:main',

@@ -15,20 +15,16 @@ import argparse
 import os
 from pathlib import Path
 import statistics
-import sys
 import time
 
+from devkit import harness
+from devkit.loop_harness import ClosedLoop
 import numpy as np
+from upspru_dynamics import RobotModel
+from upspru_dynamics.core.simulation import Plant, ServoDrives, ServoLoop
+from upspru_dynamics.core.trajectory import reference_example
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test support
-
-import harness  # noqa: E402, I100
-from loop_harness import ClosedLoop  # noqa: E402
-from upspru_dynamics import RobotModel  # noqa: E402
-from upspru_dynamics.simulation import Plant, ServoDrives, ServoLoop  # noqa: E402
-from upspru_dynamics.trajectory import reference_example  # noqa: E402
 
 
 def cpu_seconds(pid):

@@ -26,8 +26,8 @@ import numpy as np
 
 from upspru_dynamics import RobotModel
 from upspru_dynamics.analysis import workspace
-from upspru_dynamics.simulation import simulate
-from upspru_dynamics.trajectory import reference_example
+from upspru_dynamics.core.simulation import simulate
+from upspru_dynamics.core.trajectory import reference_example
 
 
 def _per_call_us(func, calls, runs):

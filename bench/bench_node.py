@@ -27,15 +27,12 @@ from pathlib import Path
 import sys
 import time
 
+from devkit import harness
 import numpy as np
+from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
+from upspru_dynamics.testing import reliable, spin_in_thread
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test support
-
-import harness  # noqa: E402, I100
-from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner  # noqa: E402
-from upspru_dynamics.testing import reliable, spin_in_thread  # noqa: E402
 
 NS_PER_S = 1_000_000_000
 DOMAIN = 29
@@ -281,8 +278,7 @@ def integration_suite(args, prefix, rows):
     import statistics
     from rclpy.serialization import serialize_message
     from upspru_dynamics import PlatformState, RobotModel
-    sys.path.insert(0, str(REPO / 'test'))
-    from integration_topics import trajectory_msg
+    from devkit.integration_topics import trajectory_msg
     model = RobotModel.default()
     full = np.zeros((len(rows), 31))
     full[:, :19] = rows
@@ -404,8 +400,8 @@ def measure(target, depth, args, prefix, rows):
         argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '--params-file',
                 params, '-r', f'__ns:={ns}']
     else:
-        argv = [sys.executable, __file__, 'relay', '--depth', str(depth), '--executor',
-                args.executor, '--ros-args', '-r', f'__ns:={ns}']
+        argv = [sys.executable, '-m', 'bench.bench_node', 'relay', '--depth', str(depth),
+                '--executor', args.executor, '--ros-args', '-r', f'__ns:={ns}']
     proc = harness.NodeProcess(argv, env=env)
     driver = Driver(ns, depth, rows)
     try:

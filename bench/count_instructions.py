@@ -25,7 +25,7 @@ import tempfile
 def _loop(calls, parts):
     import numpy as np
     from upspru_dynamics import RobotModel
-    from upspru_dynamics.trajectory import reference_example
+    from upspru_dynamics.core.trajectory import reference_example
     model = RobotModel.default()
     motion = reference_example()
     states = [motion(np.array([t]))[0] for t in np.linspace(0.3, 3.7, 64)]
@@ -41,8 +41,10 @@ def _count(calls, parts, pad):
         out = os.path.join(tmp, 'callgrind.out')
         env = dict(os.environ, PYTHONHASHSEED='0', OPENBLAS_NUM_THREADS='1',
                    OMP_NUM_THREADS='1', COUNT_INSTRUCTIONS_PAD='-' * pad)
+        child = [sys.executable, '-m', 'bench.count_instructions', '--child', str(calls),
+                 str(parts)]
         run = subprocess.run(['valgrind', '--tool=callgrind', f'--callgrind-out-file={out}',
-                              sys.executable, __file__, '--child', str(calls), str(parts)],
+                              *child],
                              env=env, capture_output=True, text=True, check=True)
         return int(re.search(r'Collected : (\d+)', run.stderr).group(1))
 

@@ -13,14 +13,14 @@ same items, whatever the machine.
 import collections
 import math
 
-from fuzz_oracle import (ACCEL, BASE, distinct, NS_PER_S, POSE, TOLERANCE, TOPIC_NAMES,
-                         TWIST, WRENCH)
+from bench.fuzz_oracle import (ACCEL, BASE, distinct, NS_PER_S, POSE, TOLERANCE, TOPIC_NAMES,
+                               TWIST, WRENCH)
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from msg_adapters import fill_setpoint, stamp_ns
 import numpy as np
-from upspru_dynamics.state import Column
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.trajectory import euler_to_quaternion, reference_example
 from upspru_dynamics.testing import set_stamp
-from upspru_dynamics.trajectory import euler_to_quaternion, reference_example
 
 #: Columns a setpoint set carries: pose, twist, accel (the jerks stay zero).
 WIDTH = Column.JX

@@ -33,13 +33,13 @@ books the oracle's verdict in ``gen`` (fuzz_generator.Generator):
 
 import math
 
-from fuzz_oracle import BASE, NS_PER_S
-import integration_topics as topics
+from bench.fuzz_oracle import BASE, NS_PER_S
+from devkit import integration_topics as topics
 import numpy as np
 from rclpy.serialization import serialize_message
 from upspru_dynamics import PlatformState
-from upspru_dynamics.state import Column
-from upspru_dynamics.trajectory import euler_to_quaternion
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.trajectory import euler_to_quaternion
 
 #: Topic index of the integration publishers in a Peer's pubs (after the four setpoint ones).
 POINT, TRAJECTORY, JOINTS = 4, 5, 6

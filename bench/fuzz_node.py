@@ -116,18 +116,15 @@ import time
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-for _path in (REPO, REPO / 'test', REPO / 'bench'):      # harness: the checkout's tests
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
+from bench.fuzz_generator import Generator, good_rows  # noqa: F401, I100 (good_rows: tests)
+from bench.fuzz_integration import (Integration, JOINTS_P, POINT_P,
+                                    TRAJECTORY, TRAJECTORY_P)
+from bench.fuzz_oracle import (command_vector, NS_PER_S, Oracle, TOLERANCE,  # noqa: F401
+                               TOPIC_NAMES)
+from devkit import harness
+from devkit import integration_topics
 
-from fuzz_generator import Generator, good_rows  # noqa: E402, F401, I100 (good_rows: tests)
-from fuzz_integration import (Integration, JOINTS_P, POINT_P,  # noqa: E402
-                              TRAJECTORY, TRAJECTORY_P)
-from fuzz_oracle import (command_vector, NS_PER_S, Oracle, TOLERANCE,  # noqa: E402, F401
-                         TOPIC_NAMES)
-import harness  # noqa: E402
-import integration_topics  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 DOMAIN = 30
 DEPTH = 1000

@@ -19,11 +19,11 @@ from msg_adapters import stamp_ns
 from msg_adapters import trajectory as adapt_traj
 import numpy as np
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.dynamics_node_parameters import DEFAULTS
-from upspru_dynamics.nodes.sync import LatestSync
-from upspru_dynamics.serving import Server
-from upspru_dynamics.state import Column
-from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.logic.dynamics_node_parameters import DEFAULTS
+from upspru_dynamics.logic.serving import Server
+from upspru_dynamics.logic.sync import LatestSync
+from upspru_dynamics.logic.watchdog import Watchdog, WatchdogConfig
 
 NS_PER_S = 1_000_000_000
 BASE = DEFAULTS['base_frame']

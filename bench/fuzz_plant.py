@@ -27,19 +27,15 @@ from pathlib import Path
 import sys
 import time
 
+from devkit import harness
+import msg_adapters as adapt
 import numpy as np
+from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop  # noqa
+from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 
 REPO = Path(__file__).resolve().parents[1]
-for _path in (REPO, REPO / 'test', REPO / 'bench'):
-    if str(_path) not in sys.path:
-        sys.path.insert(0, str(_path))
-
-import harness  # noqa: E402, I100
-import msg_adapters as adapt  # noqa: E402
-from upspru_dynamics import PlatformState, RobotModel  # noqa: E402
-from upspru_dynamics.plant_node_parameters import DEFAULTS  # noqa: E402
-from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop  # noqa
-from upspru_dynamics.trajectory import reference_example  # noqa: E402
 
 NS_PER_S = 1_000_000_000
 DEPTH = 1000

@@ -22,14 +22,11 @@ from pathlib import Path
 import sys
 import time
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test support
-sys.path.insert(0, str(REPO / 'bench'))
+from bench import bench_node
+from devkit import harness
+import numpy as np
 
-import bench_node  # noqa: E402, I100
-import harness  # noqa: E402
-import numpy as np  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 BURST_RATE = 1e9             # [1/s]: the driver's pacing never sleeps
 COUNTERS = ('setpoints_received', 'setpoints_lost', 'setpoints_dropped')

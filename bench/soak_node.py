@@ -27,14 +27,11 @@ from pathlib import Path
 import sys
 import time
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / 'test'))           # harness: the checkout's test support
-sys.path.insert(0, str(REPO / 'bench'))
+from bench import bench_node
+from devkit import harness
+import numpy as np
 
-import bench_node  # noqa: E402, I100
-import harness  # noqa: E402
-import numpy as np  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 DOMAIN = 32
 NS_PER_S = 1_000_000_000
@@ -94,7 +91,7 @@ class Target:
             argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args',
                     '--params-file', params, '-r', f'__ns:={ns}']
         else:
-            argv = [sys.executable, bench_node.__file__, 'relay', '--depth', str(args.depth),
+            argv = [sys.executable, '-m', 'bench.bench_node', 'relay', '--depth', str(args.depth),
                     '--ros-args', '-r', f'__ns:={ns}']
         self.proc = harness.NodeProcess(argv, env=env)
         self.driver = bench_node.Driver(ns, args.depth, rows)

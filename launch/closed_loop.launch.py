@@ -18,8 +18,8 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from upspru_dynamics.plant_node_parameters import LOOP_DEPTH as DEPTH
-from upspru_dynamics.plant_node_parameters import LOOP_MAX_SETPOINT_AGE
+from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH as DEPTH
+from upspru_dynamics.logic.plant_node_parameters import LOOP_MAX_SETPOINT_AGE
 
 
 def generate_launch_description():

@@ -5,7 +5,7 @@ All in the base frame, SI units; orientation (x, y, z, w). Nothing is
 checked here (the watchdog does that); the jerk columns are never written.
 """
 
-from upspru_dynamics.state import Column
+from upspru_dynamics.core.state import Column
 
 NS_PER_S = 1_000_000_000
 _POSITION, _ORIENTATION = Column.POSITION.start, Column.ORIENTATION.start

@@ -15,7 +15,7 @@ import types
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.parameters import parameters_from_dict
+from upspru_dynamics.core.parameters import parameters_from_dict
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]

@@ -9,11 +9,11 @@ forward kinematics and dynamics, and a closed-loop simulation
 Conventions: base frame {B}, z up, SI units, quaternions (x, y, z, w).
 """
 
-from .dynamics import BODIES, CAUSES
-from .model import RobotModel
-from .parameters import load_parameters, packaged_robot_yaml, RobotParameters
-from .solution import Solution
-from .state import PlatformState
+from .core.dynamics import BODIES, CAUSES
+from .core.model import RobotModel
+from .core.parameters import load_parameters, packaged_robot_yaml, RobotParameters
+from .core.solution import Solution
+from .core.state import PlatformState
 
 __all__ = ['BODIES', 'CAUSES', 'PlatformState', 'RobotModel', 'RobotParameters', 'Solution',
            'load_parameters', 'packaged_robot_yaml']

@@ -1,7 +1,7 @@
-"""``python -m upspru_dynamics SUBCOMMAND``: see ``upspru_dynamics.cli``."""
+"""``python -m upspru_dynamics SUBCOMMAND``: see ``upspru_dynamics.analysis.cli``."""
 
 import sys
 
-from .cli import main
+from .analysis.cli import main
 
 sys.exit(main())

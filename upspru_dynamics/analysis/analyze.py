@@ -15,7 +15,7 @@ import numpy as np
 from .columns import FIELD_TO_CSV, PER_ACTUATOR, RESULT
 from .csv_io import CsvError, read_setpoints, write_csv_atomic
 from .progress import Progress
-from ..dynamics import BODIES, CAUSES
+from ..core.dynamics import BODIES, CAUSES
 
 BLOCK = 20000
 _ROW = re.compile(r'\s*\(row (\d+)\)')

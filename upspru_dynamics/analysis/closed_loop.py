@@ -1,5 +1,5 @@
 """
-``simulate``: a setpoint CSV through the closed loop (``upspru_dynamics.simulation``).
+``simulate``: a setpoint CSV through the closed loop (``upspru_dynamics.core.simulation``).
 
 The setpoint file is read and checked as ``analyze`` does (errors name the
 line and column); a row the controller model refuses is a ``CsvError`` at its
@@ -15,7 +15,7 @@ from .analyze import _infeasible
 from .csv_io import read_setpoints, write_csv_atomic
 from .figures import pyplot
 from .progress import Progress
-from ..simulation import PlantDiverged, RESULT_COLUMNS, simulate
+from ..core.simulation import PlantDiverged, RESULT_COLUMNS, simulate
 
 
 def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=None,

@@ -8,8 +8,8 @@ Setpoint columns: ``t`` [s], ``z`` [m], quaternion ``qx, qy, qz, qw``,
 [N m]; all in the base frame.
 """
 
-from ..dynamics import BODIES, CAUSES
-from ..state import Column, field_of_column
+from ..core.dynamics import BODIES, CAUSES
+from ..core.state import Column, field_of_column
 
 REQUIRED = ('t', 'z', 'qx', 'qy', 'qz', 'qw', 'vz', 'wx', 'wy', 'wz',
             'az', 'dwx', 'dwy', 'dwz')

@@ -26,7 +26,7 @@ import tempfile
 import numpy as np
 
 from .columns import OPTIONAL, REQUIRED, SETPOINT, STATE_COLUMN
-from ..state import PlatformState, WIDTH
+from ..core.state import PlatformState, WIDTH
 
 
 class CsvError(ValueError):

@@ -19,8 +19,8 @@ from .csv_io import write_csv_atomic
 from .figures import example_figures
 from .outdir import staged_directory
 from .progress import Progress
-from ..trajectory import reference_example
-from ..work import DEFAULT_ERROR, motion_work
+from ..core.trajectory import reference_example
+from ..core.work import DEFAULT_ERROR, motion_work
 
 #: The paper's Table 5: work of motors 0..3 and the sum [J] (for its own, lost trajectory).
 PAPER_TABLE5 = (4.471097, 0.018114, 0.030194, 0.020261, 4.539666)

@@ -7,7 +7,7 @@ with a legend; ``FIGSIZE`` [in] at ``DPI`` gives ``PIXELS`` (width, height).
 
 from pathlib import Path
 
-from ..dynamics import BODIES, CAUSES
+from ..core.dynamics import BODIES, CAUSES
 
 FIGSIZE = (10.0, 8.0)
 DPI = 100

@@ -23,7 +23,7 @@ one, duplicated names.
 from dataclasses import dataclass
 import math
 
-from ..yaml12 import read_yaml_file
+from ..core.yaml12 import read_yaml_file
 
 #: Catalog key -> its quantity (plain numbers and units in ``_QUANTITY_UNITS``).
 UNITS = {

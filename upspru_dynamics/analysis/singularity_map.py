@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from .figures import pyplot
-from ..dynamics_node_parameters import DEFAULTS
-from ..parameters import packaged_robot_yaml
-from ..trajectory import euler_to_quaternion
-from ..yaml12 import load_yaml
+from ..core.parameters import packaged_robot_yaml
+from ..core.trajectory import euler_to_quaternion
+from ..core.yaml12 import load_yaml
+from ..logic.dynamics_node_parameters import DEFAULTS
 
 DEFAULT_THRESHOLDS = (DEFAULTS['watchdog.warn_threshold'],      # warn, error
                       DEFAULTS['watchdog.error_threshold'])

@@ -29,7 +29,7 @@ from .csv_io import CsvError, read_setpoints
 from .figures import pyplot
 from .outdir import staged_directory
 from .progress import Progress
-from ..watchdog import WatchdogConfig
+from ..logic.watchdog import WatchdogConfig
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 SIZING_COLUMNS = ('actuator', 'peak_torque', 'rms_torque', 'peak_speed', 'peak_power',

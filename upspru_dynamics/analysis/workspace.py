@@ -32,9 +32,9 @@ from .csv_io import write_csv_atomic
 from .figures import pyplot
 from .outdir import staged_directory
 from .progress import Progress
-from ..state import Column, PlatformState
-from ..trajectory import euler_to_quaternion
-from ..watchdog import WatchdogConfig
+from ..core.state import Column, PlatformState
+from ..core.trajectory import euler_to_quaternion
+from ..logic.watchdog import WatchdogConfig
 
 Z_STEPS = 14
 ANGLE_STEPS = 21

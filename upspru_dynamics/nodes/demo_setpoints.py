@@ -24,11 +24,11 @@ import numpy as np
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.process import run_node, shutting_down
-from upspru_dynamics.param_table import Check, Interval, OneOf, Parameter, Table
-from upspru_dynamics.state import Column
-from upspru_dynamics.trajectory import reference_example
 
 NODE_NAME = 'demo_setpoints'
 TABLE = Table((

@@ -36,17 +36,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.dynamics_node_parameters import TABLE
-from upspru_dynamics.measured import MeasuredState
+from upspru_dynamics.logic.dynamics_node_parameters import TABLE
+from upspru_dynamics.logic.losses import SequenceGaps
+from upspru_dynamics.logic.measured import MeasuredState
+from upspru_dynamics.logic.serving import Server
+from upspru_dynamics.logic.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
+                                        POSE, TWIST)
+from upspru_dynamics.logic.watchdog import Watchdog, WatchdogConfig
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
-from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node
-from upspru_dynamics.nodes.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
-                                        POSE, TWIST)
-from upspru_dynamics.serving import Server
-from upspru_dynamics.watchdog import Watchdog, WatchdogConfig
 
 NODE_NAME = 'dynamics_node'
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]

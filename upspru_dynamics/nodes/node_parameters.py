@@ -11,7 +11,7 @@ change would give, for the node's on-set-parameters callback to check.
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from upspru_dynamics.param_table import Interval
+from upspru_dynamics.logic.param_table import Interval
 
 
 class ParameterError(ValueError):

@@ -30,14 +30,14 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from upspru_dynamics import PlatformState
+from upspru_dynamics.core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
+from upspru_dynamics.logic.losses import SequenceGaps
+from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, TABLE
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.dynamics_node import (
     diagnostics_period_ns, load_model, make_spinner, ParameterError, spinner_kind)
 from upspru_dynamics.nodes.lean_spin import lean_group
-from upspru_dynamics.nodes.losses import SequenceGaps
 from upspru_dynamics.nodes.process import run_node
-from upspru_dynamics.plant_node_parameters import LOOP_DEPTH, TABLE
-from upspru_dynamics.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
 
 NODE_NAME = 'plant_node'
 OK, WARN, ERROR = 0, 1, 2

@@ -29,9 +29,9 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
+from upspru_dynamics.logic.watchdog import LEVEL_NAMES
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
-from upspru_dynamics.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
-from upspru_dynamics.watchdog import LEVEL_NAMES
 
 
 def packaged_node_yaml():

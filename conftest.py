@@ -1,0 +1,1 @@
+"""Repository root: pytest puts it on sys.path, so tests import ``devkit`` and ``bench``."""

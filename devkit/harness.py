@@ -1,0 +1,327 @@
+"""
+Process and topic harness of our node tests and benchmarks (needs this checkout).
+
+- ``install_prefix()``: ``colcon build`` of this repository into a temporary
+  workspace (once per process), the install prefix of upspru_dynamics.
+- ``executable(prefix, name)``: the path ``ros2 run upspru_dynamics <name>``
+  would run (ament index prefix + ``lib/upspru_dynamics/<name>``).
+- ``ros_env(domain, prefix)``: the environment a sourced workspace gives,
+  on a private ROS_DOMAIN_ID with discovery limited to localhost.
+- ``NodeProcess``: one executable as a child process, stopped with SIGINT;
+  ``serving(...)``: dynamics_node with given parameters and its matched Peer.
+- ``Peer``: the public ``upspru_dynamics.testing.TopicPeer`` (setpoint
+  publisher and command recorder, spun in a thread) on a test domain.
+- ``ParameterClient``: the node's parameter services, called from a Peer.
+- ``wait_for(predicate, timeout)``: poll until it holds.
+- ``pose_row``, ``yaw_for``, ``solve_row``, ``assert_command``: rows to send and
+  the core's answer to compare a command with.
+"""
+
+import atexit
+from contextlib import contextmanager
+import functools
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from upspru_dynamics.core.state import Column, WIDTH
+from upspru_dynamics.testing import (  # noqa: F401 (re-exported)
+    counts_all, key_values, level, TopicPeer)
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE = 'upspru_dynamics'
+_NS = 1_000_000_000
+
+
+def domain(domain_id):
+    """
+    ``domain_id`` shifted by ``UPSPRU_TEST_DOMAIN_OFFSET`` (default 0).
+
+    Two checkouts testing on one machine at once set different offsets, so
+    their nodes never hear each other.
+    """
+    return int(domain_id) + int(os.environ.get('UPSPRU_TEST_DOMAIN_OFFSET', '0'))
+
+
+@functools.lru_cache(maxsize=None)
+def install_prefix():
+    """Build the package with colcon into a temporary workspace; return its install prefix."""
+    if not (REPO / 'package.xml').is_file():
+        raise RuntimeError(f'{REPO} is not the package source (no package.xml)')
+    ws = Path(tempfile.mkdtemp(prefix='upspru_ws_'))
+    atexit.register(shutil.rmtree, ws, True)
+    (ws / 'src').mkdir()
+    (ws / 'src' / PACKAGE).symlink_to(REPO)
+    colcon = Path(sys.executable).parent / 'colcon'
+    cmd = [str(colcon) if colcon.exists() else 'colcon', 'build', '--base-paths',
+           str(ws / 'src'), '--build-base', str(ws / 'build'), '--install-base',
+           str(ws / 'install')]
+    env = dict(os.environ, COLCON_LOG_PATH=str(ws / 'log'))
+    result = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=300)
+    if result.returncode != 0:
+        raise RuntimeError(f'colcon build failed:\n{result.stdout}\n{result.stderr}')
+    return ws / 'install' / PACKAGE
+
+
+def _site_packages(prefix):
+    return prefix / 'lib' / f'python{sys.version_info.major}.{sys.version_info.minor}' \
+        / 'site-packages'
+
+
+def ros_env(domain_id, prefix=None, base=None):
+    """Environment of a sourced workspace (AMENT_PREFIX_PATH, PYTHONPATH) on ``domain_id``."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain(domain_id))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    if prefix is not None:
+        env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+            [str(prefix)] + [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+                             if p])
+        env['PYTHONPATH'] = os.pathsep.join(
+            [str(_site_packages(prefix))] + [p for p in env.get('PYTHONPATH', '').split(
+                os.pathsep) if p])
+    return env
+
+
+def executable(prefix, name):
+    """Return the path ``ros2 run upspru_dynamics name`` runs, under ``prefix``."""
+    from ament_index_python.packages import get_package_prefix
+    saved = os.environ.get('AMENT_PREFIX_PATH')
+    os.environ['AMENT_PREFIX_PATH'] = str(prefix)
+    try:
+        found = Path(get_package_prefix(PACKAGE))
+    finally:
+        if saved is None:
+            del os.environ['AMENT_PREFIX_PATH']
+        else:
+            os.environ['AMENT_PREFIX_PATH'] = saved
+    path = found / 'lib' / PACKAGE / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable')
+    return path
+
+
+class NodeProcess:
+    """A child process running one executable; ``stop()`` sends SIGINT, then SIGKILL."""
+
+    def __init__(self, argv, env, log_path=None):
+        self.argv = [str(a) for a in argv]
+        self.log_path = Path(log_path or tempfile.mktemp(prefix='upspru_node_', suffix='.log'))
+        self._log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen(self.argv, env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT)
+
+    def alive(self):
+        """Tell whether the process still runs."""
+        return self.proc.poll() is None
+
+    def output(self):
+        """Return everything the process wrote so far (stdout and stderr)."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text()
+
+    def wait(self, timeout):
+        """Wait for the exit; return the code."""
+        return self.proc.wait(timeout)
+
+    def stop(self, sig=signal.SIGINT, timeout=10.0):
+        """Stop the process (``sig``, then SIGKILL); return its code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+class Peer(TopicPeer):
+    """``testing.TopicPeer`` on the test domain ``domain(domain_id)``, in ``namespace``."""
+
+    def __init__(self, domain_id, namespace, command_topic='actuator/command', depth=100):
+        super().__init__(namespace, domain(domain_id), command_topic, depth)
+
+
+def run_with_params(prefix, executable_name, params, workdir, domain_id, namespace,
+                    timeout=20.0):
+    """
+    Run an executable on a ``--params-file`` of ``params`` until it exits; (code, output).
+
+    For start-up checks: a node refusing a parameter exits by itself (stopped after
+    ``timeout`` s otherwise).
+    """
+    import yaml
+    path = Path(workdir) / 'params.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
+    return run_to_exit([executable(prefix, executable_name), '--ros-args', '--params-file',
+                        path, '-r', f'__ns:={namespace}'], ros_env(domain_id, prefix), timeout)
+
+
+def run_to_exit(argv, env, timeout=20.0):
+    """Run ``argv`` until it exits (stopped after ``timeout`` s otherwise); (code, output)."""
+    proc = NodeProcess(argv, env=env)
+    try:
+        code = proc.wait(timeout)
+    finally:
+        proc.stop()
+    return code, proc.output()
+
+
+@contextmanager
+def peer_of(proc, domain_id, namespace, wrench=True, **peer_options):
+    """
+    Yield a ``Peer`` matched with the node process ``proc``; close both on exit.
+
+    ``peer.proc`` is the process; ``wrench``: wait for the wrench subscription too.
+    """
+    peer = None
+    try:
+        peer = Peer(domain_id, namespace, **peer_options)
+        assert peer.wait_matched(wrench=wrench), proc.output()
+        peer.proc = proc
+        yield peer
+    finally:
+        if peer is not None:
+            peer.close()
+        proc.stop()
+
+
+def serving(workdir, domain_id, namespace, parameters=None, **peer_options):
+    """
+    Start dynamics_node as ``ros2 run`` does with ``parameters`` (a dict, nested or dotted).
+
+    Returns ``peer_of`` the process: a context yielding its matched Peer.
+    """
+    import yaml
+    prefix = install_prefix()
+    argv = [executable(prefix, 'dynamics_node'), '--ros-args']
+    if parameters:
+        path = Path(workdir) / 'params.yaml'
+        path.write_text(yaml.safe_dump({'/**': {'ros__parameters': parameters}}))
+        argv += ['--params-file', path]
+    proc = NodeProcess(argv + ['-r', f'__ns:={namespace}'], env=ros_env(domain_id, prefix))
+    return peer_of(proc, domain_id, namespace, **peer_options)
+
+
+PLANT_STATUS = 'plant_node: plant'
+PLANT_WIRING = ('command_publishers', 'joint_states_subscribers', 'sim_platform_pose_subscribers')
+
+
+def plant_sees_peer(statuses, keys=PLANT_WIRING):
+    """Say whether one of ``statuses`` is plant_node's, matched on each of ``keys``."""
+    return any(s.name == PLANT_STATUS and counts_all(s, keys) for s in list(statuses))
+
+
+def wait_for(predicate, timeout):
+    """Poll ``predicate`` until it holds or ``timeout`` s have passed; its last value."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+class ParameterClient:
+    """The parameter services of the node ``node_name`` in ``namespace``, from ``peer``."""
+
+    def __init__(self, peer, namespace, node_name='dynamics_node'):
+        self.peer, self.base = peer, f'{namespace}/{node_name}'
+
+    def call(self, kind, service, request):
+        """Call one service of the node and return its response."""
+        client = self.peer.node.create_client(kind, f'{self.base}/{service}')
+        try:
+            assert client.wait_for_service(timeout_sec=5.0), service
+            future = client.call_async(request)
+            assert wait_for(future.done, 5.0), service
+            return future.result()
+        finally:
+            self.peer.node.destroy_client(client)
+
+    def set_each(self, *params):
+        """set_parameters: one SetParametersResult per rclpy ``Parameter``."""
+        from rcl_interfaces.srv import SetParameters
+        return self.call(SetParameters, 'set_parameters', SetParameters.Request(
+            parameters=[p.to_parameter_msg() for p in params])).results
+
+    def set_atomically(self, *params):
+        """set_parameters_atomically: one SetParametersResult for all."""
+        from rcl_interfaces.srv import SetParametersAtomically
+        return self.call(SetParametersAtomically, 'set_parameters_atomically',
+                         SetParametersAtomically.Request(
+                             parameters=[p.to_parameter_msg() for p in params])).result
+
+    def try_set(self, name, value):
+        """Set one parameter; its SetParametersResult (successful, reason)."""
+        from rclpy.parameter import Parameter
+        (result,) = self.set_each(Parameter(name, value=value))
+        return result
+
+    def set_ok(self, name, value):
+        """Set one parameter that must be accepted."""
+        result = self.try_set(name, value)
+        assert result.successful, f'{name} = {value!r} refused: {result.reason}'
+
+    def get(self, *names):
+        """Return the current values of the parameters ``names`` (a list)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        values = self.call(GetParameters, 'get_parameters',
+                           GetParameters.Request(names=list(names))).values
+        return [parameter_value_to_python(v) for v in values]
+
+
+def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
+    """Return a state row (31,) at rest: A0 at height z [m], R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    import numpy as np
+    from upspru_dynamics.core.trajectory import euler_to_quaternion
+    row = np.zeros(WIDTH)
+    row[Column.Z] = z
+    row[Column.ORIENTATION] = euler_to_quaternion(
+        np.radians(roll_deg), np.radians(pitch_deg), np.radians(yaw_deg))
+    return row
+
+
+def solve_row(model, row, twist=True, accel=True):
+    """``model.solve`` (totals) of a state row; twist / accel False: counted as zero."""
+    import numpy as np
+    from upspru_dynamics import PlatformState
+    data = np.array(row, dtype=float)
+    if not twist:
+        data[Column.LINEAR_VELOCITY] = data[Column.ANGULAR_VELOCITY] = 0.0
+    if not accel:
+        data[Column.LINEAR_ACCELERATION] = data[Column.ANGULAR_ACCELERATION] = 0.0
+    return model.solve(PlatformState.from_array(data), parts=False)
+
+
+def assert_command(cmd, sol, what=''):
+    """Check a JointState command against a Solution: q, qd, tau to 1e-9."""
+    import numpy as np
+    assert cmd is not None, f'no command {what}'
+    np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9, err_msg=what)
+    np.testing.assert_allclose(cmd.velocity, sol.qd, rtol=0, atol=1e-9, err_msg=what)
+    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9, err_msg=what)
+
+
+def yaw_for(model, icond, z=0.45):
+    """Return the yaw [deg] at which a level platform at z has the inverse condition icond."""
+    lo, hi = 0.0, 30.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if model.singularity((0, 0, z), pose_row(z, mid)[3:7])[1] < icond:
+            lo = mid
+        else:
+            hi = mid
+    return hi

@@ -1,0 +1,191 @@
+"""
+The closed loop demo_setpoints -> dynamics_node -> plant_node as processes, and a recorder.
+
+For the closed-loop tests and the bench (``harness`` builds and starts the
+executables). ``ClosedLoop`` starts the plant and the controller, waits
+until they see each other, then starts ``demo_setpoints`` (stamps on its
+schedule, a rest phase first); ``Recorder`` keeps every command's q and
+every joint state's q by stamp, and the plant's and the controller's
+statuses; ``Recorder.diagnosis()`` puts the counters that tell a lossy run
+(a backlog beyond the history depth) from a bad controller in one line.
+"""
+
+import threading
+import time
+
+from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
+
+from . import harness
+
+#: History depth used on every link of the loop (a backlog is served late, not dropped).
+DEPTH = LOOP_DEPTH
+
+
+class Recorder:
+    """Commands (q_cmd), joint states (q, effort) by stamp [ns]; plant, controller statuses."""
+
+    def __init__(self, domain_id, namespace):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from upspru_dynamics.testing import reliable
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=harness.domain(domain_id))
+        self.node = rclpy.create_node('loop_recorder', namespace=namespace,
+                                      context=self.context)
+        qos = reliable(DEPTH)
+        self.lock = threading.Lock()
+        self.commands, self.states, self.statuses = {}, {}, []
+        self.controller_statuses = []
+        self.command_sub = self.node.create_subscription(
+            JointState, 'actuator/command', self._on_command, qos)
+        self.state_sub = self.node.create_subscription(
+            JointState, 'joint_states', self._on_state, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_status, 100)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _stamp(msg):
+        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+    def _on_command(self, msg):
+        with self.lock:
+            self.commands[self._stamp(msg)] = tuple(msg.position)
+
+    def _on_state(self, msg):
+        with self.lock:
+            self.states[self._stamp(msg)] = tuple(msg.position)
+
+    def _on_status(self, msg):
+        with self.lock:
+            for s in msg.status:
+                if s.name.endswith(': plant'):
+                    self.statuses.append(s)
+                elif s.name.startswith('dynamics_node'):
+                    self.controller_statuses.append(s)
+
+    def _spin(self):
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:
+            pass
+
+    def errors(self):
+        """(stamps (M,) [ns], q - q_cmd (M, 4) [m]) over the stamps both were recorded at."""
+        import numpy as np
+        with self.lock:
+            common = sorted(set(self.commands) & set(self.states))
+            err = [np.subtract(self.states[k], self.commands[k]) for k in common]
+        return np.array(common, dtype=np.int64), np.array(err).reshape(-1, 4)
+
+    def last_status(self):
+        """Return the latest plant status's key values (dict), or {}."""
+        with self.lock:
+            return harness.key_values(self.statuses[-1]) if self.statuses else {}
+
+    def last_controller_status(self):
+        """Return the latest dynamics_node status's key values (dict), or {}."""
+        with self.lock:
+            return (harness.key_values(self.controller_statuses[-1])
+                    if self.controller_statuses else {})
+
+    def plant_caught_up(self):
+        """Tell whether the latest plant status is at (or past) the last joint state recorded."""
+        with self.lock:
+            last = max(self.states, default=None)
+        time_ = self.last_status().get('time', 'none')
+        return last is not None and time_ != 'none' and float(time_) >= last * 1e-9 - 1e-6
+
+    def gaps(self, threshold_ns=1_500_000):
+        """(count, longest [ms]) of jumps over ``threshold_ns`` between recorded commands."""
+        with self.lock:
+            stamps = sorted(self.commands)
+        jumps = [b - a for a, b in zip(stamps, stamps[1:]) if b - a > threshold_ns]
+        return len(jumps), max(jumps, default=0) * 1e-6
+
+    def diagnosis(self):
+        """One line: the counters that say whether the loop lost anything on the way."""
+        plant, controller = self.last_status(), self.last_controller_status()
+        count, longest = self.gaps()
+        keys = (('plant', plant, ('commands_received', 'steps', 'gaps', 'longest_hold_ms',
+                                  'clock_restarts', 'commands_lost', 'commands_ignored',
+                                  'diverged', 'saturated', 'step_time_median_ms',
+                                  'step_time_p99_ms', 'reason')),
+                ('dynamics_node', controller, ('setpoints_received', 'commands_published',
+                                               'setpoints_dropped', 'setpoints_lost',
+                                               'setpoints_rejected', 'messages_lost',
+                                               'dds_messages_lost', 'reason')))
+        parts = [f'{name}: ' + ', '.join(f'{k} {values.get(k, "-")}' for k in names)
+                 for name, values, names in keys]
+        parts.append(f'recorded command stamps: {count} jump(s) over 1.5 ms, '
+                     f'longest {longest:.1f} ms')
+        return '; '.join(parts)
+
+    def close(self):
+        """Shut the recorder down."""
+        import rclpy
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(2.0)
+        self.executor.shutdown(0.5)
+        self.node.destroy_node()
+
+
+class ClosedLoop:
+    """
+    ``with ClosedLoop(prefix, domain, ns, plant_params) as loop``: the three nodes, recorded.
+
+    ``plant_params``: ``-p`` overrides of plant_node (e.g. ``use_feedforward:=false``);
+    ``hold`` [s]: demo_setpoints' rest phase. Every process is stopped on exit
+    (their exit codes in ``codes``).
+    """
+
+    def __init__(self, prefix, domain_id, namespace, plant_params=(), hold=2.0, rate=1000.0):
+        self.prefix, self.domain_id, self.namespace = prefix, domain_id, namespace
+        self.plant_params, self.hold, self.rate = list(plant_params), hold, rate
+        self.procs, self.codes, self.recorder = [], {}, None
+
+    def _start(self, name, *args):
+        proc = harness.NodeProcess(
+            [harness.executable(self.prefix, name), '--ros-args', '-r',
+             f'__ns:={self.namespace}', *args], env=harness.ros_env(self.domain_id, self.prefix))
+        self.procs.append((name, proc))
+        return proc
+
+    def __enter__(self):
+        try:
+            plant_args = [a for p in self.plant_params for a in ('-p', p)]
+            self.plant = self._start('plant_node', *plant_args)
+            config = self.prefix / 'share' / 'upspru_dynamics' / 'config' / 'dynamics_node.yaml'
+            self.controller = self._start('dynamics_node', '--params-file', config, '-p',
+                                          f'qos.depth:={DEPTH}', '-p',
+                                          f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}')
+            self.recorder = Recorder(self.domain_id, self.namespace)
+            node = self.recorder.node
+            ok = harness.wait_for(lambda: node.count_publishers('actuator/command') >= 1
+                                  and node.count_subscribers('actuator/command') >= 2
+                                  and self.recorder.state_sub.get_publisher_count() >= 1, 20.0)
+            assert ok, self.output()
+            time.sleep(0.5)
+            self.demo = self._start('demo_setpoints', '-p', 'stamps:=schedule', '-p',
+                                    f'start_hold:={self.hold}', '-p', f'qos.depth:={DEPTH}',
+                                    '-p', f'rate:={self.rate}')
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def output(self):
+        """Every process's output, labelled."""
+        return '\n'.join(f'--- {name}\n{proc.output()[-3000:]}' for name, proc in self.procs)
+
+    def __exit__(self, *exc):
+        for name, proc in reversed(self.procs):
+            self.codes[name] = proc.stop()
+        if self.recorder is not None:
+            self.recorder.close()
+        return False

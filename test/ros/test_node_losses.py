@@ -1,0 +1,173 @@
+"""
+Setpoints lost between publisher and node (domains 50, 51): counted, warned, attributed.
+
+A burst far above what the node serves, through KEEP_LAST queues of depth
+10, makes the publisher's queue overwrite samples; the node sees the gaps
+in the publication sequence numbers. Checked: the node stays alive;
+``setpoints_received + setpoints_lost`` accounts for every set sent,
+once a later message shows the last gap (``latest``: exactly; ``exact``:
+a set whose twist or accel alone was lost is a dropped partial set
+instead); a WARN names the loss; a steady rate afterwards is served
+again (what is not, is reported); with two publishers on a topic the status says the gaps
+cannot be attributed.
+"""
+
+import time
+
+from devkit import harness
+import numpy as np
+import pytest
+from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.testing import key_values, TopicPeer
+
+DOMAIN = 50            # exact; latest on 51 (statuses on /diagnostics carry no namespace)
+DOMAINS = {'exact': DOMAIN, 'latest': DOMAIN + 1}
+ROWS = reference_example()(np.linspace(0.5, 3.5, 50)).data
+BURST = 20_000         # complete sets, back to back
+_stamp = [time.time_ns() // 1_000_000 * 1_000_000]
+
+
+def next_stamp():
+    _stamp[0] += 1_000_000
+    return _stamp[0]
+
+
+def _node(policy):
+    """Make a module fixture: a node with ``sync_policy: policy`` on its domain, its Peer."""
+    @pytest.fixture(scope='module')
+    def node(tmp_path_factory):
+        with harness.serving(tmp_path_factory.mktemp(policy), DOMAINS[policy],
+                             f'/test_node_losses_{policy}', {'sync_policy': policy},
+                             depth=10) as peer:
+            yield peer
+    return node
+
+
+exact = _node('exact')
+latest = _node('latest')
+
+
+def counters(status):
+    kv = key_values(status)
+    return {k: int(kv[k]) for k in ('setpoints_received', 'setpoints_lost',
+                                    'setpoints_dropped', 'commands_published')}
+
+
+def settled(peer, timeout=15.0):
+    """Return the status once two in a row count the same (nothing left in flight)."""
+    end = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < end:
+        status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=1.0)
+        if status is None:
+            continue
+        now = counters(status)
+        if now == last:
+            return status
+        last = now
+        time.sleep(0.3)
+    raise AssertionError('the node did not settle: ' + peer.explain(peer.proc))
+
+
+def burst(peer):
+    """
+    Send BURST complete sets back to back; return the counters before and after.
+
+    A set served first starts the count (the first message of a publisher
+    cannot show what went before); one more follows once the burst has
+    settled: sets lost at the very end show as a gap only when a later
+    message arrives.
+    """
+    first = next_stamp()
+    peer.send(ROWS[0], first)
+    assert peer.wait_command(first, 5.0) is not None, peer.explain(peer.proc)
+    before = counters(settled(peer))
+    mark = peer.status_mark()
+    for k in range(BURST):
+        peer.send(ROWS[k % len(ROWS)], next_stamp())
+    settled(peer)
+    closing = next_stamp()
+    peer.send(ROWS[0], closing)
+    assert peer.wait_command(closing, 5.0) is not None, peer.explain(peer.proc)
+    after = counters(settled(peer))
+    after['setpoints_received'] -= 1
+    warned = peer.wait_status(lambda s: 'lost between publisher and node' in s.message,
+                              start=mark, timeout=0.1)
+    return before, after, warned
+
+
+def paced(peer, count=100, rate=200.0):
+    """
+    Send ``count`` sets at ``rate`` [Hz]; return the stamps not served and the counters' change.
+
+    200 Hz, not 1 kHz: on a CI machine shared with other jobs the node cannot
+    be promised a core (``bench/overload_node.py`` measures 1 kHz after overload).
+    """
+    before = counters(settled(peer))
+    stamps = []
+    start = time.monotonic()
+    for k in range(count):
+        stamps.append(next_stamp())
+        peer.send(ROWS[k % len(ROWS)], stamps[-1])
+        delay = start + (k + 1) / rate - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+    assert peer.wait_command(stamps[-1], 5.0) is not None, peer.explain(peer.proc)
+    after = counters(settled(peer))
+    missing = [s for s in stamps if s not in peer.commands]
+    return missing, {k: after[k] - before[k] for k in after}
+
+
+def assert_recovered(missing, change, sent=100):
+    """
+    After the burst a steady rate is served again, and what is not is reported lost.
+
+    No loss at all cannot be promised on a CI machine whose cores other jobs
+    take (a stall of 50 ms overflows a queue of 10 at 200 Hz); the overload
+    bench measures that on a quiet one.
+    """
+    assert len(missing) <= sent // 10, (missing[:5], change)
+    assert len(missing) <= change['setpoints_lost'] + change['setpoints_dropped'], change
+
+
+def test_latest_accounts_for_every_pose_of_a_burst(latest):
+    before, after, warned = burst(latest)
+    received = after['setpoints_received'] - before['setpoints_received']
+    lost = after['setpoints_lost'] - before['setpoints_lost']
+    assert latest.proc.alive()
+    assert received + lost == BURST, (received, lost)
+    if lost:
+        assert warned is not None, latest.explain()
+    missing, change = paced(latest)
+    assert_recovered(missing, change)
+
+
+def test_exact_accounts_for_a_burst_within_its_partial_sets(exact):
+    before, after, warned = burst(exact)
+    change = {k: after[k] - before[k] for k in after}
+    received, lost, dropped = (change['setpoints_received'], change['setpoints_lost'],
+                               change['setpoints_dropped'])
+    assert exact.proc.alive()
+    assert received + lost <= BURST <= received + lost + dropped, change
+    assert lost > 0, f'the burst lost nothing: {change} (raise BURST?)'
+    assert warned is not None, exact.explain()
+    status = exact.statuses[-1]
+    assert key_values(status)['loss_attribution'].startswith('sequence gaps'), status
+    assert int(key_values(status)['messages_lost']) >= after['setpoints_lost']
+    missing, change = paced(exact)
+    assert_recovered(missing, change)
+
+
+def test_two_publishers_on_a_topic_cannot_be_attributed(exact):
+    with TopicPeer(exact.node.get_namespace(), harness.domain(DOMAIN)) as second:
+        status = exact.wait_status(
+            lambda s: 'cannot attribute' in key_values(s).get('loss_attribution', ''),
+            start=exact.status_mark(), timeout=10.0)
+        assert status is not None, exact.explain()
+        assert 'setpoint/pose' in key_values(status)['loss_attribution']
+        second.send(ROWS[0], next_stamp())       # its own numbering: no gap is counted
+        before = counters(settled(exact))
+        stamp = next_stamp()
+        exact.send(ROWS[1], stamp)
+        assert exact.wait_command(stamp) is not None
+        assert counters(settled(exact))['setpoints_lost'] == before['setpoints_lost']

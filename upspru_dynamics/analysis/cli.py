@@ -1,0 +1,272 @@
+"""
+Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
+
+Subcommands (doc/interface.md "Command line"): ``analyze``, ``example``,
+``simulate``, ``size``, ``workspace``, ``trajectory``, ``singularity-map``. This
+module only parses and delegates to ``upspru_dynamics.analysis``. Any error ends the
+run with exit code 1
+and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
+usage errors exit with 2 (argparse).
+"""
+
+import argparse
+import math
+import sys
+
+PROG = 'upspru_dynamics'
+
+
+def _model(config):
+    from ..core.model import RobotModel
+    return RobotModel.from_yaml(config) if config else RobotModel.default()
+
+
+def _cmd_analyze(args):
+    from .analyze import analyze_file
+    summary = analyze_file(_model(args.config), args.setpoints, args.output)
+    print(f'{args.output}: {summary["rows"]} rows')
+    if summary['out_of_range']:
+        print(f'{PROG}: warning: {summary["out_of_range"]} row(s) with a joint outside its '
+              f'limits (first at line {summary["first_out_of_range_line"]} of '
+              f'{args.setpoints})', file=sys.stderr)
+    return 0
+
+
+def _cmd_example(args):
+    import time
+    from .example import format_table5, run_example
+    start = time.perf_counter()
+    summary = run_example(args.output, _model(args.config), error=args.error)
+    print(format_table5(summary['work']))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output} '
+          f'({summary["rows"]} rows) in {time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _cmd_size(args):
+    from .motors import load_catalog
+    from .sizing import format_report, run_size
+    motors = load_catalog(args.motors) if args.motors else None
+    summary = run_size(args.setpoints, args.output, _model(args.config), motors)
+    print(format_report(summary, args.motors))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
+    for motion in summary['motions']:
+        for text in motion.warnings:
+            print(f'{PROG}: warning: {text}', file=sys.stderr)
+    return 0
+
+
+def _cmd_workspace(args):
+    from .workspace import format_report, run_workspace
+    summary = run_workspace(args.output, _model(args.config), z_steps=args.z_steps,
+                            angle_steps=args.angle_steps, max_angle_deg=args.max_angle)
+    print(format_report(summary))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
+    return 0
+
+
+def _cmd_trajectory(args):
+    from .csv_io import write_setpoints
+    from ..core.trajectory import PointToPoint
+
+    def pose(values):
+        z, roll, pitch, yaw = values
+        return (z, math.radians(roll), math.radians(pitch), math.radians(yaw))
+
+    motion = PointToPoint(pose(args.start), pose(args.end), args.duration)
+    t, states = motion.sample(args.rate)
+    write_setpoints(args.output, t, states)
+    print(f'{args.output}: {t.shape[0]} setpoints over {args.duration:g} s at {args.rate:g} Hz')
+    return 0
+
+
+def _cmd_singularity_map(args):
+    from .singularity_map import plot_singularity_map, watchdog_thresholds
+    thresholds = watchdog_thresholds(args.node_config)
+    path, (warn, error, source) = plot_singularity_map(
+        args.output, _model(args.config), args.z, args.yaw, extent_deg=args.extent,
+        resolution=args.resolution, thresholds=thresholds)
+    print(f'{path}: thresholds warn {warn:g}, error {error:g} from {source}')
+    return 0
+
+
+def _cmd_simulate(args):
+    import time
+    from .closed_loop import format_summary, simulate_file
+    start = time.perf_counter()
+    summary = simulate_file(_model(args.config), args.setpoints, args.output,
+                            plant_model=_model(args.plant) if args.plant else None,
+                            plot=args.plot, kp=args.kp, kd=args.kd,
+                            feedforward=not args.no_feedforward, torque_limit=args.torque_limit)
+    result = summary['result']
+    mode = 'PD alone (no feedforward)' if args.no_feedforward else 'feedforward + PD'
+    print(f'{args.output}: {summary["rows"]} rows, {mode}, kp = {args.kp:g} N m/rad, '
+          f'kd = {args.kd:g} N m s/rad, plant {args.plant or "= model"}')
+    print(format_summary(result))
+    if summary['other'] is not None:
+        with_ff, without = (summary['other'], result) if args.no_feedforward else \
+            (result, summary['other'])
+        ratio = without.rms_error / with_ff.rms_error
+        print(f'{args.plot}: RMS without / with feedforward: '
+              + ', '.join(f'{r:,.0f}x' if r >= 10 else f'{r:.2f}x' for r in ratio))
+    print(f'in {time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _non_negative(text):
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
+    return value
+
+
+def _positive(text):
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
+    return value
+
+
+def _at_least_two(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 2, got {text!r}') from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f'must be an integer >= 2, got {text!r}')
+    return value
+
+
+def build_parser():
+    """Build the argument parser (sub-commands and their options)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description='Feedforward inverse dynamics of the 3UPS-PRU parallel robot: '
+        'analysis tools (SI units; angles on the command line in degrees).')
+    sub = parser.add_subparsers(dest='command', metavar='SUBCOMMAND', required=True)
+    config = argparse.ArgumentParser(add_help=False)
+    config.add_argument('--config', metavar='robot.yaml',
+                        help='robot model file (default: the packaged config/robot.yaml)')
+
+    p = sub.add_parser('analyze', parents=[config], help='solve every row of a setpoint CSV',
+                       description='Solve every row of SETPOINTS.csv (columns: doc/interface.md) '
+                       'and write the result CSV (full float precision).')
+    p.add_argument('setpoints', metavar='SETPOINTS.csv')
+    p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser('example', parents=[config], help='the reference example (doc/model.md §8)',
+                       description='Reference example: DIR/example.csv, DIR/work.csv, '
+                       'DIR/fig4.png..fig8.png; prints the work table beside the '
+                       "paper's Table 5.")
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--error', type=_positive, default=1e-6, metavar='E',
+                   help='allowed error of the work integral [J] (default 1e-6)')
+    p.set_defaults(func=_cmd_example)
+
+    p = sub.add_parser('size', parents=[config], help='motor sizing over setpoint files',
+                       description='Peak and RMS torque, peak speed and power, work per '
+                       'actuator over every row of every file: DIR/sizing.csv; with --motors '
+                       'DIR/motors.csv (margins of each motor, with its own rotor inertia) '
+                       'and a recommendation; DIR/torque_speed.png.')
+    p.add_argument('setpoints', nargs='+', metavar='SETPOINTS.csv')
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--motors', metavar='motors.yaml',
+                   help='motor catalog (format: config/motors.example.yaml)')
+    p.set_defaults(func=_cmd_size)
+
+    from . import workspace as grid
+    p = sub.add_parser('workspace', parents=[config],
+                       help='reachable workspace and static holding torques (grid)',
+                       description='Grid over z (inside q0 limits), roll, pitch, yaw: '
+                       'DIR/workspace.csv (reachable, inverse condition, static torques), '
+                       'DIR/workspace_reachable.png, DIR/workspace_torque.png; prints the '
+                       'worst static torque per actuator.')
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--z-steps', type=_at_least_two, default=grid.Z_STEPS, metavar='N',
+                   help=f'grid points over z (default {grid.Z_STEPS})')
+    p.add_argument('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
+                   metavar='N', help='grid points over each of roll, pitch, yaw '
+                   f'(default {grid.ANGLE_STEPS})')
+    p.add_argument('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
+                   help='roll, pitch and yaw from -DEG to DEG (default '
+                   f'{grid.MAX_ANGLE:g})')
+    p.set_defaults(func=_cmd_workspace)
+
+    p = sub.add_parser('trajectory', help='write a setpoint CSV for a point-to-point motion',
+                       description='7th-order rest-to-rest motion between two poses '
+                       '(z [m], roll, pitch, yaw [deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).')
+    p.add_argument('--start', nargs=4, type=float, required=True,
+                   metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
+    p.add_argument('--end', nargs=4, type=float, required=True,
+                   metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
+    p.add_argument('--duration', type=_positive, required=True, metavar='SECONDS')
+    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
+                   help='sampling rate [Hz] (default 1000)')
+    p.add_argument('-o', '--output', required=True, metavar='SETPOINTS.csv')
+    p.set_defaults(func=_cmd_trajectory)
+
+    p = sub.add_parser('singularity-map', parents=[config],
+                       help='inverse condition number over roll x pitch (PNG)',
+                       description='Inverse condition number of J_n over roll x pitch at '
+                       'height Z and yaw, with the watchdog thresholds as contours.')
+    p.add_argument('-o', '--output', required=True, metavar='FILE.png')
+    p.add_argument('--z', type=_positive, required=True, metavar='Z', help='height [m]')
+    p.add_argument('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]')
+    p.add_argument('--extent', type=_positive, default=30.0, metavar='DEG',
+                   help='roll and pitch from -DEG to DEG (default 30)')
+    p.add_argument('--resolution', type=int, default=121, metavar='N',
+                   help='grid points per axis (default 121)')
+    p.add_argument('--node-config', metavar='dynamics_node.yaml',
+                   help='node parameter file for the thresholds (default: the packaged '
+                   'config/dynamics_node.yaml, else 0.01 / 0.004)')
+    p.set_defaults(func=_cmd_singularity_map)
+
+    from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
+    p = sub.add_parser('simulate', parents=[config],
+                       help='closed loop: servo drives on a simulated robot (doc/model.md §9)',
+                       description='Each setpoint row is a command to one servo drive per '
+                       'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
+                       'clamped to +-T and held until the next row, on a simulated robot '
+                       '(RK4) that starts at row 0. Writes the plant and the error per row; '
+                       'prints RMS and max |error| per actuator. A loop whose state stops '
+                       f'being finite or whose error passes {DIVERGENCE_ERROR:g} m is reported '
+                       'as diverged (no file).')
+    p.add_argument('setpoints', metavar='SETPOINTS.csv')
+    p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    p.add_argument('--plant', metavar='plant.yaml',
+                   help='robot file of the simulated plant (default: the --config model)')
+    p.add_argument('--kp', type=_non_negative, default=KP, metavar='KP',
+                   help=f'drive position gain on the motor angle [N m/rad] (default {KP:g})')
+    p.add_argument('--kd', type=_non_negative, default=KD, metavar='KD',
+                   help=f'drive velocity gain [N m s/rad] (default {KD:g}; the defaults are '
+                   'stable at 1 kHz on the packaged robot)')
+    p.add_argument('--no-feedforward', action='store_true',
+                   help='drives without the model torque (PD alone)')
+    p.add_argument('--torque-limit', type=_positive, default=TORQUE_LIMIT, metavar='T',
+                   help=f'drive torque limit [N m] (default {TORQUE_LIMIT:g})')
+    p.add_argument('--plot', metavar='FIG.png',
+                   help='error of each actuator over time, with and without feedforward')
+    p.set_defaults(func=_cmd_simulate)
+    return parser
+
+
+def main(argv=None):
+    """Run the command line; returns the exit code (0 ok, 1 error, 2 usage)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f'{PROG}: interrupted', file=sys.stderr)
+        return 130
+    except OSError as exc:
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'{PROG}: error: {where}{exc.strerror or exc}', file=sys.stderr)
+        return 1
+    except (ValueError, RuntimeError) as exc:
+        text = ' '.join(str(exc).split())
+        print(f'{PROG}: error: {text}', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""
+The node's serving decision for one setpoint, without ROS (doc/interface.md, Watchdog).
+
+``Server.serve(pose_frame, twist_frame, accel_frame, now, notes)`` judges
+the setpoint already written into ``server.state`` (the pose, twist and
+accel columns; the held wrench's columns stay as the last wrench left
+them) and returns an ``Outcome``: what to publish, if anything, and
+whether the status changed. In this order, the first failing step rejects
+(ERROR, no torque):
+
+1. frames: pose, twist, accel (None: not given, counted as zero), then
+   the held wrench's (``hold_wrench``), each must be ``base_frame``;
+2. ``Watchdog.screen``: non-finite values, x/y off zero, the quaternion's
+   norm (small errors are fixed in place);
+3. ``RobotModel.solve``; its ValueError (e.g. singular) rejects with the
+   pose's singularity measures, which may latch the singularity ERROR;
+4. ``Watchdog.judge``: singularity (latched, hysteresis), joint limits,
+   effort limit, non-finite results: ERROR, else WARN or OK.
+
+On ERROR, ``on_error: hold`` publishes nothing and ``zero_effort`` the
+last served positions with zero velocity and effort (nothing before the
+first served setpoint). The node and the fuzzer's oracle both judge with
+this one function.
+"""
+
+import math
+
+from .trajectory_judge import judge_trajectory
+from .watchdog import ERROR
+from ..core.state import Column
+
+
+class Outcome:
+    """
+    The verdict on one setpoint.
+
+    ``command``: publish a command, namely ``position``, ``velocity``,
+    ``effort`` ((4,) arrays, or floats to broadcast); ``served``: that
+    command is the setpoint's own (``solution`` holds it), not on_error's
+    zero effort. ``rejected``: ERROR, ``reason`` says why. ``changed``: the
+    watchdog's level changed (publish the status now).
+    """
+
+    __slots__ = ('command', 'served', 'position', 'velocity', 'effort', 'solution',
+                 'rejected', 'reason', 'changed')
+
+    def __init__(self, served, position, velocity, effort, solution, rejected, reason,
+                 changed):
+        self.command = position is not None
+        self.served = served
+        self.position = position
+        self.velocity = velocity
+        self.effort = effort
+        self.solution = solution
+        self.rejected = rejected
+        self.reason = reason
+        self.changed = changed
+
+    def __repr__(self):
+        what = 'served' if self.served else 'zero effort' if self.command else 'nothing'
+        return f'Outcome({what}, rejected={self.rejected}, reason={self.reason!r})'
+
+
+class Server:
+    """
+    Serves setpoints with ``model`` and ``watchdog``; holds what outlives a setpoint.
+
+    ``state`` (a PlatformState) is where the caller writes each setpoint.
+    Held: the wrench's frame, the last served positions (for zero_effort)
+    and, in the watchdog, the counters and the singularity latch.
+    """
+
+    def __init__(self, model, watchdog, state, base_frame='base', on_error='hold',
+                 effort_mode='motor_torque', parts=False):
+        self.watchdog = watchdog
+        self.state = state
+        self.wrench_frame = None
+        self.last_q = None
+        self.configure(model, base_frame, on_error, effort_mode, parts)
+
+    def configure(self, model, base_frame, on_error, effort_mode, parts):
+        """Take (new) settings: the node's parameters of those names; ``parts``: the split."""
+        self.model = model
+        self.base_frame = base_frame
+        self.zero_effort = on_error == 'zero_effort'
+        self.joint_force = effort_mode == 'joint_force'
+        self.parts = bool(parts)
+
+    def hold_wrench(self, frame):
+        """Hold a wrench's ``frame`` (its values are in ``state``): checked from now on."""
+        self.wrench_frame = frame
+
+    def frame_problem(self, pose_frame, twist_frame=None, accel_frame=None, what='pose'):
+        """
+        None if every given frame (and the held wrench's) is base_frame, else the reason.
+
+        ``what`` names the message of ``pose_frame`` in the reason (e.g. 'trajectory').
+        """
+        base = self.base_frame
+        if pose_frame != base:
+            return f"{what} frame '{pose_frame}' is not base_frame '{base}'"
+        if twist_frame is not None and twist_frame != base:
+            return f"twist frame '{twist_frame}' is not base_frame '{base}'"
+        if accel_frame is not None and accel_frame != base:
+            return f"accel frame '{accel_frame}' is not base_frame '{base}'"
+        if self.wrench_frame is not None and self.wrench_frame != base:
+            return f"wrench frame '{self.wrench_frame}' is not base_frame '{base}'"
+        return None
+
+    def serve(self, pose_frame, twist_frame=None, accel_frame=None, now=None, notes=()):
+        """
+        Judge the setpoint in ``state``; return its Outcome.
+
+        ``twist_frame`` / ``accel_frame`` None: that part was not given (its
+        columns hold zero). ``now``: a monotonic time [s] for the stale
+        check; ``notes``: WARN reasons from outside (e.g. a twist counted as zero).
+        """
+        watchdog = self.watchdog
+        problem = self.frame_problem(pose_frame, twist_frame, accel_frame)
+        if problem is None:
+            problem = watchdog.screen(self.state.data)
+        if problem is not None:
+            return self._rejected(watchdog.reject(problem, now), problem)
+        try:
+            sol = self.model.solve(self.state, parts=self.parts)
+        except ValueError as exc:
+            det, icond = self._singularity()
+            return self._rejected(watchdog.reject(str(exc), now, det, icond), str(exc))
+        changed = watchdog.judge(sol.q, sol.qd, sol.tau, sol.det_jacobian,
+                                 sol.inverse_condition, now, notes)
+        if watchdog.level == ERROR:
+            return self._rejected(changed, watchdog.reason)
+        watchdog.published()
+        self.last_q = sol.q
+        return Outcome(True, sol.q, sol.qd, sol.force if self.joint_force else sol.tau, sol,
+                       False, watchdog.reason, changed)
+
+    def trajectory(self, traj, max_points):
+        """
+        Judge a whole platform trajectory, as read by ``trajectory_rows``; counted.
+
+        Its frame is checked and the held wrench acts on every point, as for a
+        setpoint; then ``trajectory_judge``. Returns (solution, None) to publish
+        on trajectory/actuators, or (None, reason).
+        """
+        error = self.frame_problem(traj.frame_id, what='trajectory')
+        if error is not None:
+            return self.trajectory_rejected(error)
+        traj.rows[:, Column.WRENCH] = self.state.data[Column.WRENCH]    # the latest holds
+        verdict = judge_trajectory(self.model, traj.rows, traj.times_ns, self.watchdog.config,
+                                   max_points)
+        if verdict.error is not None:
+            return self.trajectory_rejected(verdict.error)
+        self.watchdog.trajectory(warning=verdict.warning)
+        return verdict.solution, None
+
+    def trajectory_rejected(self, reason):
+        """Count a trajectory rejected for ``reason`` (e.g. unreadable); None, reason."""
+        self.watchdog.trajectory(error=reason)
+        return None, reason
+
+    def reject(self, reason, now=None):
+        """Reject a setpoint that could not even be read (``reason``); its Outcome."""
+        return self._rejected(self.watchdog.reject(reason, now), reason)
+
+    def _singularity(self):
+        """(det J, inverse condition) of the current pose, NaN if it cannot be judged."""
+        try:
+            return self.model.singularity(self.state.position, self.state.orientation)
+        except ValueError:
+            return math.nan, math.nan
+
+    def _rejected(self, changed, reason):
+        if self.zero_effort and self.last_q is not None:
+            return Outcome(False, self.last_q, 0.0, 0.0, None, True, reason, changed)
+        return Outcome(False, None, None, None, None, True, reason, changed)
+
+
+__all__ = ['Outcome', 'Server']
