@@ -11,7 +11,7 @@ import math
 import time
 
 from devkit import harness
-from integration_topics import joint_state_msg, node_peer
+from devkit.integration_topics import joint_state_msg, node_peer
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel

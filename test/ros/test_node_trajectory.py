@@ -13,7 +13,7 @@ import math
 import time
 
 from devkit import harness
-from integration_topics import node_peer, trajectory_msg
+from devkit.integration_topics import node_peer, trajectory_msg
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
