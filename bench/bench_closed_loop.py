@@ -53,7 +53,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--seconds', type=float, default=30.0, help='motion after the rest')
     parser.add_argument('--rate', type=float, default=1000.0, help='setpoint rate [Hz]')
-    parser.add_argument('--domain', type=int, default=79, help='ROS_DOMAIN_ID (+ offset)')
+    parser.add_argument('--domain', default='bench_closed_loop',
+                        help='ROS_DOMAIN_ID or its name in devkit.domains (+ offset)')
     args = parser.parse_args()
     prefix = harness.install_prefix()
     want = int((2.0 + args.seconds) * args.rate)

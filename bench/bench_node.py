@@ -35,7 +35,7 @@ from upspru_dynamics.testing import reliable, spin_in_thread
 REPO = Path(__file__).resolve().parents[1]
 
 NS_PER_S = 1_000_000_000
-DOMAIN = 29
+DOMAIN = 'bench_node'
 
 
 def make_executor(kind, context=None):

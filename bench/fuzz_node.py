@@ -126,7 +126,7 @@ from devkit import integration_topics
 
 REPO = Path(__file__).resolve().parents[1]
 
-DOMAIN = 30
+DOMAIN = 'bench_fuzz_node'
 DEPTH = 1000
 #: Probes sent for one update before giving up; late probes before it is resent.
 PROBE_LIMIT = 50

@@ -318,7 +318,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--count', type=int, default=20_000)
     parser.add_argument('--seed', type=int, default=None)
-    parser.add_argument('--domain', type=int, default=32)
+    parser.add_argument('--domain', default='bench_fuzz_plant')
     args = parser.parse_args()
     seed = args.seed if args.seed is not None else int.from_bytes(os.urandom(4), 'little')
     print(f'plant fuzz seed {seed} (replay: --seed {seed})', flush=True)

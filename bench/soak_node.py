@@ -33,7 +33,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 
-DOMAIN = 32
+DOMAIN = 'bench_soak'
 NS_PER_S = 1_000_000_000
 TICKS = os.sysconf('SC_CLK_TCK')
 

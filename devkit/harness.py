@@ -13,8 +13,9 @@ Process and topic harness of our node tests and benchmarks (needs this checkout)
   publisher and command recorder, spun in a thread) on a test domain.
 - ``ParameterClient``: the node's parameter services, called from a Peer.
 - ``wait_for(predicate, timeout)``: poll until it holds.
-- ``pose_row``, ``yaw_for``, ``solve_row``, ``assert_command``: rows to send and
-  the core's answer to compare a command with.
+
+Rows to send and the command the node owes them: ``devkit.expected``; domain
+numbers: ``devkit.domains``.
 """
 
 import atexit
@@ -29,9 +30,10 @@ import sys
 import tempfile
 import time
 
-from upspru_dynamics.core.state import Column, WIDTH
 from upspru_dynamics.testing import (  # noqa: F401 (re-exported)
     counts_all, key_values, level, TopicPeer)
+
+from . import domains
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'upspru_dynamics'
@@ -40,12 +42,18 @@ _NS = 1_000_000_000
 
 def domain(domain_id):
     """
-    ``domain_id`` shifted by ``UPSPRU_TEST_DOMAIN_OFFSET`` (default 0).
+    ``domain_id`` (a number or a name in ``domains.REGISTRY``) shifted by the offset.
 
-    Two checkouts testing on one machine at once set different offsets, so
-    their nodes never hear each other.
+    The offset is ``UPSPRU_TEST_DOMAIN_OFFSET`` (default 0): two checkouts
+    testing on one machine at once set different offsets, so their nodes
+    never hear each other. A shifted id above ``domains.MAX_DOMAIN`` is refused.
     """
-    return int(domain_id) + int(os.environ.get('UPSPRU_TEST_DOMAIN_OFFSET', '0'))
+    base = domains.of(domain_id) if isinstance(domain_id, str) else int(domain_id)
+    shifted = base + int(os.environ.get('UPSPRU_TEST_DOMAIN_OFFSET', '0'))
+    if not 0 <= shifted <= domains.MAX_DOMAIN:
+        raise ValueError(f'test domain {base} + UPSPRU_TEST_DOMAIN_OFFSET = {shifted} is outside '
+                         f'0..{domains.MAX_DOMAIN} (Fast DDS refuses it); use a smaller offset')
+    return shifted
 
 
 @functools.lru_cache(maxsize=None)
@@ -281,47 +289,3 @@ class ParameterClient:
         values = self.call(GetParameters, 'get_parameters',
                            GetParameters.Request(names=list(names))).values
         return [parameter_value_to_python(v) for v in values]
-
-
-def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
-    """Return a state row (31,) at rest: A0 at height z [m], R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    import numpy as np
-    from upspru_dynamics.core.trajectory import euler_to_quaternion
-    row = np.zeros(WIDTH)
-    row[Column.Z] = z
-    row[Column.ORIENTATION] = euler_to_quaternion(
-        np.radians(roll_deg), np.radians(pitch_deg), np.radians(yaw_deg))
-    return row
-
-
-def solve_row(model, row, twist=True, accel=True):
-    """``model.solve`` (totals) of a state row; twist / accel False: counted as zero."""
-    import numpy as np
-    from upspru_dynamics import PlatformState
-    data = np.array(row, dtype=float)
-    if not twist:
-        data[Column.LINEAR_VELOCITY] = data[Column.ANGULAR_VELOCITY] = 0.0
-    if not accel:
-        data[Column.LINEAR_ACCELERATION] = data[Column.ANGULAR_ACCELERATION] = 0.0
-    return model.solve(PlatformState.from_array(data), parts=False)
-
-
-def assert_command(cmd, sol, what=''):
-    """Check a JointState command against a Solution: q, qd, tau to 1e-9."""
-    import numpy as np
-    assert cmd is not None, f'no command {what}'
-    np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9, err_msg=what)
-    np.testing.assert_allclose(cmd.velocity, sol.qd, rtol=0, atol=1e-9, err_msg=what)
-    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9, err_msg=what)
-
-
-def yaw_for(model, icond, z=0.45):
-    """Return the yaw [deg] at which a level platform at z has the inverse condition icond."""
-    lo, hi = 0.0, 30.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if model.singularity((0, 0, z), pose_row(z, mid)[3:7])[1] < icond:
-            lo = mid
-        else:
-            hi = mid
-    return hi

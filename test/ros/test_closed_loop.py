@@ -1,5 +1,5 @@
 """
-The closed loop demo_setpoints -> dynamics_node -> plant_node over DDS (domain 71).
+The closed loop demo_setpoints -> dynamics_node -> plant_node over DDS.
 
 Tracking error: max over the run of |q - q_cmd| per actuator, the plant's
 joint state against the controller's command of the same stamp (both
@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import yaml
 
-DOMAIN = 71
+DOMAIN = 'closed_loop'
 #: Commands to record at 1 kHz: the 2 s rest phase, then one forth-and-back of the reference
 #: example (8 s) and a little more. The machine may run the loop slower than real time
 #: (time follows the stamps), so the test waits for the count, not for a time.

@@ -1,5 +1,5 @@
 """
-dynamics_node's buffers stay bounded (domain 34).
+dynamics_node's buffers stay bounded.
 
 100,000 twists that never match a pose: the exact-sync buffer
 (``partial_sets`` in the watchdog's key values) stays within its capacity
@@ -17,7 +17,7 @@ import pytest
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 34
+DOMAIN = 'node_buffers'
 NS = '/test_node_buffers'
 NS_PER_S = 1_000_000_000
 CAPACITY = 32                       # ExactSync's bound on partial sets

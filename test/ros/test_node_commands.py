@@ -10,17 +10,24 @@ import itertools
 import math
 import time
 
-from devkit import harness
+from devkit import expected, harness
 import numpy as np
 import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 11
+DOMAIN = 'node_commands'
 NS = '/test_node_commands'
 MODEL = RobotModel.default()
+
+
+def owed(row):
+    """Return the command the node owes a raw row (``devkit.expected.solve_row``)."""
+    return expected.solve_row(MODEL, row)
+
+
 ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
 _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
@@ -42,14 +49,6 @@ def peer():
         yield client
 
 
-def expected(row):
-    """Solve a raw row as the node judges it (quaternion normalised, x/y zeroed)."""
-    data = np.array(row, dtype=float)
-    data[3:7] /= np.linalg.norm(data[3:7])
-    data[[0, 1, 7, 8, 13, 14]] = 0.0
-    return MODEL.solve(PlatformState.from_array(data), parts=False)
-
-
 def serve(peer, row, timeout=5.0):
     stamp = next_stamp()
     peer.send(row, stamp)
@@ -59,10 +58,10 @@ def serve(peer, row, timeout=5.0):
 def assert_served(peer, row):
     stamp, cmd = serve(peer, row)
     assert cmd is not None, f'no command for stamp {stamp}:\n{peer.explain(peer.proc)}'
-    sol = expected(row)
+    sol = owed(row)
     assert (cmd.header.stamp.sec, cmd.header.stamp.nanosec) == divmod(stamp, 1_000_000_000)
     assert list(cmd.name) == ['act0', 'act1', 'act2', 'act3']
-    harness.assert_command(cmd, sol, f'for stamp {stamp}')
+    expected.assert_command(cmd, sol, f'for stamp {stamp}')
     return cmd
 
 
@@ -108,11 +107,11 @@ def test_external_wrench_holds(peer):
         row = ROWS[15].copy()
         stamp, cmd = serve(peer, row)
         row[25:28], row[28:31] = force, moment
-        np.testing.assert_allclose(cmd.effort, expected(row).tau, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cmd.effort, owed(row).tau, rtol=0, atol=1e-9)
         stamp, cmd = serve(peer, ROWS[16])                 # the latest wrench still holds
         row = ROWS[16].copy()
         row[25:28], row[28:31] = force, moment
-        np.testing.assert_allclose(cmd.effort, expected(row).tau, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cmd.effort, owed(row).tau, rtol=0, atol=1e-9)
     finally:
         peer.send_wrench((0, 0, 0), (0, 0, 0))
     assert_served(peer, ROWS[16])
@@ -189,14 +188,14 @@ def test_non_finite_and_huge_values_in_the_wrench(peer, column):
 
 # ------------------------------------------------------------------------ watchdog
 def test_home_pose_is_singular(peer):
-    status = assert_rejected(peer, harness.pose_row(0.45, 0.0), 'singular')
+    status = assert_rejected(peer, expected.pose_row(0.45, 0.0), 'singular')
     assert float(harness.key_values(status)['inverse_condition']) < 1e-6
 
 
 def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
     def level_after(icond):
         """Send a level pose of inverse condition ~icond: its command (or None) and status."""
-        row = harness.pose_row(0.45, harness.yaw_for(MODEL, icond))
+        row = expected.pose_row(0.45, expected.yaw_for(MODEL, icond))
         actual = MODEL.singularity(row[0:3], row[3:7])[1]
 
         def judged(status):
@@ -210,7 +209,7 @@ def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
         assert status is not None
         return peer.wait_command(stamp, 0.2 if harness.level(status) == 2 else 5.0), status
 
-    assert_served(peer, harness.pose_row(0.45, harness.yaw_for(MODEL, 0.03)))
+    assert_served(peer, expected.pose_row(0.45, expected.yaw_for(MODEL, 0.03)))
     cmd, status = level_after(0.007)
     assert cmd is not None and harness.level(status) == 1 and 'near singular' in status.message
     cmd, status = level_after(0.003)
@@ -224,12 +223,12 @@ def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
 
 
 def test_joint_beyond_its_limit(peer):
-    assert_rejected(peer, harness.pose_row(0.60, 10.0), 'joint 0')
+    assert_rejected(peer, expected.pose_row(0.60, 10.0), 'joint 0')
 
 
 def test_joint_within_the_margin_warns(peer):
     mark = peer.status_mark()
-    stamp, cmd = serve(peer, harness.pose_row(0.577, 10.0))
+    stamp, cmd = serve(peer, expected.pose_row(0.577, 10.0))
     assert cmd is not None
     status = peer.wait_status(lambda s: harness.level(s) == 1, start=mark)
     assert 'joint_margin' in status.message
@@ -239,7 +238,7 @@ def test_joint_within_the_margin_warns(peer):
 def test_torque_above_effort_limit(peer):
     row = ROWS[20].copy()
     row[15] = 400.0                                        # a_z [m/s^2]
-    assert abs(expected(row).tau).max() > 1.0
+    assert abs(owed(row).tau).max() > 1.0
     assert_rejected(peer, row, 'effort_limit')
 
 

@@ -1,5 +1,5 @@
 """
-dynamics_node under faults, at topic level (domains 35-39).
+dynamics_node under faults, at topic level.
 
 The setpoint publisher (demo_setpoints, a separate process) killed
 mid-stream and restarted; the node started before and after the publisher;
@@ -15,15 +15,22 @@ import signal
 import subprocess
 import time
 
-from devkit import harness
+from devkit import expected, harness
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 import yaml
 
 MODEL = RobotModel.default()
+
+
+def owed(row):
+    """Return the command the node owes a raw row (``devkit.expected.solve_row``)."""
+    return expected.solve_row(MODEL, row)
+
+
 GOOD = reference_example()(np.linspace(0.0, 4.0, 41)).data
 STALE_TIMEOUT = 0.5                  # the default
 NS_PER_S = 1_000_000_000
@@ -49,7 +56,7 @@ def stamp_of(msg):
 
 # ------------------------------------------------------------------ the publisher dies
 def test_publisher_killed_then_restarted(prefix):
-    domain, ns = 35, '/test_faults_killed'
+    domain, ns = 'faults_killed', '/test_faults_killed'
     node = start(prefix, 'dynamics_node', domain, ns)
     demo = peer = None
     try:
@@ -110,7 +117,8 @@ class SplitProcess:
         return self.out.read_text() + self.err.read_text()
 
 
-@pytest.mark.parametrize('sig, domain', [(signal.SIGINT, 36), (signal.SIGTERM, 37)])
+@pytest.mark.parametrize('sig, domain', [(signal.SIGINT, 'faults_sigint'),
+                                         (signal.SIGTERM, 'faults_sigterm')])
 def test_node_after_the_publisher_then_signal_exits_0_within_2_s(
         prefix, tmp_path, sig, domain):
     ns = f'/test_faults_{sig.name.lower()}'
@@ -150,7 +158,7 @@ def test_node_after_the_publisher_then_signal_exits_0_within_2_s(
 
 @pytest.fixture(scope='module')
 def served(prefix):
-    domain, ns = 38, '/test_faults_params'
+    domain, ns = 'faults_params', '/test_faults_params'
     node = start(prefix, 'dynamics_node', domain, ns)
     peer = None
     try:
@@ -185,13 +193,9 @@ def send(peer, row, timeout=3.0):
     return cmd, status
 
 
-def expected(row):
-    return MODEL.solve(PlatformState.from_array(np.array(row, dtype=float)), parts=False)
-
-
 def test_invalid_runtime_changes_are_rejected_with_the_reason_and_change_nothing(served):
     # between error 0.004 and warn 0.01
-    between = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.006))
+    between = expected.pose_row(0.45, expected.yaw_for(MODEL, 0.006))
     cmd, status = send(served, between)
     assert cmd is not None and harness.level(status) == 1
     for param, name in [
@@ -212,12 +216,12 @@ def test_invalid_runtime_changes_are_rejected_with_the_reason_and_change_nothing
                                                 'exact']
     cmd, status = send(served, between)           # judged as before
     assert cmd is not None and harness.level(status) == 1, status.message
-    np.testing.assert_allclose(cmd.effort, expected(between).tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cmd.effort, owed(between).tau, rtol=0, atol=1e-9)
     assert served.proc.alive()
 
 
 def test_threshold_change_takes_effect_on_the_next_setpoint(served):
-    between = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.006))
+    between = expected.pose_row(0.45, expected.yaw_for(MODEL, 0.006))
     cmd, status = send(served, between)
     assert cmd is not None and harness.level(status) == 1
     (result,) = served.params.set_each(Parameter('watchdog.error_threshold', value=0.008))

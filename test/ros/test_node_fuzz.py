@@ -23,11 +23,11 @@ import pytest
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.state import Column, WIDTH
 
-DOMAIN = 33
+DOMAIN = 'node_fuzz'
 NS = '/test_node_fuzz'
-WRENCH_DOMAIN = 43
+WRENCH_DOMAIN = 'node_fuzz_wrench'
 WRENCH_NS = '/test_node_fuzz_wrench'
-LATEST_DOMAIN = 44
+LATEST_DOMAIN = 'node_fuzz_latest'
 LATEST_NS = '/test_node_fuzz_latest'
 
 

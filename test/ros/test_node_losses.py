@@ -1,5 +1,5 @@
 """
-Setpoints lost between publisher and node (domains 50, 51): counted, warned, attributed.
+Setpoints lost between publisher and node: counted, warned, attributed.
 
 A burst far above what the node serves, through KEEP_LAST queues of depth
 10, makes the publisher's queue overwrite samples; the node sees the gaps
@@ -20,8 +20,7 @@ import pytest
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.testing import key_values, TopicPeer
 
-DOMAIN = 50            # exact; latest on 51 (statuses on /diagnostics carry no namespace)
-DOMAINS = {'exact': DOMAIN, 'latest': DOMAIN + 1}
+DOMAINS = {'exact': 'node_losses_exact', 'latest': 'node_losses_latest'}
 ROWS = reference_example()(np.linspace(0.5, 3.5, 50)).data
 BURST = 20_000         # complete sets, back to back
 _stamp = [time.time_ns() // 1_000_000 * 1_000_000]
@@ -159,7 +158,7 @@ def test_exact_accounts_for_a_burst_within_its_partial_sets(exact):
 
 
 def test_two_publishers_on_a_topic_cannot_be_attributed(exact):
-    with TopicPeer(exact.node.get_namespace(), harness.domain(DOMAIN)) as second:
+    with TopicPeer(exact.node.get_namespace(), harness.domain(DOMAINS['exact'])) as second:
         status = exact.wait_status(
             lambda s: 'cannot attribute' in key_values(s).get('loss_attribution', ''),
             start=exact.status_mark(), timeout=10.0)

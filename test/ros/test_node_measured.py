@@ -10,14 +10,14 @@ import itertools
 import math
 import time
 
-from devkit import harness
+from devkit import expected, harness
 from devkit.integration_topics import joint_state_msg, node_peer
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 62
+DOMAIN = 'node_measured'
 NS = '/test_node_measured'
 MODEL = RobotModel.default()
 ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
@@ -157,7 +157,7 @@ def test_bad_joint_states(peer):
 
 
 def test_a_near_singular_measured_pose_warns_and_is_published(peer):
-    row = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.007))
+    row = expected.pose_row(0.45, expected.yaw_for(MODEL, 0.007))
     mark = peer.status_mark()
     pose, _, stamp = measure(peer, row, velocities=False)
     assert_pose(pose, row, stamp)

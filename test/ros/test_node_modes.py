@@ -10,7 +10,7 @@ from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 import yaml
 
-DOMAIN = 12
+DOMAIN = 'node_modes'
 NS = '/test_node_modes'
 NAMES = ['lift', 'leg1', 'leg2', 'leg3']
 MODEL = RobotModel.default()

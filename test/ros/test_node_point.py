@@ -10,16 +10,23 @@ import itertools
 import math
 import time
 
-from devkit import harness
+from devkit import expected, harness
 from devkit.integration_topics import node_peer, point_msg
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 60
+DOMAIN = 'node_point'
 NS = '/test_node_point'
 MODEL = RobotModel.default()
+
+
+def owed(row):
+    """Return the command the node owes a raw row (``devkit.expected.solve_row``)."""
+    return expected.solve_row(MODEL, row)
+
+
 ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
 _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
@@ -28,13 +35,6 @@ _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 def peer():
     with node_peer(DOMAIN, NS, '-p', 'publish_effort_command:=true') as client:
         yield client
-
-
-def expected(row):
-    """Solve a raw row as the node judges it (quaternion normalised)."""
-    data = np.array(row, dtype=float)
-    data[3:7] /= np.linalg.norm(data[3:7])
-    return MODEL.solve(PlatformState.from_array(data), parts=False)
 
 
 def send_point(peer, row, **options):
@@ -56,9 +56,9 @@ def assert_point_served(peer, row, **options):
         data[7:13] = 0.0
     if not options.get('accelerations', True):
         data[13:19] = 0.0
-    sol = expected(data)
+    sol = owed(data)
     assert list(cmd.name) == ['act0', 'act1', 'act2', 'act3']
-    harness.assert_command(cmd, sol, f'point {stamp}')
+    expected.assert_command(cmd, sol, f'point {stamp}')
     efforts = peer.integration.wait('effort', mark)
     assert efforts is not None, 'no actuator/effort_command'
     np.testing.assert_array_equal(efforts[-1].data, cmd.effort)
@@ -112,7 +112,7 @@ def test_points_and_sets_are_counted_alike(peer):
     stamp = next(_stamps)
     peer.send(ROWS[5], stamp)
     assert peer.wait_command(stamp) is not None
-    harness.assert_command(peer.commands[stamp], expected(ROWS[5]))
+    expected.assert_command(peer.commands[stamp], owed(ROWS[5]))
     assert counters() == (received + 2, published + 2)
 
 
@@ -140,8 +140,8 @@ def test_quaternion_singular_and_joint_limit_are_rejected(peer):
     row = ROWS[12].copy()
     row[3:7] *= 2.0
     assert_point_rejected(peer, row, 'quaternion')
-    assert_point_rejected(peer, harness.pose_row(0.45, 0.0), 'singular')
-    assert_point_rejected(peer, harness.pose_row(0.60, 10.0), 'joint 0')
+    assert_point_rejected(peer, expected.pose_row(0.45, 0.0), 'singular')
+    assert_point_rejected(peer, expected.pose_row(0.60, 10.0), 'joint 0')
 
 
 def test_wrong_point_and_list_counts_are_rejected(peer):
@@ -166,7 +166,7 @@ def test_effort_command_follows_effort_mode(peer):
         mark = peer.integration.count('effort')
         stamp = send_point(peer, ROWS[6])
         cmd = peer.wait_command(stamp)
-        np.testing.assert_allclose(cmd.effort, expected(ROWS[6]).force, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(cmd.effort, owed(ROWS[6]).force, rtol=0, atol=1e-7)
         efforts = peer.integration.wait('effort', mark)
         np.testing.assert_array_equal(efforts[-1].data, cmd.effort)
         assert [d.label for d in efforts[-1].layout.dim] == ['actuator']

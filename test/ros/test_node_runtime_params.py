@@ -1,5 +1,5 @@
 """
-dynamics_node's parameters changed at run time, at topic level (domains 41 and 42).
+dynamics_node's parameters changed at run time, at topic level.
 
 Through the node's parameter services, as a user's ``ros2 param set`` would:
 ``model_file`` (another robot YAML changes the served torque to that
@@ -16,15 +16,15 @@ import math
 from pathlib import Path
 import time
 
-from devkit import harness
+from devkit import expected, harness
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 import yaml
 
-DOMAIN, NS = 41, '/test_runtime_params'
-DIAG_DOMAIN, DIAG_NS = 42, '/test_runtime_params_diag'
+DOMAIN, NS = 'runtime_params', '/test_runtime_params'
+DIAG_DOMAIN, DIAG_NS = 'runtime_params_diag', '/test_runtime_params_diag'
 ROBOT_YAML = Path(__file__).resolve().parents[2] / 'config' / 'robot.yaml'
 DEFAULT = RobotModel.default()
 ROWS = reference_example()(np.linspace(0.5, 3.5, 13)).data      # moving: every cause acts
@@ -67,8 +67,8 @@ def heavier(data):
     data['actuator']['screw_lead'] = 0.02
 
 
-solve = harness.solve_row
-assert_command = harness.assert_command
+solve = expected.solve_row
+assert_command = expected.assert_command
 
 
 def serve(peer, row, timeout=5.0):

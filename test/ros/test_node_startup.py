@@ -6,7 +6,7 @@ import time
 from devkit import harness
 import pytest
 
-DOMAIN = 14
+DOMAIN = 'node_startup'
 
 
 @pytest.fixture(scope='module')

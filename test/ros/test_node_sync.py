@@ -1,15 +1,15 @@
-"""dynamics_node's synchronisation at topic level: exact and latest (domain 13, two nodes)."""
+"""dynamics_node's synchronisation at topic level: exact and latest (two nodes, one domain)."""
 
 import itertools
 import time
 
-from devkit import harness
+from devkit import expected, harness
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 13
+DOMAIN = 'node_sync'
 MODEL = RobotModel.default()
 ROWS = reference_example()(np.linspace(0.5, 3.5, 13)).data
 MS = 1_000_000
@@ -35,10 +35,10 @@ def latest(tmp_path_factory):
 
 
 def solve(row, twist=True, accel=True):
-    return harness.solve_row(MODEL, row, twist, accel)
+    return expected.solve_row(MODEL, row, twist, accel)
 
 
-assert_command = harness.assert_command
+assert_command = expected.assert_command
 
 
 # ---------------------------------------------------------------------------- exact

@@ -12,14 +12,14 @@ import itertools
 import math
 import time
 
-from devkit import harness
+from devkit import expected, harness
 from devkit.integration_topics import node_peer, trajectory_msg
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 61
+DOMAIN = 'node_trajectory'
 NS = '/test_node_trajectory'
 MODEL = RobotModel.default()
 CURVE = reference_example()
@@ -140,7 +140,7 @@ def test_joint_force_effort_mode(peer):
 
 def test_a_near_singular_point_converts_with_a_warning(peer):
     rows, times = rows_and_times(5)
-    rows[3] = harness.pose_row(0.45, harness.yaw_for(MODEL, 0.007))
+    rows[3] = expected.pose_row(0.45, expected.yaw_for(MODEL, 0.007))
     mark = peer.status_mark()
     out = convert(peer, rows, times)
     assert_matches_solve(out, rows, times, 123_000_000_456)
@@ -183,10 +183,10 @@ def test_bad_quaternion_joint_limit_singular_and_effort(peer):
     quat[4, 3:7] *= 2.0
     assert_rejected(peer, trajectory_msg(quat, times), 'point 4: orientation quaternion norm')
     limit = rows.copy()
-    limit[5] = harness.pose_row(0.60, 10.0)
+    limit[5] = expected.pose_row(0.60, 10.0)
     assert_rejected(peer, trajectory_msg(limit, times), 'point 5: joint 0')
     singular = rows.copy()
-    singular[8] = harness.pose_row(0.45, 0.0)
+    singular[8] = expected.pose_row(0.45, 0.0)
     assert_rejected(peer, trajectory_msg(singular, times), 'point 8: singular')
     effort = rows.copy()
     effort[2, 15] = 400.0
@@ -195,7 +195,7 @@ def test_bad_quaternion_joint_limit_singular_and_effort(peer):
 
 def test_the_first_bad_point_is_named(peer):
     rows, times = rows_and_times(10)
-    rows[7] = harness.pose_row(0.45, 0.0)              # singular
+    rows[7] = expected.pose_row(0.45, 0.0)              # singular
     rows[3, 15] = 400.0                                # effort, earlier
     assert_rejected(peer, trajectory_msg(rows, times), 'point 3: motor torque')
 

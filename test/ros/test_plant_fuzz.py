@@ -14,7 +14,7 @@ from bench import fuzz_plant as fuzz
 from devkit import harness
 import pytest
 
-DOMAIN = 71
+DOMAIN = 'plant_fuzz'
 NS = '/test_plant_fuzz'
 
 

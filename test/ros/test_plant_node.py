@@ -15,7 +15,7 @@ from upspru_dynamics import RobotModel
 from upspru_dynamics.core.simulation import simulate
 from upspru_dynamics.core.trajectory import reference_example
 
-DOMAIN = 70
+DOMAIN = 'plant_node'
 NS = '/test_plant_node'
 NAMES = ['act0', 'act1', 'act2', 'act3']
 T0 = 1_000_000_000_000          # first stamp [ns]

@@ -12,7 +12,7 @@ import time
 from devkit import harness
 import pytest
 
-DOMAIN = 72
+DOMAIN = 'shutdown'
 
 
 @pytest.fixture(scope='module')

@@ -34,7 +34,7 @@ def result_matrix(t, sol):
     return np.concatenate(blocks, axis=1)
 
 
-def _infeasible(path, exc, offset, lines):
+def infeasible_row_error(path, exc, offset, lines):
     """Make the CsvError of the core's ValueError, its ``(row k)`` mapped to the file's line."""
     msg = str(exc)
     match = _ROW.search(msg)
@@ -68,7 +68,7 @@ def solve_blocks(model, states, lines, path='<setpoints>', parts=True, progress=
         try:
             sol = model.solve_batch(states[start:stop], parts=parts, out=reuse)
         except ValueError as exc:
-            raise _infeasible(path, exc, start, lines) from None
+            raise infeasible_row_error(path, exc, start, lines) from None
         yield start, stop, sol
         if progress is not None:
             progress(stop)

@@ -11,7 +11,7 @@ setting, so the figure shows both.
 
 import numpy as np
 
-from .analyze import _infeasible
+from .analyze import infeasible_row_error
 from .csv_io import read_setpoints, write_csv_atomic
 from .figures import pyplot
 from .progress import Progress
@@ -46,7 +46,7 @@ def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=
                 what = '' if feedforward == runs[0] else f' (the {kind} run for --plot)'
                 raise PlantDiverged(f'{exc}{what}') from None
             except ValueError as exc:
-                raise _infeasible(setpoints, exc, 0, lines) from None
+                raise infeasible_row_error(setpoints, exc, 0, lines) from None
     result = results[0]
     written = write_csv_atomic(output, RESULT_COLUMNS, [result.matrix()])
     if plot:

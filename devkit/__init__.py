@@ -1,0 +1,9 @@
+"""
+The checkout's development kit, shared by ``test/`` and ``bench/`` (not installed).
+
+``harness``: the colcon build of this checkout, child processes started as
+``ros2 run`` would, parameter clients; ``domains``: the one registry of DDS
+domain numbers; ``expected``: the core's answer to a setpoint row, as the node
+must publish it; ``loop_harness`` and ``integration_topics``: the closed loop
+and the integration topics' messages.
+"""
