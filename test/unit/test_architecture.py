@@ -52,7 +52,7 @@ MODULES = modules()
 
 
 def imports_of(name):
-    """(imported module name, line) of every import in module ``name``, relative ones resolved."""
+    """Return (imported module, line) of every import in module ``name``, relative resolved."""
     path, is_package = MODULES[name]
     base = name.split('.') if is_package else name.split('.')[:-1]
     found = []
@@ -72,7 +72,7 @@ def imports_of(name):
 
 
 def layer(name):
-    """The RANK key that owns module ``name`` (longest prefix)."""
+    """Return the RANK key that owns module ``name`` (longest prefix)."""
     owners = [key for key in RANK if name == key or name.startswith(key + '.')]
     return max(owners, key=len)
 
