@@ -1,12 +1,12 @@
 """
 upspru_dynamics: feedforward dynamics of the 3UPS-PRU parallel robot.
 
-The core (this package's top-level modules) is pure numpy: inverse
-kinematics to jerk, Jacobian and singularity measures, inverse rigid-body
-dynamics by virtual work split by body and by cause, power and work;
-forward kinematics and dynamics, and a closed-loop simulation
-(``forward``, ``simulation``).
-Conventions: base frame {B}, z up, SI units, quaternions (x, y, z, w).
+The layers are folders, and imports only run down them: ``core`` (the
+physics, numpy only), ``logic`` (what the nodes decide, without ROS),
+``nodes`` (rclpy, thin) and ``analysis`` (the command-line tools), then
+``testing`` (the public kit for integrators' tests). The public names of
+the core are importable from here. Conventions: base frame {B}, z up, SI
+units, quaternions (x, y, z, w).
 """
 
 from .core.dynamics import BODIES, CAUSES

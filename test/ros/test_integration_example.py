@@ -1,4 +1,4 @@
-"""An integrator's topic-level test with upspru_dynamics.testing (the README shows it)."""
+"""An integrator's topic-level test with upspru_dynamics.testing (doc/testing.md shows it)."""
 
 import os
 import signal
@@ -30,12 +30,12 @@ def test_dynamics_node_answers_a_setpoint_with_the_cores_command():
     finally:
         node.send_signal(signal.SIGINT)
         assert node.wait(10) == 0
-# (the README shows the lines above, from the imports on)
+# (doc/testing.md shows the lines above, from the imports on)
 
 
-def test_the_readme_shows_this_example():
+def test_the_doc_shows_this_example():
     from pathlib import Path
     here = Path(__file__).read_text()
-    example = here[here.index('import os'):here.index('# (the README shows')]
-    readme = (Path(__file__).resolve().parents[2] / 'README.md').read_text()
-    assert example.strip() in readme, 'README example differs from ' + __file__
+    example = here[here.index('import os'):here.index('# (doc/testing.md shows')]
+    doc = (Path(__file__).resolve().parents[2] / 'doc' / 'testing.md').read_text()
+    assert example.strip() in doc, 'doc/testing.md example differs from ' + __file__

@@ -1,0 +1,15 @@
+"""
+The physics of the 3UPS-PRU robot: numpy only, no ROS, importable and testable alone.
+
+``parameters`` (robot YAML -> validated ``RobotParameters``, read by
+``yaml12``), ``state`` (``PlatformState`` and the named ``Column``s),
+``kinematics`` (pose, limb rates, singularity measure), ``dynamics``
+(virtual-work torques split by body and cause), ``model`` (``RobotModel``:
+immutable parameters and precomputed ``geometry``; ``solve``,
+``solve_batch``), ``checks`` (the input checks and their tolerances),
+``solution`` (the flat result layout), ``forward`` (forward kinematics and
+dynamics), ``simulation`` (plant, servo drives, the closed loop's time rule,
+``simulate``), ``trajectory`` (reference example, point-to-point), ``work``
+(energy of a motion), ``allocator`` (the batch heap policy).
+Conventions: base frame {B}, z up, SI units, quaternions (x, y, z, w).
+"""

@@ -1,0 +1,11 @@
+"""
+What the nodes decide, without ROS: the layer between the core and the rclpy nodes.
+
+``serving`` (``Server``: dynamics_node's whole decision for one setpoint),
+``watchdog`` (levels, reasons, the latch), ``trajectory_judge`` (a
+trajectory judged whole), ``sync`` (exact and latest synchronisation),
+``losses`` (sequence gaps: what DDS lost), ``measured`` (forward kinematics
+of joint states, the tracking error), ``param_table`` with
+``dynamics_node_parameters`` and ``plant_node_parameters`` (each node's
+parameters, written once). Imports the core only; tested without DDS.
+"""

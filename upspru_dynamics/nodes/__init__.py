@@ -1,8 +1,8 @@
 """
-ROS 2 executables of upspru_dynamics: dynamics_node, demo_setpoints and the run_demo harness.
+The rclpy layer: dynamics_node, plant_node, demo_setpoints and ``run_demo`` (``make run``).
 
-The node logic lives in modules without ROS (``upspru_dynamics.logic.serving``,
-``watchdog``, ``param_table``, ``dynamics_node_parameters``; here ``sync``
-and ``losses``); the Node subclasses only translate and delegate, and
-``node_parameters`` / ``process`` are the rclpy glue every node shares.
+Each Node subclass only creates its entities and hands every callback over
+to the layer below (``upspru_dynamics.logic``) through ``msg_adapters``;
+``node_parameters``, ``process`` and ``lean_spin`` are the rclpy glue every
+node shares. The only package code, with ``testing``, that imports rclpy.
 """
