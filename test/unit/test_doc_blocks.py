@@ -60,15 +60,16 @@ def test_every_block_is_labelled_and_every_skip_says_why():
 
 @pytest.fixture(scope='module')
 def scratch(tmp_path_factory):
-    """A working directory like the repository root: config/ there, nothing else."""
+    """Make a working directory like the repository root: config/ there, nothing else."""
     work = tmp_path_factory.mktemp('doc_blocks')
     (work / 'config').symlink_to(REPO / 'config')
     return work
 
 
-@pytest.mark.parametrize('path', [p for p in FILES
-                                  if any(c[0] == p and c[2] in RUN and c[4] is None for c in CASES)],
-                         ids=lambda p: str(p.relative_to(REPO)))
+RUNNABLE = [p for p in FILES if any(c[0] == p and c[2] in RUN and c[4] is None for c in CASES)]
+
+
+@pytest.mark.parametrize('path', RUNNABLE, ids=lambda p: str(p.relative_to(REPO)))
 def test_the_blocks_of_a_file_run_as_written(path, scratch, monkeypatch):
     monkeypatch.chdir(scratch)
     monkeypatch.setenv('MPLBACKEND', 'Agg')
