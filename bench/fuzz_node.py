@@ -123,6 +123,7 @@ from bench.fuzz_oracle import (command_vector, NS_PER_S, Oracle, TOLERANCE,  # n
                                TOPIC_NAMES)
 from devkit import harness
 from devkit import integration_topics
+from upspru_dynamics.core.state import Column
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -442,7 +443,7 @@ def check_integration(integ, ext, counters, failures):
     for msg in poses:
         row = integ.good_joint_states.get(msg.header.stamp.sec * NS_PER_S
                                           + msg.header.stamp.nanosec)
-        if row is not None and abs(msg.pose.position.z - row[2]) <= 1e-6:
+        if row is not None and abs(msg.pose.position.z - row[Column.Z]) <= 1e-6:
             matched += 1
     info = {'trajectories': len(integ.trajectories), 'trajectories_converted': converted,
             'trajectory_outputs': outputs, 'joint_states_sent': integ.joint_states_sent,

@@ -20,12 +20,12 @@ from msg_adapters import trajectory as adapt_traj
 import numpy as np
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.dynamics_node_parameters import DEFAULTS
 from upspru_dynamics.logic.serving import Server
 from upspru_dynamics.logic.sync import LatestSync
 from upspru_dynamics.logic.watchdog import Watchdog, WatchdogConfig
 
-NS_PER_S = 1_000_000_000
 BASE = DEFAULTS['base_frame']
 #: The node's max_setpoint_age, in ns as the node computes it.
 MAX_AGE_NS = int(DEFAULTS['max_setpoint_age'] * NS_PER_S)

@@ -33,11 +33,11 @@ import numpy as np
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop  # noqa
 from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 
 REPO = Path(__file__).resolve().parents[1]
 
-NS_PER_S = 1_000_000_000
 DEPTH = 1000
 TOLERANCE = 1e-9
 STATUS = 'plant_node: plant'

@@ -30,11 +30,11 @@ import time
 from bench import bench_node
 from devkit import harness
 import numpy as np
+from upspru_dynamics.core.units import NS_PER_S
 
 REPO = Path(__file__).resolve().parents[1]
 
 DOMAIN = 'bench_soak'
-NS_PER_S = 1_000_000_000
 TICKS = os.sysconf('SC_CLK_TCK')
 
 

@@ -37,7 +37,6 @@ from . import domains
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'upspru_dynamics'
-_NS = 1_000_000_000
 
 
 def domain(domain_id):

@@ -13,9 +13,10 @@ from contextlib import contextmanager
 import threading
 import time
 
-from . import harness
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S
 
-NS = 1_000_000_000
+from . import harness
 
 
 @contextmanager
@@ -32,15 +33,15 @@ def node_peer(domain_id, namespace, *ros_args):
 
 
 def _stamp(msg_stamp, stamp_ns):
-    msg_stamp.sec, msg_stamp.nanosec = divmod(int(stamp_ns), NS)
+    msg_stamp.sec, msg_stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
 
 
 def _fill_point(point, row, velocities=True, accelerations=True):
     from geometry_msgs.msg import Transform, Twist
-    r = [float(v) for v in row[:19]]
+    r = [float(v) for v in row[:Column.ACCEL.stop]]
     t = Transform()
     t.translation.x, t.translation.y, t.translation.z = r[0:3]
-    t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = r[3:7]
+    t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = r[Column.ORIENTATION]
     point.transforms = [t]
     for attr, lo, wanted in (('velocities', 7, velocities), ('accelerations', 13, accelerations)):
         if wanted:
@@ -60,7 +61,8 @@ def point_msg(row, stamp_ns, frame='base', time_from_start_ns=0, velocities=True
     msg.joint_names = ['platform']
     point = MultiDOFJointTrajectoryPoint()
     _fill_point(point, row, velocities, accelerations)
-    point.time_from_start.sec, point.time_from_start.nanosec = divmod(int(time_from_start_ns), NS)
+    point.time_from_start.sec, point.time_from_start.nanosec = divmod(int(time_from_start_ns),
+                                                                      NS_PER_S)
     msg.points = [point]
     return msg
 
@@ -76,7 +78,7 @@ def trajectory_msg(rows, times_ns, stamp_ns=0, frame='base'):
     for row, t in zip(rows, times_ns):
         point = MultiDOFJointTrajectoryPoint()
         _fill_point(point, row)
-        point.time_from_start.sec, point.time_from_start.nanosec = divmod(int(t), NS)
+        point.time_from_start.sec, point.time_from_start.nanosec = divmod(int(t), NS_PER_S)
         points.append(point)
     msg.points = points
     return msg

@@ -6,8 +6,8 @@ checked here (the watchdog does that); the jerk columns are never written.
 """
 
 from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S
 
-NS_PER_S = 1_000_000_000
 _POSITION, _ORIENTATION = Column.POSITION.start, Column.ORIENTATION.start
 _TWIST, _ACCEL, _WRENCH = Column.TWIST, Column.ACCEL, Column.WRENCH
 

@@ -3,7 +3,7 @@ Shared fixtures of the core's tests: models and an independent reference.
 
 ``ref`` is a small, separate implementation of doc/model.md's geometry (rotation
 matrices, inverse kinematics, body positions, energies, Jacobian) written
-from the spec, not from the core: the tests compare the core against it and
+from doc/model.md, not from the core: the tests compare the core against it and
 against finite differences of it. No ROS imports here.
 """
 

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.core.units import NS_PER_S
 
 DOMAIN = 'node_buffers'
 NS = '/test_node_buffers'
-NS_PER_S = 1_000_000_000
 CAPACITY = 32                       # ExactSync's bound on partial sets
 ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
 _stamps = iter(range(1_600_000_000 * NS_PER_S, 1_700_000_000 * NS_PER_S, 1_000_000))

@@ -16,6 +16,7 @@ import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from upspru_dynamics import RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_commands'
@@ -119,13 +120,13 @@ def test_external_wrench_holds(peer):
 
 def test_quaternion_slightly_off_unit_is_normalised(peer):
     row = ROWS[12].copy()
-    row[3:7] *= 1.000001
+    row[Column.ORIENTATION] *= 1.000001
     assert_served(peer, row)
 
 
 def test_quaternion_of_norm_two_is_rejected(peer):
     row = ROWS[12].copy()
-    row[3:7] *= 2.0
+    row[Column.ORIENTATION] *= 2.0
     assert_rejected(peer, row, 'quaternion')
 
 
@@ -196,7 +197,7 @@ def test_approach_to_singularity_ok_warn_error_and_back_past_hysteresis(peer):
     def level_after(icond):
         """Send a level pose of inverse condition ~icond: its command (or None) and status."""
         row = expected.pose_row(0.45, expected.yaw_for(MODEL, icond))
-        actual = MODEL.singularity(row[0:3], row[3:7])[1]
+        actual = MODEL.singularity(row[Column.POSITION], row[Column.ORIENTATION])[1]
 
         def judged(status):
             value = float(harness.key_values(status)['inverse_condition'])

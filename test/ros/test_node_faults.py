@@ -20,7 +20,9 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from upspru_dynamics import RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.core.units import NS_PER_S
 import yaml
 
 MODEL = RobotModel.default()
@@ -33,7 +35,6 @@ def owed(row):
 
 GOOD = reference_example()(np.linspace(0.0, 4.0, 41)).data
 STALE_TIMEOUT = 0.5                  # the default
-NS_PER_S = 1_000_000_000
 
 
 @pytest.fixture(scope='module')
@@ -180,7 +181,7 @@ def send(peer, row, timeout=3.0):
     mark = peer.status_mark()
     stamp = next(_stamps)
     peer.send(row, stamp)
-    icond = MODEL.singularity(row[0:3], row[3:7])[1]
+    icond = MODEL.singularity(row[Column.POSITION], row[Column.ORIENTATION])[1]
 
     def judged(status):
         kv = harness.key_values(status)

@@ -15,6 +15,7 @@ from devkit.integration_topics import joint_state_msg, node_peer
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_measured'
@@ -45,9 +46,9 @@ def assert_pose(pose, row, stamp):
     assert pose.header.frame_id == 'base'
     assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == divmod(stamp, 10 ** 9)
     p, o = pose.pose.position, pose.pose.orientation
-    np.testing.assert_allclose([p.x, p.y, p.z], row[0:3], rtol=0, atol=1e-9)
+    np.testing.assert_allclose([p.x, p.y, p.z], row[Column.POSITION], rtol=0, atol=1e-9)
     quat = np.array([o.x, o.y, o.z, o.w])
-    want = row[3:7] / np.linalg.norm(row[3:7])
+    want = row[Column.ORIENTATION] / np.linalg.norm(row[Column.ORIENTATION])
     want = want if want[3] >= 0 else -want
     np.testing.assert_allclose(quat, want, rtol=0, atol=1e-9)
 

@@ -15,6 +15,7 @@ from devkit.integration_topics import node_peer, point_msg
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_point'
@@ -138,7 +139,7 @@ def test_wrong_frame_is_rejected(peer):
 
 def test_quaternion_singular_and_joint_limit_are_rejected(peer):
     row = ROWS[12].copy()
-    row[3:7] *= 2.0
+    row[Column.ORIENTATION] *= 2.0
     assert_point_rejected(peer, row, 'quaternion')
     assert_point_rejected(peer, expected.pose_row(0.45, 0.0), 'singular')
     assert_point_rejected(peer, expected.pose_row(0.60, 10.0), 'joint 0')

@@ -17,6 +17,7 @@ from devkit.integration_topics import node_peer, trajectory_msg
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_trajectory'
@@ -59,7 +60,7 @@ def assert_matches_solve(out, rows, times, stamp_ns, effort='tau'):
     assert len(out.points) == len(rows)
     for k, (point, row, t) in enumerate(zip(out.points, rows, times)):
         data = np.array(row, dtype=float)
-        data[3:7] /= np.linalg.norm(data[3:7])
+        data[Column.ORIENTATION] /= np.linalg.norm(data[Column.ORIENTATION])
         sol = MODEL.solve(PlatformState.from_array(data), parts=False)
         for name, want in (('positions', sol.q), ('velocities', sol.qd),
                            ('accelerations', sol.qdd), ('effort', getattr(sol, effort))):

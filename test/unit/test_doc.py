@@ -27,11 +27,11 @@ REPO = Path(__file__).resolve().parents[2]
 MODEL = (REPO / 'doc' / 'model.md').read_text()
 INTERFACE = (REPO / 'doc' / 'interface.md').read_text()
 
-#: doc/model.md keeps the spec's section numbers (code cites "doc/model.md §5").
+#: doc/model.md keeps its section numbers (code cites "doc/model.md §5").
 MODEL_SECTIONS = ('Mechanism and frames', 'Parameters', 'Kinematics', 'Singularity',
                   'Inverse rigid-body dynamics', 'Power and energy', 'Identities',
-                  'Reference example', 'Closing the loop')
-#: doc/interface.md keeps the spec's headings.
+                  'Reference example', 'Closing the loop', 'Friction', 'The user')
+#: doc/interface.md keeps its headings (code cites them).
 INTERFACE_HEADINGS = ('## Package', '## Core API (Python)',
                       '### Closing the loop (forward kinematics and dynamics)',
                       '## Command line', '## Node `dynamics_node`', '## Node `plant_node`')
@@ -66,9 +66,9 @@ def same_value(doc, code):
 
 
 def test_model_md_keeps_the_section_numbers():
-    """Check '## 1. Mechanism and frames' .. '## 9. Closing the loop', in order."""
+    """Check '## 1. Mechanism and frames' .. '## 11. The user's robot', in order."""
     found = re.findall(r'^## (\d+)\. (.+)$', MODEL, re.M)
-    assert [int(n) for n, _ in found] == list(range(1, 10))
+    assert [int(n) for n, _ in found] == list(range(1, len(MODEL_SECTIONS) + 1))
     for (_, title), expected in zip(found, MODEL_SECTIONS):
         assert title.startswith(expected), (title, expected)
 
@@ -90,11 +90,13 @@ def test_code_references_to_doc_resolve():
 
 
 def test_no_reference_to_the_external_spec_files():
-    """Check no file outside doc/ names the spec files that are not in the repository."""
-    spec = re.compile('MODEL' r'\.md|INTERFACE' r'\.md')
-    paths = [p for d in ('upspru_dynamics', 'msg_adapters', 'test', 'bench', 'launch', 'config')
+    """Check no file cites what is not in the repository (reference files, issue numbers)."""
+    spec = re.compile('MODEL' r'\.md|INTERFACE' r'\.md|design' r' card|the' r' spec\b'
+                      r'|\b[Ii]ssues? #?\d')
+    paths = [p for d in ('upspru_dynamics', 'msg_adapters', 'test', 'bench', 'launch', 'config',
+                         'devkit', 'doc')
              for p in (REPO / d).rglob('*') if p.suffix in ('.py', '.yaml', '.md')]
-    paths += [p for p in REPO.glob('*') if p.suffix in ('.py', '.md', '.cfg', '.xml')]
+    paths += [p for p in REPO.glob('*') if p.suffix in ('.py', '.md', '.cfg', '.xml', '.txt')]
     paths.append(REPO / 'Makefile')
     for path in paths:
         if path.is_file():

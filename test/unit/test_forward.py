@@ -2,7 +2,7 @@
 Forward kinematics and forward dynamics (doc/model.md §9) against independent computations.
 
 FK is checked by the conftest ``Reference`` inverse kinematics and Jacobian
-(written from the spec, not from the core); FD by the core's inverse
+(written from doc/model.md, not from the core); FD by the core's inverse
 dynamics ``solve`` (tau round trip) and by the batch-of-solves M of
 ``inertia_matrix``.
 """

@@ -1,7 +1,7 @@
 """
 The closed-loop simulation (doc/model.md §9): plant, drives, loop, against independent checks.
 
-Energies come from the conftest ``Reference`` (body positions from the spec,
+Energies come from the conftest ``Reference`` (body positions from doc/model.md,
 velocities by finite differences of positions), not from the core.
 """
 

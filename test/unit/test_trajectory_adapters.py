@@ -17,6 +17,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory, \
     MultiDOFJointTrajectoryPoint
+from upspru_dynamics.core.state import Column
 
 RNG = np.random.default_rng(11)
 JOINTS = ['act0', 'act1', 'act2', 'act3']
@@ -34,10 +35,13 @@ def multi_dof(shapes, frame='base', names=('platform',), values=None):
         v = values[k].tolist()
         for j in range(nt):
             t = Transform()
-            t.translation.x, t.translation.y, t.translation.z = (x + j for x in v[0:3])
-            t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = (x + j for x in v[3:7])
+            t.translation.x, t.translation.y, t.translation.z = (x + j for x in
+                                                                 v[Column.POSITION])
+            t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = (x + j for x in
+                                                                      v[Column.ORIENTATION])
             point.transforms.append(t)
-        for attr, lo, count in (('velocities', 7, nv), ('accelerations', 13, na)):
+        for attr, lo, count in (('velocities', Column.TWIST.start, nv),
+                                ('accelerations', Column.ACCEL.start, na)):
             for j in range(count):
                 w = Twist()
                 w.linear.x, w.linear.y, w.linear.z = (x + j for x in v[lo:lo + 3])
@@ -130,7 +134,7 @@ def test_trajectory_rows_and_structure_reasons():
     msg = multi_dof([(1, 1, 1), (1, 0, 0)])
     traj = adapt.trajectory_rows(serialize_message(msg))
     assert traj.rows.shape == (2, 31) and not traj.rows[:, 19:].any()
-    np.testing.assert_array_equal(traj.rows[:, :19], expected_values(msg))
+    np.testing.assert_array_equal(traj.rows[:, :Column.ACCEL.stop], expected_values(msg))
     assert traj.times_ns.tolist() == [-2_000_000_000, -1_000_000_000 + 7919]
     for shapes, reason in (([(1, 1, 1), (0, 1, 1)], 'point 1 has 0 transforms'),
                            ([(2, 1, 1)], 'point 0 has 2 transforms'),
@@ -149,14 +153,14 @@ def test_point_setpoint_views():
     assert pose.header.frame_id == twist.header.frame_id == accel.header.frame_id == 'bas'
     row = np.zeros(31)
     setpoint_into(pose, twist, accel, row)
-    np.testing.assert_array_equal(row[:19], expected_values(msg)[0])
+    np.testing.assert_array_equal(row[:Column.ACCEL.stop], expected_values(msg)[0])
     pose, twist, accel = adapt.point_setpoint(serialize_message(multi_dof([(1, 0, 0)])))
     assert twist is None and accel is None
     for names in ([], ['a'], ['ab', 'abcde', 'abc']):          # every string phase
         msg = multi_dof([(1, 1, 0)], names=names)
         pose, twist, accel = adapt.point_setpoint(serialize_message(msg))
         setpoint_into(pose, twist, accel, row)
-        np.testing.assert_array_equal(row[:19], expected_values(msg)[0])
+        np.testing.assert_array_equal(row[:Column.ACCEL.stop], expected_values(msg)[0])
     for shapes, reason in (([], 'has 0 points'), ([(1, 1, 1)] * 2, 'has 2 points'),
                            ([(0, 1, 1)], '0 transforms'), ([(1, 2, 0)], '2 velocities'),
                            ([(2, 0, 0)], '2 transforms'), ([(1, 0, 3)], '3 accelerations')):

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import euler_to_quaternion, reference_example
 from upspru_dynamics.logic.measured import CommandHistory, MeasuredState
 from upspru_dynamics.logic.trajectory_judge import judge_trajectory
@@ -28,8 +29,8 @@ def trajectory(n=50):
 
 def level_pose(z, yaw_deg):
     row = np.zeros(31)
-    row[2] = z
-    row[3:7] = euler_to_quaternion(0.0, 0.0, np.radians(yaw_deg))
+    row[Column.Z] = z
+    row[Column.ORIENTATION] = euler_to_quaternion(0.0, 0.0, np.radians(yaw_deg))
     return row
 
 
@@ -60,16 +61,23 @@ def test_a_good_trajectory_equals_per_point_solves():
                                        rtol=1e-12, atol=1e-12, err_msg=f'{name} {k}')
 
 
+def _set(column, value):
+    """Return an edit of the rows (N, 31) that sets state column(s) ``column`` to ``value``."""
+    def edit(rows):
+        rows[:, column] = value(rows) if callable(value) else value
+    return edit
+
+
 BAD = [
-    (lambda r: r.__setitem__((slice(None), 9), math.nan), 'non-finite input'),
-    (lambda r: r.__setitem__((slice(None), 1), 3e-4), 'position.y'),
-    (lambda r: r.__setitem__((slice(None), 13), -3e-4), 'linear_acceleration.x'),
-    (lambda r: r.__setitem__((slice(None), slice(3, 7)), r[:, 3:7] * 1.01), 'quaternion norm'),
+    (_set(Column.VZ, math.nan), 'non-finite input'),
+    (_set(Column.Y, 3e-4), 'position.y'),
+    (_set(Column.AX, -3e-4), 'linear_acceleration.x'),
+    (_set(Column.ORIENTATION, lambda r: r[:, Column.ORIENTATION] * 1.01), 'quaternion norm'),
     (lambda r: r.__setitem__(slice(None), level_pose(0.45, 0.0)), 'singular'),
     (lambda r: r.__setitem__(slice(None), level_pose(0.45, 1.0)), 'singular'),
     (lambda r: r.__setitem__(slice(None), level_pose(0.60, 10.0)), 'joint 0'),
-    (lambda r: r.__setitem__((slice(None), 15), 500.0), 'motor torque'),
-    (lambda r: r.__setitem__((slice(None), 12), 1e300), 'too large'),
+    (_set(Column.AZ, 500.0), 'motor torque'),
+    (_set(Column.WZ, 1e300), 'too large'),
 ]
 
 
@@ -145,8 +153,8 @@ def test_measured_state_follows_and_rate_limits():
     for row in rows:
         sol = MODEL.solve(PlatformState.from_array(row.copy()), parts=False)
         state, icond = measured.solve(sol.q, sol.qd)
-        np.testing.assert_allclose(state.orientation, row[3:7], atol=1e-9)
-        np.testing.assert_allclose(state.angular_velocity, row[10:13], atol=1e-8)
+        np.testing.assert_allclose(state.orientation, row[Column.ORIENTATION], atol=1e-9)
+        np.testing.assert_allclose(state.angular_velocity, row[Column.ANGULAR_VELOCITY], atol=1e-8)
         assert icond == pytest.approx(sol.inverse_condition, rel=1e-9)
     measured.history.add(100, sol.q)
     assert measured.tracking_error(90, sol.q + [0, 0, 0.003, 0]) == pytest.approx(0.003)

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from upspru_dynamics.core.state import PlatformState
+from upspru_dynamics.core.state import Column, PlatformState
 from upspru_dynamics.logic.losses import SequenceGaps
 from upspru_dynamics.logic.sync import ACCEL, ExactSync, LatestSync, POSE, TWIST
 from upspru_dynamics.logic.watchdog import ERROR, OK, WARN, Watchdog, WatchdogConfig
@@ -134,10 +134,10 @@ def test_screen_planar_offsets(column):
 def test_screen_quaternion_and_non_finite():
     wd = Watchdog()
     data = _row()
-    data[3:7] *= 1.000001
+    data[Column.ORIENTATION] *= 1.000001
     assert wd.screen(data) is None
-    assert abs(np.linalg.norm(data[3:7]) - 1.0) < 1e-15
-    data[3:7] *= 2.0
+    assert abs(np.linalg.norm(data[Column.ORIENTATION]) - 1.0) < 1e-15
+    data[Column.ORIENTATION] *= 2.0
     assert 'norm' in wd.screen(data)
     for value in (math.nan, math.inf, -math.inf):
         data = _row()

@@ -31,8 +31,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from upspru_dynamics.core.units import NS_PER_S
 
-NS_PER_S = 1_000_000_000
 SETPOINT_TOPICS = ('pose', 'twist', 'accel', 'wrench')
 # The node's status keys for the outputs a CommandRecorder records.
 OUTPUT_KEYS = ('actuator_command_subscribers', 'actuator_effort_breakdown_subscribers')
