@@ -38,6 +38,7 @@ REGISTRY = {
     'shutdown': 72,
     'plant_fuzz': 73,
     'bench_fuzz_plant': 74,
+    'bag_roundtrip': 75,
     'bench_closed_loop': 79,
 }
 
