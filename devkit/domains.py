@@ -40,6 +40,7 @@ REGISTRY = {
     'bench_fuzz_plant': 74,
     'bag_roundtrip': 75,
     'bench_closed_loop': 79,
+    'plant_time_rule': 86,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).

@@ -6,6 +6,7 @@ installed params file, a namespace and a remap of actuator/command) serves
 every case of this module; ROS_DOMAIN_ID 11.
 """
 
+import functools
 import itertools
 import math
 import time
@@ -22,11 +23,7 @@ from upspru_dynamics.core.trajectory import reference_example
 DOMAIN = 'node_commands'
 NS = '/test_node_commands'
 MODEL = RobotModel.default()
-
-
-def owed(row):
-    """Return the command the node owes a raw row (``devkit.expected.solve_row``)."""
-    return expected.solve_row(MODEL, row)
+owed = functools.partial(expected.solve_row, MODEL)     # the command the node owes a raw row
 
 
 ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data

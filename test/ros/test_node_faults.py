@@ -9,6 +9,7 @@ node's parameter services; every kind of broken robot.yaml through
 """
 
 import copy
+import functools
 import math
 from pathlib import Path
 import signal
@@ -26,11 +27,7 @@ from upspru_dynamics.core.units import NS_PER_S
 import yaml
 
 MODEL = RobotModel.default()
-
-
-def owed(row):
-    """Return the command the node owes a raw row (``devkit.expected.solve_row``)."""
-    return expected.solve_row(MODEL, row)
+owed = functools.partial(expected.solve_row, MODEL)     # the command the node owes a raw row
 
 
 GOOD = reference_example()(np.linspace(0.0, 4.0, 41)).data

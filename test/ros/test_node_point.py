@@ -6,6 +6,7 @@ own namespace; ROS_DOMAIN_ID 60. Every command is compared with the core's
 own solve of the point's state.
 """
 
+import functools
 import itertools
 import math
 import time
@@ -21,11 +22,7 @@ from upspru_dynamics.core.trajectory import reference_example
 DOMAIN = 'node_point'
 NS = '/test_node_point'
 MODEL = RobotModel.default()
-
-
-def owed(row):
-    """Return the command the node owes a raw row (``devkit.expected.solve_row``)."""
-    return expected.solve_row(MODEL, row)
+owed = functools.partial(expected.solve_row, MODEL)     # the command the node owes a raw row
 
 
 ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
