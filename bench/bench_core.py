@@ -3,16 +3,19 @@
 Benchmark of the dynamics core: solve() for one state, solve_batch() for N states.
 
 Prints the median and the spread over several runs (this machine's noise).
-Targets (issue 2): solve full <= 100 us, totals <= 50 us; solve_batch full
+Targets: solve full <= 100 us, totals <= 50 us; solve_batch full
 >= 1,000,000 states/s at N = 100,000 (into fresh memory, and into a reused
 ``out=`` Solution: the result's first touch is part of the fresh number).
-Workspace (issue 13): a grid of 16 x 40^3 = 1,024,000 poses in a few
+Workspace: a grid of 16 x 40^3 = 1,024,000 poses in a few
 seconds: the grid alone (inverse_kinematics screen + solve_batch at rest of
 the reachable half), and the
 whole ``workspace`` command (grid, workspace.csv, figures) into a temp dir.
-Issue 10: forward_dynamics one state <= 150 us, forward_kinematics <= 200 us
+Closing the loop: forward_dynamics one state <= 150 us, forward_kinematics <= 200 us
 (from the last pose, and from the default guess); simulate of the reference
 example at 1 kHz (4,001 rows) <= 5 s.
+Regressor: Y for one state <= 200 us, for a batch >= 100,000 states/s; and
+solve on the example "true" robot (config/robot.example-true.yaml, with
+friction) next to the frictionless one.
 """
 
 import argparse
@@ -94,6 +97,7 @@ def main():
         simulate(model, t_ref, ref_states)
         seconds.append(time.perf_counter() - start)
     _report('simulate, reference example 1 kHz', seconds, 's ', '<= 5')
+    _bench_friction_and_regressor(model, states, motion, args.runs, args.batch)
     batch = motion(np.linspace(0.0, motion.duration, args.batch))
     reused = model.solve_batch(batch)
     for parts, name, target, out in ((True, 'full', '>= 1000', None),
@@ -109,6 +113,33 @@ def main():
         _report(f'solve_batch N={args.batch}, {name}', [r / 1e3 for r in rates], 'k/s', target)
         print(f'{"":<34} page faults per call {faults:,.0f}')
     _bench_workspace(model, args.workspace_runs)
+
+
+def _bench_friction_and_regressor(model, states, motion, runs, n):
+    """Time solve with friction, and the regressor for one state and for a batch of n."""
+    true = RobotModel.from_yaml(Path(__file__).resolve().parents[1] / 'config'
+                                / 'robot.example-true.yaml')
+    cycle = iter(range(1 << 62))
+    for name, robot in (('solve totals, no friction', model),
+                        ('solve totals, friction', true)):
+        def run(robot=robot):
+            return robot.solve(states[next(cycle) % len(states)], parts=False)
+        run()
+        _report(name, _per_call_us(run, 2000, runs), 'us', '<= 50')
+
+    def one():
+        return model.regressor(states[next(cycle) % len(states)])
+
+    one()
+    _report('regressor, one state', _per_call_us(one, 2000, runs), 'us', '<= 200')
+    batch = motion(np.linspace(0.0, motion.duration, n))
+    model.regressor(batch)
+    rates = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        model.regressor(batch)
+        rates.append(n / (time.perf_counter() - start))
+    _report(f'regressor N={n}', [r / 1e3 for r in rates], 'k/s', '>= 100')
 
 
 def _bench_workspace(model, runs, z_steps=16, angle_steps=40):

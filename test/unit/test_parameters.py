@@ -254,3 +254,134 @@ def test_yaml_that_is_not_a_mapping(tmp_path, text):
     with pytest.raises(ValueError) as err:
         load_parameters(path)
     assert 'flat.yaml' in str(err.value)
+
+
+def _friction(value):
+    """Return a mutation that sets ``actuator.friction``."""
+    def mutate(data):
+        data['actuator']['friction'] = value
+    return mutate
+
+
+def _add_key(path, value=1.0):
+    """Return a mutation that adds a (misspelt) key at a dotted path of the robot dict."""
+    def mutate(data):
+        *parents, leaf = path.split('.')
+        node = data
+        for part in parents:
+            node = node[part]
+        node[leaf] = value
+    return mutate
+
+
+TENSOR = [[0.02, 0.001, 0.0], [0.001, 0.022, 0.0], [0.0, 0.0, 0.04]]
+
+BAD_NEW = {
+    # name: (mutation, key the message must name)
+    'negative coulomb': (_friction({'coulomb': [0.003, -0.001, 0.003, 0.003]}),
+                         'actuator.friction.coulomb'),
+    'negative coulomb number': (_friction({'coulomb': -0.001}), 'actuator.friction.coulomb'),
+    'nan viscous': (_friction({'viscous': [1e-5, float('nan'), 1e-5, 1e-5]}),
+                    'actuator.friction.viscous'),
+    'inf viscous': (_friction({'viscous': float('inf')}), 'actuator.friction.viscous'),
+    'three coulombs': (_friction({'coulomb': [0.003, 0.003, 0.003]}),
+                       'actuator.friction.coulomb'),
+    'string viscous': (_friction({'viscous': 'sticky'}), 'actuator.friction.viscous'),
+    'bool coulomb': (_friction({'coulomb': True}), 'actuator.friction.coulomb'),
+    'zero smoothing': (_friction({'coulomb': 0.003, 'smoothing': 0.0}),
+                       'actuator.friction.smoothing'),
+    'negative smoothing': (_friction({'smoothing': -1.0}), 'actuator.friction.smoothing'),
+    'nan smoothing': (_friction({'smoothing': float('nan')}), 'actuator.friction.smoothing'),
+    'friction not a mapping': (_friction([0.003, 1e-5]), 'actuator.friction'),
+    'friction typo': (_friction({'coulomb': 0.003, 'viscos': 1e-5}),
+                      'actuator.friction.viscos'),
+    'non-symmetric tensor': (_explicit_platform_inertia(
+        [[0.02, 0.001, 0.0], [0.0, 0.022, 0.0], [0.0, 0.0, 0.04]]), 'platform.inertia'),
+    'indefinite tensor': (_explicit_platform_inertia(
+        [[0.02, 0.03, 0.0], [0.03, 0.022, 0.0], [0.0, 0.0, 0.04]]), 'platform.inertia'),
+    'tensor off the triangle inequality': (_explicit_platform_inertia(
+        [[0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.04]]), 'platform.inertia'),
+    'nan tensor': (_explicit_platform_inertia(
+        [[0.02, 0.0, 0.0], [0.0, float('nan'), 0.0], [0.0, 0.0, 0.04]]), 'platform.inertia'),
+    'tensor 2x3': (_explicit_platform_inertia([[0.02, 0.0, 0.0], [0.0, 0.02, 0.0]]),
+                   'platform.inertia'),
+    'strut tensor': (_set('platform_strut.inertia', TENSOR), 'platform_strut.inertia'),
+    'unknown top key': (_add_key('gravty', 9.81), 'gravty'),
+    'unknown actuator key': (_add_key('actuator.rotor_inertai', 1e-6),
+                             'actuator.rotor_inertai'),
+    'unknown platform key': (_add_key('platform.colour', 'red'), 'platform.colour'),
+    'unknown solid key': (_add_key('base_strut.solid.diameter', 0.01),
+                          'base_strut.solid.diameter'),
+    'unknown geometry key': (_add_key('geometry.base_point', BASE), 'geometry.base_point'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_NEW))
+def test_bad_friction_tensor_and_unknown_keys_name_the_key(helpers, tmp_path, case):
+    """Check friction values, inertia tensors and unknown keys are refused naming the key."""
+    mutate, key = BAD_NEW[case]
+    data = helpers.robot_dict()
+    mutate(data)
+    with pytest.raises(ValueError) as err:
+        parameters_from_dict(data, source='bad-robot')
+    assert names_key(str(err.value), key), str(err.value)
+    path = tmp_path / 'bad_robot.yaml'
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError) as err:
+        RobotModel.from_yaml(path)
+    assert names_key(str(err.value), key), str(err.value)
+    assert 'bad_robot.yaml' in str(err.value)
+
+
+@pytest.mark.parametrize('path, known', [
+    ('gravty', 'gravity, geometry, platform, platform_strut, base_strut, actuator'),
+    ('actuator.rotor_inertai', 'screw_lead, reduction_ratio, rotor_inertia, joint_limits, '
+                               'friction'),
+    ('actuator.friction.smoothness', 'coulomb, viscous, smoothing'),
+    ('platform.solid.radus', 'shape, radius, thickness'),
+])
+def test_unknown_key_lists_the_known_ones(helpers, path, known):
+    """Check an unknown key's message names it in full and lists the keys known there."""
+    data = helpers.robot_dict()
+    if path.startswith('actuator.friction'):
+        data['actuator']['friction'] = {}
+    _add_key(path)(data)
+    with pytest.raises(ValueError) as err:
+        parameters_from_dict(data, source='typo')
+    message = str(err.value)
+    assert f'typo: {path}: unknown key' in message, message
+    assert known in message, message
+
+
+def test_friction_and_tensor_are_read(helpers):
+    """Check a friction block and a full tensor are read as given (lists, numbers, defaults)."""
+    data = helpers.robot_dict()
+    data['platform'].pop('solid')
+    data['platform']['inertia'] = TENSOR
+    data['actuator']['friction'] = {'coulomb': [0.004, 0.003, 0.005, 0.0035], 'viscous': 1e-5,
+                                    'smoothing': 0.5}
+    p = parameters_from_dict(data)
+    np.testing.assert_array_equal(p.platform_inertia_tensor, TENSOR)
+    np.testing.assert_array_equal(p.platform_inertia, [0.02, 0.022, 0.04])
+    np.testing.assert_array_equal(p.platform_products, [0.001, 0.0, 0.0])
+    np.testing.assert_array_equal(p.friction_coulomb, [0.004, 0.003, 0.005, 0.0035])
+    np.testing.assert_array_equal(p.friction_viscous, [1e-5] * 4)
+    assert p.friction_smoothing == 0.5 and p.has_friction
+    data['actuator']['friction'] = None              # `friction:` with nothing under it
+    assert not parameters_from_dict(data).has_friction
+
+
+def test_example_true_robot_differs_as_it_says(helpers, model):
+    """Check config/robot.example-true.yaml: +20 % platform, COM off, J_m x1.5, friction."""
+    path = helpers.ROBOT_YAML.parent / 'robot.example-true.yaml'
+    assert 'EXAMPLE' in path.read_text().splitlines()[0]
+    true, nominal = load_parameters(path), model.parameters
+    assert true.platform_mass == pytest.approx(1.2 * nominal.platform_mass, rel=1e-12)
+    assert 1e-3 <= np.linalg.norm(true.platform_com) <= 1e-2
+    assert true.rotor_inertia == pytest.approx(1.5 * nominal.rotor_inertia, rel=1e-12)
+    assert np.all((true.friction_coulomb >= 0.003) & (true.friction_coulomb <= 0.005))
+    assert len(set(true.friction_coulomb.tolist())) == 4
+    assert np.all((true.friction_viscous > 5e-6) & (true.friction_viscous < 2e-5))
+    for name in ('base_points', 'platform_points', 'joint_limits', 'platform_strut_inertia',
+                 'base_strut_inertia'):
+        np.testing.assert_array_equal(getattr(true, name), getattr(nominal, name))

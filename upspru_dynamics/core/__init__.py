@@ -9,7 +9,9 @@ immutable parameters and precomputed ``geometry``; ``solve``,
 ``solve_batch``), ``checks`` (the input checks and their tolerances),
 ``solution`` (the flat result layout), ``forward`` (forward kinematics and
 dynamics), ``simulation`` (plant, servo drives, the closed loop's time rule,
-``simulate``), ``trajectory`` (reference example, point-to-point), ``work``
-(energy of a motion), ``allocator`` (the batch heap policy).
+``simulate``), ``regressor`` (the torque as linear in the dynamic
+parameters, tau = Y pi, and the base parameters), ``trajectory`` (reference
+example, point-to-point), ``work`` (energy of a motion), ``allocator`` (the
+batch heap policy).
 Conventions: base frame {B}, z up, SI units, quaternions (x, y, z, w).
 """

@@ -13,6 +13,10 @@ inputs zeroed (None): acceleration (xd = g = f_ext = 0), velocity (xdd = g =
 f_ext = 0), gravity, external wrench.
 """
 
+import math
+
+import numpy as np
+
 from .vec3 import add, axpy, cross, mat_vec, scale, sub
 
 BODIES = ('platform', 'platform_strut', 'base_strut', 'rotor')
@@ -78,6 +82,38 @@ def _at_point(forces, limbs):
     return total
 
 
+def friction_torques(geo, qd):
+    """
+    Friction torques [N m] of the four actuators at rates ``qd`` [m/s] (floats or arrays).
+
+    tau_f,i = F_c,i tanh(w_i / w_s) + F_v,i w_i with the motor speed
+    w_i = G qd_i; ``geo.friction`` = (F_c, F_v, 1 / w_s) must not be None.
+    """
+    coulomb, viscous, inv_smoothing = geo.friction
+    g = geo.transmission
+    tanh = math.tanh if type(qd[1]) is float else np.tanh
+    out = []
+    for fc, fv, rate in zip(coulomb, viscous, qd):
+        speed = g * rate
+        out.append(fc * tanh(speed * inv_smoothing) + fv * speed)
+    return tuple(out)
+
+
+def _tensor_times(rot, tensor, v):
+    """R I R^T v for I a full tensor in {P} (9 components, row-major)."""
+    m, t = rot, tensor
+    x, y, z = v
+    ux = m[0] * x + m[3] * y + m[6] * z
+    uy = m[1] * x + m[4] * y + m[7] * z
+    uz = m[2] * x + m[5] * y + m[8] * z
+    tx = t[0] * ux + t[1] * uy + t[2] * uz
+    ty = t[3] * ux + t[4] * uy + t[5] * uz
+    tz = t[6] * ux + t[7] * uy + t[8] * uz
+    return (m[0] * tx + m[1] * ty + m[2] * tz,
+            m[3] * tx + m[4] * ty + m[5] * tz,
+            m[6] * tx + m[7] * ty + m[8] * tz)
+
+
 def _inertia_times(rot, inertia, v):
     """R diag(inertia) R^T v: the platform's inertia in {B} applied to v."""
     m = rot
@@ -100,13 +136,17 @@ def platform_force(geo, pose, omega, xdd, gravity, wrench):
     com = mat_vec(pose.rot, geo.platform_com) if geo.com_offset else None
     force = (0.0, 0.0, 0.0)
     moment = (0.0, 0.0, 0.0)
+    if geo.platform_tensor is None:
+        times, inertia = _inertia_times, geo.platform_inertia
+    else:
+        times, inertia = _tensor_times, geo.platform_tensor
     if xdd is not None:
         az, alpha = xdd
         acc = (0.0, 0.0, az) if com is None else add((0.0, 0.0, az), cross(alpha, com))
         force = scale(-geo.m_platform, acc)
-        moment = scale(-1.0, _inertia_times(pose.rot, geo.platform_inertia, alpha))
+        moment = scale(-1.0, times(pose.rot, inertia, alpha))
     if omega is not None:
-        moment = sub(moment, cross(omega, _inertia_times(pose.rot, geo.platform_inertia, omega)))
+        moment = sub(moment, cross(omega, times(pose.rot, inertia, omega)))
         if com is not None:
             force = axpy(-geo.m_platform, cross(omega, cross(omega, com)), force)
     if gravity:

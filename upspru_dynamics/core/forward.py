@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .checks import BatchSingularCheck
-from .dynamics import generalized_forces
+from .dynamics import friction_torques, generalized_forces
 from .kinematics import inverse_condition, LimbRates, Pose
 from .state import Column, PlatformState, TASK_COLUMNS, WIDTH
 from .trajectory import euler_to_quaternion, REFERENCE_START
@@ -201,14 +201,26 @@ def generalized_inertia(geo, pose):
     a = _point_inertia(geo.m_platform, c, 0.0)
     a[0] = a[0] + m_u + rotor
     m = pose.rot
-    i0, i1, i2 = geo.platform_inertia
-    # R diag(I) R^T, upper triangle
-    a[4] = a[4] + m[0] * m[0] * i0 + m[1] * m[1] * i1 + m[2] * m[2] * i2
-    a[5] = a[5] + m[0] * m[3] * i0 + m[1] * m[4] * i1 + m[2] * m[5] * i2
-    a[6] = a[6] + m[0] * m[6] * i0 + m[1] * m[7] * i1 + m[2] * m[8] * i2
-    a[7] = a[7] + m[3] * m[3] * i0 + m[4] * m[4] * i1 + m[5] * m[5] * i2
-    a[8] = a[8] + m[3] * m[6] * i0 + m[4] * m[7] * i1 + m[5] * m[8] * i2
-    a[9] = a[9] + m[6] * m[6] * i0 + m[7] * m[7] * i1 + m[8] * m[8] * i2
+    if geo.platform_tensor is None:
+        i0, i1, i2 = geo.platform_inertia
+        # R diag(I) R^T, upper triangle
+        a[4] = a[4] + m[0] * m[0] * i0 + m[1] * m[1] * i1 + m[2] * m[2] * i2
+        a[5] = a[5] + m[0] * m[3] * i0 + m[1] * m[4] * i1 + m[2] * m[5] * i2
+        a[6] = a[6] + m[0] * m[6] * i0 + m[1] * m[7] * i1 + m[2] * m[8] * i2
+        a[7] = a[7] + m[3] * m[3] * i0 + m[4] * m[4] * i1 + m[5] * m[5] * i2
+        a[8] = a[8] + m[3] * m[6] * i0 + m[4] * m[7] * i1 + m[5] * m[8] * i2
+        a[9] = a[9] + m[6] * m[6] * i0 + m[7] * m[7] * i1 + m[8] * m[8] * i2
+    else:
+        t = geo.platform_tensor
+        # B = R I (rows), then R I R^T = B R^T, upper triangle
+        b = [m[3 * r] * t[c] + m[3 * r + 1] * t[3 + c] + m[3 * r + 2] * t[6 + c]
+             for r in range(3) for c in range(3)]
+        n = 4
+        for r in range(3):
+            for c in range(r, 3):
+                a[n] = a[n] + (b[3 * r] * m[3 * c] + b[3 * r + 1] * m[3 * c + 1]
+                               + b[3 * r + 2] * m[3 * c + 2])
+                n += 1
     for limb in pose.limbs:
         iq = limb.inv_q
         gamma = (mu_eu - (k_base + k_plat) * iq) * iq        # (kb + cd) / q of strut_forces
@@ -270,9 +282,10 @@ def task_acceleration(geo, pose, vz, omega, tau, wrench):
     """
     Task acceleration (a_z, dwx, dwy, dwz) [m/s^2, rad/s^2] under motor torques ``tau`` [N m].
 
-    A xdd = G J^T tau + Q_h - J_m G^2 J^T qdd_vel, with Q_h the generalized
-    force at xdd = 0 (velocity, gravity, ``wrench``) of ``dynamics``: the
-    same as xdd = M^-1 (tau - h) without inverting J. Components are floats
+    A xdd = G J^T (tau - tau_f) + Q_h - J_m G^2 J^T qdd_vel, with Q_h the
+    generalized force at xdd = 0 (velocity, gravity, ``wrench``) of
+    ``dynamics`` and tau_f the actuators' friction at the current rates: the
+    same as xdd = M^-1 (tau - h - tau_f) without inverting J. Components are floats
     or (N,) arrays; no input checks (J must be regular).
     """
     w2 = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]
@@ -280,6 +293,9 @@ def task_acceleration(geo, pose, vz, omega, tau, wrench):
     q_h = generalized_forces(geo, pose, rates, omega, None, True, wrench, by_group=False)
     g = geo.transmission
     kr = geo.rotor_inertia * g * g
+    if geo.friction is not None:                 # the drives' torque less the friction's
+        tau_f = friction_torques(geo, (vz,) + tuple(rt.qd for rt in rates))
+        tau = [t - f for t, f in zip(tau, tau_f)]
     b0 = g * tau[0] + q_h[0]
     b1, b2, b3 = q_h[1], q_h[2], q_h[3]
     for limb, rt, t in zip(pose.limbs, rates, tau[1:]):

@@ -13,10 +13,11 @@ import os
 import numpy as np
 
 from . import forward
+from . import regressor as linear
 from . import solution as layout
 from .allocator import keep_freed_heap
 from .checks import BatchSingularCheck, StateChecks
-from .dynamics import motor_torques
+from .dynamics import friction_torques, motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
 from .solution import Solution
@@ -29,6 +30,7 @@ _Z, _QX, _QY, _QZ, _QW = Column.Z, Column.QX, Column.QY, Column.QZ, Column.QW
 _VZ, _WX, _WY, _WZ = TASK_COLUMNS['velocity'].tolist()
 _AZ, _DWX, _DWY, _DWZ = TASK_COLUMNS['acceleration'].tolist()
 _JZ, _DDWX, _DDWY, _DDWZ = TASK_COLUMNS['jerk'].tolist()
+_NO_FRICTION = (0.0, 0.0, 0.0, 0.0)
 _MAX_CHUNK = 16000  # batch rows per pass: (N,) temporaries stay below glibc's mmap threshold
 _MAX_WORKERS = 4
 _pools = {}
@@ -128,7 +130,7 @@ class RobotModel:
         if not math.isfinite(sum(flat[:layout.TOTALS])):
             raise ValueError('non-finite result (input values too large)')
         return Solution(np.fromiter(flat, float, len(flat)), self.geometry.transmission, parts,
-                        self.joint_limits)
+                        self.joint_limits, self.geometry.friction is not None)
 
     def solve_batch(self, states, parts=True, workers=None, out=None):
         """
@@ -181,8 +183,10 @@ class RobotModel:
             for job in [pool.submit(solve_chunk, start) for start in starts]:
                 job.result()              # in row order: the first bad row is the one named
         if out is None:
-            return Solution(result, self.geometry.transmission, parts, self.joint_limits)
-        out.__init__(result, self.geometry.transmission, parts, self.joint_limits)   # no stale
+            return Solution(result, self.geometry.transmission, parts, self.joint_limits,
+                            self.geometry.friction is not None)
+        out.__init__(result, self.geometry.transmission, parts, self.joint_limits,   # no stale
+                     self.geometry.friction is not None)
         return out
 
     def inertia_matrix(self, state):
@@ -225,6 +229,22 @@ class RobotModel:
         state takes tau (N, 4). Raises ``ValueError`` as ``solve``.
         """
         return forward.forward_dynamics(self, state, tau)
+
+    def regressor(self, state):
+        """
+        (Y, names): the torque as linear in the standard parameters, tau = Y @ pi.
+
+        Y (4, p) for one state, (N, 4, p) for a batch; ``names`` the p
+        parameter names (``core.regressor.PARAMETER_NAMES``). With
+        ``parameter_vector()``, ``Y @ pi`` equals ``solve(state).tau`` to
+        round-off. Raises ``ValueError`` as ``solve``, and for a non-zero
+        external wrench (not linear in the parameters). See ``core.regressor``.
+        """
+        return linear.regressor(self, state)
+
+    def parameter_vector(self):
+        """Return pi (p,): this model's standard parameters, in ``regressor``'s order."""
+        return linear.parameter_vector(self.parameters)
 
     def singularity(self, position, orientation):
         """
@@ -325,14 +345,20 @@ def _evaluate(geo, c, parts, singular_check):
         tau = (sum(cells[0::4]), sum(cells[1::4]), sum(cells[2::4]), sum(cells[3::4]))
     else:
         tau, cells = cells, ()
+    if geo.friction is None:
+        friction = _NO_FRICTION
+    else:
+        friction = friction_torques(geo, qd)
+        tau = (tau[0] + friction[0], tau[1] + friction[1], tau[2] + friction[2],
+               tau[3] + friction[3])
     return _PACK[parts](
         q=q, qd=qd,
         qdd=(az, r1.qdd_acc + r1.qdd_vel, r2.qdd_acc + r2.qdd_vel, r3.qdd_acc + r3.qdd_vel),
         qddd=(jz, r1.qddd_jerk + r1.qddd_acc + r1.qddd_vel,
               r2.qddd_jerk + r2.qddd_acc + r2.qddd_vel, r3.qddd_jerk + r3.qddd_acc + r3.qddd_vel),
-        tau=tau, qdd_acceleration=qdd_acc, qdd_velocity=qdd_vel, qddd_jerk=qddd_jerk,
-        qddd_acceleration=qddd_acc, qddd_velocity=qddd_vel, det_jacobian=(pose.det,),
-        inverse_condition=(icond,),
+        tau=tau, tau_friction=friction, qdd_acceleration=qdd_acc, qdd_velocity=qdd_vel,
+        qddd_jerk=qddd_jerk, qddd_acceleration=qddd_acc, qddd_velocity=qddd_vel,
+        det_jacobian=(pose.det,), inverse_condition=(icond,),
         jacobian_rows=(l1.s[2], *l1.c, l2.s[2], *l2.c, l3.s[2], *l3.c), tau_cells=cells)
 
 
@@ -340,8 +366,8 @@ class _Constants:
     """Everything derived from the parameters alone (floats and tuples; slots: fast access)."""
 
     __slots__ = ('outer_points', 'length', 'gravity', 'm_platform', 'platform_inertia',
-                 'platform_com', 'com_offset', 'm_plat_strut', 'mu_eu', 'k_plat', 'md_ed',
-                 'k_base', 'transmission', 'rotor_inertia')
+                 'platform_tensor', 'platform_com', 'com_offset', 'm_plat_strut', 'mu_eu',
+                 'k_plat', 'md_ed', 'k_base', 'transmission', 'rotor_inertia', 'friction')
 
     def __init__(self, **values):
         for name, value in values.items():
@@ -349,6 +375,7 @@ class _Constants:
 
 
 def _precompute(p):
+    """Compute the constants of ``_Constants`` from ``RobotParameters`` p."""
     it_u = float(p.platform_strut_inertia[0])
     it_d = float(p.base_strut_inertia[0])
     m_u, e_u = p.platform_strut_mass, p.platform_strut_com_offset
@@ -360,6 +387,9 @@ def _precompute(p):
         gravity=p.gravity,
         m_platform=p.platform_mass,
         platform_inertia=tuple(map(float, p.platform_inertia)),
+        # the full tensor (9, row-major, {P}) only when it has products of inertia
+        platform_tensor=(tuple(map(float, p.platform_inertia_tensor.ravel()))
+                         if np.any(p.platform_products) else None),
         platform_com=tuple(map(float, p.platform_com)),
         com_offset=bool(np.any(p.platform_com != 0.0)),
         m_plat_strut=m_u,
@@ -369,4 +399,7 @@ def _precompute(p):
         k_base=m_d * e_d * e_d + it_d,      # base strut about b_i, transverse
         transmission=p.transmission,
         rotor_inertia=p.rotor_inertia,
+        # (F_c (4), F_v (4), 1 / w_s), or None: no friction and not a single extra operation
+        friction=((tuple(map(float, p.friction_coulomb)), tuple(map(float, p.friction_viscous)),
+                   1.0 / p.friction_smoothing) if p.has_friction else None),
     )

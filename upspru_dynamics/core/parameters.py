@@ -6,7 +6,8 @@ Numbers follow YAML 1.2 (``1e-6`` is a float; see ``yaml12``).
 Units are SI: m, kg, kg m^2, s.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+import difflib
 import math
 from pathlib import Path
 import sys
@@ -17,6 +18,34 @@ from .yaml12 import read_yaml_file
 
 _LIMBS = 4
 _MIN_POINT_DISTANCE = 1e-6  # [m] two joint centres closer than this are coincident
+#: Default smoothing speed of the friction's Coulomb term [rad/s] (``actuator.friction``).
+DEFAULT_FRICTION_SMOOTHING = 1.0
+_DISC = {'shape': None, 'radius': None, 'thickness': None}
+_TUBE = {'shape': None, 'outer_radius': None, 'inner_radius': None, 'length': None}
+_STRUT = {'mass': None, 'com_offset': None, 'inertia': None, 'solid': _TUBE}
+#: Every key a robot YAML may hold, nested as the file is (None: a leaf value).
+SCHEMA = {
+    'gravity': None,
+    'geometry': {'base_points': None, 'platform_points': None},
+    'platform': {'mass': None, 'com': None, 'inertia': None, 'solid': _DISC},
+    'platform_strut': _STRUT,
+    'base_strut': _STRUT,
+    'actuator': {'screw_lead': None, 'reduction_ratio': None, 'rotor_inertia': None,
+                 'joint_limits': None,
+                 'friction': {'coulomb': None, 'viscous': None, 'smoothing': None}},
+}
+
+
+def _is_matrix(value):
+    """Whether ``value`` is a list of three lists of three (a 3 x 3 tensor as YAML gives it)."""
+    return (isinstance(value, (list, tuple)) and len(value) == 3
+            and all(isinstance(row, (list, tuple)) and len(row) == 3 for row in value))
+
+
+def _zeros(n):
+    arr = np.zeros(n)
+    arr.setflags(write=False)
+    return arr
 
 
 @dataclass(frozen=True)
@@ -24,8 +53,14 @@ class RobotParameters:
     """
     Validated physical parameters; arrays are read-only.
 
-    ``*_inertia`` are principal moments about the body's COM [kg m^2]: for the
-    platform (Ixx, Iyy, Izz) in {P}; for a strut (transverse, transverse, axial).
+    ``*_inertia`` are moments about the body's COM [kg m^2]: for the platform
+    the diagonal (Ixx, Iyy, Izz) of its inertia tensor in {P}, whose
+    off-diagonal entries are ``platform_products`` (Ixy, Ixz, Iyz) (tensor
+    entries, e.g. Ixy = -integral of x y dm; zero for principal axes along
+    {P}); ``platform_inertia_tensor`` is the full 3 x 3 tensor. For a strut
+    (transverse, transverse, axial). Friction per actuator (doc/model.md):
+    ``friction_coulomb`` F_c [N m], ``friction_viscous`` F_v [N m s/rad],
+    ``friction_smoothing`` w_s [rad/s]; zero unless the YAML gives them.
     """
 
     gravity: float
@@ -45,6 +80,21 @@ class RobotParameters:
     rotor_inertia: float             # J_m [kg m^2]
     joint_limits: np.ndarray         # (4, 2) [m]
     source: str = '<defaults>'
+    platform_products: np.ndarray = field(default_factory=lambda: _zeros(3))  # Ixy, Ixz, Iyz
+    friction_coulomb: np.ndarray = field(default_factory=lambda: _zeros(_LIMBS))   # (4,)
+    friction_viscous: np.ndarray = field(default_factory=lambda: _zeros(_LIMBS))   # (4,)
+    friction_smoothing: float = DEFAULT_FRICTION_SMOOTHING
+
+    @property
+    def platform_inertia_tensor(self):
+        """Return the platform's inertia tensor about its COM in {P} (3 x 3) [kg m^2]."""
+        (ixx, iyy, izz), (ixy, ixz, iyz) = self.platform_inertia, self.platform_products
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+    @property
+    def has_friction(self):
+        """Whether any actuator has friction (a non-zero F_c or F_v)."""
+        return bool(np.any(self.friction_coulomb) or np.any(self.friction_viscous))
 
     @property
     def transmission(self):
@@ -113,20 +163,97 @@ class _Reader:
         return arr
 
     def inertia(self, body, strut):
-        """Principal inertia of a body: explicit ``inertia`` or derived from ``solid``."""
+        """
+        (mass, moments, products) of a body: explicit ``inertia`` or derived from ``solid``.
+
+        A strut takes three moments (axisymmetric, products zero). The platform
+        takes three principal moments or a full symmetric, positive definite
+        3 x 3 tensor about its COM in {P}; ``products`` are its (xy, xz, yz)
+        entries.
+        """
         mass = self.number(f'{body}.mass')
-        if self.get(f'{body}.inertia', required=False) is not None:
-            inertia = self.array(f'{body}.inertia', (3,))
-        else:
+        key = f'{body}.inertia'
+        products = _zeros(3)
+        value = self.get(key, required=False)
+        if value is None:
             inertia = self._solid_inertia(body, mass, strut)
+        elif not strut and _is_matrix(value):
+            inertia, products = self._tensor(key)
+        else:
+            inertia = self.array(key, (3,))
         if np.any(inertia <= 0):
-            self.fail(f'{body}.inertia', f'moments must be positive, got {inertia.tolist()}')
+            self.fail(key, f'moments must be positive, got {inertia.tolist()}')
         if strut and not math.isclose(inertia[0], inertia[1], rel_tol=1e-9):
-            self.fail(f'{body}.inertia', 'a strut must be axisymmetric (Ixx == Iyy)')
-        a, b, c = sorted(inertia)
+            self.fail(key, 'a strut must be axisymmetric (Ixx == Iyy)')
+        principal = inertia if not products.any() else np.linalg.eigvalsh(
+            np.array([[inertia[0], products[0], products[1]],
+                      [products[0], inertia[1], products[2]],
+                      [products[1], products[2], inertia[2]]]))
+        a, b, c = sorted(principal)
         if c > a + b + 1e-12 * c:
-            self.fail(f'{body}.inertia', f'violates the triangle inequality: {inertia.tolist()}')
-        return mass, inertia
+            self.fail(key, f'violates the triangle inequality: principal moments '
+                      f'{principal.tolist()}')
+        return mass, inertia, products
+
+    def _tensor(self, key):
+        """(diagonal, (xy, xz, yz)) of a full 3 x 3 tensor: symmetric, positive definite."""
+        tensor = self.array(key, (3, 3))
+        scale = float(np.abs(tensor).max())
+        if not np.all(np.abs(tensor - tensor.T) <= 1e-12 * scale):
+            self.fail(key, f'a 3 x 3 inertia tensor must be symmetric, got {tensor.tolist()}')
+        tensor = 0.5 * (tensor + tensor.T)
+        eig = np.linalg.eigvalsh(tensor)
+        if not eig.min() > 0.0:
+            self.fail(key, f'the inertia tensor must be positive definite (eigenvalues '
+                      f'{eig.tolist()})')
+        diagonal = np.diag(tensor).copy()
+        products = np.array([tensor[0, 1], tensor[0, 2], tensor[1, 2]])
+        diagonal.setflags(write=False)
+        products.setflags(write=False)
+        return diagonal, products
+
+    def per_actuator(self, key):
+        """(4,) non-negative finite values: a list of four or one number for all; absent: 0."""
+        value = self.get(key, required=False)
+        if value is None:
+            return _zeros(_LIMBS)
+        values = value if isinstance(value, (list, tuple)) else [value]
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values) \
+                or len(values) not in (1, _LIMBS):
+            self.fail(key, f'expected a number or a list of {_LIMBS} numbers, got {value!r}')
+        arr = np.array(values * (_LIMBS // len(values)), dtype=float)
+        if not np.all(np.isfinite(arr)):
+            self.fail(key, f'must be finite, got {value!r}')
+        if np.any(arr < 0):
+            self.fail(key, f'must be non-negative, got {value!r}')
+        arr.setflags(write=False)
+        return arr
+
+    def friction(self):
+        """(coulomb (4,), viscous (4,), smoothing) of ``actuator.friction``; absent: zero."""
+        node = self.get('actuator.friction', required=False)
+        if node is None:
+            return _zeros(_LIMBS), _zeros(_LIMBS), DEFAULT_FRICTION_SMOOTHING
+        if not isinstance(node, dict):
+            self.fail('actuator.friction', 'expected a mapping with keys coulomb, viscous, '
+                      f'smoothing, got {node!r}')
+        coulomb = self.per_actuator('actuator.friction.coulomb')
+        viscous = self.per_actuator('actuator.friction.viscous')
+        smoothing = self.number('actuator.friction.smoothing',
+                                default=DEFAULT_FRICTION_SMOOTHING)
+        return coulomb, viscous, smoothing
+
+    def known_keys(self, schema=SCHEMA, node=None, prefix=''):
+        """Refuse a key ``schema`` does not know, naming it and the keys known at its level."""
+        node = self.data if node is None else node
+        for key in node:
+            name = f'{prefix}{key}'
+            if key not in schema:
+                close = difflib.get_close_matches(str(key), list(schema), n=1)
+                hint = f'; did you mean {close[0]!r}?' if close else ''
+                self.fail(name, f'unknown key (known here: {", ".join(schema)}){hint}')
+            if isinstance(schema[key], dict) and isinstance(node[key], dict):
+                self.known_keys(schema[key], node[key], f'{name}.')
 
     def _solid_inertia(self, body, mass, strut):
         shape = self.get(f'{body}.solid.shape')
@@ -162,6 +289,7 @@ def parameters_from_dict(data, source='<dict>'):
     if not isinstance(data, dict):
         raise ValueError(f'{source}: expected a mapping at the top level')
     rd = _Reader(data, source)
+    rd.known_keys()
     base = rd.array('geometry.base_points', (_LIMBS, 3))
     plat = rd.array('geometry.platform_points', (_LIMBS, 3))
     if np.any(plat[0] != 0.0):
@@ -179,9 +307,10 @@ def parameters_from_dict(data, source='<dict>'):
     outer = plat[1:]
     if np.linalg.matrix_rank(outer - outer.mean(axis=0), tol=1e-6) < 2:
         rd.fail('geometry.platform_points', 'a1..a3 are collinear: the platform is not held')
-    m_p, i_p = rd.inertia('platform', strut=False)
-    m_u, i_u = rd.inertia('platform_strut', strut=True)
-    m_d, i_d = rd.inertia('base_strut', strut=True)
+    m_p, i_p, products = rd.inertia('platform', strut=False)
+    m_u, i_u, _ = rd.inertia('platform_strut', strut=True)
+    m_d, i_d, _ = rd.inertia('base_strut', strut=True)
+    coulomb, viscous, smoothing = rd.friction()
     limits = rd.array('actuator.joint_limits', (_LIMBS, 2))
     for i, (lo, hi) in enumerate(limits):
         if not 0.0 < lo < hi:
@@ -204,4 +333,8 @@ def parameters_from_dict(data, source='<dict>'):
         rotor_inertia=rd.number('actuator.rotor_inertia', allow_zero=True),
         joint_limits=limits,
         source=source,
+        platform_products=products,
+        friction_coulomb=coulomb,
+        friction_viscous=viscous,
+        friction_smoothing=smoothing,
     )

@@ -3,7 +3,9 @@ Solution: the results of ``RobotModel.solve`` / ``solve_batch``.
 
 Arrays are indexed by actuator 0..3 on the last axis (with a leading N for a
 batch). Units: q [m], qd [m/s], qdd [m/s^2], qddd [m/s^3], tau [N m] (motor
-torque), force [N] (axial, = G tau), power [W] (= tau * motor_speed),
+torque, friction included), tau_friction [N m] (the friction part of tau),
+force [N] (axial, rigid bodies only: G (tau - tau_friction)), power [W]
+(= tau * motor_speed, the friction's dissipation included),
 motor_angle [rad] (= G q), motor_speed [rad/s].
 
 Every field is a view into one flat result array, laid out by ``LAYOUT``.
@@ -17,6 +19,7 @@ from .dynamics import BODIES, CAUSES
 #: order in which ``PACK`` joins the values ``model._evaluate`` names, derive from it.
 LAYOUT = (
     ('q', 4), ('qd', 4), ('qdd', 4), ('qddd', 4), ('tau', 4),       # the totals
+    ('tau_friction', 4),            # the actuators' friction, included in tau
     ('qdd_acceleration', 4), ('qdd_velocity', 4),
     ('qddd_jerk', 4), ('qddd_acceleration', 4), ('qddd_velocity', 4),
     ('det_jacobian', 1), ('inverse_condition', 1),
@@ -71,19 +74,21 @@ class Solution:
     Results for one state or a batch; ``*_parts`` are None when solved with parts=False.
 
     ``tau_parts[body][cause]`` (and ``force_parts``, ``power_parts``) split the
-    total into 4 bodies x 4 causes; ``tau_cells`` holds the same as one array
-    (body, cause, [N,] actuator). ``tau_by_body`` / ``tau_by_cause`` are its
-    sums over causes / bodies, (4, [N,] 4), rows in ``BODIES`` / ``CAUSES`` order.
+    rigid-body torque into 4 bodies x 4 causes (``tau`` adds ``tau_friction``);
+    ``tau_cells`` holds the same as one array (body, cause, [N,] actuator).
+    ``tau_by_body`` / ``tau_by_cause`` are its sums over causes / bodies,
+    (4, [N,] 4), rows in ``BODIES`` / ``CAUSES`` order.
     ``joints_out_of_range`` flags joints outside the model's limits (solved anyway).
     """
 
-    __slots__ = ('flat', 'transmission', 'joint_limits', 'parts', '_lazy')
+    __slots__ = ('flat', 'transmission', 'joint_limits', 'parts', 'friction', '_lazy')
 
-    def __init__(self, flat, transmission, parts, joint_limits):
+    def __init__(self, flat, transmission, parts, joint_limits, friction=False):
         self.flat = flat
         self.transmission = transmission
         self.joint_limits = joint_limits
         self.parts = parts
+        self.friction = friction        # whether tau_friction can be non-zero
         self._lazy = {}
 
     def _field(self, rows):
@@ -97,8 +102,11 @@ class Solution:
 
     @property
     def force(self):
-        """Axial actuator force [N], G tau."""
-        return self._derived('force', lambda: self.transmission * self.tau)
+        """Axial actuator force [N] of the rigid bodies, G (tau - tau_friction)."""
+        if not self.friction:
+            return self._derived('force', lambda: self.transmission * self.tau)
+        return self._derived('force',
+                             lambda: self.transmission * (self.tau - self.tau_friction))
 
     @property
     def power(self):
