@@ -12,7 +12,7 @@ import pytest
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.parameters import parameters_from_dict
 from upspru_dynamics.core.simulation import (
-    KD, KP, Plant, PlantDiverged, ServoDrives, ServoLoop, simulate)
+    KD, KP, Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop, simulate)
 from upspru_dynamics.core.trajectory import euler_to_quaternion, reference_example
 
 
@@ -27,7 +27,8 @@ def _model(helpers, gravity=None, platform_mass_factor=1.0):
 def _energy(helpers, model, y):
     """T + V of plant state y by the Reference: poses along the state's own twist."""
     ref = helpers.Reference(model.parameters)
-    z, quat, vz, omega = y[0], np.array(y[1:5]), y[5], np.array(y[6:9])
+    z, quat = y[PlantIndex.Z], np.array(y[PlantIndex.QUAT])
+    vz, omega = y[PlantIndex.VZ], np.array(y[PlantIndex.OMEGA])
 
     def pose(tau):
         return z + vz * tau, helpers.quat_mul(helpers.rot_vec_quat(omega * tau), quat)
@@ -50,8 +51,8 @@ def test_free_motion_keeps_kinetic_energy(helpers):
     for k in range(10):
         for _ in range(100):
             plant.advance((0.0, 0.0, 0.0, 0.0), 1e-3)
-            assert abs(math.sqrt(sum(x * x for x in plant.y[1:5])) - 1.0) <= 4e-16
-        moved.append(plant.y[0])
+            assert abs(math.sqrt(sum(x * x for x in plant.y[PlantIndex.QUAT])) - 1.0) <= 4e-16
+        moved.append(plant.y[PlantIndex.Z])
         energy, _ = _energy(helpers, model, plant.y)
         assert abs(energy - e0) <= 1e-9 * e0
     assert abs(moved[-1] - 0.42) > 0.01        # the platform did move
@@ -66,7 +67,7 @@ def test_falling_platform_energy_balance(helpers, model):
             plant.advance((0.0, 0.0, 0.0, 0.0), 1e-3)
         energy, v = _energy(helpers, model, plant.y)
         assert abs(energy - e0) <= 1e-9 * abs(v - v0) + 1e-12
-    assert plant.y[0] < 0.42 - 0.02 and v0 - v > 0.5     # fell by > 2 cm, lost > 0.5 J
+    assert plant.y[PlantIndex.Z] < 0.42 - 0.02 and v0 - v > 0.5     # fell by > 2 cm, lost > 0.5 J
 
 
 @pytest.fixture(scope='module')

@@ -44,6 +44,16 @@ PLANT_COLUMNS = (Column.Z, Column.QX, Column.QY, Column.QZ, Column.QW, Column.VZ
                  Column.WX, Column.WY, Column.WZ)
 
 
+class PlantIndex:
+    """Where each quantity sits in the plant state y (9 floats): read y by these names."""
+
+    Z = 0                       # height of A0 [m]
+    QUAT = slice(1, 5)          # orientation (x, y, z, w)
+    POSE = slice(0, 5)          # z and the orientation
+    VZ = 5                      # [m/s]
+    OMEGA = slice(6, 9)         # angular velocity in {B} [rad/s]
+
+
 class PlantDiverged(ValueError):
     """The plant's state left the finite numbers (or the loop its error bound)."""
 
@@ -75,8 +85,9 @@ class Plant:
         values = data.tolist()
         self.model.checks.one(values, data)
         y = [values[c] for c in PLANT_COLUMNS]
-        k = 1.0 / math.sqrt(y[1] * y[1] + y[2] * y[2] + y[3] * y[3] + y[4] * y[4])
-        y[1:5] = [x * k for x in y[1:5]]
+        qx, qy, qz, qw = y[PlantIndex.QUAT]
+        k = 1.0 / math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+        y[PlantIndex.QUAT] = [qx * k, qy * k, qz * k, qw * k]
         self.y = y
         self.set_wrench(values[Column.FX:Column.FZ + 1], values[Column.MX:Column.MZ + 1])
 
@@ -139,10 +150,11 @@ class Plant:
                 # diverged, as a non-finite state is, not an error that ends the caller.
                 raise PlantDiverged(f'plant state left the physical states ({exc})') from None
             y = [a + sixth * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(y, k1, k2, k3, k4)]
-            n = math.sqrt(y[1] * y[1] + y[2] * y[2] + y[3] * y[3] + y[4] * y[4])
+            z, qx, qy, qz, qw, vz, wx, wy, wz = y
+            n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
             if not (math.isfinite(sum(y)) and n > 0.0):
                 raise PlantDiverged('plant state is no longer finite')
-            y[1:5] = [y[1] / n, y[2] / n, y[3] / n, y[4] / n]
+            y = [z, qx / n, qy / n, qz / n, qw / n, vz, wx, wy, wz]
         self.y = y
 
 
