@@ -33,6 +33,7 @@ REGISTRY = {
     'node_point': 60,
     'node_trajectory': 61,
     'node_measured': 62,
+    'node_latency': 64,
     'plant_node': 70,
     'closed_loop': 71,
     'shutdown': 72,

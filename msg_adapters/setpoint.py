@@ -10,6 +10,10 @@ from upspru_dynamics.core.units import NS_PER_S
 
 _POSITION, _ORIENTATION = Column.POSITION.start, Column.ORIENTATION.start
 _TWIST, _ACCEL, _WRENCH = Column.TWIST, Column.ACCEL, Column.WRENCH
+#: Pose, twist and accel are adjacent columns: ``setpoint_into`` writes them as one slice.
+_POSE, _SETPOINT = Column.POSE, slice(Column.POSE.start, Column.ACCEL.stop)
+if not (Column.POSE.stop == _TWIST.start and _TWIST.stop == _ACCEL.start):
+    raise ImportError('setpoint_into needs pose, twist and accel in adjacent columns')
 
 
 def stamp_ns(stamp):
@@ -57,16 +61,29 @@ def wrench_into(msg, data):
 
 
 def setpoint_into(pose, twist, accel, data):
-    """Pose, twist and accel messages into ``data``; a twist or accel of None is zero."""
-    pose_into(pose, data)
-    if twist is None:
-        zero_twist(data)
-    else:
-        twist_into(twist, data)
-    if accel is None:
-        zero_accel(data)
-    else:
-        accel_into(accel, data)
+    """
+    Pose, twist and accel messages into ``data``; a twist or accel of None is zero.
+
+    The same values as ``pose_into``, ``twist_into`` and ``accel_into``, written
+    by one slice assignment (one numpy call instead of 19 item writes).
+    """
+    p = pose.pose
+    q, o = p.position, p.orientation
+    if twist is None or accel is None:
+        data[_POSE] = (q.x, q.y, q.z, o.x, o.y, o.z, o.w)
+        if twist is None:
+            data[_TWIST] = 0.0
+        else:
+            twist_into(twist, data)
+        if accel is None:
+            data[_ACCEL] = 0.0
+        else:
+            accel_into(accel, data)
+        return
+    t, a = twist.twist, accel.accel
+    v, w, u, e = t.linear, t.angular, a.linear, a.angular
+    data[_SETPOINT] = (q.x, q.y, q.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z,
+                       u.x, u.y, u.z, e.x, e.y, e.z)
 
 
 def fill_setpoint(row, pose, twist, accel):

@@ -25,7 +25,7 @@ LIMIT = 1.0
 
 
 class OurLoop:
-    """The time rule from the spec, on our integrator and the Reference's kinematics."""
+    """The time rule as doc/interface.md states it, on our integrator and the Reference."""
 
     def __init__(self, helpers, model, y, kp=KP, kd=KD, limit=LIMIT):
         self.model, self.y = model, np.array(y, dtype=float)
@@ -41,7 +41,7 @@ class OurLoop:
             [[y[reference_loop.VZ]], y[reference_loop.OMEGA]])
 
     def law(self, q_cmd, qd_cmd, tau_ff, q, qd):
-        """Return the drive law's torque, written out from the spec."""
+        """Return the drive law's torque, written out from doc/interface.md."""
         g = self.ref.G
         raw = (np.asarray(tau_ff) + self.kp * g * (np.asarray(q_cmd) - q)
                + self.kd * g * (np.asarray(qd_cmd) - qd))

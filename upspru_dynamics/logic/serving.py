@@ -126,13 +126,14 @@ class Server:
         except ValueError as exc:
             det, icond = self._singularity()
             return self._rejected(watchdog.reject(str(exc), now, det, icond), str(exc))
-        changed = watchdog.judge(sol.q, sol.qd, sol.tau, sol.det_jacobian,
-                                 sol.inverse_condition, now, notes)
+        q, qd, tau = sol.q, sol.qd, sol.tau     # each read makes a view: once
+        changed = watchdog.judge(q, qd, tau, sol.det_jacobian, sol.inverse_condition, now,
+                                 notes)
         if watchdog.level == ERROR:
             return self._rejected(changed, watchdog.reason)
         watchdog.published()
-        self.last_q = sol.q
-        return Outcome(True, sol.q, sol.qd, sol.force if self.joint_force else sol.tau, sol,
+        self.last_q = q
+        return Outcome(True, q, qd, sol.force if self.joint_force else tau, sol,
                        False, watchdog.reason, changed)
 
     def trajectory(self, traj, max_points):
