@@ -6,7 +6,8 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant soak overload clean
+.PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant soak overload \
+	identify-demo clean
 
 setup: $(STAMP)
 
@@ -58,6 +59,11 @@ soak: setup
 # 2x, 5x, 10x the nominal 1 kHz for 10 s each, then 1 kHz: served, lost, latency (not in CI).
 overload: setup
 	$(PY) -m bench.overload_node
+
+# excite -> simulate on config/robot.example-true.yaml (noisy log) -> identify -> validation
+# on the reference example: torque against the true robot, tracking with each feedforward.
+identify-demo: setup
+	$(PY) -m bench.identify_demo
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

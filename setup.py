@@ -17,7 +17,7 @@ setup(
         ('share/' + PACKAGE + '/config/ros2_control', glob('config/ros2_control/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'scipy', 'rosbags'],
     zip_safe=True,
     maintainer='upspru_dynamics maintainers',
     maintainer_email='maintainers@upspru.dev',

@@ -10,8 +10,17 @@ Conversions between ROS 2 messages and the dynamics core's types (no node logic)
   diagnostic_msgs/DiagnosticStatus.
 - ``joint_state``: JointState commands by name into actuator order, and the
   simulated platform pose into a PoseStamped (plant_node).
+- ``markers`` (imported as ``msg_adapters.markers``): the robot's joint
+  centres into a visualization_msgs/MarkerArray (``robot_markers``,
+  ``sim/robot_markers``).
+- ``cdr_setpoint``: serialized PoseStamped / TwistStamped / AccelStamped /
+  WrenchStamped read with struct (for ``raw=True`` subscriptions), and the
+  command JointState written as bytes (``JointStateWriter``).
 """
 
+from .cdr_setpoint import (JointStateWriter, read_accel_stamped, read_pose_stamped,
+                           read_twist_stamped, read_wrench_into, read_wrench_stamped,
+                           setpoint_values_into)
 from .command import (BREAKDOWN_ROWS, fill_breakdown, fill_joint_state, new_breakdown,
                       new_joint_state)
 from .diagnostics import diagnostic_array, plant_status, watchdog_status
@@ -21,6 +30,8 @@ from .setpoint import (accel_into, fill_setpoint, NS_PER_S, pose_into, setpoint_
 
 __all__ = ['accel_into', 'BREAKDOWN_ROWS', 'command_values', 'diagnostic_array',
            'fill_breakdown', 'fill_joint_state', 'fill_pose', 'fill_setpoint', 'joint_order',
-           'new_breakdown', 'new_joint_state', 'NS_PER_S', 'plant_status', 'pose_into',
-           'setpoint_into', 'stamp_ns', 'twist_into', 'watchdog_status', 'wrench_into',
-           'zero_accel', 'zero_twist']
+           'JointStateWriter', 'new_breakdown', 'new_joint_state', 'NS_PER_S', 'plant_status',
+           'pose_into', 'read_accel_stamped', 'read_pose_stamped', 'read_twist_stamped',
+           'read_wrench_into', 'read_wrench_stamped', 'setpoint_into', 'setpoint_values_into',
+           'stamp_ns', 'twist_into', 'watchdog_status', 'wrench_into', 'zero_accel',
+           'zero_twist']

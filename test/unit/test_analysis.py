@@ -22,7 +22,7 @@ def expected_header():
         for body in BODIES:
             for cause in CAUSES:
                 cols += [f'{kind}_{body}_{cause}_{i}' for i in range(4)]
-    return cols + ['det_jacobian', 'inverse_condition']
+    return cols + ['det_jacobian', 'inverse_condition'] + [f'tau_friction{i}' for i in range(4)]
 
 
 def read_csv(path):

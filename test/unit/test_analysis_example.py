@@ -123,7 +123,8 @@ def test_example_csv(example):
         header = next(reader)
         rows = list(reader)
     assert header[:8] == ['t', 'q0', 'qd0', 'qdd0', 'qddd0', 'tau0', 'force0', 'power0']
-    assert header[-2:] == ['det_jacobian', 'inverse_condition'] and len(header) == 159
+    assert header[-6:-4] == ['det_jacobian', 'inverse_condition'] and len(header) == 163
+    assert header[-4:] == [f'tau_friction{i}' for i in range(4)]
     t = np.array([float(r[0]) for r in rows])
     assert t[0] == 0.0 and t[-1] == 4.0 and len(rows) >= 4097
     # every sample the work integral used is in the file: a uniform grid refining 2^n

@@ -12,8 +12,9 @@ import re
 
 import numpy as np
 
+from .bags import load_setpoints
 from .columns import FIELD_TO_CSV, PER_ACTUATOR, RESULT
-from .csv_io import CsvError, read_setpoints, write_csv_atomic
+from .csv_io import CsvError, write_csv_atomic
 from .progress import Progress
 from ..core.dynamics import BODIES, CAUSES
 
@@ -31,10 +32,11 @@ def result_matrix(t, sol):
     for parts in (sol.tau_parts, sol.power_parts):
         blocks.append(np.concatenate([parts[b][c] for b in BODIES for c in CAUSES], axis=1))
     blocks.append(np.column_stack([sol.det_jacobian, sol.inverse_condition]))
+    blocks.append(sol.tau_friction)
     return np.concatenate(blocks, axis=1)
 
 
-def infeasible_row_error(path, exc, offset, lines):
+def infeasible_row_error(path, exc, offset, lines, unit='line'):
     """Make the CsvError of the core's ValueError, its ``(row k)`` mapped to the file's line."""
     msg = str(exc)
     match = _ROW.search(msg)
@@ -49,16 +51,18 @@ def infeasible_row_error(path, exc, offset, lines):
         column = 'z, qx, qy, qz, qw'
     else:
         column = None
-    return CsvError(path, int(lines[row]), column, f'infeasible setpoint: {msg}')
+    return CsvError(path, int(lines[row]), column, f'infeasible setpoint: {msg}', unit=unit)
 
 
-def solve_blocks(model, states, lines, path='<setpoints>', parts=True, progress=None):
+def solve_blocks(model, states, lines, path='<setpoints>', parts=True, progress=None,
+                 unit='line'):
     """
     Solve every row in blocks of ``BLOCK``: yields (start, stop, ``Solution`` of those rows).
 
     The ``Solution`` is refilled by the next block (``out=``): copy what you
     keep before asking for the next. An infeasible row raises ``CsvError``
-    at its line of ``path``. ``progress``: optional callable(rows solved).
+    at its line of ``path`` (``unit``: what ``lines`` count, see
+    ``bags.load_setpoints``). ``progress``: optional callable(rows solved).
     """
     n = states.data.shape[0]
     sol = None
@@ -68,37 +72,40 @@ def solve_blocks(model, states, lines, path='<setpoints>', parts=True, progress=
         try:
             sol = model.solve_batch(states[start:stop], parts=parts, out=reuse)
         except ValueError as exc:
-            raise infeasible_row_error(path, exc, start, lines) from None
+            raise infeasible_row_error(path, exc, start, lines, unit) from None
         yield start, stop, sol
         if progress is not None:
             progress(stop)
 
 
-def solve_rows(model, t, states, lines, path='<setpoints>', progress=None):
+def solve_rows(model, t, states, lines, path='<setpoints>', progress=None, unit='line'):
     """Solve every row; returns (list of result blocks, out-of-range mask (N, 4))."""
     blocks, out_of_range = [], []
-    for start, stop, sol in solve_blocks(model, states, lines, path, progress=progress):
+    for start, stop, sol in solve_blocks(model, states, lines, path, progress=progress,
+                                         unit=unit):
         blocks.append(result_matrix(t[start:stop], sol))
         out_of_range.append(sol.joints_out_of_range)
     return blocks, np.concatenate(out_of_range, axis=0)
 
 
-def analyze_file(model, setpoints, output, stream=None):
+def analyze_file(model, setpoints, output, stream=None, topic=None):
     """
-    Read ``setpoints``, solve, write ``output`` atomically; return a summary dict.
+    Read ``setpoints`` (a CSV file or a bag), solve, write ``output`` atomically; a summary dict.
 
     Summary: ``rows``; ``out_of_range`` (rows with a joint outside its
-    limits); ``first_out_of_range_line`` (or None). ``stream``: where the
-    progress bar goes (default stderr; silent if not a terminal).
+    limits); ``first_out_of_range_line`` (or None; a message number for a
+    bag); ``unit`` (what that number counts). ``stream``: where the progress
+    bar goes (default stderr; silent if not a terminal). ``topic``: the
+    bag's setpoint topic (``bags.read_setpoint_bag``).
     """
-    t, states, lines = read_setpoints(setpoints)
+    t, states, lines, unit = load_setpoints(setpoints, topic)
     n = t.shape[0]
     with Progress('solving', n, stream=stream) as bar:
-        blocks, oor = solve_rows(model, t, states, lines, setpoints, bar.update)
+        blocks, oor = solve_rows(model, t, states, lines, setpoints, bar.update, unit)
     with Progress('writing', n, stream=stream) as bar:
         write_csv_atomic(output, RESULT, _split(blocks, 2000), bar.update)
     rows = oor.any(axis=1)
-    return {'rows': n, 'out_of_range': int(rows.sum()),
+    return {'rows': n, 'out_of_range': int(rows.sum()), 'unit': unit,
             'first_out_of_range_line': int(lines[np.argmax(rows)]) if rows.any() else None}
 
 

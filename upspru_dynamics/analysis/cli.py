@@ -2,7 +2,8 @@
 Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_dynamics``).
 
 Subcommands (doc/interface.md "Command line"): ``analyze``, ``example``,
-``simulate``, ``size``, ``workspace``, ``trajectory``, ``singularity-map``. This
+``simulate``, ``size``, ``workspace``, ``trajectory``, ``singularity-map``,
+``excite``, ``identify``. Setpoints and logs may be ROS 2 bags (doc/bags.md). This
 module only parses and delegates to ``upspru_dynamics.analysis``. Any error ends the
 run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
@@ -23,11 +24,11 @@ def _model(config):
 
 def _cmd_analyze(args):
     from .analyze import analyze_file
-    summary = analyze_file(_model(args.config), args.setpoints, args.output)
+    summary = analyze_file(_model(args.config), args.setpoints, args.output, topic=args.topic)
     print(f'{args.output}: {summary["rows"]} rows')
     if summary['out_of_range']:
         print(f'{PROG}: warning: {summary["out_of_range"]} row(s) with a joint outside its '
-              f'limits (first at line {summary["first_out_of_range_line"]} of '
+              f'limits (first at {summary["unit"]} {summary["first_out_of_range_line"]} of '
               f'{args.setpoints})', file=sys.stderr)
     return 0
 
@@ -47,7 +48,8 @@ def _cmd_size(args):
     from .motors import load_catalog
     from .sizing import format_report, run_size
     motors = load_catalog(args.motors) if args.motors else None
-    summary = run_size(args.setpoints, args.output, _model(args.config), motors)
+    summary = run_size(args.setpoints, args.output, _model(args.config), motors,
+                       topic=args.topic)
     print(format_report(summary, args.motors))
     print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
     for motion in summary['motions']:
@@ -97,7 +99,8 @@ def _cmd_simulate(args):
     summary = simulate_file(_model(args.config), args.setpoints, args.output,
                             plant_model=_model(args.plant) if args.plant else None,
                             plot=args.plot, kp=args.kp, kd=args.kd,
-                            feedforward=not args.no_feedforward, torque_limit=args.torque_limit)
+                            feedforward=not args.no_feedforward, torque_limit=args.torque_limit,
+                            topic=args.topic, bag=args.bag)
     result = summary['result']
     mode = 'PD alone (no feedforward)' if args.no_feedforward else 'feedforward + PD'
     print(f'{args.output}: {summary["rows"]} rows, {mode}, kp = {args.kp:g} N m/rad, '
@@ -109,8 +112,44 @@ def _cmd_simulate(args):
         ratio = without.rms_error / with_ff.rms_error
         print(f'{args.plot}: RMS without / with feedforward: '
               + ', '.join(f'{r:,.0f}x' if r >= 10 else f'{r:.2f}x' for r in ratio))
+    if summary['bag_counts']:
+        print(f'{args.bag}: ' + ', '.join(f'{topic} ({count} messages)'
+                                          for topic, count in summary['bag_counts'].items()))
     print(f'in {time.perf_counter() - start:.2f} s')
     return 0
+
+
+def _cmd_excite(args):
+    import time
+    from .excite import run_excite
+    start = time.perf_counter()
+    summary = run_excite(args.output, _model(args.config), duration=args.duration,
+                         rate=args.rate, seed=args.seed)
+    print(f'condition number: {summary["condition"]:.6g}')
+    print(f'{args.output}: {summary["rows"]} setpoints over {args.duration:g} s at '
+          f'{args.rate:g} Hz; min inverse condition {summary["min_inverse_condition"]:.4g}, '
+          f'joints {summary["q_min"]:.4f}..{summary["q_max"]:.4f} m; in '
+          f'{time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _cmd_identify(args):
+    import time
+    from .identify import format_report, run_identify
+    start = time.perf_counter()
+    summary = run_identify(args.log, args.output, args.config, topic=args.topic,
+                           joint_names=args.joint_names, validate=args.validate)
+    print(format_report(summary))
+    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output} in '
+          f'{time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _fraction(text):
+    value = float(text)
+    if not (math.isfinite(value) and 0 < value < 1):
+        raise argparse.ArgumentTypeError(f'must be a number in (0, 1), got {text!r}')
+    return value
 
 
 def _non_negative(text):
@@ -152,6 +191,7 @@ def build_parser():
                        'and write the result CSV (full float precision).')
     p.add_argument('setpoints', metavar='SETPOINTS.csv')
     p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    _topic_option(p)
     p.set_defaults(func=_cmd_analyze)
 
     p = sub.add_parser('example', parents=[config], help='the reference example (doc/model.md §8)',
@@ -172,6 +212,7 @@ def build_parser():
     p.add_argument('-o', '--output', required=True, metavar='DIR')
     p.add_argument('--motors', metavar='motors.yaml',
                    help='motor catalog (format: config/motors.example.yaml)')
+    _topic_option(p)
     p.set_defaults(func=_cmd_size)
 
     from . import workspace as grid
@@ -246,8 +287,53 @@ def build_parser():
                    help=f'drive torque limit [N m] (default {TORQUE_LIMIT:g})')
     p.add_argument('--plot', metavar='FIG.png',
                    help='error of each actuator over time, with and without feedforward')
+    p.add_argument('--bag', metavar='OUT',
+                   help='also write the run as a ROS 2 bag (MCAP) directory OUT: '
+                   'actuator/command, joint_states, sim/platform_pose')
+    _topic_option(p)
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser('excite', parents=[config],
+                       help='an excitation motion for identification (setpoint CSV)',
+                       description='A periodic Fourier-series motion of z, roll, pitch and '
+                       'yaw, optimised for the condition number of the stacked regressor, '
+                       'inside the joint limits by the watchdog margin, away from the '
+                       'singularity, at rest at both ends. Prints the condition number.')
+    p.add_argument('-o', '--output', required=True, metavar='MOTION.csv')
+    p.add_argument('--duration', type=_positive, default=30.0, metavar='S',
+                   help='duration [s] (default 30)')
+    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
+                   help='sampling rate [Hz] (default 1000)')
+    p.add_argument('--seed', type=int, default=0, metavar='N',
+                   help="seed of the optimiser's starting point (default 0)")
+    p.set_defaults(func=_cmd_excite)
+
+    p = sub.add_parser('identify', parents=[config],
+                       help="the robot's dynamic parameters from a log of q and tau",
+                       description='Identify the base parameters from a log (CSV with t, '
+                       'q0..q3, tau0..tau3, or a bag of JointState) by filtered '
+                       'differentiation and weighted least squares; writes '
+                       'DIR/robot_identified.yaml, DIR/identification.csv, '
+                       'DIR/residuals.png; prints rank, condition number and the held-out '
+                       'RMS torque error per actuator.')
+    p.add_argument('log', metavar='LOG')
+    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p.add_argument('--topic', metavar='T',
+                   help='JointState topic of a bag log (default joint_states)')
+    p.add_argument('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
+                   metavar=('A', 'B', 'C', 'D'),
+                   help='joint names of actuators 0..3 in a bag (default act0..act3)')
+    p.add_argument('--validate', type=_fraction, default=0.2, metavar='FRACTION',
+                   help='last fraction of the log held out for validation (default 0.2)')
+    p.set_defaults(func=_cmd_identify)
     return parser
+
+
+def _topic_option(p):
+    p.add_argument('--topic', metavar='T',
+                   help='setpoint topic when the input is a bag (rosbag2 directory, .mcap, '
+                   '.db3): a MultiDOFJointTrajectory topic (default setpoint/point, else '
+                   'setpoint/pose + setpoint/twist + setpoint/accel)')
 
 
 def main(argv=None):

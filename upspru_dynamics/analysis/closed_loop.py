@@ -6,29 +6,37 @@ line and column); a row the controller model refuses is a ``CsvError`` at its
 line; a loop that blows up is a ``PlantDiverged`` ("diverged at t = ...").
 In every error case nothing is written (the CSV goes through a temporary
 file). ``--plot`` runs the loop a second time with the other feedforward
-setting, so the figure shows both.
+setting, so the figure shows both; ``--bag`` writes the run as a ROS 2 bag
+too (``bags.write_simulation_bag``). Setpoints may come from a bag.
 """
+
+from pathlib import Path
 
 import numpy as np
 
 from .analyze import infeasible_row_error
-from .csv_io import read_setpoints, write_csv_atomic
+from .bags import check_new_bag, load_setpoints, write_simulation_bag
+from .csv_io import write_csv_atomic
 from .figures import pyplot
 from .progress import Progress
 from ..core.simulation import PlantDiverged, RESULT_COLUMNS, simulate
 
 
 def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=None,
-                  **loop):
+                  topic=None, bag=None, **loop):
     """
-    Read ``setpoints``, run the loop, write ``output`` (and ``plot``); return a summary dict.
+    Read ``setpoints``, run the loop, write ``output`` (and ``plot``, ``bag``); a summary dict.
 
     ``loop``: the keyword arguments of ``simulation.simulate`` (kp, kd,
-    feedforward, torque_limit, ...). Summary: ``result`` (the run's
-    ``SimulationResult``), ``other`` (the run with the other feedforward
-    setting, with ``plot``; else None), ``rows``.
+    feedforward, torque_limit, ...). ``topic``: the setpoint topic when
+    ``setpoints`` is a bag. ``bag``: a new bag directory for the run.
+    Summary: ``result`` (the run's ``SimulationResult``), ``other`` (the run
+    with the other feedforward setting, with ``plot``; else None), ``rows``,
+    ``bag_counts`` (topic -> messages, with ``bag``).
     """
-    t, states, lines = read_setpoints(setpoints)
+    if bag is not None:
+        check_new_bag(bag)
+    t, states, lines, unit = load_setpoints(setpoints, topic)
     n = t.shape[0]
     runs = [loop.get('feedforward', True)]
     if plot:
@@ -46,17 +54,24 @@ def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=
                 what = '' if feedforward == runs[0] else f' (the {kind} run for --plot)'
                 raise PlantDiverged(f'{exc}{what}') from None
             except ValueError as exc:
-                raise infeasible_row_error(setpoints, exc, 0, lines) from None
+                raise infeasible_row_error(setpoints, exc, 0, lines, unit) from None
     result = results[0]
     written = write_csv_atomic(output, RESULT_COLUMNS, [result.matrix()])
-    if plot:
-        with_ff, without = results if runs[0] else results[::-1]
-        try:
+    counts = None
+    try:
+        if plot:
+            with_ff, without = results if runs[0] else results[::-1]
             error_figure(plot, with_ff, without)
-        except BaseException:
-            written.unlink()            # all or nothing
-            raise
-    return {'result': result, 'other': results[1] if plot else None, 'rows': n}
+        if bag is not None:
+            qd_ref = model.solve_batch(states, parts=False).qd
+            counts = write_simulation_bag(bag, result, model, plant_model, qd_ref=qd_ref)
+    except BaseException:
+        written.unlink()                # all or nothing
+        if plot:
+            Path(plot).unlink(missing_ok=True)
+        raise
+    return {'result': result, 'other': results[1] if plot else None, 'rows': n,
+            'bag_counts': counts}
 
 
 def error_figure(path, with_ff, without):

@@ -28,13 +28,18 @@ PER_ACTUATOR = ('q', 'qd', 'qdd', 'qddd', 'tau', 'force', 'power')
 
 
 def result_columns():
-    """Build the result CSV header by the rule of doc/interface.md."""
+    """
+    Build the result CSV header by the rule of doc/interface.md.
+
+    Last the actuators' friction torques ``tau_friction0..3`` [N m] (included in ``tau{i}``).
+    """
     cols = ['t']
     cols += [f'{name}{i}' for i in range(4) for name in PER_ACTUATOR]
     for kind in ('tau', 'power'):
         cols += [f'{kind}_{body}_{cause}_{i}' for body in BODIES for cause in CAUSES
                  for i in range(4)]
-    return cols + ['det_jacobian', 'inverse_condition']
+    cols += ['det_jacobian', 'inverse_condition']
+    return cols + [f'tau_friction{i}' for i in range(4)]
 
 
 RESULT = tuple(result_columns())

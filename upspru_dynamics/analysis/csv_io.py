@@ -30,15 +30,20 @@ from ..core.state import PlatformState, WIDTH
 
 
 class CsvError(ValueError):
-    """A problem in a CSV file, located by line and column."""
+    """
+    A problem in a CSV file, located by line and column.
 
-    def __init__(self, path, line, column, problem):
+    ``unit`` names what ``line`` counts: ``'line'`` in a CSV file; for a bag
+    (``bags``) ``"topic 'T', message"``, the message's number in its topic.
+    """
+
+    def __init__(self, path, line, column, problem, unit='line'):
         if not column:
-            where = f'line {line}'
+            where = f'{unit} {line}'
         elif ',' in column:
-            where = f'line {line}, columns {column}'
+            where = f'{unit} {line}, columns {column}'
         else:
-            where = f'line {line}, column {column!r}'
+            where = f'{unit} {line}, column {column!r}'
         super().__init__(f'{path}: {where}: {problem}')
         self.path, self.line, self.column, self.problem = str(path), line, column, problem
 

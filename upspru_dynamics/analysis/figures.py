@@ -1,8 +1,11 @@
 """
 The paper's figures 4-8 for a solved motion, as PNG (matplotlib, Agg backend, imported lazily).
 
-Each figure is 2 x 2 panels over time t [s], one line per actuator 0..3
-with a legend; ``FIGSIZE`` [in] at ``DPI`` gives ``PIXELS`` (width, height).
+Each figure is a grid over time t [s]: one column per quantity (e.g. the
+total torque and its parts by cause), one row per actuator 0..3, every
+axis with its own scale (the central actuator's torque is about 100 times
+the outer ones': on a shared axis those would lie flat on zero).
+``FIGSIZE`` [in] at ``DPI`` gives ``PIXELS`` (width, height).
 """
 
 from pathlib import Path
@@ -12,6 +15,7 @@ from ..core.dynamics import BODIES, CAUSES
 FIGSIZE = (10.0, 8.0)
 DPI = 100
 PIXELS = (1000, 800)
+_COLOURS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:red')
 _BODY_LABEL = {'platform': 'platform', 'platform_strut': 'platform strut',
                'base_strut': 'base strut', 'rotor': 'rotor'}
 
@@ -25,21 +29,30 @@ def pyplot():
 
 
 def plot_panels(path, t, panels, title):
-    """Write a 2 x 2 figure: ``panels`` = [(panel title, y label with unit, (N, 4) array)]."""
+    """
+    Write a figure: ``panels`` = [(column title, y label with unit, (N, 4) array)].
+
+    One column per panel, one row per actuator (its own y axis), x shared.
+    """
     plt = pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=FIGSIZE, dpi=DPI, sharex=True)
+    columns = len(panels)
+    fig, axes = plt.subplots(4, columns, figsize=FIGSIZE, dpi=DPI, sharex=True, squeeze=False)
     try:
-        for ax, (name, ylabel, values) in zip(axes.flat, panels):
+        for c, (name, ylabel, values) in enumerate(panels):
+            axes[0, c].set_title(f'{name}\n{ylabel}', fontsize=9)
             for i in range(values.shape[1]):
-                ax.plot(t, values[:, i], label=f'actuator {i}', linewidth=1.2)
-            ax.set_title(name, fontsize=10)
-            ax.set_ylabel(ylabel)
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, loc='best')
+                ax = axes[i, c]
+                ax.plot(t, values[:, i], color=_COLOURS[i % 4], linewidth=1.1)
+                ax.grid(True, alpha=0.3)
+                ax.tick_params(labelsize=7)
+                ax.yaxis.get_offset_text().set_fontsize(7)
+        for i in range(4):
+            axes[i, 0].set_ylabel(f'actuator {i}', fontsize=9)
         for ax in axes[-1]:
-            ax.set_xlabel('t [s]')
+            ax.set_xlabel('t [s]', fontsize=8)
         fig.suptitle(title)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.08, right=0.99, bottom=0.07, top=0.88, wspace=0.42,
+                            hspace=0.22)
         fig.savefig(path, dpi=DPI)
     finally:
         plt.close(fig)

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from .analyze import solve_blocks
-from .csv_io import CsvError, read_setpoints
+from .bags import is_bag, load_setpoints
+from .csv_io import CsvError
 from .figures import pyplot
 from .outdir import staged_directory
 from .progress import Progress
@@ -110,25 +111,25 @@ def combine(needs):
     return Needs(**values)
 
 
-def read_motion(model, path, stream=None):
-    """Read and solve one setpoint file (``CsvError`` at the file's line if bad)."""
-    t, states, lines = read_setpoints(path)
+def read_motion(model, path, stream=None, topic=None):
+    """Read and solve one setpoint file or bag (``CsvError`` at the file's line if bad)."""
+    t, states, lines, unit = load_setpoints(path, topic)
     if t.shape[0] < 2:
         raise CsvError(path, int(lines[0]), None, 'a motion needs at least 2 rows (a duration) '
-                       'for the RMS torque and the work')
+                       'for the RMS torque and the work', unit=unit)
     n = t.shape[0]
     tau, speed, qdd = (np.empty((n, 4)) for _ in range(3))
     oor, icond = np.zeros(n, dtype=bool), np.empty(n)
     with Progress(f'solving {Path(path).name}', n, stream=stream) as bar:
         for start, stop, sol in solve_blocks(model, states, lines, path, parts=False,
-                                             progress=bar.update):
+                                             progress=bar.update, unit=unit):
             tau[start:stop] = sol.tau
             speed[start:stop] = sol.motor_speed
             qdd[start:stop] = sol.qdd
             oor[start:stop] = ~sol.within_limits
             icond[start:stop] = sol.inverse_condition
     threshold = WatchdogConfig().error_threshold
-    warnings = [f'{int(rows.sum())} row(s) {what} (first at line {lines[np.argmax(rows)]} of '
+    warnings = [f'{int(rows.sum())} row(s) {what} (first at {unit} {lines[np.argmax(rows)]} of '
                 f'{path})' for rows, what in (
                     (oor, 'with a joint outside its limits'),
                     (icond < threshold, "with inverse condition below the watchdog's error "
@@ -275,16 +276,18 @@ def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
     return Path(path)
 
 
-def run_size(setpoints, directory, model, motors=None, stream=None):
+def run_size(setpoints, directory, model, motors=None, stream=None, topic=None):
     """
     Size the motors over the setpoint files; write DIR/sizing.csv, motors.csv, torque_speed.png.
 
     ``motors``: a list of ``motors.Motor`` (None: no motors.csv, paths only
-    in the figure). All files appear in DIR together or none (a bad file:
+    in the figure). ``setpoints``: CSV files or bags (``topic``: a bag's
+    setpoint topic). All files appear in DIR together or none (a bad file:
     ``CsvError`` naming it and its line). Returns a summary dict: ``needs``,
     ``motions``, ``motors``, ``margins``, ``recommendation``, ``paths``.
     """
-    motions = [read_motion(model, path, stream) for path in setpoints]
+    motions = [read_motion(model, path, stream, topic if is_bag(path) else None)
+               for path in setpoints]
     needs = combine([motion_needs(m) for m in motions])
     margins, choice = [], []
     if motors:

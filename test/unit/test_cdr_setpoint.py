@@ -1,0 +1,339 @@
+"""
+The serialized setpoint readers and the command writer (msg_adapters.cdr_setpoint), no DDS.
+
+rclpy's own serializer and deserializer are the oracle both ways: values
+compared bit for bit (NaN payloads, signalling NaNs, infinities, -0.0,
+denormals), frame_ids of every length mod 8 (empty and non-ASCII), every
+truncation of a valid message, and random corruptions, which the readers must
+refuse with ``CdrError`` exactly when rclpy refuses them (and otherwise read
+the same thing).
+"""
+
+from array import array
+import struct
+
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
+from msg_adapters import cdr_setpoint as codec
+from msg_adapters import fill_joint_state, new_joint_state, setpoint_into, stamp_ns, wrench_into
+from msg_adapters.cdr import CdrError
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
+from upspru_dynamics.core.state import Column, WIDTH
+
+RNG = np.random.default_rng(23)
+#: Bit patterns no float arithmetic should touch.
+HOSTILE_BITS = [
+    0x7ff0000000000001,         # signalling NaN, payload 1
+    0x7ff4000000000000,         # signalling NaN
+    0x7ff8000000000000,         # quiet NaN
+    0x7ff8dead0000beef,         # quiet NaN with a payload
+    0xfff8000000000001,         # negative NaN with a payload
+    0x7ff0000000000000,         # +inf
+    0xfff0000000000000,         # -inf
+    0x8000000000000000,         # -0.0
+    0x0000000000000001,         # smallest denormal
+    0x800fffffffffffff,         # largest negative denormal
+    0x0010000000000000,         # smallest normal
+    0x7fefffffffffffff,         # largest finite
+]
+HOSTILE = [struct.unpack('<d', struct.pack('<Q', b))[0] for b in HOSTILE_BITS]
+FRAMES = ['', 'b', 'ba', 'bas', 'base', 'base_', 'base_l', 'base_li', 'base_link',
+          'é', 'bâse', '基座', 'frame/with/slashes/and_a_long_tail_of_text_0123456789']
+STAMPS = [(0, 0), (17, 999_999_999), (-1, 5), (-2 ** 31, 0), (2 ** 31 - 1, 2 ** 32 - 1),
+          (-3, 4_000_000_000)]
+# (message type, payload attribute, its two/three sub-messages and their fields, reader)
+KINDS = {
+    'pose': (PoseStamped, 'pose', (('position', 'xyz'), ('orientation', 'xyzw')),
+             codec.read_pose_stamped),
+    'twist': (TwistStamped, 'twist', (('linear', 'xyz'), ('angular', 'xyz')),
+              codec.read_twist_stamped),
+    'accel': (AccelStamped, 'accel', (('linear', 'xyz'), ('angular', 'xyz')),
+              codec.read_accel_stamped),
+    'wrench': (WrenchStamped, 'wrench', (('force', 'xyz'), ('torque', 'xyz')),
+               codec.read_wrench_stamped),
+}
+
+
+def bits(values):
+    """Return the uint64 bit patterns of floats (NaNs compared by payload)."""
+    return np.asarray(values, dtype=np.float64).view(np.uint64).tolist()
+
+
+def random_values(n):
+    """Return n floats: normal values mixed with hostile ones."""
+    out = RNG.normal(scale=10.0, size=n).tolist()
+    for k in RNG.choice(n, size=int(RNG.integers(0, n + 1)), replace=False):
+        out[k] = HOSTILE[int(RNG.integers(len(HOSTILE)))]
+    return out
+
+
+def make(kind, values, frame='base', stamp=(17, 999_999_999)):
+    """Make a message of ``kind`` holding ``values`` in column order."""
+    msg_type, attr, parts, _ = KINDS[kind]
+    msg = msg_type()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    payload = getattr(msg, attr)
+    values = list(values)
+    for name, axes in parts:
+        sub = getattr(payload, name)
+        for axis in axes:
+            setattr(sub, axis, values.pop(0))
+    return msg
+
+
+def message_values(kind, msg):
+    """Return the payload of a message in column order (as read by attribute)."""
+    _, attr, parts, _ = KINDS[kind]
+    payload = getattr(msg, attr)
+    return [getattr(getattr(payload, name), axis) for name, axes in parts for axis in axes]
+
+
+def width(kind):
+    return 7 if kind == 'pose' else 6
+
+
+def rclpy_read(kind, data):
+    """(stamp_ns, stamp, frame_id, values bits) by rclpy, or None if rclpy refuses."""
+    try:
+        msg = deserialize_message(data, KINDS[kind][0])
+    except Exception:               # rclpy raises RMWError (a fast-CDR exception)
+        return None
+    s = msg.header.stamp
+    return stamp_ns(s), (s.sec, s.nanosec), msg.header.frame_id, bits(message_values(kind, msg))
+
+
+def ours(kind, data):
+    """Return the same by our reader, or None if it raises CdrError (nothing else)."""
+    try:
+        ns, stamp, frame, values = KINDS[kind][3](data)
+    except CdrError as exc:
+        assert str(exc)
+        return None
+    assert isinstance(values, tuple) and len(values) == width(kind)
+    return ns, stamp, frame, bits(values)
+
+
+# ------------------------------------------------------------------- reading
+@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('frame', FRAMES)
+def test_read_matches_rclpy(kind, frame):
+    for stamp in STAMPS:
+        values = random_values(width(kind))
+        msg = make(kind, values, frame, stamp)
+        data = serialize_message(msg)
+        got = ours(kind, data)
+        assert got == rclpy_read(kind, data)
+        assert got == (stamp_ns(msg.header.stamp), stamp, frame, bits(values))
+        # bytes-like buffers, and the payload padding DDS may leave after the message
+        for buffer in (bytearray(data), memoryview(data), data + b'\x00\x00\x00',
+                       data + bytes(RNG.integers(256, size=9, dtype=np.uint8))):
+            assert ours(kind, buffer) == got
+
+
+def test_hostile_values_each_field():
+    for kind in KINDS:
+        for k in range(width(kind)):
+            for value in HOSTILE:
+                values = [1.0] * width(kind)
+                values[k] = value
+                data = serialize_message(make(kind, values))
+                assert ours(kind, data)[3] == bits(values) == rclpy_read(kind, data)[3]
+
+
+@pytest.mark.parametrize('twist_none, accel_none', [(False, False), (True, False),
+                                                    (False, True), (True, True)])
+def test_setpoint_values_into_matches_setpoint_into(twist_none, accel_none):
+    for _ in range(200):
+        frame = FRAMES[int(RNG.integers(len(FRAMES)))]
+        msgs = [make(kind, random_values(width(kind)), frame)
+                for kind in ('pose', 'twist', 'accel')]
+        raw = [serialize_message(m) for m in msgs]
+        if twist_none:
+            msgs[1] = raw[1] = None
+        if accel_none:
+            msgs[2] = raw[2] = None
+        garbage = RNG.normal(size=WIDTH)
+        expected, got = garbage.copy(), garbage.copy()
+        setpoint_into(*(None if m is None else deserialize_message(serialize_message(m),
+                                                                   type(m)) for m in msgs),
+                      expected)
+        readers = (codec.read_pose_stamped, codec.read_twist_stamped, codec.read_accel_stamped)
+        values = [None if r is None else read(r)[3] for read, r in zip(readers, raw)]
+        codec.setpoint_values_into(*values, got)
+        assert bits(got) == bits(expected)
+
+
+def test_read_wrench_into_matches_wrench_into():
+    for frame in FRAMES:
+        msg = make('wrench', random_values(6), frame, (5, 6))
+        data = serialize_message(msg)
+        garbage = RNG.normal(size=WIDTH)
+        expected, got = garbage.copy(), garbage.copy()
+        wrench_into(deserialize_message(data, WrenchStamped), expected)
+        assert codec.read_wrench_into(data, got) == (5_000_000_006, (5, 6), frame)
+        assert bits(got) == bits(expected)
+        untouched = garbage.copy()
+        with pytest.raises(CdrError):
+            codec.read_wrench_into(data[:-1], untouched)
+        assert bits(untouched) == bits(garbage)
+        assert bits(got[Column.WRENCH]) == bits(message_values('wrench', msg))
+
+
+@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('frame', ['', 'b', 'base', 'base_li', '基座'])
+def test_every_truncation_refused(kind, frame):
+    data = serialize_message(make(kind, random_values(width(kind)), frame))
+    for cut in range(len(data)):
+        with pytest.raises(CdrError, match=KINDS[kind][0].__name__) as info:
+            KINDS[kind][3](data[:cut])
+        assert any(word in str(info.value) for word in ('truncated', 'too short',
+                                                        'runs past the end')), info.value
+        assert rclpy_read(kind, data[:cut]) is None         # rclpy refuses them too
+
+
+def test_refusals_name_the_problem():
+    data = serialize_message(make('pose', [0.0] * 7, 'bas'))
+    with pytest.raises(ValueError, match=r'PoseStamped: 0 bytes, too short'):
+        codec.read_pose_stamped(b'')
+    with pytest.raises(CdrError, match='not little-endian CDR .encapsulation 00000000'):
+        codec.read_pose_stamped(b'\x00\x00\x00\x00' + data[4:])
+    for enc in (b'\x00\x03', b'\x00\x07', b'\x01\x01', b'\xff\xff'):
+        with pytest.raises(CdrError, match='not little-endian CDR'):
+            codec.read_twist_stamped(enc + data[2:])
+    huge = data[:12] + struct.pack('<I', 2 ** 32 - 1) + data[16:]
+    with pytest.raises(CdrError, match='frame_id of 4294967295 bytes runs past the end of '
+                                       'the 76-byte message'):
+        codec.read_accel_stamped(huge)
+    with pytest.raises(CdrError, match=r'message truncated \(75 bytes, 76 needed\)'):
+        codec.read_pose_stamped(data[:-1])
+    # the options bytes are not read: rclpy ignores them too (DDS puts padding counts there)
+    assert ours('pose', data[:2] + b'\x00\x03' + data[4:]) == ours('pose', data)
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_strange_frame_ids_as_rclpy(kind):
+    """frame_id bytes rclpy's serializer never writes: read as rclpy reads them."""
+    data = serialize_message(make(kind, random_values(width(kind)), 'abc'))
+    tail = data[20:]                        # the payload, at 20 for a string of 4 bytes
+    cases = {'length 0': struct.pack('<I', 0) + b'\x00' * 4,
+             'no NUL': struct.pack('<I', 4) + b'abcd',
+             'NUL inside': struct.pack('<I', 4) + b'a\x00c\x00',
+             'NUL first': struct.pack('<I', 4) + b'\x00bc\x00',
+             'bad UTF-8': struct.pack('<I', 4) + b'\xff\xfe\x80\x00',
+             'cut UTF-8': struct.pack('<I', 4) + b'a\xe5\x9f\x00',
+             'surrogate': struct.pack('<I', 4) + b'\xed\xa0\x80\x00'}
+    for name, middle in cases.items():
+        buf = data[:12] + middle + tail
+        got = ours(kind, buf)
+        assert got is not None and got == rclpy_read(kind, buf), name
+    assert ours(kind, data[:12] + cases['NUL inside'] + tail)[2] == 'a'
+    assert ours(kind, data[:12] + cases['bad UTF-8'] + tail)[2] == '\ufffd' * 3
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_corruptions_refused_exactly_when_rclpy_refuses(kind):
+    valid = [serialize_message(make(kind, random_values(width(kind)), frame))
+             for frame in ('', 'bas', 'base_link', '基座')]
+    for trial in range(1500):
+        data = bytearray(valid[trial % len(valid)])
+        for i in RNG.integers(0, 24 if trial % 2 else len(data), size=int(RNG.integers(1, 4))):
+            data[i] = int(RNG.integers(256))
+        if trial % 5 == 0:                  # a small length (the realistic corruption)
+            data[12:16] = struct.pack('<I', int(RNG.integers(0, 40)))
+        if trial % 7 == 0:
+            del data[int(RNG.integers(len(data))):]
+        data = bytes(data)
+        got = ours(kind, data)
+        if data[:2] != b'\x00\x01':
+            assert got is None              # refused; rclpy reads some other ids as CDR_LE
+        else:
+            assert got == rclpy_read(kind, data), data.hex()
+    for n in range(0, 120):                 # random bytes behind a valid encapsulation
+        data = b'\x00\x01\x00\x00' + bytes(RNG.integers(256, size=n, dtype=np.uint8))
+        assert ours(kind, data) == rclpy_read(kind, data)
+
+
+# ------------------------------------------------------------------- writing
+def joint_state_fields(names, frame):
+    """(start, stop) of every byte of a serialized JointState that is not padding."""
+    fields, off = [(0, 4)], 4
+
+    def prim(size, count=1):
+        nonlocal off
+        off += (-(off - 4)) % size
+        fields.append((off, off + size * count))
+        off += size * count
+
+    def string(text):
+        nonlocal off
+        prim(4)
+        n = len(text.encode()) + 1
+        fields.append((off, off + n))
+        off += n
+
+    prim(4)
+    prim(4)
+    string(frame)
+    prim(4)
+    for name in names:
+        string(name)
+    for _ in range(3):
+        prim(4)
+        prim(8, 4)
+    return fields, off
+
+
+NAME_SETS = [['act0', 'act1', 'act2', 'act3'], ['a', 'bb', 'ccc', 'dddd'], ['', '', '', ''],
+             ['joint_number_0', 'é', '基座', 'x' * 7], ['q0', 'q1', 'q2', 'q3', 'q4'], []]
+
+
+@pytest.mark.parametrize('names', NAME_SETS)
+@pytest.mark.parametrize('frame', ['', 'b', 'ba', 'bas', 'base', 'base_li', 'bâse'])
+def test_writer_matches_serialize_message(names, frame):
+    writer = codec.JointStateWriter(names, frame)
+    msg = new_joint_state(names)
+    msg.header.frame_id = frame
+    fields, size = joint_state_fields(names, frame)
+    for k in range(40):
+        sec, nanosec = STAMPS[k % len(STAMPS)]
+        stamp = msg.header.stamp.__class__(sec=sec, nanosec=nanosec)
+        if k % 4 == 3:                      # scalars, lists and arrays, as fill_joint_state
+            args = (float(random_values(1)[0]), random_values(4), 0)
+        else:
+            args = tuple(np.array(random_values(4)) for _ in range(3))
+        fill_joint_state(msg, stamp, *args)
+        theirs = serialize_message(msg)
+        got = writer.write((sec, nanosec) if k % 2 else stamp, *args)
+        assert isinstance(got, bytes) and len(got) == len(theirs) == size == writer.size
+        covered = np.zeros(size, dtype=bool)
+        for lo, hi in fields:
+            covered[lo:hi] = True
+            assert got[lo:hi] == theirs[lo:hi], (lo, hi)
+        assert not np.frombuffer(got, np.uint8)[~covered].any()    # our padding is zero
+        back = deserialize_message(got, JointState)
+        assert (back.header.stamp.sec, back.header.stamp.nanosec) == (sec, nanosec)
+        assert back.header.frame_id == frame and list(back.name) == names
+        for field in ('position', 'velocity', 'effort'):
+            assert bytes(array('d', getattr(back, field))) == bytes(getattr(msg, field))
+
+
+def test_writer_names_with_nul_as_rclpy():
+    names = ['a\x00b', 'c', 'd', 'e']
+    msg = new_joint_state(names)
+    fill_joint_state(msg, msg.header.stamp, 1.0, 2.0, 3.0)
+    got = codec.JointStateWriter(names).write((0, 0), 1.0, 2.0, 3.0)
+    assert list(deserialize_message(got, JointState).name) == ['a', 'c', 'd', 'e']
+    assert len(got) == len(serialize_message(msg))
+
+
+def test_writer_refuses_what_does_not_fit():
+    writer = codec.JointStateWriter(['a', 'b', 'c', 'd'])
+    four = np.zeros(4)
+    for stamp, values in (((2 ** 31, 0), (four, four, four)), ((0, -1), (four, four, four)),
+                          ((0, 0), (np.zeros(3), four, four)),
+                          ((0, 0), (four, [1.0] * 5, four)), ((0, 0), (four, four, ['x'] * 4))):
+        with pytest.raises(ValueError, match='JointState command'):
+            writer.write(stamp, *values)
