@@ -38,7 +38,7 @@ bench: setup
 	$(PY) -m bench.bench_core
 
 bench-node: setup
-	$(PY) -m bench.bench_node
+	$(PY) -m bench.bench_node $(ARGS)
 
 # The closed loop at 1 kHz for 30 s: commands lost, real-time factor, plant step time, CPU.
 bench-loop: setup
