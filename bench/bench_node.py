@@ -19,22 +19,44 @@ alternated (CPU per setpoint, p50; aim <= 0.6 x the CPU); a 10,000-point
 arrives (median and max over the repeats; aim <= 100 ms); ``joint_states`` at
 ``--rate`` beside setpoints at ``--rate`` (commands and measured poses
 received / sent: nothing may be lost).
+
+``--rounds R`` runs relay and node R times per depth, in ABBA order, and
+prints medians (CPU per set and p50 per target, and the median of each
+round's node / relay ratio). ``--max-latency S`` is the node's
+``max_latency``. ``--hogs N`` starts N busy-loop processes for the measured
+``--duration`` and keeps driving ``--recovery`` s after they stop; each run
+then says how many commands arrived more than S after their stamp, how the
+sets sent split into served / counted late / counted lost (pose gaps) /
+dropped (partial sets) by the node's status, and the time from the hogs'
+stop to the last set not served (0: none after the stop).
+
+``profile`` mode (``python -m bench.bench_node profile --duration 10 --rounds 4
+--baseline REV``): dynamics_node in a process of its own, its setpoint
+subscriptions served by a copy of the lean loop that times every take and
+callback, the callees wrapped with timers, driven at ``--rate`` from another
+process; prints per stage of one three-topic set the median wall time per
+call times the calls per set, alternating this checkout with ``setpoint_into``
+and ``Server.serve`` as of git revision REV (ABBA, one process a run).
 """
 
 import argparse
 import os
 from pathlib import Path
+import statistics
+import subprocess
 import sys
+import threading
 import time
 
 from devkit import harness
 import numpy as np
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.testing import reliable, spin_in_thread
 
 REPO = Path(__file__).resolve().parents[1]
 
-NS_PER_S = 1_000_000_000
 DOMAIN = 'bench_node'
 
 
@@ -127,16 +149,19 @@ class Driver:
         self.sub = self.node.create_subscription(JointState, 'actuator/command',
                                                  self._on_command, received)
         self.received = []
+        self.published = {}         # stamp -> the command's DDS source timestamp [ns]
         self.recording = False
         self.executor = make_executor('single', self.context)
         self.executor.add_node(self.node)
         self.thread = spin_in_thread(self.executor, self.context)
 
-    def _on_command(self, msg):
+    def _on_command(self, msg, info):
         now = time.time_ns()
         if self.recording:
             stamp = msg.header.stamp
-            self.received.append((stamp.sec * NS_PER_S + stamp.nanosec, now))
+            key = stamp.sec * NS_PER_S + stamp.nanosec
+            self.received.append((key, now))
+            self.published[key] = info['source_timestamp']
 
     def matched(self, timeout=20.0):
         end = time.monotonic() + timeout
@@ -281,7 +306,7 @@ def integration_suite(args, prefix, rows):
     from devkit.integration_topics import trajectory_msg
     model = RobotModel.default()
     full = np.zeros((len(rows), 31))
-    full[:, :19] = rows
+    full[:, :Column.ACCEL.stop] = rows
     q = model.solve_batch(PlatformState.from_array(full), parts=False).q.tolist()
     ns = '/bench_integration'
     env = harness.ros_env(DOMAIN, prefix)
@@ -331,6 +356,10 @@ def integration_suite(args, prefix, rows):
         (c3, p3), (c1, p1) = summary['three topics'], summary['setpoint/point']
         print(f'  setpoint/point: {c1 / c3:.2f} x the CPU ({"<=" if c1 / c3 <= 0.6 else ">"} '
               f'0.6), p50 {p1 / p3:.2f} x ({"<" if p1 < p3 else ">="} 1)', flush=True)
+        per_round = [(p[2] / p[0]) / (t[2] / t[0]) for t, p in
+                     zip(phases['three topics'], phases['setpoint/point'])]
+        print(f'  setpoint/point / three topics, CPU per set, median of the {rounds} rounds: '
+              f'{statistics.median(per_round):.2f} x', flush=True)
 
         # A 10,000-point trajectory, serialized once, published raw; repeated.
         times = np.linspace(0.0, 10.0, args.trajectory_points)
@@ -388,6 +417,39 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def start_hogs(count):
+    """Start ``count`` busy-loop processes (CPU hogs); ``stop_hogs`` ends them."""
+    return [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(count)]
+
+
+def stop_hogs(hogs):
+    """Kill the hog processes started by ``start_hogs`` (by their pid) and reap them."""
+    for hog in hogs:
+        if hog.poll() is None:
+            hog.kill()
+    for hog in hogs:
+        hog.wait()
+
+
+def watch_status(driver):
+    """Key values of the watchdog status the driver hears last (a dict, updated in place)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    status = {}
+
+    def on_status(msg):
+        for s in msg.status:
+            if s.name.endswith('singularity watchdog'):
+                status.clear()
+                status.update(harness.key_values(s))
+    driver.node.create_subscription(DiagnosticArray, '/diagnostics', on_status, 10)
+    return status
+
+
+def _counts(status):
+    return {k: int(status.get(k, 0)) for k in ('setpoints_late', 'setpoints_lost',
+                                               'setpoints_dropped', 'commands_published')}
+
+
 def measure(target, depth, args, prefix, rows):
     """One run: start the target, drive it, return a result dict."""
     ns = f'/bench_{target}_{depth}'
@@ -396,30 +458,58 @@ def measure(target, depth, args, prefix, rows):
     if target == 'node':
         params = Path(args.workdir) / f'node_{depth}.yaml'
         params.write_text('/**:\n  ros__parameters:\n    qos:\n'
-                          f'      depth: {depth}\n')
+                          f'      depth: {depth}\n'
+                          + (f'    max_latency: {float(args.max_latency)!r}\n'
+                             if args.max_latency else ''))
         argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '--params-file',
                 params, '-r', f'__ns:={ns}']
     else:
         argv = [sys.executable, '-m', 'bench.bench_node', 'relay', '--depth', str(depth),
                 '--executor', args.executor, '--ros-args', '-r', f'__ns:={ns}']
     proc = harness.NodeProcess(argv, env=env)
-    driver = Driver(ns, depth, rows)
+    # Under hogs the driver starves too: it receives deep, so that a loss is the target's.
+    driver = Driver(ns, depth, rows, receive_depth=1000 if args.hogs else None)
+    status = watch_status(driver)
+    hogs, stopped = [], []
     try:
         if not driver.matched():
             raise RuntimeError(f'{target} not matched:\n{proc.output()}')
         driver.publish(args.rate, args.warmup, record=False)
         time.sleep(0.3)
+        before = _counts(status)
         cpu0 = cpu_seconds(proc.proc.pid)
-        sent = driver.publish(args.rate, args.duration, record=True)
+        recovery = args.recovery if args.hogs else 0.0
+        if args.hogs:
+            hogs = start_hogs(args.hogs)
+            timer = threading.Timer(args.duration, lambda: (stop_hogs(hogs),
+                                                            stopped.append(time.time_ns())))
+            timer.start()
+        sent = driver.publish(args.rate, args.duration + recovery, record=True)
         time.sleep(1.0)
         cpu1 = cpu_seconds(proc.proc.pid)
         driver.recording = False
+        after = _counts(status)
     finally:
+        if hogs:
+            timer.cancel()
+            stop_hogs(hogs)
         driver.close()
         code = proc.stop()
     sent_set = set(sent)
     lat = np.array([(r - s) * 1e-6 for s, r in driver.received if s in sent_set])
+    counts = {k: after[k] - before[k] for k in after}
+    served = {s for s, _ in driver.received}
+    unserved_after = [s for s in sent if s not in served and stopped and s >= stopped[0]]
+    bound_ms = args.max_latency * 1e3
     return {'target': target, 'depth': depth, 'sent': len(sent), 'received': lat.size,
+            'late': counts['setpoints_late'], 'lost': counts['setpoints_lost'],
+            'dropped': counts['setpoints_dropped'],
+            'published': counts['commands_published'],
+            'over_bound': int((lat > bound_ms).sum()) if args.max_latency else 0,
+            'node_ms': np.array([(driver.published[s] - s) * 1e-6 for s, _ in driver.received
+                                 if s in sent_set]),
+            'recovery_ms': ((max(unserved_after) - stopped[0]) * 1e-6 if unserved_after
+                            else 0.0) if stopped else float('nan'),
             'loss': 1.0 - lat.size / max(len(sent), 1),
             'p50': np.percentile(lat, 50) if lat.size else float('nan'),
             'p99': np.percentile(lat, 99) if lat.size else float('nan'),
@@ -427,9 +517,235 @@ def measure(target, depth, args, prefix, rows):
             'cpu_us': (cpu1 - cpu0) / max(len(sent), 1) * 1e6, 'exit': code}
 
 
+# ------------------------------------------------------------------------- profile
+#: The per-set path of dynamics_node, as the profile mode times it (wall time per call).
+PROFILE_STAGES = (
+    ('take pose', 'rclpy take: DDS sample -> PoseStamped'),
+    ('take twist', 'rclpy take: TwistStamped'),
+    ('take accel', 'rclpy take: AccelStamped'),
+    ('take empty', 'takes that found nothing (the round robin over 7 subscriptions)'),
+    ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set'),
+    ('sync.add', 'ExactSync.add, 3 per set'),
+    ('setpoint_into', 'msg_adapters.setpoint_into: messages -> state row'),
+    ('serve', 'Server.serve: frames, screen, solve, judge, Outcome'),
+    ('  solve', 'RobotModel.solve(parts=False) (inside serve)'),
+    ('  screen', 'Watchdog.screen (inside serve)'),
+    ('  judge', 'Watchdog.judge (inside serve)'),
+    ('fill_joint_state', 'msg_adapters.fill_joint_state'),
+    ('publish command', 'rclpy publish: JointState -> DDS'),
+    ('command history', 'measured.CommandHistory.add'),
+    ('status', '_publish_diagnostics (10 Hz, and on each level change)'),
+    ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
+)
+
+
+def _baseline_functions(rev):
+    """setpoint_into and Server.serve as of git revision ``rev`` (read with git show)."""
+    import importlib.util
+    import tempfile
+    tmp = Path(tempfile.mkdtemp())
+    mods = []
+    for name, path in (('msg_adapters.setpoint_baseline', 'msg_adapters/setpoint.py'),
+                       ('upspru_dynamics.logic.serving_baseline',
+                        'upspru_dynamics/logic/serving.py')):
+        source = subprocess.run(['git', '-C', str(REPO), 'show', f'{rev}:{path}'],
+                                capture_output=True, text=True, check=True).stdout
+        file = tmp / Path(path).name
+        file.write_text(source)
+        spec = importlib.util.spec_from_file_location(name, file)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        mods.append(mod)
+    return mods[0].setpoint_into, mods[1].Server.serve
+
+
+def profile_node(args):
+    """
+    One profile run: dynamics_node in this process, its per-set path timed by stage.
+
+    The setpoint subscriptions are served by a copy of the lean loop that
+    times each take and callback; the callees are wrapped with timers (about
+    0.2 us each). Prints one JSON line: per stage the calls and the median
+    wall time per call [ns]; the sets; the process CPU time per set.
+    """
+    import json
+    import types
+    os.environ.update(harness.ros_env(DOMAIN))
+    import msg_adapters
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from upspru_dynamics.nodes import dynamics_node
+    clock = time.perf_counter_ns
+    times = {}
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            t0 = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                times.setdefault(name, []).append(clock() - t0)
+        return wrapper
+
+    rclpy.init(args=['--ros-args', '-r', '__ns:=/bench_profile', '-p',
+                     f'qos.depth:={args.depths[-1]}'])
+    node = dynamics_node.DynamicsNode(lean=True)
+    server, watchdog = node._server, node._watchdog
+    if args.baseline:
+        into, serve = _baseline_functions(args.baseline)
+        msg_adapters.setpoint_into = into
+        server.serve = types.MethodType(serve, server)
+    node._sync.add = timed('sync.add', node._sync.add)
+    msg_adapters.setpoint_into = timed('setpoint_into', msg_adapters.setpoint_into)
+    msg_adapters.fill_joint_state = timed('fill_joint_state', msg_adapters.fill_joint_state)
+    server.serve = timed('serve', server.serve)
+    server.model.solve = timed('  solve', server.model.solve)
+    watchdog.screen = timed('  screen', watchdog.screen)
+    watchdog.judge = timed('  judge', watchdog.judge)
+    node._command_pub.publish = timed('publish command', node._command_pub.publish)
+    node._measured.history.add = timed('command history', node._measured.history.add)
+    node._publish_diagnostics = timed('status', node._publish_diagnostics)
+    entries = [(s.handle, s.raw, s.msg_type, s.callback,
+                None if info is None else timed('sequence gaps', info),
+                'take ' + s.topic_name.rsplit('/', 1)[1])
+               for s, info in zip(node.realtime_subscriptions, node.realtime_info)]
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    with node.context.handle:
+        wait_set = _rclpy.WaitSet(len(entries), 0, 0, 0, 0, 0, node.context.handle)
+    print('ready', flush=True)
+    end = cpu0 = None
+    housekeeping = 0.0
+    while end is None or time.monotonic() < end:
+        now = time.monotonic()
+        if now >= housekeeping:
+            t0 = clock()
+            executor.spin_once(timeout_sec=0.0)
+            times.setdefault('housekeeping', []).append(clock() - t0)
+            housekeeping = now + 0.05
+        wait_set.clear_entities()
+        for entry in entries:
+            wait_set.add_subscription(entry[0])
+        wait_set.wait(max(int((housekeeping - time.monotonic()) * 1e9), 0))
+        taking = bool(wait_set.get_ready_entities('subscription'))
+        while taking:
+            taking = False
+            for handle, raw, msg_type, callback, on_info, name in entries:
+                t0 = clock()
+                taken = handle.take_message(msg_type, raw)
+                dt = clock() - t0
+                if taken is None:
+                    times.setdefault('take empty', []).append(dt)
+                    continue
+                if end is None:             # the first message starts the clock
+                    times.clear()
+                    end, cpu0 = time.monotonic() + args.duration, time.process_time()
+                    dt = 0
+                times.setdefault(name, []).append(dt)
+                if on_info is not None:
+                    on_info(taken[1])
+                callback(taken[0])
+                taking = True
+            if time.monotonic() >= housekeeping:
+                break
+    cpu = time.process_time() - cpu0
+    sets = max(len(times.get('take pose', ())), 1)
+    print(json.dumps({'sets': sets, 'cpu_us': cpu / sets * 1e6, 'stages': {
+        name: [len(v), statistics.median(v)] for name, v in times.items()}}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def profile_driver(args, rows):
+    """Drive the profile run's node: --rate for --duration s (after a warm-up)."""
+    driver = Driver('/bench_profile', args.depths[-1], rows)
+    try:
+        if not driver.matched():
+            raise RuntimeError('profile node not matched')
+        driver.publish(args.rate, args.duration + 1.0, record=False)
+    finally:
+        driver.close()
+    return 0
+
+
+def profile(args):
+    """Alternate profile runs of this checkout and ``--baseline`` (ABBA); print the medians."""
+    import json
+    variants = ['current'] + (['baseline'] if args.baseline else [])
+    runs = {v: [] for v in variants}
+    for r in range(args.rounds):
+        for variant in variants if r % 2 == 0 else variants[::-1]:
+            extra = ['--baseline', args.baseline] if variant == 'baseline' else []
+            common = ['--duration', str(args.duration), '--rate', str(args.rate),
+                      '--depths', str(args.depths[-1])]
+            node = subprocess.Popen([sys.executable, '-m', 'bench.bench_node', 'profile-node',
+                                     *common, *extra], stdout=subprocess.PIPE, text=True,
+                                    cwd=REPO)
+            assert node.stdout.readline().strip() == 'ready'
+            driver = subprocess.Popen([sys.executable, '-m', 'bench.bench_node',
+                                       'profile-driver', *common], cwd=REPO)
+            result = json.loads(node.stdout.read().strip().splitlines()[-1])
+            node.wait()
+            driver.wait()
+            runs[variant].append(result)
+    rev = f' against {args.baseline} (setpoint_into, Server.serve)' if args.baseline else ''
+    print(f'profile: dynamics_node in process, {args.rate:g} Hz for {args.duration:g} s a run, '
+          f'{args.rounds} round(s){rev}; load average {os.getloadavg()[0]:.2f}; per stage: '
+          'median wall time per call x calls per set [us per set]', flush=True)
+    print(f"{'stage':>18} " + ' '.join(f'{v:>10}' for v in variants), flush=True)
+    total = dict.fromkeys(variants, 0.0)
+    for stage, what in PROFILE_STAGES:
+        cells = []
+        for v in variants:
+            per_set = [res['stages'][stage][0] / res['sets'] * res['stages'][stage][1] * 1e-3
+                       for res in runs[v] if stage in res['stages']]
+            value = statistics.median(per_set) if per_set else float('nan')
+            if not stage.startswith(' ') and per_set:
+                total[v] += value
+            cells.append(f'{value:10.2f}')
+        print(f'{stage:>18} ' + ' '.join(cells) + f'  {what}', flush=True)
+    print(f"{'sum of stages':>18} " + ' '.join(f'{total[v]:10.2f}' for v in variants),
+          flush=True)
+    print(f"{'process CPU/set':>18} " + ' '.join(
+        f"{statistics.median(r['cpu_us'] for r in runs[v]):10.2f}" for v in variants)
+        + '  (time.process_time: every thread, timers included)', flush=True)
+    return 0
+
+
+def print_bound(res, args):
+    """Print the max_latency / hogs lines of one run."""
+    bound_ms = args.max_latency * 1e3
+    node_ms = res['node_ms']
+    print(f"{'':>6}   publish - stamp (the command's DDS source timestamp): max "
+          f"{node_ms.max() if node_ms.size else float('nan'):.1f} ms"
+          + (f', {int((node_ms > bound_ms).sum())} commands over max_latency {bound_ms:g} ms;'
+             f" received over it: {res['over_bound']}" if bound_ms else ''), flush=True)
+    if res['target'] == 'node':
+        rest = res['sent'] - res['published'] - res['late'] - res['lost']
+        print(f"{'':>6}   sent {res['sent']} = published {res['published']} + late "
+              f"{res['late']} + lost {res['lost']} (pose gaps) + {rest} more, against "
+              f"{res['dropped']} partial sets dropped ("
+              + ('every set served, late, lost or dropped' if 0 <= rest <= res['dropped']
+                 else 'NOT ACCOUNTED FOR') + '); published, not received by the driver: '
+              f"{res['published'] - res['received']}", flush=True)
+    if args.hogs:
+        when = f"{res['recovery_ms']:.0f} ms after the hogs stopped"
+        recovered = res['recovery_ms'] < (args.recovery - 0.5) * 1e3
+        what = 'back to zero loss ' if recovered else 'still losing sets at the end, '
+        print(f"{'':>6}   {what}{when}", flush=True)
+
+
+def median_run(runs):
+    """Per key, the median over the runs of one target (numbers only)."""
+    return {k: statistics.median(r[k] for r in runs) for k in ('p50', 'loss', 'cpu_us')}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('mode', nargs='?', default='bench', choices=['bench', 'relay'])
+    parser.add_argument('mode', nargs='?', default='bench',
+                        choices=['bench', 'relay', 'profile', 'profile-node', 'profile-driver'])
     parser.add_argument('--rate', type=float, default=1000.0, help='setpoints per second')
     parser.add_argument('--duration', type=float, default=30.0, help='measured seconds')
     parser.add_argument('--warmup', type=float, default=2.0, help='unmeasured seconds first')
@@ -450,15 +766,35 @@ def main():
                         help='qos.depth of the integration suite (absorbs stalls of a busy host)')
     parser.add_argument('--trajectory-points', type=int, default=10000)
     parser.add_argument('--trajectory-repeats', type=int, default=11)
+    parser.add_argument('--rounds', type=int, default=1,
+                        help='relay suite: relay and node runs per depth (ABBA), medians')
+    parser.add_argument('--hogs', type=int, default=0,
+                        help='busy-loop processes running during the measured --duration')
+    parser.add_argument('--recovery', type=float, default=5.0,
+                        help='seconds driven after the hogs stop (with --hogs)')
+    parser.add_argument('--max-latency', type=float, default=0.0,
+                        help="the node's max_latency [s] (0: off, the default)")
+    parser.add_argument('--baseline', default=None,
+                        help='profile: also time setpoint_into and Server.serve of this git '
+                        'revision, alternated')
     args, _ = parser.parse_known_args()
     if args.mode == 'relay':
         return relay_main(args.depth, args.executor)
+    if args.mode == 'profile':
+        return profile(args)
+    if args.mode == 'profile-node':
+        return profile_node(args)
 
     from upspru_dynamics.nodes.demo_setpoints import back_and_forth
     rows = back_and_forth(args.rate).tolist()
+    if args.mode == 'profile-driver':
+        return profile_driver(args, rows)
     prefix = harness.install_prefix()
     print(f'driving at {args.rate:g} Hz for {args.duration:g} s per run, reliable QoS, '
-          f'executor {args.executor}, {os.cpu_count()} CPUs', flush=True)
+          f'executor {args.executor}, {os.cpu_count()} CPUs, {args.hogs} hog(s)'
+          + (f' then {args.recovery:g} s without' if args.hogs else '')
+          + f', max_latency {args.max_latency:g} s, load average '
+          f'{os.getloadavg()[0]:.2f}', flush=True)
     if 'integration' in args.suites:
         integration_suite(args, prefix, rows)
         print()
@@ -466,20 +802,33 @@ def main():
         return 0
     results = []
     for depth in args.depths:
-        for target in args.targets:
-            res = measure(target, depth, args, prefix, rows)
-            results.append(res)
-            print(f"{res['target']:>6} depth {depth:>4}: received {res['received']:>6} / "
-                  f"sent {res['sent']:>6} (loss {100 * res['loss']:6.3f} %)  latency p50 "
-                  f"{res['p50']:7.3f} ms  p99 {res['p99']:8.3f} ms  max {res['max']:8.3f} ms"
-                  f"  cpu {res['cpu_us']:6.1f} us/setpoint  exit {res['exit']}", flush=True)
+        for r in range(args.rounds):
+            for target in args.targets if r % 2 == 0 else args.targets[::-1]:
+                res = measure(target, depth, args, prefix, rows)
+                res['round'] = r
+                results.append(res)
+                print(f"{res['target']:>6} depth {depth:>4}: received {res['received']:>6} / "
+                      f"sent {res['sent']:>6} (loss {100 * res['loss']:6.3f} %)  latency p50 "
+                      f"{res['p50']:7.3f} ms  p99 {res['p99']:8.3f} ms  max "
+                      f"{res['max']:8.3f} ms  cpu {res['cpu_us']:6.1f} us/setpoint  exit "
+                      f"{res['exit']}", flush=True)
+                if args.hogs or args.max_latency:
+                    print_bound(res, args)
     print()
     for depth in args.depths:
-        by = {r['target']: r for r in results if r['depth'] == depth}
+        by = {}
+        for r in results:
+            if r['depth'] == depth:
+                by.setdefault(r['target'], []).append(r)
         if 'node' in by and 'relay' in by:
-            node, relay = by['node'], by['relay']
+            node, relay = median_run(by['node']), median_run(by['relay'])
             ratio = node['p50'] / relay['p50']
             extra = 100 * (node['loss'] - relay['loss'])
+            cpu = statistics.median(n['cpu_us'] / r['cpu_us'] for n, r in
+                                    zip(by['node'], by['relay']))
+            print(f'depth {depth:>4}, median of {len(by["node"])} round(s): cpu node '
+                  f'{node["cpu_us"]:.1f} us/set, relay {relay["cpu_us"]:.1f} us/set, '
+                  f'{cpu:.2f} x (median of the per-round ratios)')
             print(f'depth {depth:>4}: node p50 {node["p50"]:.3f} ms '
                   f'({"<=" if node["p50"] <= 1.0 else ">"} 1 ms), {ratio:.2f} x relay '
                   f'({"<=" if ratio <= 1.3 else ">"} 1.3); loss {extra:+.3f} % vs relay '

@@ -27,3 +27,7 @@
     max_trajectory_points: 100000   # >= 1, points of one trajectory/platform message
     measured_state:
       max_rate: 100.0               # [Hz] >= 0, joint_states -> platform/pose (0: every one)
+    markers:
+      rate: 20.0                    # [Hz] in [0, 100]: robot_markers at most this often (0: none)
+    autostart: true                 # false: wait unconfigured for lifecycle transitions
+    max_latency: 0.0                # [s] in [0, 10]: a set older than now - this is late (0: off)

@@ -16,3 +16,11 @@
     joint_names: [act0, act1, act2, act3]
     base_frame: base                # frame of sim/platform_pose
     diagnostics_rate: 10.0          # [Hz] > 0
+    noise:                          # Gaussian, on joint_states only (never on the plant)
+      position: 0.0                 # [m] >= 0, standard deviation
+      velocity: 0.0                 # [m/s] >= 0
+      effort: 0.0                   # [N m] >= 0
+      seed: 0                       # the same seed and commands give the same joint_states
+    markers:
+      rate: 20.0                    # [Hz] in [0, 100]: sim/robot_markers at most this often
+    autostart: true                 # false: wait unconfigured for lifecycle transitions

@@ -41,6 +41,10 @@ REGISTRY = {
     'bench_fuzz_plant': 74,
     'bag_roundtrip': 75,
     'bench_closed_loop': 79,
+    'defaults_loop': 80,
+    'lifecycle': 81,
+    'markers': 82,
+    'plant_extras': 83,
     'plant_time_rule': 86,
 }
 

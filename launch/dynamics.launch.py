@@ -1,7 +1,12 @@
 """
 Launch dynamics_node with a parameters file, and optionally demo_setpoints beside it.
 
-ros2 launch upspru_dynamics dynamics.launch.py [params_file:=...] [demo:=true] [namespace:=...]
+ros2 launch upspru_dynamics dynamics.launch.py [params_file:=...] [demo:=true]
+    [namespace:=...] [log_level:=debug] [use_sim_time:=true]
+
+With ``demo:=true`` and no plant, demo_setpoints' loop ends at
+dynamics_node: its motion starts once ``actuator/command`` has a publisher,
+and the commands answer its setpoints (flow control).
 """
 
 import os
@@ -12,6 +17,7 @@ from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
@@ -20,6 +26,9 @@ def generate_launch_description():
                                   'dynamics_node.yaml')
     params_file = LaunchConfiguration('params_file')
     namespace = LaunchConfiguration('namespace')
+    ros_arguments = ['--log-level', LaunchConfiguration('log_level')]
+    sim_time = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                               value_type=bool)}
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='dynamics_node parameters (--params-file form)'),
@@ -27,10 +36,15 @@ def generate_launch_description():
                               description='namespace of both nodes'),
         DeclareLaunchArgument('demo', default_value='false',
                               description='also start demo_setpoints (reference example)'),
+        DeclareLaunchArgument('log_level', default_value='info',
+                              description='log level of both nodes (debug, info, warn, ...)'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              description='true: both nodes take their clock from /clock'),
         Node(package='upspru_dynamics', executable='dynamics_node', name='dynamics_node',
-             namespace=namespace, parameters=[params_file], output='screen',
-             emulate_tty=True),
+             namespace=namespace, parameters=[params_file, sim_time], output='screen',
+             emulate_tty=True, ros_arguments=ros_arguments),
         Node(package='upspru_dynamics', executable='demo_setpoints', name='demo_setpoints',
-             namespace=namespace, output='screen',
+             namespace=namespace, output='screen', ros_arguments=ros_arguments,
+             parameters=[sim_time, {'loop_topics': ['actuator/command']}],
              condition=IfCondition(LaunchConfiguration('demo'))),
     ])

@@ -1,4 +1,11 @@
-"""The watchdog's status into diagnostic_msgs (DiagnosticStatus, DiagnosticArray)."""
+"""
+The nodes' statuses into diagnostic_msgs (DiagnosticStatus, DiagnosticArray).
+
+Each node builds its status without ROS (dynamics_node: ``Watchdog``'s
+level, reason and key values; plant_node: ``PlantServer.status``): a level
+(0 OK, 1 WARN, 2 ERROR), a message and (key, value string) pairs. Here
+they become messages, named after the node's plain name.
+"""
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 

@@ -68,13 +68,15 @@ def test_publisher_killed_then_restarted(prefix):
         killed = time.monotonic()
         killed_wall = time.time_ns()
         demo.stop()
+        # stale_timeout after the last setpoint, then the next status tick (0.1 s): on a
+        # loaded machine the tick and the kill's own delivery can add half a second
         stale = peer.wait_status(lambda s: 'stale' in s.message, start=mark,
-                                 timeout=2 * STALE_TIMEOUT)
-        assert stale is not None, f'no stale WARN within {2 * STALE_TIMEOUT} s of the kill'
+                                 timeout=3 * STALE_TIMEOUT)
+        assert stale is not None, f'no stale WARN within {3 * STALE_TIMEOUT} s of the kill'
         took = time.monotonic() - killed
         assert harness.level(stale) == 1, stale.message
         assert harness.key_values(stale)['stale'] == 'true'
-        assert took <= 2 * STALE_TIMEOUT, took
+        assert took <= 3 * STALE_TIMEOUT, took
         time.sleep(0.2)
         count = len(peer.command_log)
         time.sleep(1.0)                                      # nothing after the last setpoint

@@ -1,10 +1,10 @@
 """
-The example ros2_control configurations (config/ros2_control/) and the README's remaps.
+The example ros2_control configurations (config/ros2_control/) and doc/ros.md's remaps.
 
 They cannot run here (ros2_control is not on PyPI): this checks that they
 parse as --params-file YAML, name the controller types and our joints
 (dynamics_node's ``joint_names``), use parameter names joint_trajectory_controller
-(Jazzy) declares, and that the README's remaps connect our topics to the
+(Jazzy) declares, and that doc/ros.md's remaps connect our topics to the
 controllers' topics. No DDS.
 """
 
@@ -76,9 +76,9 @@ def test_node_params_file_names_the_same_joints():
 
 
 def readme_commands():
-    """Return the README's ros2_control section as its shell commands (lines joined)."""
-    text = (REPO / 'README.md').read_text()
-    section = text.split('### Integrating with ros2_control', 1)[1].split('\n## ', 1)[0]
+    """Return doc/ros.md's ros2_control section as its shell commands (lines joined)."""
+    text = (REPO / 'doc' / 'ros.md').read_text()
+    section = text.split('## Integrating with ros2_control', 1)[1].split('\n## ', 1)[0]
     blocks = re.findall(r'```bash\n(.*?)```', section, re.S)
     assert len(blocks) == 2
     return [shlex.split(block.replace('\\\n', ' '), comments=True) for block in blocks]

@@ -216,9 +216,9 @@ def test_every_dynamics_node_status_key_is_documented():
 
 
 def test_every_plant_status_key_is_documented():
-    """Check each key of plant_node's status is named in its section."""
-    source = (REPO / 'upspru_dynamics' / 'nodes' / 'plant_node.py').read_text()
-    body = source[source.index('def _publish_diagnostics'):]
+    """Check each key of plant_node's status (its server's status builder) is documented."""
+    source = (REPO / 'upspru_dynamics' / 'logic' / 'plant_server.py').read_text()
+    body = source[source.index('def key_values'):]
     keys = re.findall(r"^\s+\('(\w+)', ", body[:body.index(']')], re.M)
     assert len(keys) >= 12, keys
     plant = section(INTERFACE, '## Node `plant_node`')

@@ -122,3 +122,14 @@ def test_descriptors_carry_description_range_and_read_only():
     assert not descriptor(TABLE['sync_policy']).floating_point_range
     for param in TABLE:
         assert descriptor(param).description
+
+
+def test_markers_rate_and_autostart():
+    assert DEFAULTS['markers.rate'] == 20.0 and DEFAULTS['autostart'] is True
+    param = TABLE['markers.rate']
+    assert param.allowed == '[0, 100]'
+    for value in (0.0, 20.0, 100.0):
+        assert param.check(value) is None
+    for value in (-1e-9, 100.0001, math.nan, math.inf):
+        assert "'markers.rate'" in param.check(value)
+    assert TABLE['autostart'].read_only and TABLE.check_value('autostart', 1) is not None

@@ -12,6 +12,11 @@ from .param_table import Below, Check, Interval, OneOf, Parameter, Table
 
 POSITIVE = Interval(0.0, low_open=True)
 NON_NEGATIVE = Interval(0.0)
+#: ``markers.rate`` of both nodes [Hz]: 0 publishes no markers.
+MARKERS_RATE = Interval(0.0, 100.0)
+MARKERS_RATE_DEFAULT = 20.0
+AUTOSTART_DESCRIPTION = ('true: configured and activated at start-up; false: waits unconfigured '
+                         'for lifecycle transitions (~/change_state; start-up only)')
 
 
 def _joint_names(v):
@@ -76,7 +81,15 @@ TABLE = Table((
     Parameter('measured_state.max_rate', 100.0,
               '[Hz] most joint_states per second turned into platform/pose (0: every one)',
               NON_NEGATIVE),
+    Parameter('markers.rate', MARKERS_RATE_DEFAULT,
+              '[Hz] most robot_markers (MarkerArray of the commanded robot) per second '
+              '(0: none)', MARKERS_RATE),
+    Parameter('autostart', True, AUTOSTART_DESCRIPTION, read_only=True),
+    Parameter('max_latency', 0.0,
+              '[s] a set whose stamp is older than the node clock now minus this when taken '
+              'is not served, counted setpoints_late (WARN); 0: off', Interval(0.0, 10.0)),
 ), cross=(Below('watchdog.error_threshold', 'watchdog.warn_threshold'),))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['DEFAULTS', 'TABLE']
+__all__ = ['AUTOSTART_DESCRIPTION', 'DEFAULTS', 'MARKERS_RATE', 'MARKERS_RATE_DEFAULT',
+           'NON_NEGATIVE', 'POSITIVE', 'TABLE']

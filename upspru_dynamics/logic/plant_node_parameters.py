@@ -9,8 +9,10 @@ it. ``model_file`` and ``initial_pose`` are read at start-up only. No ROS here.
 
 import math
 
-from .dynamics_node_parameters import NON_NEGATIVE, POSITIVE, TABLE as DYNAMICS_TABLE
-from .param_table import Check, Parameter, Table
+from .dynamics_node_parameters import (AUTOSTART_DESCRIPTION, MARKERS_RATE,
+                                       MARKERS_RATE_DEFAULT, NON_NEGATIVE, POSITIVE)
+from .dynamics_node_parameters import TABLE as DYNAMICS_TABLE
+from .param_table import Check, Interval, Parameter, Table
 from ..core.simulation import KD, KP, MAX_HOLD, TORQUE_LIMIT
 from ..core.trajectory import euler_to_quaternion, REFERENCE_START
 
@@ -60,6 +62,18 @@ TABLE = Table((
               DYNAMICS_TABLE['base_frame'].rule),
     Parameter('diagnostics_rate', 10.0, '[Hz] rate of the plant status on /diagnostics',
               POSITIVE),
+    Parameter('noise.position', 0.0, '[m] standard deviation of the Gaussian noise on the '
+              'positions of joint_states (never on the plant itself)', NON_NEGATIVE),
+    Parameter('noise.velocity', 0.0, '[m/s] standard deviation of the Gaussian noise on the '
+              'velocities of joint_states', NON_NEGATIVE),
+    Parameter('noise.effort', 0.0, '[N m] standard deviation of the Gaussian noise on the '
+              'efforts of joint_states', NON_NEGATIVE),
+    Parameter('noise.seed', 0, 'seed of the noise: the same seed and commands give the same '
+              'joint_states', Interval(0, 2 ** 63 - 1)),
+    Parameter('markers.rate', MARKERS_RATE_DEFAULT,
+              '[Hz] most sim/robot_markers (MarkerArray of the simulated robot) per second '
+              '(0: none)', MARKERS_RATE),
+    Parameter('autostart', True, AUTOSTART_DESCRIPTION, read_only=True),
 ))
 DEFAULTS = TABLE.defaults
 

@@ -1,20 +1,36 @@
 """
-demo_setpoints: the reference example (doc/model.md §8) on the three setpoint topics.
+demo_setpoints: a motion on the three setpoint topics, looping forth and back.
 
-Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel``
-(one stamp per set) at ``rate`` [Hz], paced by sleeping, looping back
-and forth over the 4 s motion (on the way back velocities change sign,
-accelerations do not). Parameters (``TABLE``, declared as dynamics_node's
-are): ``rate`` [Hz], ``frame_id``, ``qos.depth``, ``stamps``: ``clock``
-(default: the node clock's now at publication) or ``schedule`` (start +
-k / rate for the k-th set: a jitter-free time axis, as a cyclic synchronous
-controller has, for plant_node's time in the closed loop; after a stall the
-stamps stay on that axis and fall behind the clock), ``start_hold`` [s]
-(default 0: the first row, at rest, is repeated this long before the
-motion, counted from when all three topics have a subscriber, so a loop
-that connects late still starts at rest).
+Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel`` (one
+stamp per set): the reference example (doc/model.md §8) sampled at
+``rate`` [Hz], or ``motion_file`` (a setpoint CSV, or a bag where
+``upspru_dynamics.analysis.bags`` is installed) at its own times, paced by
+sleeping, forth and back (on the way back velocities change sign,
+accelerations do not).
+
+Defaults close the loop: a setpoint's stamp is the time its values are
+for. ``stamps: schedule`` (default) stamps the k-th setpoint with its
+schedule time on the node's clock (the clock's now when publishing
+starts, plus the motion's time): a jitter-free time axis that plant_node's
+time follows; after a stall the stamps stay on that axis and fall behind
+the clock. ``clock``: the node clock's now at publication. Nothing is
+published before all three topics have a subscriber (a message sent
+before would be lost); then the first row, at rest, is repeated until
+the first of ``loop_topics`` (default ``joint_states``, the plant or the
+robot at the end of the loop, then ``actuator/command``) has a publisher,
+and ``start_hold`` s more (default 2.0): started in any order, the loop
+starts at rest. The loop topics answer the setpoints (messages with their
+stamps): at most ``flow_window`` setpoints go ahead of the answers
+(``logic.flow.FlowWindow``), so a loop slower than real time (a loaded
+machine) slows the demo down instead of overflowing the controller's
+queues (``qos.depth`` 10); the stamps stay on the schedule. No answer for
+``flow_timeout`` s (nothing listens, or nothing is served): the demo goes
+on at the schedule's pace until answers come back. ``loop_topics: ['']``
+or ``flow_window: 0``: no wait, no flow control.
 """
 
+import importlib.util
+from pathlib import Path
 import sys
 import time
 
@@ -22,42 +38,83 @@ from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 import msg_adapters as adapt
 import numpy as np
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from upspru_dynamics.core.state import Column
-from upspru_dynamics.core.trajectory import reference_example
+from sensor_msgs.msg import JointState
+from upspru_dynamics.logic import motion_file
+from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
 from upspru_dynamics.nodes import node_parameters as params
+from upspru_dynamics.nodes.lean_spin import lean_group
+from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node, shutting_down
 
 NODE_NAME = 'demo_setpoints'
+#: The reader of bag motion files, where installed (the analysis tools).
+BAGS_MODULE = 'upspru_dynamics.analysis.bags'
 TABLE = Table((
-    Parameter('rate', 1000.0, '[Hz] setpoint rate', Interval(1e-3, 1e5), read_only=True),
+    Parameter('rate', 1000.0, '[Hz] setpoint rate of the reference example and of the rest '
+              'phase', Interval(1e-3, 1e5), read_only=True),
     Parameter('frame_id', 'base', 'frame_id of the headers (any, to try wrong ones)',
               Check(lambda v: True, 'any string'), read_only=True),
-    Parameter('qos.depth', 10, 'history depth', Interval(1, 10000), read_only=True),
-    Parameter('stamps', 'clock', "'clock': the node clock's now at publication; 'schedule': "
-              'start + k / rate for the k-th set (a jitter-free time axis)',
-              OneOf('clock', 'schedule'), read_only=True),
-    Parameter('start_hold', 0.0, '[s] repeat the first row (at rest) this long before the '
-              'motion, once all three topics have a subscriber', Interval(0.0, 3600.0),
+    Parameter('qos.depth', 1000, 'history depth', Interval(1, 10000), read_only=True),
+    Parameter('stamps', 'schedule', "'schedule': each setpoint stamped with the time its "
+              "values are for (the clock's now at the start + the motion's time); 'clock': "
+              "the node clock's now at publication", OneOf('schedule', 'clock'),
+              read_only=True),
+    Parameter('start_hold', 2.0, '[s] repeat the first row (at rest) this long before the '
+              'motion, once the three topics and wait_for_subscriber have a subscriber',
+              Interval(0.0, 3600.0), read_only=True),
+    Parameter('loop_topics', ['joint_states', 'actuator/command'],
+              'JointState topics answering the setpoints (their stamps), the end of the loop '
+              'first: the motion starts once the first has a publisher; flow_window counts '
+              "the answers of the first answering ('' entries ignored)",
+              Check(lambda v: all(isinstance(t, str) for t in v), 'a list of topic names'),
+              read_only=True),
+    Parameter('flow_window', 8, 'most setpoints published ahead of the answers on '
+              'loop_topics (0: no flow control, the schedule alone)', Interval(0, 1000),
+              read_only=True),
+    Parameter('flow_timeout', 2.0, "[s] no answer for this long: go on at the schedule's "
+              'pace until answers come back', Interval(0.0, 60.0, low_open=True),
+              read_only=True),
+    Parameter('motion_file', '', "setpoint CSV (or bag) played at its own times; '' = the "
+              'reference example', Check(lambda v: True, 'a readable setpoint CSV or bag'),
               read_only=True),
 ))
 
 
 def back_and_forth(rate):
-    """(M, 19) rows of the loop at ``rate``: z, quaternion, twist (6), accel (6) per tick."""
-    traj = reference_example()
-    times, states = traj.sample(rate)
-    fwd = states.data[:, :Column.ANGULAR_ACCELERATION.stop]
-    back = fwd[::-1].copy()
-    # time reversal: velocities change sign
-    back[:, Column.LINEAR_VELOCITY.start:Column.ANGULAR_VELOCITY.stop] *= -1.0
-    return np.concatenate([fwd, back[1:-1]])
+    """(M, 19) rows of the reference example's loop at ``rate``: pose, twist, accel per tick."""
+    return motion_file.back_and_forth(*motion_file.reference_motion(rate))[1]
+
+
+def _is_bag(path):
+    path = Path(path)
+    return path.is_dir() or path.suffix.lower() in ('.mcap', '.db3')
+
+
+def load_motion(path, rate):
+    """(t, rows) of ``path`` ('' = the reference example at ``rate``); ParameterError."""
+    if not path:
+        return motion_file.reference_motion(rate)
+    try:
+        if _is_bag(path):
+            if importlib.util.find_spec(BAGS_MODULE) is None:
+                raise ValueError('a bag needs the analysis tools (upspru_dynamics.analysis.bags)'
+                                 ', not installed: give a setpoint CSV')
+            bags = importlib.import_module(BAGS_MODULE)         # analysis: only for a bag
+            t, states, *_ = bags.read_setpoint_bag(path)
+            t = np.asarray(t, dtype=float)
+            return t - t[0], states.data[:, :motion_file.WIDTH].copy()
+        return motion_file.read_csv_motion(path)
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'motion_file' = {path!r} is invalid ({exc}); allowed: "
+                             f"{TABLE['motion_file'].allowed}") from None
 
 
 class DemoSetpoints(Node):
-    """Publishes the reference example at ``rate``; see the module docstring."""
+    """Publishes a motion forth and back; see the module docstring."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -67,9 +124,27 @@ class DemoSetpoints(Node):
                          reliability=ReliabilityPolicy.RELIABLE)
         self._schedule = values['stamps'] == 'schedule'
         self._period_ns = int(round(adapt.NS_PER_S / rate))
-        hold = values['start_hold']
-        self._rows = back_and_forth(rate).tolist()
-        self._index = -int(round(hold * rate))     # < 0: holding row 0
+        self._hold_ns = int(round(values['start_hold'] * adapt.NS_PER_S))
+        t, rows = load_motion(values['motion_file'], rate)
+        times, rows = motion_file.back_and_forth(t, rows)
+        self._rows = rows.tolist()
+        self._offsets = [int(round(x * adapt.NS_PER_S)) for x in times.tolist()]
+        self._cycle_ns = int(round(motion_file.cycle_duration(t) * adapt.NS_PER_S))
+        self._loop_topics = [t for t in values['loop_topics'] if t]
+        self._flow = None
+        self._answers = []
+        if self._loop_topics and values['flow_window']:
+            self._flow = FlowWindow(values['flow_window'], values['flow_timeout'],
+                                    len(self._loop_topics))
+            answer_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, 100),
+                                    reliability=ReliabilityPolicy.RELIABLE)
+            # taken in the publishing loop, never by the executor (a group it leaves alone)
+            self._answers = [self.create_subscription(JointState, topic, lambda msg: None,
+                                                      answer_qos, callback_group=lean_group())
+                             for topic in self._loop_topics]
+            with self.context.handle:
+                self._answer_wait = _rclpy.WaitSet(len(self._answers), 0, 0, 0, 0, 0,
+                                                   self.context.handle)
         self._pose = PoseStamped()
         self._twist = TwistStamped()
         self._accel = AccelStamped()
@@ -79,67 +154,119 @@ class DemoSetpoints(Node):
         self._twist_pub = self.create_publisher(TwistStamped, 'setpoint/twist', qos)
         self._accel_pub = self.create_publisher(AccelStamped, 'setpoint/accel', qos)
         self.period = 1.0 / rate
-        self.get_logger().info(f'publishing the reference example at {rate:g} Hz on '
-                               f"{self.resolve_topic_name('setpoint/pose')} and siblings")
+        what = (values['motion_file'] or 'the reference example') + (
+            f' at {rate:g} Hz' if not values['motion_file'] else ' at its own times')
+        self.get_logger().info(
+            f'publishing {what} on {self.resolve_topic_name("setpoint/pose")} and siblings '
+            f"(stamps {values['stamps']}); starting once they have subscribers"
+            + (f' and {self.resolve_topic_name(self._loop_topics[0])} has a publisher'
+               if self._loop_topics else ''))
 
     def run(self, executor):
         """
         Publish on an absolute schedule until shutdown; ``executor`` serves the rest.
 
-        A sleep-paced loop holds 1 kHz with far less CPU than an rclpy timer; the
-        executor (parameter services) is polled every 10 ms. After a stall of more
-        than 0.1 s the schedule restarts instead of bursting.
+        Waits (publishing nothing) until the three topics are matched, then
+        holds the first row at ``rate`` until the motion may start, then
+        plays the rows at their times. A sleep-paced loop holds 1 kHz with
+        far less CPU than an rclpy timer; the executor (parameter services)
+        is polled every 10 ms. After a stall of more than 0.1 s the pacing
+        restarts instead of bursting (the stamps stay on their axis).
         """
         context = self.context
-        period = self.period
-        next_tick = time.monotonic()
-        next_poll = next_tick
-        origin, count = self.get_clock().now().nanoseconds, 0
+        while context.ok() and not self._matched():
+            executor.spin_once(timeout_sec=0.01)
+        origin = self.get_clock().now().nanoseconds
+        stamp = origin                   # schedule time [ns] of the next setpoint
+        start = None                     # schedule time the motion starts at
+        base = time.monotonic()          # monotonic time of the schedule's origin
+        next_poll = 0.0
+        index, cycle = 0, 0
         while context.ok():
+            if start is None:
+                row = self._rows[0]
+                if not self._loop_topics or self.count_publishers(self._loop_topics[0]) > 0:
+                    start = stamp + self._hold_ns
+            elif stamp >= start:
+                row = self._rows[index]
+            else:
+                row = self._rows[0]
             try:
-                self.tick(origin + count * self._period_ns if self._schedule else None)
-                count += 1
+                if self._flow is not None:
+                    self._wait_for_answers()
+                sent = self.tick(row, stamp if self._schedule else None)
+                if self._flow is not None:
+                    self._flow.sent(sent)
             except Exception:
                 if not shutting_down(context):
                     raise
                 break           # the context was shut down (externally) mid-publish
-            next_tick += period
+            if start is None or stamp < start:
+                stamp += self._period_ns
+                if start is not None and stamp > start:
+                    stamp = start
+            else:
+                index += 1
+                if index == len(self._rows):
+                    index, cycle = 0, cycle + 1
+                stamp = start + cycle * self._cycle_ns + self._offsets[index]
             now = time.monotonic()
             if now >= next_poll:
                 executor.spin_once(timeout_sec=0.0)
                 next_poll = now + 0.01
-            delay = next_tick - time.monotonic()
+            delay = base + (stamp - origin) * 1e-9 - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             elif delay < -0.1:
-                next_tick = time.monotonic()
+                base -= delay                          # a stall: restart the pacing
         raise ExternalShutdownException()
+
+    def _take_answers(self):
+        """Take every answer waiting on the loop topics into the flow window."""
+        flow = self._flow
+        for k, sub in enumerate(self._answers):
+            while True:
+                taken = sub.handle.take_message(sub.msg_type, False)
+                if taken is None:
+                    break
+                flow.answer(k, adapt.stamp_ns(taken[0].header.stamp), time.monotonic())
+
+    def _wait_for_answers(self):
+        """Before publishing: wait until fewer than flow_window setpoints are unanswered."""
+        flow, wait = self._flow, self._answer_wait
+        self._take_answers()
+        was_open = flow.open
+        while not flow.may_publish(time.monotonic()) and self.context.ok():
+            wait.clear_entities()
+            for sub in self._answers:
+                wait.add_subscription(sub.handle)
+            wait.wait(2_000_000)                        # 2 ms at most, then look again
+            self._take_answers()
+        if flow.open and not was_open:
+            self.get_logger().warn(
+                f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
+                "publishing at the schedule's pace until answers come back")
 
     def _matched(self):
         return all(pub.get_subscription_count() > 0
                    for pub in (self._pose_pub, self._twist_pub, self._accel_pub))
 
-    def tick(self, stamp_ns=None):
-        """Publish the next setpoint of the loop, stamped ``stamp_ns`` [ns] (None: now)."""
-        if self._index >= 0:
-            r = self._rows[self._index]
-            self._index = (self._index + 1) % len(self._rows)
-        else:                                   # the rest phase runs once all are heard
-            r = self._rows[0]
-            if self._matched():
-                self._index += 1
+    def tick(self, row, stamp_ns=None):
+        """Publish ``row`` (pose, twist, accel) as one set stamped ``stamp_ns`` (None: now); it."""
         pose, twist, accel = self._pose, self._twist, self._accel
         if stamp_ns is None:
             stamp = self.get_clock().now().to_msg()
             pose.header.stamp = twist.header.stamp = accel.header.stamp = stamp
+            stamp_ns = adapt.stamp_ns(stamp)
         else:
             sec, nanosec = divmod(stamp_ns, adapt.NS_PER_S)
             for msg in (pose, twist, accel):
                 msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        adapt.fill_setpoint(r, pose, twist, accel)
+        adapt.fill_setpoint(row, pose, twist, accel)
         self._pose_pub.publish(pose)
         self._twist_pub.publish(twist)
         self._accel_pub.publish(accel)
+        return stamp_ns
 
 
 def main(args=None):

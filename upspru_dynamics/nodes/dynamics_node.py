@@ -16,74 +16,164 @@ Integration topics: ``setpoint/point`` (one message, served as a set),
 serialized; judged whole by ``trajectory_judge``), ``actuator/effort_command``,
 and ``joint_states`` -> ``platform/pose``, ``platform/twist``
 (``measured.MeasuredState``: forward kinematics, tracking error).
+
+``robot_markers``: the commanded robot (the last setpoint judged) as a
+MarkerArray, at most ``markers.rate`` Hz, coloured by the watchdog's level.
+A managed (lifecycle) node: ``autostart`` (default) configures and
+activates it at start-up; otherwise ``configure`` loads the model and
+creates the topics, ``activate`` serves; an inactive node serves nothing
+and counts setpoints (``setpoints_inactive``). Statuses on a change of
+level go out at most ``status_rate.MAX_CHANGES_PER_SECOND`` a second.
 """
 
 from functools import partial
-import os
+import math
 import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
+from msg_adapters import markers as adapt_markers
 from msg_adapters import trajectory as adapt_traj
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import PlatformState
+from upspru_dynamics.core.geometry import joint_centres
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.logic.dynamics_node_parameters import TABLE
+from upspru_dynamics.logic.latency import LatenessBound
 from upspru_dynamics.logic.losses import SequenceGaps
 from upspru_dynamics.logic.measured import MeasuredState
 from upspru_dynamics.logic.serving import Server
+from upspru_dynamics.logic.status_rate import ChangeLimiter, RateGate
 from upspru_dynamics.logic.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
                                         POSE, TWIST)
-from upspru_dynamics.logic.watchdog import Watchdog, WatchdogConfig
+from upspru_dynamics.logic.watchdog import LEVEL_NAMES, Watchdog, WatchdogConfig
+from upspru_dynamics.nodes import managed
 from upspru_dynamics.nodes import node_parameters as params
-from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
+from upspru_dynamics.nodes.lean_spin import (  # noqa: F401 (make_spinner, ... re-exported)
+    lean_group, make_spinner, spinner_kind, SPINNERS)
 from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node
+from visualization_msgs.msg import MarkerArray
 
 NODE_NAME = 'dynamics_node'
-_MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
+#: [m] a setpoint farther than this (a hostile value) is not drawn: the last one is.
+MARKER_REACH = 10.0
 
 
 def load_model(model_file):
     """Load the RobotModel of ``model_file`` ('' = packaged); ParameterError naming model_file."""
-    try:
-        return RobotModel.from_yaml(model_file) if model_file else RobotModel.default()
-    except (ValueError, OSError) as exc:
-        problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
-        raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
-                             f"allowed: {TABLE['model_file'].allowed}") from None
+    return params.load_model(model_file, TABLE['model_file'].allowed)
 
 
 def diagnostics_period_ns(rate):
     """Timer period [ns] of ``diagnostics_rate`` [Hz] > 0, capped to what an rcl timer takes."""
-    return int(min(adapt.NS_PER_S / rate, _MAX_PERIOD_NS))
+    return params.period_ns(rate)
 
 
-class DynamicsNode(Node):
+class DynamicsNode(LifecycleNode):
     """Feedforward inverse dynamics with a singularity watchdog; see the module docstring."""
 
     def __init__(self, lean=False, **kwargs):
         """
-        Declare and validate the parameters, then create the topics.
+        Declare the parameters; with ``autostart``, configure and activate.
 
         ``lean``: the setpoint subscriptions are served by ``LeanSpinner``
         (``self.realtime_subscriptions``, in serving order) instead of an executor.
         """
         super().__init__(NODE_NAME, **kwargs)
         values = params.declare(self, TABLE)
-        model = load_model(values['model_file'])
+        self._lean = lean
+        self._configured = False
+        self._active = False
+        self._inactive = 0                   # setpoints taken while inactive
+        self.configure_error = None
+        self.autostarting = False
+        self._limiter = ChangeLimiter()
+        self._markers_gate = RateGate()
+        self._entities = []
+        self.realtime_subscriptions, self.realtime_info = [], []
+        self.realtime_generation = 0
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        managed.refuse_unavailable(self)
+        if values['autostart']:
+            managed.autostart(self)
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state):
+        """Load and check the model and parameters, then create the topics."""
+        values = params.values(self, TABLE)
+        try:
+            problem = TABLE.check_all(values)
+            if problem:
+                raise ParameterError(problem)
+            model = load_model(values['model_file'])
+        except ParameterError as exc:
+            self.configure_error = str(exc)
+            if not self.autostarting:           # else run_node's FATAL line says it
+                self.get_logger().error(f'configure failed: {exc}')
+            return managed.FAILURE
+        self.configure_error = None
+        before = self._entity_sets()
+        self._create(values, model, self._lean)
+        after = self._entity_sets()
+        self._entities = [(kind, entity) for kind, old, new in zip(
+            ('publisher', 'subscription', 'timer'), before, after) for entity in new - old]
+        self.realtime_generation += 1
+        self._configured = True
+        return managed.SUCCESS
+
+    def on_activate(self, state):
+        """Serve setpoints."""
+        self._active = True
+        self._publish_diagnostics()
+        return managed.SUCCESS
+
+    def on_deactivate(self, state):
+        """Stop serving: setpoints are counted as ``setpoints_inactive``."""
+        self._active = False
+        self._publish_diagnostics()
+        return managed.SUCCESS
+
+    def on_cleanup(self, state):
+        """Destroy the topics (back to unconfigured)."""
+        self._destroy()
+        return managed.SUCCESS
+
+    def on_shutdown(self, state):
+        """Destroy the topics; the process then ends with exit code 0."""
+        self._active = False
+        if self._configured:
+            self._destroy()
+        managed.end_process_soon(self)
+        return managed.SUCCESS
+
+    def _entity_sets(self):
+        return (set(self.publishers), set(self.subscriptions), set(self.timers))
+
+    def _destroy(self):
+        self._configured = False
+        self.realtime_subscriptions, self.realtime_info = [], []
+        self.realtime_generation += 1
+        for kind, entity in self._entities:
+            getattr(self, f'destroy_{kind}')(entity)
+        self._entities = []
+
+    def _create(self, values, model, lean):
+        """Build the serving state and create the topics (the configure transition)."""
         self._state = PlatformState.zeros()
         self._data = self._state.data
         self._watchdog = Watchdog()
         self._server = Server(model, self._watchdog, self._state)
+        self._lateness = LatenessBound()        # max_latency
         self._sync = None
         self._policy = None
         self._pending_model = None
@@ -92,6 +182,8 @@ class DynamicsNode(Node):
         self._effort_command = adapt_traj.new_effort_command()
         self._measured = MeasuredState(model)
         self._measured_pose, self._measured_twist = PoseStamped(), TwistStamped()
+        self._markers = adapt_markers.new_robot_markers(values['base_frame'])
+        self._marker_pose = None                # (position, orientation) last judged
         self._apply(values, model)
 
         depth = values['qos.depth']
@@ -109,6 +201,7 @@ class DynamicsNode(Node):
                                                      qos)
         self._pose_pub = self.create_publisher(PoseStamped, 'platform/pose', qos)
         self._twist_pub = self.create_publisher(TwistStamped, 'platform/twist', qos)
+        self._markers_pub = self.create_publisher(MarkerArray, 'robot_markers', 10)
         # Subscriptions matched on each output, in the status: a wiring check, and what a
         # peer waits for before its first setpoint (matching is discovered on each side).
         self._output_keys = [
@@ -152,8 +245,6 @@ class DynamicsNode(Node):
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._post_set_parameters)
         self.get_logger().info(
             f"serving {self.resolve_topic_name('setpoint/pose')} -> "
             f"{self.resolve_topic_name('actuator/command')} (sync {self._policy}, "
@@ -176,6 +267,9 @@ class DynamicsNode(Node):
         return SetParametersResult(successful=True)
 
     def _post_set_parameters(self, changes):
+        if not self._configured:            # taken at configure
+            self._pending_model = None
+            return
         names = {c.name for c in changes}
         model = self._pending_model or self._model
         self._pending_model = None
@@ -203,24 +297,31 @@ class DynamicsNode(Node):
                                values['effort_mode'], self._parts)
         self._command = adapt.new_joint_state(values['joint_names'])
         self._joint_names = list(values['joint_names'])
+        self._markers_gate.configure(values['markers.rate'])
+        for marker in self._markers.markers:
+            marker.header.frame_id = values['base_frame']
         self._publish_effort = bool(values['publish_effort_command'])
         self._max_points = values['max_trajectory_points']
         self._measured.configure(model, values['measured_state.max_rate'])
         self._watchdog.configure(WatchdogConfig.from_parameters(values, model.joint_limits))
+        self._lateness.configure(values['max_latency'])
 
     # ------------------------------------------------------------------ inputs
     def _on_setpoint(self, slot, msg):
         """Synchronise a pose, twist or accel (``slot``); serve the set it completes."""
+        if not self._active:
+            self._inactive += slot == POSE
+            return
         sync = self._sync
         done = sync.add(slot, adapt.stamp_ns(msg.header.stamp), msg)
         if sync.dropped and self._watchdog.dropped(sync.take_dropped()):
-            self._publish_diagnostics()
+            self._level_changed()
         if done is not None:
             self._serve(done[0], done[1], done[2], sync.notes)
 
     def _on_setpoints_lost(self, count):
         if self._watchdog.lost(count):
-            self._publish_diagnostics()
+            self._level_changed()
 
     def _on_message_lost(self, info):
         """DDS reports messages lost (overlaps the sequence gaps: counted apart)."""
@@ -233,6 +334,9 @@ class DynamicsNode(Node):
 
     def _on_point(self, raw):
         """setpoint/point (serialized): served at once, as a pose / twist / accel set is."""
+        if not self._active:
+            self._inactive += 1
+            return
         try:
             pose, twist, accel = adapt_traj.point_setpoint(raw)
         except adapt_traj.PointError as exc:
@@ -242,6 +346,9 @@ class DynamicsNode(Node):
 
     def _on_trajectory(self, raw):
         """trajectory/platform (serialized): judged whole; trajectory/actuators, or ERROR."""
+        if not self._active:
+            self._inactive += 1
+            return
         try:
             traj = adapt_traj.trajectory_rows(raw)
         except ValueError as exc:
@@ -254,19 +361,19 @@ class DynamicsNode(Node):
                 traj.stamp, self._joint_names, sol, effort, traj.time_from_start))
         else:
             self.get_logger().warn(f'trajectory rejected: {error}', throttle_duration_sec=1.0)
-        self._publish_diagnostics()            # rare: its outcome at once
+        self._level_changed(force=True)        # rare: its outcome at once
 
     def _on_joint_states(self, msg):
         """joint_states: measured pose (and twist) by forward kinematics, the measures."""
         measured = self._measured
-        if not measured.due(time.monotonic()):
+        if not self._active or not measured.due(time.monotonic()):
             return
         try:
             q, qd = adapt_traj.joint_positions(msg, self._joint_names)
             state, icond = measured.solve(q, qd)
         except ValueError as exc:
             if self._watchdog.measured(f'measured state: {exc}'):
-                self._publish_diagnostics()
+                self._level_changed()
             return
         stamp, base = msg.header.stamp, self._server.base_frame
         adapt_traj.fill_pose(self._measured_pose, stamp, base, state.position,
@@ -282,11 +389,21 @@ class DynamicsNode(Node):
             f'warn_threshold {warn:g}')
         if self._watchdog.measured(problem, icond,
                                    measured.tracking_error(adapt.stamp_ns(stamp), q)):
-            self._publish_diagnostics()
+            self._level_changed()
 
     # ------------------------------------------------------------ the real-time path
     def _serve(self, pose, twist, accel, notes):
         """Serve one setpoint (twist / accel None: zero): translate, judge, publish."""
+        lateness = self._lateness
+        if lateness.max_ns:             # max_latency: a set too old when taken is not served
+            late = lateness.check(adapt.stamp_ns(pose.header.stamp),
+                                  self.get_clock().now().nanoseconds)
+            if late is not None:
+                self.get_logger().warn(late, throttle_duration_sec=1.0)
+                if lateness.warn(self._watchdog, late):
+                    self._level_changed()
+                return
+            notes += lateness.take_notes()
         adapt.setpoint_into(pose, twist, accel, self._data)
         self._publish_outcome(pose.header.stamp, self._server.serve(
             pose.header.frame_id, None if twist is None else twist.header.frame_id,
@@ -311,16 +428,52 @@ class DynamicsNode(Node):
             self.get_logger().warn(f'setpoint rejected: {out.reason}',
                                    throttle_duration_sec=1.0)
         if out.changed:
-            self._publish_diagnostics()
+            self._level_changed()
+        gate = self._markers_gate
+        gate.pending = True
+        if gate.interval is not None and gate.take(time.monotonic()):
+            self._publish_markers()
 
     # --------------------------------------------------------------- diagnostics
+    def _level_changed(self, force=False):
+        """Publish the status now (a change of level), at most a few times a second."""
+        self._markers_gate.changed()
+        if self._limiter.allow(time.monotonic()) or force:
+            self._publish_diagnostics()
+
+    def _publish_markers(self):
+        """robot_markers: the robot at the last setpoint judged, coloured by the level."""
+        if self._markers_pub.get_subscription_count() == 0:
+            return                              # nobody looks: not even built
+        data = self._data
+        position = data[Column.POSITION].tolist()
+        orientation = data[Column.ORIENTATION].tolist()
+        norm = math.sqrt(sum(v * v for v in orientation))
+        if (all(map(math.isfinite, position + orientation)) and 0.5 <= norm <= 2.0
+                and max(map(abs, position)) <= MARKER_REACH):
+            self._marker_pose = (position, orientation)     # drawable: else the last one
+        elif self._marker_pose is None:
+            return                              # nothing drawable judged yet
+        position, orientation = self._marker_pose
+        wd = self._watchdog
+        b, A = joint_centres(self._model, position, orientation)
+        adapt_markers.fill_robot_markers(self._markers, b, A, orientation, wd.level,
+                                         f'{LEVEL_NAMES[wd.level]}: {wd.reason}',
+                                         self.get_clock().now().to_msg())
+        self._markers_pub.publish(self._markers)
+
     def _on_diagnostics_timer(self):
+        if self._markers_gate.take(time.monotonic()):       # the last change, if held
+            self._publish_markers()
         self._watchdog.check_stale(time.monotonic())
         self._publish_diagnostics()
 
     def _publish_diagnostics(self):
+        if not self._configured:
+            return
         wd = self._watchdog
         values = wd.key_values()
+        values.append(('setpoints_late', str(self._lateness.late)))     # max_latency
         values.append(('partial_sets', str(self._sync.partial_sets)))   # bounded (capacity)
         values.append(('joint_states_received', str(self._measured.received)))
         publishers = [(sub.topic_name.rsplit('/', 1)[1], sub.get_publisher_count())
@@ -331,6 +484,8 @@ class DynamicsNode(Node):
         values.extend((f'{name}_publishers', str(count))      # wiring check
                       for name, count in publishers)
         values.extend((key, str(pub.get_subscription_count())) for key, pub in self._output_keys)
+        values.append(('lifecycle_state', managed.state_label(self)))
+        values.append(('setpoints_inactive', str(self._inactive)))
         values.append(('node', self.get_fully_qualified_name()))   # the name is the plain one
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
@@ -350,38 +505,8 @@ class DynamicsNode(Node):
         return 'sequence gaps, one publisher per topic'
 
 
-# rclpy's experimental EventsExecutor is not offered: in rclpy 7.1.6 its spin() never
-# fires a timer (measured: a 0.1 s timer 0 times in 1 s), so no status would be published.
-SPINNERS = ('lean', 'single')
-
-
-def spinner_kind():
-    """Return ``UPSPRU_EXECUTOR`` (default 'lean'); ParameterError if it is none of SPINNERS."""
-    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
-    if kind not in SPINNERS:
-        allowed = ', '.join(SPINNERS)
-        raise ParameterError(f'environment variable UPSPRU_EXECUTOR = {kind!r} is not one of '
-                             f'{allowed}')
-    return kind
-
-
-def make_spinner(node, kind):
-    """
-    Make what spins the node: 'lean' (LeanSpinner) or 'single' (SingleThreadedExecutor).
-
-    The lean spinner serves ``node.realtime_subscriptions`` (with
-    ``node.realtime_info`` callbacks, when the node has them: message infos).
-    """
-    if kind == 'lean':
-        return LeanSpinner(node, node.realtime_subscriptions,
-                           info_callbacks=getattr(node, 'realtime_info', None))
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    return executor
-
-
 def main(args=None):
-    """Run dynamics_node until Ctrl-C, SIGTERM or external shutdown; 0, or 2 on bad parameters."""
+    """Run dynamics_node until Ctrl-C, SIGTERM, shutdown transition; 0, or 2 on bad parameters."""
     return run_node(NODE_NAME, lambda: DynamicsNode(lean=spinner_kind() == 'lean'),
                     lambda node: make_spinner(node, spinner_kind()).spin(), args)
 

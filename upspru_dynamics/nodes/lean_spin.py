@@ -20,14 +20,24 @@ per subscription, None for none) receive each message's info (a dict with
 ``publication_sequence_number``, ...) just before its callback.
 A subscription created with
 ``raw=True`` gets the serialized message (bytes), as from an executor.
+
+``subscriptions=None``: the node's own ``realtime_subscriptions`` (and
+``realtime_info``), taken afresh whenever its ``realtime_generation``
+changes (a managed node creates and destroys them in its transitions).
+
+``make_spinner(node, kind)`` makes what spins a node: ``LeanSpinner`` or
+rclpy's SingleThreadedExecutor, as ``spinner_kind()`` (``UPSPRU_EXECUTOR``)
+says.
 """
 
+import os
 import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import EventHandler
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import shutting_down
 
 
@@ -60,11 +70,15 @@ def lean_group():
 class LeanSpinner:
     """Serves ``subscriptions`` (in this order) from a lean loop; the rest of ``node`` as usual."""
 
-    def __init__(self, node, subscriptions, housekeeping_period=0.05, info_callbacks=None):
+    def __init__(self, node, subscriptions=None, housekeeping_period=0.05, info_callbacks=None):
         self.node = node
         self.context = node.context
-        self.subscriptions = list(subscriptions)
-        self.info_callbacks = list(info_callbacks or [None] * len(self.subscriptions))
+        self._dynamic = subscriptions is None
+        self._generation = None
+        self.subscriptions, self.info_callbacks = [], []
+        if not self._dynamic:
+            self.subscriptions = list(subscriptions)
+            self.info_callbacks = list(info_callbacks or [None] * len(self.subscriptions))
         self.period = float(housekeeping_period)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)
@@ -75,13 +89,12 @@ class LeanSpinner:
     def spin(self):
         """Run until the context shuts down (ExternalShutdownException) or Ctrl-C."""
         context = self.context
-        entries = [(s.handle, s.raw, s.msg_type, s.callback, info)
-                   for s, info in zip(self.subscriptions, self.info_callbacks)]
-        with context.handle:
-            wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, context.handle)
+        wait_set, entries = self._entries()
         next_housekeeping = 0.0
         while context.ok():
             try:
+                if self._dynamic and self.node.realtime_generation != self._generation:
+                    wait_set, entries = self._entries()
                 next_housekeeping = self._spin_once(wait_set, entries, next_housekeeping)
             except Exception:
                 if not shutting_down(context):
@@ -89,12 +102,28 @@ class LeanSpinner:
                 break           # SIGINT / SIGTERM shut the context down mid-way (take, publish)
         raise ExternalShutdownException()
 
+    def _entries(self):
+        """(wait set, entries) of the subscriptions served (the node's, when dynamic)."""
+        if self._dynamic:
+            node = self.node
+            self._generation = node.realtime_generation
+            self.subscriptions = list(node.realtime_subscriptions)
+            infos = getattr(node, 'realtime_info', None)
+            self.info_callbacks = list(infos or [None] * len(self.subscriptions))
+        entries = [(s.handle, s.raw, s.msg_type, s.callback, info)
+                   for s, info in zip(self.subscriptions, self.info_callbacks)]
+        with self.context.handle:
+            wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, self.context.handle)
+        return wait_set, entries
+
     def _spin_once(self, wait_set, entries, next_housekeeping):
         """Housekeeping when due, one wait, then serve what is ready; the next due time."""
         now = time.monotonic()
         if now >= next_housekeeping:
             self.executor.spin_once(timeout_sec=0.0)
             next_housekeeping = now + self._until_housekeeping()
+            if self._dynamic and self.node.realtime_generation != self._generation:
+                return next_housekeeping        # a transition changed the subscriptions
         wait_set.clear_entities()
         for handle, *_ in entries:
             wait_set.add_subscription(handle)
@@ -111,8 +140,11 @@ class LeanSpinner:
         # machine serves slower than the messages come) must not starve the diagnostics
         # timer, the parameter services or the shutdown.
         taking = True
+        generation = getattr(self.node, 'realtime_generation', None)
         while taking and context_ok():
             taking = False
+            if self._dynamic and self.node.realtime_generation != generation:
+                break           # a transition destroyed or made the subscriptions
             for handle, raw, msg_type, callback, on_info in entries:
                 taken = handle.take_message(msg_type, raw)
                 if taken is not None:
@@ -136,3 +168,33 @@ class LeanSpinner:
     def shutdown(self):
         """Release the executor."""
         self.executor.shutdown(0.5)
+
+
+# rclpy's experimental EventsExecutor is not offered: in rclpy 7.1.6 its spin() never
+# fires a timer (measured: a 0.1 s timer 0 times in 1 s), so no status would be published.
+SPINNERS = ('lean', 'single')
+
+
+def spinner_kind():
+    """Return ``UPSPRU_EXECUTOR`` (default 'lean'); ParameterError if it is none of SPINNERS."""
+    kind = os.environ.get('UPSPRU_EXECUTOR', 'lean')
+    if kind not in SPINNERS:
+        allowed = ', '.join(SPINNERS)
+        raise ParameterError(f'environment variable UPSPRU_EXECUTOR = {kind!r} is not one of '
+                             f'{allowed}')
+    return kind
+
+
+def make_spinner(node, kind):
+    """
+    Make what spins the node: 'lean' (LeanSpinner) or 'single' (SingleThreadedExecutor).
+
+    The lean spinner serves the node's ``realtime_subscriptions`` (with its
+    ``realtime_info`` callbacks: message infos), as they are after each
+    lifecycle transition (``realtime_generation``).
+    """
+    if kind == 'lean':
+        return LeanSpinner(node)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    return executor

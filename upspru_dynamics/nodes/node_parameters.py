@@ -8,10 +8,15 @@ declares every parameter once and validates the set (``ParameterError``
 naming the parameter and its range); ``values(node, table)`` reads the
 current set; ``proposed(node, table, changes)`` is the set a run-time
 change would give, for the node's on-set-parameters callback to check.
+``load_model(model_file)``: the RobotModel, or ParameterError naming
+``model_file``; ``period_ns(rate)``: a timer period for a rate [Hz].
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from upspru_dynamics.core.model import RobotModel
 from upspru_dynamics.logic.param_table import Interval
+
+_MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
 
 
 class ParameterError(ValueError):
@@ -76,4 +81,20 @@ def proposed(node, table, changes):
     return result
 
 
-__all__ = ['ParameterError', 'declare', 'descriptor', 'proposed', 'values']
+def load_model(model_file, allowed='a readable robot YAML file'):
+    """Load the RobotModel of ``model_file`` ('' = packaged); ParameterError naming model_file."""
+    try:
+        return RobotModel.from_yaml(model_file) if model_file else RobotModel.default()
+    except (ValueError, OSError) as exc:
+        problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
+        raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
+                             f'allowed: {allowed}') from None
+
+
+def period_ns(rate):
+    """Timer period [ns] of a rate [Hz] > 0, capped to what an rcl timer takes."""
+    return int(min(1e9 / rate, _MAX_PERIOD_NS))
+
+
+__all__ = ['ParameterError', 'declare', 'descriptor', 'load_model', 'period_ns', 'proposed',
+           'values']

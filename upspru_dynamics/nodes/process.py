@@ -38,7 +38,12 @@ def quiet_signals():
         signal.signal(sig, signal.SIG_IGN)
 
 
+#: Signals received by ``_interrupt`` (Python's own handlers, ``python_signals``).
+_signalled = []
+
+
 def _interrupt(signum, frame):
+    _signalled.append(signum)
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
@@ -54,6 +59,8 @@ def shutting_down(context, timeout=1.0):
     """
     end = time.monotonic() + timeout
     while context.ok():
+        if _signalled:          # our own handler: the interrupt was lost inside a C call
+            return True
         if time.monotonic() >= end:
             return False
         time.sleep(0.01)
@@ -78,6 +85,9 @@ def run_node(name, make_node, spin, args=None, fatal=(ParameterError,), python_s
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if not _signalled:      # a signal lost inside a C call surfaces as another error
+            raise
     finally:
         quiet_signals()
         if node is not None:

@@ -3,9 +3,11 @@ make run: the closed loop demo_setpoints -> dynamics_node -> plant_node on the p
 
 Starts the three as subprocesses (``python -m upspru_dynamics.nodes.<exe>``,
 as ``closed_loop.launch.py`` configures them), then prints about once a
-second the command rate [Hz], the latency from setpoint stamp to command
-receipt [ms] (p50 / max over the second; the stamps are the demo's schedule,
-so a stall shows as lasting latency), the watchdog level, the tracking error
+second the command rate [Hz], the latency [ms] from the setpoint's arrival
+to its command's arrival, both seen here (p50 / max over the second: the
+controller's own delay and one hop, whatever the stamps say), how far the
+commands run behind their stamps (the demo's schedule: a loop slower than
+real time, or a stall, shows there), the watchdog level, the tracking error
 (max |q - q_cmd| over the second, the plant's joint state against the
 command of the same stamp) and the plant's status, until Ctrl-C or SIGTERM,
 or for ``DURATION`` seconds if that environment variable is set.
@@ -22,6 +24,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from msg_adapters import stamp_ns
 import numpy as np
 import rclpy
@@ -76,6 +79,8 @@ class Monitor:
     def __init__(self, node):
         self.node = node
         self.latencies = []
+        self.behind = []
+        self.arrivals = {}                # setpoint stamp [ns] -> its arrival here [ns]
         self.level = None
         self.reason = ''
         self.plant = {}
@@ -89,13 +94,22 @@ class Monitor:
                                                     callback_group=lean_group())
         self.state_sub = node.create_subscription(JointState, 'joint_states', self.on_state,
                                                   qos, callback_group=lean_group())
+        self.pose_sub = node.create_subscription(PoseStamped, 'setpoint/pose', self.on_pose,
+                                                 qos, callback_group=lean_group())
         node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
         self.last = time.monotonic()
+
+    def on_pose(self, msg):
+        if len(self.arrivals) < 10 * LOOP_DEPTH:          # bounded if nothing answers
+            self.arrivals[stamp_ns(msg.header.stamp)] = time.monotonic_ns()
 
     def on_command(self, msg):
         now = time.time_ns()
         stamp = stamp_ns(msg.header.stamp)
-        self.latencies.append((now - stamp) * 1e-6)
+        self.behind.append((now - stamp) * 1e-6)
+        arrived = self.arrivals.pop(stamp, None)
+        if arrived is not None:
+            self.latencies.append((time.monotonic_ns() - arrived) * 1e-6)
         if len(self.commanded) < 10 * LOOP_DEPTH:        # bounded if the plant is absent
             self.commanded[stamp] = msg.position.tolist()
 
@@ -117,6 +131,7 @@ class Monitor:
         now = time.monotonic()
         period, self.last = now - self.last, now
         lat, self.latencies = np.array(self.latencies), []
+        behind, self.behind = np.array(self.behind), []
         level = LEVEL_NAMES.get(self.level, 'no status yet')
         tracking, self.tracking = self.tracking, 0.0
         plant = self.plant
@@ -128,9 +143,11 @@ class Monitor:
                       f'{plant.get("step_time_median_ms", "-")} ms'
                       + ('' if self.plant_level in (0, None) else ': ' + plant.get('reason', ''))
                       + ')')
-        if lat.size:
-            print(f'commands {lat.size / period:7.1f} Hz   latency p50 {np.median(lat):6.3f} ms '
-                  f'max {lat.max():7.3f} ms   watchdog {level}'
+        if behind.size:
+            latency = (f'latency p50 {np.median(lat):6.3f} ms max {lat.max():7.3f} ms'
+                       if lat.size else 'latency -')
+            print(f'commands {behind.size / period:7.1f} Hz   {latency}   behind stamps p50 '
+                  f'{np.median(behind):8.1f} ms   watchdog {level}'
                   f'{"" if self.level == 0 else ": " + self.reason}   tracking max|q - q_cmd| '
                   f'{tracking:.2e} m   {plant_line}', flush=True)
         else:
@@ -177,7 +194,7 @@ def main():
                                   (f'{child.args[2]} exited with {child.returncode}',)))
 
         node.create_timer(0.1, watch)
-        spinner = LeanSpinner(node, [monitor.command_sub, monitor.state_sub])
+        spinner = LeanSpinner(node, [monitor.pose_sub, monitor.command_sub, monitor.state_sub])
         spinner.spin()
     except _Done as done:
         if done.args:

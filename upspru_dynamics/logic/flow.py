@@ -1,0 +1,75 @@
+"""
+Flow control of a setpoint publisher by the loop's answers, without ROS (demo_setpoints).
+
+Every setpoint of the closed loop is answered by messages with its stamp:
+the controller's command (``actuator/command``), then the plant's joint
+state (``joint_states``). ``FlowWindow`` lets at most ``window`` setpoints
+go ahead of the answers, so that a loop slower than real time slows the
+publisher down instead of overflowing a queue on the way. The answers of
+the first topic (in priority order, the end of the loop first) that
+answered within ``timeout`` s count; a topic that stopped answering hands
+over to the next. No answer on any topic for ``timeout`` s: ``open`` (the
+publisher goes on without waiting) until answers come back. Stamps are
+integers [ns], times a monotonic clock [s].
+"""
+
+from bisect import bisect_right
+from collections import deque
+
+#: Stamps of published setpoints remembered (the oldest are forgotten).
+MEMORY = 4096
+
+
+class FlowWindow:
+    """At most ``window`` setpoints unanswered; ``topics`` answer topics, the end first."""
+
+    def __init__(self, window, timeout, topics=1):
+        if window < 1 or not timeout > 0:
+            raise ValueError(f'window must be >= 1 and timeout > 0, got {window!r}, '
+                             f'{timeout!r}')
+        self.window, self.timeout = int(window), float(timeout)
+        self.answered = [None] * topics       # newest stamp answered per topic
+        self.progress = [None] * topics       # when each topic last answered a new stamp
+        self.published = deque(maxlen=MEMORY)
+        self.since = None                     # when waiting for answers began
+        self.open = False
+
+    def answer(self, topic, stamp, now):
+        """Take one answered stamp [ns] from the topic numbered ``topic``, at time ``now``."""
+        last = self.answered[topic]
+        if last is None or stamp > last:
+            self.answered[topic] = stamp
+            self.progress[topic] = now
+
+    def answered_stamp(self, now):
+        """Return the newest stamp answered by the first topic answering lately, or None."""
+        for stamp, when in zip(self.answered, self.progress):
+            if when is not None and now - when <= self.timeout:
+                return stamp
+        return None
+
+    def outstanding(self, now):
+        """Return the number of published setpoints not answered (as ``answered_stamp``)."""
+        stamp = self.answered_stamp(now)
+        if stamp is None:
+            return len(self.published)
+        return len(self.published) - bisect_right(self.published, stamp)
+
+    def may_publish(self, now):
+        """Tell whether the next setpoint may go out now (else wait for answers, ask again)."""
+        if self.since is None:
+            self.since = now
+        if self.outstanding(now) < self.window:
+            self.open = False
+            return True
+        latest = max((p for p in self.progress if p is not None), default=self.since)
+        # nothing answered for the timeout: go on without waiting, until answers come back
+        self.open = now - max(latest, self.since) > self.timeout
+        return self.open
+
+    def sent(self, stamp):
+        """Record a published setpoint (stamps increasing)."""
+        self.published.append(stamp)
+
+
+__all__ = ['FlowWindow']

@@ -1,0 +1,308 @@
+"""
+plant_node's decisions, without ROS (doc/interface.md, Node ``plant_node``): ``PlantServer``.
+
+Beside ``serving.Server`` (dynamics_node's): the node translates a message
+(``msg_adapters.command_values``) and hands it to ``PlantServer.command``,
+which runs ``simulation.ServoLoop`` and returns a ``PlantOutcome``: the
+joint state to publish (with the measurement noise, if any), the plant's
+pose (ground truth, never noisy), and whether the level changed. Here too:
+
+- the levels and reasons: OK, WARN (a command ignored, a gap over
+  ``max_hold``, a clock restart, commands lost upstream, a saturated
+  drive), ERROR (the plant diverged: back to ``initial_pose``, its clock to
+  the next command). ``message`` is the condition, one stable phrase per
+  kind (``CONDITIONS``); the numbers are in ``reason`` and the counters;
+- ``reset()``: back to ``initial_pose`` at rest, its clock to the next
+  command, the counters kept;
+- ``StepTimes``: the histogram of the command callback's duration;
+- ``status(extra)``: (level, message, key values) of the status
+  ``<node name>: plant``; ``extra`` are the node's own pairs (matched
+  publishers and subscriptions, lifecycle state, node name).
+
+Noise (``noise.position`` [m], ``noise.velocity`` [m/s], ``noise.effort``
+[N m], standard deviations, and ``noise.seed``) is Gaussian, drawn from a
+``numpy.random.Generator`` seeded with the seed: the same seed and
+commands give the same joint states. It is added to what is published on
+``joint_states`` only: the plant's state, the drives and ``tracking_error``
+use the true values.
+"""
+
+import math
+
+import numpy as np
+
+from .watchdog import ERROR, OK, WARN
+from ..core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
+from ..core.state import PlatformState
+
+#: The status ``message`` of each condition (stable: no numbers; those are in ``reason``).
+CONDITIONS = {
+    'waiting': 'waiting for the first command',
+    'ok': 'ok',
+    'saturated': 'drive torque saturated',
+    'ignored': 'command ignored',
+    'gap': 'command gap',
+    'restarted': 'clock restarted',
+    'lost': 'commands lost upstream',
+    'diverged': 'plant diverged',
+    'reset': 'reset to initial_pose',
+}
+
+
+class StepTimes:
+    """
+    Distribution of step times [s] since start: a log histogram, O(1) per step, no allocation.
+
+    ``BINS_PER_DECADE`` bins from 1 us to 10 s (resolution ~5 %); quantiles
+    are bin centres.
+    """
+
+    BINS_PER_DECADE = 50
+    LOW = 1e-6
+
+    def __init__(self):
+        self.counts = [0] * (7 * self.BINS_PER_DECADE)
+        self.total = 0
+        self._scale = self.BINS_PER_DECADE / math.log(10.0)
+
+    def add(self, seconds):
+        """Count one step of ``seconds``."""
+        k = int(math.log(max(seconds, self.LOW) / self.LOW) * self._scale)
+        self.counts[min(k, len(self.counts) - 1)] += 1
+        self.total += 1
+
+    def quantile(self, p):
+        """Return the ``p``-quantile [s] (0 < p < 1), NaN before the first step."""
+        if not self.total:
+            return math.nan
+        rank, seen = p * self.total, 0
+        for k, count in enumerate(self.counts):
+            seen += count
+            if seen >= rank:
+                return self.LOW * 10.0 ** ((k + 0.5) / self.BINS_PER_DECADE)
+        return math.inf
+
+
+def seconds_text(stamp):
+    """Return a stamp [ns] (int) as seconds with 9 decimals, exactly (no float rounding)."""
+    sec, nsec = divmod(abs(stamp), 10 ** 9)
+    return f"{'-' if stamp < 0 else ''}{sec}.{nsec:09d}"
+
+
+def initial_state(pose):
+    """Return the PlatformState at rest of ``initial_pose`` [z, qx, qy, qz, qw]."""
+    z, *quat = pose
+    return PlatformState(position=(0.0, 0.0, z), orientation=quat)
+
+
+class PlantOutcome:
+    """
+    What to publish after one command.
+
+    ``published``: a joint state (and pose) to publish: ``q``, ``qd``,
+    ``effort`` (4 floats each, noise included), ``pose`` (z, qx, qy, qz, qw:
+    the plant's, no noise). ``changed``: the level changed (publish the
+    status now). ``log``: (severity 'warn' / 'error', text) to log, or None.
+    """
+
+    __slots__ = ('published', 'q', 'qd', 'effort', 'pose', 'changed', 'log')
+
+    def __init__(self, changed=False, log=None, q=None, qd=None, effort=None, pose=None):
+        self.published = q is not None
+        self.q, self.qd, self.effort, self.pose = q, qd, effort, pose
+        self.changed = changed
+        self.log = log
+
+
+class PlantServer:
+    """
+    The simulated robot and its drives (``ServoLoop``), levels, counters and status.
+
+    ``model``: the plant's RobotModel; ``initial_pose``: [z, qx, qy, qz, qw]
+    (ValueError if the model refuses it). ``configure(values)`` takes the
+    run-time parameters (a name -> value dict of plant_node's table).
+    """
+
+    def __init__(self, model, initial_pose, values=None):
+        self.model = model
+        self.initial = initial_state(initial_pose)
+        self.loop = ServoLoop(Plant(model, self.initial), ServoDrives(model.transmission))
+        self.origin = None                      # stamp [ns] of the clock's zero
+        self.stamp = None                       # stamp [ns] of the plant's time
+        self.received = self.ignored = self.saturated = self.diverged = 0
+        self.parameters_rejected = 0
+        self.resets = 0
+        self.lost = 0                           # commands lost upstream (sequence gaps)
+        self.losses_counted = False             # the node gives sequence numbers
+        self.tracking = 0.0                     # max |q - q_cmd| [m] since the last status
+        self.level, self.condition, self.reason = OK, 'waiting', CONDITIONS['waiting']
+        self.times = StepTimes()
+        self.feedforward = True
+        self.noise = (0.0, 0.0, 0.0)
+        self.noise_seed = None
+        self._rng = None
+        self._restarts = 0
+        if values is not None:
+            self.configure(values)
+
+    # ---------------------------------------------------------------- parameters
+    def configure(self, values):
+        """Take a validated parameter set (drives, gaps, feedforward, noise)."""
+        loop = self.loop
+        loop.drives = ServoDrives(self.model.transmission, values['drive.kp'],
+                                  values['drive.kd'], values['drive.torque_limit'])
+        loop.max_gap = values['max_gap']
+        loop.max_hold = values['max_hold']
+        self.feedforward = bool(values['use_feedforward'])
+        noise = tuple(float(values.get(f'noise.{k}', 0.0))
+                      for k in ('position', 'velocity', 'effort'))
+        seed = int(values.get('noise.seed', 0))
+        if seed != self.noise_seed or self._rng is None:
+            self._rng = np.random.default_rng(seed)
+            self.noise_seed = seed
+        self.noise = noise
+
+    # ------------------------------------------------------------ the real-time path
+    def command(self, values):
+        """
+        Serve one command: ``values`` as ``msg_adapters.command_values`` gives it.
+
+        That is (stamp [ns], q_cmd, qd_cmd, effort), or a reason (str) the
+        message could not be read. Returns a ``PlantOutcome``.
+        """
+        self.received += 1
+        if isinstance(values, str):
+            return self.ignore(values)
+        stamp, q_cmd, qd_cmd, effort = values
+        if self.origin is None:
+            self.origin = stamp
+        t = (stamp - self.origin) * 1e-9
+        loop = self.loop
+        reason = loop.check(t, q_cmd, qd_cmd, effort)
+        if reason is not None:
+            if 'before the plant time' in reason:
+                reason = f'stamp {stamp} ns is before the plant time {self.stamp} ns'
+            return self.ignore(reason)
+        if not self.feedforward:
+            effort = [0.0, 0.0, 0.0, 0.0]
+        try:
+            q, qd, tau = loop.command(t, q_cmd, qd_cmd, effort)
+        except PlantDiverged as exc:
+            return self._diverged(f'plant diverged ({exc}) at stamp {stamp} ns: reset to '
+                                  'initial_pose')
+        restarted = loop.restarts != self._restarts
+        self._restarts = loop.restarts
+        previous, self.stamp = self.stamp, stamp
+        self.tracking = max(self.tracking, *(abs(a - b) for a, b in zip(q, q_cmd)))
+        saturated = any(loop.saturated)
+        self.saturated += saturated
+        log = None
+        if restarted:
+            text = (f'clock restarted: command stamp {stamp} ns is more than max_gap '
+                    f'{loop.max_gap:g} s after the plant time {previous} ns (not integrated)')
+            changed, log = self._set(WARN, 'restarted', text), ('warn', text)
+        elif loop.hold > loop.max_hold:
+            text = (f'command gap: {loop.hold * 1e3:.3f} ms since the previous command '
+                    f'(> max_hold {loop.max_hold * 1e3:g} ms) integrated under the held '
+                    'torque: commands missing upstream')
+            changed, log = self._set(WARN, 'gap', text), ('warn', text)
+        elif saturated:
+            changed = self._set(WARN, 'saturated', CONDITIONS['saturated'])
+        else:
+            changed = self._set(OK, 'ok', CONDITIONS['ok'])
+        y = loop.plant.y
+        if self.noise != (0.0, 0.0, 0.0):
+            q, qd, tau = self._noisy(q, qd, tau)
+        return PlantOutcome(changed, log, q, qd, tau, y[:5])
+
+    def _noisy(self, q, qd, tau):
+        """Return q, qd, tau with Gaussian noise of the configured deviations (lists)."""
+        n = self._rng.standard_normal(12).tolist()
+        sp, sv, se = self.noise
+        return ([a + sp * e for a, e in zip(q, n[0:4])],
+                [a + sv * e for a, e in zip(qd, n[4:8])],
+                [a + se * e for a, e in zip(tau, n[8:12])])
+
+    def ignore(self, reason):
+        """Count a command not taken (unreadable, before the plant time): WARN."""
+        self.ignored += 1
+        text = f'command ignored: {reason}'
+        return PlantOutcome(self._set(WARN, 'ignored', text), ('warn', text))
+
+    def commands_lost(self, count):
+        """Count ``count`` commands lost on the way (sequence gaps): WARN; True on a change."""
+        self.lost += count
+        return self._set(WARN, 'lost', f'{count} command(s) lost on the way (publication '
+                         'sequence gap)')
+
+    def _diverged(self, reason):
+        """After a divergence: the plant back at initial_pose, the clock at the next command."""
+        self.diverged += 1
+        self._rest()
+        return PlantOutcome(self._set(ERROR, 'diverged', reason), ('error', reason))
+
+    def _rest(self):
+        loop = self.loop
+        loop.plant.reset(self.initial)
+        loop.time = None
+        loop.torque = [0.0, 0.0, 0.0, 0.0]
+        loop.saturated = [False] * 4
+
+    def reset(self):
+        """Back to ``initial_pose`` at rest, the clock at the next command; counters kept."""
+        self.resets += 1
+        self._rest()
+        return self._set(OK, 'reset', CONDITIONS['reset'])
+
+    def step_time(self, seconds):
+        """Count one command callback of ``seconds``."""
+        self.times.add(seconds)
+
+    def _set(self, level, condition, reason):
+        changed = level != self.level
+        self.level, self.condition, self.reason = level, condition, reason
+        return changed
+
+    # --------------------------------------------------------------- status
+    @property
+    def message(self):
+        """Return the status message: the condition's stable phrase."""
+        return CONDITIONS[self.condition]
+
+    def pose(self):
+        """Return the plant's pose now: (z, qx, qy, qz, qw)."""
+        return self.loop.plant.y[:5]
+
+    def key_values(self):
+        """(key, value string) pairs of the plant's own status; resets ``tracking_error``."""
+        loop = self.loop
+        stamp = self.stamp
+        values = [
+            ('time', 'none' if stamp is None else seconds_text(stamp)),
+            ('commands_received', str(self.received)),
+            ('commands_ignored', str(self.ignored)),
+            ('steps', str(loop.steps)),
+            ('tracking_error', f'{self.tracking:.6e}'),
+            ('saturated', str(self.saturated)),
+            ('reason', self.reason),
+            ('clock_restarts', str(loop.restarts)),
+            ('gaps', str(loop.gaps)),
+            ('longest_hold_ms', f'{loop.longest_hold * 1e3:.3f}'),
+            ('commands_lost', str(self.lost) if self.losses_counted
+             else 'not counted (sequence numbers need the lean loop)'),
+            ('diverged', str(self.diverged)),
+            ('resets', str(self.resets)),
+            ('parameters_rejected', str(self.parameters_rejected)),
+            ('step_time_median_ms', f'{self.times.quantile(0.5) * 1e3:.4f}'),
+            ('step_time_p99_ms', f'{self.times.quantile(0.99) * 1e3:.4f}'),
+        ]
+        self.tracking = 0.0
+        return values
+
+    def status(self, extra=()):
+        """Return (level, message, key values) of the status; ``extra`` pairs appended."""
+        return self.level, self.message, self.key_values() + list(extra)
+
+
+__all__ = ['CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer', 'seconds_text',
+           'StepTimes']

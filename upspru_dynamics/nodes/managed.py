@@ -1,0 +1,82 @@
+"""
+The lifecycle (managed node) glue shared by dynamics_node and plant_node.
+
+Both are ``rclpy.lifecycle.LifecycleNode``s with the standard services
+(``~/change_state``, ``~/get_state``, ``~/get_available_states``,
+``~/get_available_transitions``, ``~/get_transition_graph``).
+
+- ``refuse_unavailable(node)``: a transition the current state does not
+  offer is answered ``success: false`` and logged (rclpy 7.1.6 raises from
+  the service callback instead, which would end the node).
+- ``autostart(node)``: configure, then activate, at start-up (parameter
+  ``autostart``); a failure raises ``ParameterError`` with the reason the
+  node's ``configure_error`` holds (exit code 2, as a bad parameter).
+- ``end_process_soon(node)``: after the shutdown transition the process
+  ends (exit 0), once the service has answered.
+- ``state_label(node)``: 'unconfigured', 'inactive', 'active', 'finalized', ...
+"""
+
+import rclpy
+from rclpy.lifecycle import TransitionCallbackReturn
+from upspru_dynamics.nodes.node_parameters import ParameterError
+
+SUCCESS = TransitionCallbackReturn.SUCCESS
+FAILURE = TransitionCallbackReturn.FAILURE
+#: [s] from the shutdown transition to the end of the process (the service answers first).
+END_DELAY = 0.1
+
+
+def state_label(node):
+    """Return the node's lifecycle state label."""
+    return node._state_machine.current_state[1]
+
+
+def refuse_unavailable(node):
+    """Answer a transition the current state does not offer with success false (logged)."""
+    service = node._service_change_state
+    take = service.callback
+
+    def change_state(request, response):
+        wanted = request.transition
+        offered = [(tid, label) for tid, label, *_ in node._state_machine.available_transitions]
+        if not any((label == wanted.label) if wanted.label else (tid == wanted.id)
+                   for tid, label in offered):
+            names = ', '.join(label for _, label in offered) or 'none'
+            node.get_logger().warn(
+                f'lifecycle transition {wanted.label or wanted.id!r} refused: not available '
+                f"in state '{state_label(node)}' (available: {names})")
+            response.success = False
+            return response
+        return take(request, response)
+
+    service.callback = change_state
+
+
+def autostart(node):
+    """
+    Configure and activate ``node``; ParameterError (its configure_error) on a failure.
+
+    ``node.autostarting`` is true meanwhile: a failing configure leaves the
+    logging to the FATAL line of ``run_node`` (one line).
+    """
+    node.autostarting = True
+    try:
+        configured = node.trigger_configure()
+    finally:
+        node.autostarting = False
+    if configured != SUCCESS:
+        raise ParameterError(getattr(node, 'configure_error', None) or 'configure failed')
+    if node.trigger_activate() != SUCCESS:
+        raise ParameterError('activate failed')
+
+
+def end_process_soon(node):
+    """Shut the node's context down in ``END_DELAY`` s: the spin ends, the process exits 0."""
+    def end():
+        timer.cancel()
+        rclpy.try_shutdown(context=node.context)
+    timer = node.create_timer(END_DELAY, end)
+
+
+__all__ = ['autostart', 'end_process_soon', 'FAILURE', 'refuse_unavailable', 'state_label',
+           'SUCCESS']
