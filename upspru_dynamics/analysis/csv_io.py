@@ -18,7 +18,6 @@ Blank lines are skipped. Values are written with ``repr`` (the shortest
 text that reads back to the identical float).
 """
 
-import csv
 import os
 from pathlib import Path
 import tempfile
@@ -26,6 +25,7 @@ import tempfile
 import numpy as np
 
 from .columns import OPTIONAL, REQUIRED, SETPOINT, STATE_COLUMN
+from ..core.csv_table import read_table
 from ..core.state import PlatformState, WIDTH
 
 
@@ -55,22 +55,7 @@ def read_setpoints(path):
     Optional columns default to 0. Raises ``CsvError`` (see module docstring).
     """
     path = Path(path)
-    try:
-        handle = open(path, newline='')
-    except OSError as exc:
-        raise ValueError(f'{path}: cannot read: {exc.strerror}') from None
-    with handle:
-        reader = csv.reader(handle)
-        header, rows, lines = None, [], []
-        for row in reader:
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            if header is None:
-                header = [cell.strip() for cell in row]
-                header_line = reader.line_num
-                continue
-            rows.append(row)
-            lines.append(reader.line_num)
+    header, header_line, rows, lines = read_table(path)
     if header is None:
         raise CsvError(path, 1, None, 'empty file: a header row is required with columns '
                        + ', '.join(REQUIRED))

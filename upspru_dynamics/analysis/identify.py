@@ -42,6 +42,7 @@ from .bags import is_bag, JOINT_NAMES, read_joint_log_bag
 from .csv_io import CsvError
 from .figures import pyplot
 from .outdir import staged_directory
+from ..core.csv_table import read_table
 from ..core.model import RobotModel
 from ..core.parameters import packaged_robot_yaml
 from ..core.regressor import base_parameters, INDEX
@@ -98,22 +99,7 @@ def read_log(path, topic=None, joint_names=JOINT_NAMES):
 
 def _read_log_csv(path):
     path = Path(path)
-    try:
-        handle = open(path, newline='')
-    except OSError as exc:
-        raise ValueError(f'{path}: cannot read: {exc.strerror}') from None
-    with handle:
-        reader = csv.reader(handle)
-        header, rows, lines = None, [], []
-        for row in reader:
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            if header is None:
-                header = [cell.strip() for cell in row]
-                header_line = reader.line_num
-                continue
-            rows.append(row)
-            lines.append(reader.line_num)
+    header, header_line, rows, lines = read_table(path)
     if header is None:
         raise CsvError(path, 1, None, 'empty file: a header row is required with columns '
                        + ', '.join(LOG_COLUMNS))

@@ -19,12 +19,12 @@ quaternion, twist, accel: what ``msg_adapters.fill_setpoint`` writes).
   twice the motion.
 """
 
-import csv
 import math
 from pathlib import Path
 
 import numpy as np
 
+from ..core.csv_table import read_table
 from ..core.state import Column
 from ..core.trajectory import reference_example
 
@@ -45,36 +45,26 @@ def reference_motion(rate):
 def read_csv_motion(path):
     """Return (t (N,) from 0 [s], rows (N, 19)) of a setpoint CSV; ValueError naming the line."""
     path = Path(path)
-    try:
-        handle = open(path, newline='')
-    except OSError as exc:
-        raise ValueError(f'{path}: cannot read: {exc.strerror}') from None
-    with handle:
-        reader = csv.reader(handle)
-        header, lines, values = None, [], []
-        for row in reader:
-            if not row or all(not cell.strip() for cell in row):
-                continue
-            if header is None:
-                header = [cell.strip() for cell in row]
-                _check_header(path, header, reader.line_num)
-                continue
-            if len(row) != len(header):
-                raise ValueError(f'{path}: line {reader.line_num}: {len(row)} fields, '
-                                 f'expected {len(header)} (as the header)')
-            numbers = []
-            for name, cell in zip(header, row):
-                try:
-                    number = float(cell)
-                except ValueError:
-                    raise ValueError(f'{path}: line {reader.line_num}, column {name!r}: '
-                                     f'non-numeric value {cell!r}') from None
-                if not math.isfinite(number):
-                    raise ValueError(f'{path}: line {reader.line_num}, column {name!r}: '
-                                     f'non-finite value {cell!r}')
-                numbers.append(number)
-            values.append(numbers)
-            lines.append(reader.line_num)
+    header, header_line, rows, lines = read_table(path)
+    if header is not None:
+        _check_header(path, header, header_line)
+    values = []
+    for row, line in zip(rows, lines):
+        if len(row) != len(header):
+            raise ValueError(f'{path}: line {line}: {len(row)} fields, '
+                             f'expected {len(header)} (as the header)')
+        numbers = []
+        for name, cell in zip(header, row):
+            try:
+                number = float(cell)
+            except ValueError:
+                raise ValueError(f'{path}: line {line}, column {name!r}: '
+                                 f'non-numeric value {cell!r}') from None
+            if not math.isfinite(number):
+                raise ValueError(f'{path}: line {line}, column {name!r}: '
+                                 f'non-finite value {cell!r}')
+            numbers.append(number)
+        values.append(numbers)
     if header is None or not values:
         raise ValueError(f'{path}: no setpoints (a header row and at least one data row are '
                          'required)')
