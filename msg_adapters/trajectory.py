@@ -95,23 +95,24 @@ class PointError(ValueError):
         self.stamp = stamp
 
 
-def point_setpoint(buffer):
+def point_parts(buffer):
     """
-    (pose, twist, accel) of a serialized single-point MultiDOFJointTrajectory.
+    (pose, twist, accel) of a serialized single-point MultiDOFJointTrajectory, as parts.
 
-    Objects with the attribute paths of PoseStamped, TwistStamped and
-    AccelStamped (twist / accel None: an empty list, zero), sharing one header:
-    ``frame_id`` the trajectory's, ``stamp`` its header.stamp + the point's
-    time_from_start. ``PointError`` if the message does not hold exactly one
-    point with one transform and at most one velocity and acceleration, if
-    that time is before 0, or if the bytes are no such message.
+    Each part as ``cdr_setpoint.read_pose_stamped`` gives it: ``(stamp_ns,
+    (sec, nanosec), frame_id, values)``, all three with the trajectory's
+    frame_id and the time header.stamp + the point's time_from_start; values
+    7 floats (Column.POSE order) or 6 (Column.TWIST / ACCEL); twist / accel
+    None for an empty list (zero). ``PointError`` if the message does not
+    hold exactly one point with one transform and at most one velocity and
+    acceleration, if that time is before 0, or if the bytes are no such message.
     """
     try:
         stamp, frame_id, points, counts, values, tfs = cdr.read_single_point(buffer)
     except cdr.CdrError as exc:
         raise PointError(f'setpoint/point: {exc}', _Stamp(0, 0)) from None
     time_ns = point_time_ns(stamp, tfs)
-    when = _Stamp(*divmod(max(time_ns, 0), NS_PER_S))
+    when = divmod(max(time_ns, 0), NS_PER_S)
     try:
         if points != 1:
             raise ValueError(f'setpoint/point has {points} points; exactly 1 allowed')
@@ -120,11 +121,28 @@ def point_setpoint(buffer):
             raise ValueError(f'setpoint/point time {time_ns / NS_PER_S:.9g} s '
                              '(header.stamp + time_from_start) is before 0')
     except ValueError as exc:
-        raise PointError(str(exc), when) from None
-    header = _Header(frame_id, when)
+        raise PointError(str(exc), _Stamp(*when)) from None
+    values = tuple(values)
+    return ((time_ns, when, frame_id, values[:7]),
+            (time_ns, when, frame_id, values[7:13]) if counts[1] else None,
+            (time_ns, when, frame_id, values[13:19]) if counts[2] else None)
+
+
+def point_setpoint(buffer):
+    """
+    (pose, twist, accel) of a serialized single-point MultiDOFJointTrajectory.
+
+    Objects with the attribute paths of PoseStamped, TwistStamped and
+    AccelStamped (twist / accel None: an empty list, zero), sharing one header:
+    ``frame_id`` the trajectory's, ``stamp`` its header.stamp + the point's
+    time_from_start. ``PointError`` as ``point_parts``.
+    """
+    pose, twist, accel = point_parts(buffer)
+    _, when, frame_id, values = pose
+    header = _Header(frame_id, _Stamp(*when))
     return (_Stamped(header, pose=_pose(values)),
-            _Stamped(header, twist=_twist(values, 7)) if counts[1] else None,
-            _Stamped(header, accel=_twist(values, 13)) if counts[2] else None)
+            _Stamped(header, twist=_twist(twist[3], 0)) if twist else None,
+            _Stamped(header, accel=_twist(accel[3], 0)) if accel else None)
 
 
 def _check_point_lists(transforms, velocities, accelerations, where):
@@ -245,11 +263,15 @@ def new_effort_command():
 
 
 def fill_effort_command(msg, effort):
-    """Copy a command's 4 efforts (a JointState's ``effort``) into ``msg`` in place."""
+    """Copy a command's 4 efforts ((4,) array or sequence; a scalar: all 4) into ``msg``."""
     data = msg.data
-    data[0], data[1], data[2], data[3] = effort
+    if isinstance(effort, (int, float)):
+        data[0] = data[1] = data[2] = data[3] = float(effort)
+    else:
+        data[0], data[1], data[2], data[3] = (
+            effort.tolist() if isinstance(effort, np.ndarray) else effort)
 
 
 __all__ = ['joint_positions', 'joint_trajectory_bytes', 'fill_effort_command', 'fill_pose',
-           'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_setpoint',
-           'point_time_ns', 'PointError', 'trajectory_rows']
+           'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_parts',
+           'point_setpoint', 'point_time_ns', 'PointError', 'trajectory_rows']

@@ -9,7 +9,11 @@ singularity watchdog's status on ``/diagnostics``. The callbacks translate
 (``msg_adapters``) and delegate: to the syncs (``ExactSync`` / ``LatestSync``)
 and to ``serving.Server``, which makes the whole serving decision. The
 lean loop hands each message's info to ``losses.SequenceGaps``: gaps in
-the publication sequence numbers are setpoints lost on the way.
+the publication sequence numbers are setpoints lost on the way. The
+setpoint topics are taken serialized and read with ``struct``
+(``msg_adapters.cdr_setpoint``), and the command is published serialized
+(``JointStateWriter``): the same values as rclpy's messages, bit for bit,
+without building them.
 
 Integration topics: ``setpoint/point`` (one message, served as a set),
 ``trajectory/platform`` -> ``trajectory/actuators`` (taken and published
@@ -34,6 +38,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
+from msg_adapters import cdr_setpoint
 from msg_adapters import markers as adapt_markers
 from msg_adapters import trajectory as adapt_traj
 from rcl_interfaces.msg import SetParametersResult
@@ -177,7 +182,7 @@ class DynamicsNode(LifecycleNode):
         self._sync = None
         self._policy = None
         self._pending_model = None
-        self._command = None
+        self._command = None                # JointStateWriter: the serialized command
         self._breakdown = adapt.new_breakdown()
         self._effort_command = adapt_traj.new_effort_command()
         self._measured = MeasuredState(model)
@@ -217,13 +222,16 @@ class DynamicsNode(LifecycleNode):
         # is computed together.
         self.realtime_subscriptions = [
             self.create_subscription(
-                kind, topic, callback, qos, callback_group=group,
+                kind, topic, callback, qos, callback_group=group, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
             for kind, topic, callback in (
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
-                (TwistStamped, 'setpoint/twist', partial(self._on_setpoint, TWIST)),
-                (AccelStamped, 'setpoint/accel', partial(self._on_setpoint, ACCEL)),
-                (PoseStamped, 'setpoint/pose', partial(self._on_setpoint, POSE)))]
+                (TwistStamped, 'setpoint/twist', partial(
+                    self._on_setpoint, TWIST, cdr_setpoint.read_twist_stamped)),
+                (AccelStamped, 'setpoint/accel', partial(
+                    self._on_setpoint, ACCEL, cdr_setpoint.read_accel_stamped)),
+                (PoseStamped, 'setpoint/pose', partial(
+                    self._on_setpoint, POSE, cdr_setpoint.read_pose_stamped)))]
         # Losses on the way, from publication sequence gaps (the lean loop gives the
         # infos): a lost pose is a lost setpoint; every topic's count is in the status.
         self._lean = lean
@@ -295,7 +303,7 @@ class DynamicsNode(LifecycleNode):
                               else 1.0)
         self._server.configure(model, values['base_frame'], values['on_error'],
                                values['effort_mode'], self._parts)
-        self._command = adapt.new_joint_state(values['joint_names'])
+        self._command = cdr_setpoint.JointStateWriter(values['joint_names'])
         self._joint_names = list(values['joint_names'])
         self._markers_gate.configure(values['markers.rate'])
         for marker in self._markers.markers:
@@ -307,13 +315,24 @@ class DynamicsNode(LifecycleNode):
         self._lateness.configure(values['max_latency'])
 
     # ------------------------------------------------------------------ inputs
-    def _on_setpoint(self, slot, msg):
-        """Synchronise a pose, twist or accel (``slot``); serve the set it completes."""
+    def _on_setpoint(self, slot, read, raw):
+        """
+        Synchronise a serialized pose, twist or accel (``slot``); serve the set it completes.
+
+        ``read``: its ``cdr_setpoint`` reader; the sync holds what it returns,
+        ``(stamp_ns, (sec, nanosec), frame_id, values)``.
+        """
         if not self._active:
             self._inactive += slot == POSE
             return
+        try:
+            part = read(raw)
+        except ValueError as exc:           # not the type's CDR: no ROS publisher sends it
+            self._publish_outcome((0, 0), 0, self._server.reject(
+                f'setpoint/{("pose", "twist", "accel")[slot]}: {exc}', time.monotonic()))
+            return
         sync = self._sync
-        done = sync.add(slot, adapt.stamp_ns(msg.header.stamp), msg)
+        done = sync.add(slot, part[0], part)
         if sync.dropped and self._watchdog.dropped(sync.take_dropped()):
             self._level_changed()
         if done is not None:
@@ -327,10 +346,15 @@ class DynamicsNode(LifecycleNode):
         """DDS reports messages lost (overlaps the sequence gaps: counted apart)."""
         self._dds_lost += info.total_count_change
 
-    def _on_wrench(self, msg):
-        """Hold the latest wrench; its frame is checked with each setpoint."""
-        adapt.wrench_into(msg, self._data)
-        self._server.hold_wrench(msg.header.frame_id)
+    def _on_wrench(self, raw):
+        """Hold the latest wrench (serialized); its frame is checked with each setpoint."""
+        try:
+            frame_id = cdr_setpoint.read_wrench_into(raw, self._data)[2]
+        except ValueError as exc:           # not the type's CDR: no ROS publisher sends it
+            self._publish_outcome((0, 0), 0, self._server.reject(
+                f'setpoint/wrench: {exc}', time.monotonic()))
+            return
+        self._server.hold_wrench(frame_id)
 
     def _on_point(self, raw):
         """setpoint/point (serialized): served at once, as a pose / twist / accel set is."""
@@ -338,9 +362,11 @@ class DynamicsNode(LifecycleNode):
             self._inactive += 1
             return
         try:
-            pose, twist, accel = adapt_traj.point_setpoint(raw)
+            pose, twist, accel = adapt_traj.point_parts(raw)
         except adapt_traj.PointError as exc:
-            self._publish_outcome(exc.stamp, self._server.reject(str(exc), time.monotonic()))
+            stamp = exc.stamp
+            self._publish_outcome((stamp.sec, stamp.nanosec), adapt.stamp_ns(stamp),
+                                  self._server.reject(str(exc), time.monotonic()))
             return
         self._serve(pose, twist, accel, ())
 
@@ -393,32 +419,54 @@ class DynamicsNode(LifecycleNode):
 
     # ------------------------------------------------------------ the real-time path
     def _serve(self, pose, twist, accel, notes):
-        """Serve one setpoint (twist / accel None: zero): translate, judge, publish."""
+        """
+        Serve one setpoint: translate, judge, publish.
+
+        ``pose``, ``twist``, ``accel``: parts ``(stamp_ns, (sec, nanosec),
+        frame_id, values)`` (twist / accel None: zero).
+        """
+        stamp_ns, stamp, frame_id, values = pose
         lateness = self._lateness
         if lateness.max_ns:             # max_latency: a set too old when taken is not served
-            late = lateness.check(adapt.stamp_ns(pose.header.stamp),
-                                  self.get_clock().now().nanoseconds)
-            if late is not None:
-                self.get_logger().warn(late, throttle_duration_sec=1.0)
-                if lateness.warn(self._watchdog, late):
-                    self._level_changed()
+            if self._too_late(stamp_ns):
                 return
             notes += lateness.take_notes()
-        adapt.setpoint_into(pose, twist, accel, self._data)
-        self._publish_outcome(pose.header.stamp, self._server.serve(
-            pose.header.frame_id, None if twist is None else twist.header.frame_id,
-            None if accel is None else accel.header.frame_id, time.monotonic(), notes))
+        if twist is None:
+            twist_frame = twist_values = None
+        else:
+            twist_frame, twist_values = twist[2], twist[3]
+        if accel is None:
+            accel_frame = accel_values = None
+        else:
+            accel_frame, accel_values = accel[2], accel[3]
+        cdr_setpoint.setpoint_values_into(values, twist_values, accel_values, self._data)
+        self._publish_outcome(stamp, stamp_ns, self._server.serve(
+            frame_id, twist_frame, accel_frame, time.monotonic(), notes))
 
-    def _publish_outcome(self, stamp, out):
-        """Publish what ``out`` (a serving.Outcome) says, for the setpoint stamped ``stamp``."""
+    def _too_late(self, stamp_ns):
+        """True (counted, WARN) if ``stamp_ns`` is older than the clock's now - max_latency."""
+        lateness = self._lateness
+        late = lateness.check(stamp_ns, self.get_clock().now().nanoseconds)
+        if late is None:
+            return False
+        self.get_logger().warn(late, throttle_duration_sec=1.0)
+        if lateness.warn(self._watchdog, late):
+            self._level_changed()
+        return True
+
+    def _publish_outcome(self, stamp, stamp_ns, out):
+        """
+        Publish what ``out`` (a serving.Outcome) says, for the setpoint stamped ``stamp``.
+
+        ``stamp``: (sec, nanosec); ``stamp_ns`` the same in nanoseconds.
+        """
         if out.command:
-            command = self._command
-            adapt.fill_joint_state(command, stamp, out.position, out.velocity, out.effort)
-            self._command_pub.publish(command)
+            self._command_pub.publish(self._command.write(stamp, out.position, out.velocity,
+                                                          out.effort))
             if self._publish_effort:
-                adapt_traj.fill_effort_command(self._effort_command, command.effort)
+                adapt_traj.fill_effort_command(self._effort_command, out.effort)
                 self._effort_pub.publish(self._effort_command)
-            self._measured.history.add(adapt.stamp_ns(stamp), out.position)
+            self._measured.history.add(stamp_ns, out.position)
             if out.served and self._parts:
                 sol = out.solution
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
