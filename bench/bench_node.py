@@ -35,8 +35,9 @@ stop to the last set not served (0: none after the stop).
 subscriptions served by a copy of the lean loop that times every take and
 callback, the callees wrapped with timers, driven at ``--rate`` from another
 process; prints per stage of one three-topic set the median wall time per
-call times the calls per set, alternating this checkout with ``setpoint_into``
-and ``Server.serve`` as of git revision REV (ABBA, one process a run).
+call times the calls per set, alternating this checkout with the whole node
+and profile of git revision REV (run from a temporary worktree; ABBA, one
+process a run).
 """
 
 import argparse
@@ -519,44 +520,48 @@ def measure(target, depth, args, prefix, rows):
 
 # ------------------------------------------------------------------------- profile
 #: The per-set path of dynamics_node, as the profile mode times it (wall time per call).
+#: A baseline revision older than the serialized path has the rclpy-message stages instead
+#: (no read, ``setpoint_into``, ``fill_joint_state``): the table shows both.
 PROFILE_STAGES = (
-    ('take pose', 'rclpy take: DDS sample -> PoseStamped'),
+    ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped'),
     ('take twist', 'rclpy take: TwistStamped'),
     ('take accel', 'rclpy take: AccelStamped'),
     ('take empty', 'takes that found nothing (the round robin over 7 subscriptions)'),
     ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set'),
+    ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set'),
     ('sync.add', 'ExactSync.add, 3 per set'),
-    ('setpoint_into', 'msg_adapters.setpoint_into: messages -> state row'),
+    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row'),
+    ('setpoint_into', 'msg_adapters.setpoint_into: messages -> state row (before)'),
     ('serve', 'Server.serve: frames, screen, solve, judge, Outcome'),
     ('  solve', 'RobotModel.solve(parts=False) (inside serve)'),
     ('  screen', 'Watchdog.screen (inside serve)'),
     ('  judge', 'Watchdog.judge (inside serve)'),
-    ('fill_joint_state', 'msg_adapters.fill_joint_state'),
-    ('publish command', 'rclpy publish: JointState -> DDS'),
+    ('write command', 'JointStateWriter.write: the command as bytes'),
+    ('fill_joint_state', 'msg_adapters.fill_joint_state (before)'),
+    ('publish command', 'rclpy publish: bytes (or JointState) -> DDS'),
     ('command history', 'measured.CommandHistory.add'),
     ('status', '_publish_diagnostics (10 Hz, and on each level change)'),
     ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
 )
 
 
-def _baseline_functions(rev):
-    """setpoint_into and Server.serve as of git revision ``rev`` (read with git show)."""
-    import importlib.util
+class _TimedWriter:
+    """A JointStateWriter whose ``write`` is timed (the writer has slots: no patching)."""
+
+    def __init__(self, writer, timed):
+        self.write = timed('write command', writer.write)
+
+
+def _baseline_tree(rev):
+    """A git worktree of ``rev`` in a temporary folder (removed at exit): the whole old node."""
+    import atexit
     import tempfile
-    tmp = Path(tempfile.mkdtemp())
-    mods = []
-    for name, path in (('msg_adapters.setpoint_baseline', 'msg_adapters/setpoint.py'),
-                       ('upspru_dynamics.logic.serving_baseline',
-                        'upspru_dynamics/logic/serving.py')):
-        source = subprocess.run(['git', '-C', str(REPO), 'show', f'{rev}:{path}'],
-                                capture_output=True, text=True, check=True).stdout
-        file = tmp / Path(path).name
-        file.write_text(source)
-        spec = importlib.util.spec_from_file_location(name, file)
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        mods.append(mod)
-    return mods[0].setpoint_into, mods[1].Server.serve
+    tree = Path(tempfile.mkdtemp()) / 'baseline'
+    subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '-q', '--detach', str(tree),
+                    rev], check=True)
+    atexit.register(subprocess.run, ['git', '-C', str(REPO), 'worktree', 'remove', '--force',
+                                     str(tree)], check=False)
+    return tree
 
 
 def profile_node(args):
@@ -568,10 +573,10 @@ def profile_node(args):
     0.2 us each). Prints one JSON line: per stage the calls and the median
     wall time per call [ns]; the sets; the process CPU time per set.
     """
+    from functools import partial
     import json
-    import types
     os.environ.update(harness.ros_env(DOMAIN))
-    import msg_adapters
+    from msg_adapters import cdr_setpoint
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -592,13 +597,10 @@ def profile_node(args):
                      f'qos.depth:={args.depths[-1]}'])
     node = dynamics_node.DynamicsNode(lean=True)
     server, watchdog = node._server, node._watchdog
-    if args.baseline:
-        into, serve = _baseline_functions(args.baseline)
-        msg_adapters.setpoint_into = into
-        server.serve = types.MethodType(serve, server)
     node._sync.add = timed('sync.add', node._sync.add)
-    msg_adapters.setpoint_into = timed('setpoint_into', msg_adapters.setpoint_into)
-    msg_adapters.fill_joint_state = timed('fill_joint_state', msg_adapters.fill_joint_state)
+    cdr_setpoint.setpoint_values_into = timed('setpoint_values_into',
+                                              cdr_setpoint.setpoint_values_into)
+    node._command = _TimedWriter(node._command, timed)
     server.serve = timed('serve', server.serve)
     server.model.solve = timed('  solve', server.model.solve)
     watchdog.screen = timed('  screen', watchdog.screen)
@@ -606,10 +608,16 @@ def profile_node(args):
     node._command_pub.publish = timed('publish command', node._command_pub.publish)
     node._measured.history.add = timed('command history', node._measured.history.add)
     node._publish_diagnostics = timed('status', node._publish_diagnostics)
-    entries = [(s.handle, s.raw, s.msg_type, s.callback,
+    callbacks = [s.callback for s in node.realtime_subscriptions]
+    for i, callback in enumerate(callbacks):
+        if isinstance(callback, partial) and callback.func == node._on_setpoint:
+            slot, read = callback.args
+            callbacks[i] = partial(node._on_setpoint, slot, timed('read setpoints', read))
+    entries = [(s.handle, s.raw, s.msg_type, callback,
                 None if info is None else timed('sequence gaps', info),
                 'take ' + s.topic_name.rsplit('/', 1)[1])
-               for s, info in zip(node.realtime_subscriptions, node.realtime_info)]
+               for s, info, callback in zip(node.realtime_subscriptions, node.realtime_info,
+                                            callbacks)]
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     with node.context.handle:
@@ -674,15 +682,18 @@ def profile(args):
     """Alternate profile runs of this checkout and ``--baseline`` (ABBA); print the medians."""
     import json
     variants = ['current'] + (['baseline'] if args.baseline else [])
+    trees = {'current': REPO}
+    if args.baseline:
+        trees['baseline'] = _baseline_tree(args.baseline)
     runs = {v: [] for v in variants}
     for r in range(args.rounds):
         for variant in variants if r % 2 == 0 else variants[::-1]:
-            extra = ['--baseline', args.baseline] if variant == 'baseline' else []
             common = ['--duration', str(args.duration), '--rate', str(args.rate),
                       '--depths', str(args.depths[-1])]
+            # The baseline's own node and profile, run from its worktree (imports from cwd).
             node = subprocess.Popen([sys.executable, '-m', 'bench.bench_node', 'profile-node',
-                                     *common, *extra], stdout=subprocess.PIPE, text=True,
-                                    cwd=REPO)
+                                     *common], stdout=subprocess.PIPE, text=True,
+                                    cwd=trees[variant])
             assert node.stdout.readline().strip() == 'ready'
             driver = subprocess.Popen([sys.executable, '-m', 'bench.bench_node',
                                        'profile-driver', *common], cwd=REPO)
@@ -690,7 +701,7 @@ def profile(args):
             node.wait()
             driver.wait()
             runs[variant].append(result)
-    rev = f' against {args.baseline} (setpoint_into, Server.serve)' if args.baseline else ''
+    rev = f' against {args.baseline} (its whole node, from a worktree)' if args.baseline else ''
     print(f'profile: dynamics_node in process, {args.rate:g} Hz for {args.duration:g} s a run, '
           f'{args.rounds} round(s){rev}; load average {os.getloadavg()[0]:.2f}; per stage: '
           'median wall time per call x calls per set [us per set]', flush=True)
@@ -775,8 +786,8 @@ def main():
     parser.add_argument('--max-latency', type=float, default=0.0,
                         help="the node's max_latency [s] (0: off, the default)")
     parser.add_argument('--baseline', default=None,
-                        help='profile: also time setpoint_into and Server.serve of this git '
-                        'revision, alternated')
+                        help='profile: also profile the node of this git revision (from a '
+                        'worktree), alternated')
     args, _ = parser.parse_known_args()
     if args.mode == 'relay':
         return relay_main(args.depth, args.executor)
