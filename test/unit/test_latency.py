@@ -1,7 +1,7 @@
 """
 The lateness bound (``max_latency``) without ROS: what is late, what is counted, the status.
 
-A set is late when its stamp is older than now - max_latency when taken;
+A set is late when its stamp is older than now - max_latency when taken or once solved;
 late sets are counted, WARN the status at once if it was OK and leave one
 note for the next set served; 0 is off.
 """
@@ -42,7 +42,7 @@ def test_notes_say_the_count_once_and_reset():
     bound = LatenessBound(0.01)
     for k in range(3):
         bound.check(NOW - S - k, NOW)
-    assert bound.take_notes() == ('3 setpoint(s) late (older than max_latency when taken): '
+    assert bound.take_notes() == ('3 setpoint(s) late (older than max_latency): '
                                   'not served',)
     assert bound.take_notes() == ()
     assert bound.late == 3

@@ -223,3 +223,33 @@ def test_a_trajectory_in_another_frame_or_with_a_wrong_wrench_frame_is_refused()
     assert srv.trajectory_rejected('unreadable') == (None, 'unreadable')
     assert srv.watchdog.trajectories_rejected == 3
     assert srv.watchdog.trajectories_converted == 0
+
+
+def test_a_set_found_late_once_solved_is_neither_judged_nor_served():
+    srv = server()
+    put(srv, ROW)
+    asked = []
+
+    def late():
+        asked.append(srv.watchdog.setpoints_received)      # asked after the solve, not judged
+        return True
+
+    out = srv.serve('base', 'base', 'base', now=1.0, late=late)
+    wd = srv.watchdog
+    assert asked == [0]
+    assert not out.command and not out.served and not out.rejected and not out.changed
+    assert (wd.setpoints_received, wd.commands_published, wd.setpoints_rejected) == (0, 0, 0)
+    assert wd.level == OK
+    out = srv.serve('base', 'base', 'base', now=1.1, late=lambda: False)    # in time: served
+    assert out.served and (wd.setpoints_received, wd.commands_published) == (1, 1)
+
+
+def test_a_rejected_set_does_not_ask_whether_it_is_late():
+    srv = server()
+    put(srv, pose_row(0.45, 0.0))                       # the home pose: singular, rejected
+
+    def late():
+        raise AssertionError('asked')
+
+    out = srv.serve('base', 'base', 'base', now=1.0, late=late)
+    assert out.rejected and srv.watchdog.level == ERROR

@@ -2,7 +2,8 @@
 The lateness bound of dynamics_node, parameter ``max_latency`` (no ROS).
 
 A setpoint set whose stamp is older than the node clock's now minus
-``max_latency`` when it is taken is late: it is not served (no command,
+``max_latency`` when it is taken, or again once it is solved (just before
+its command would be published), is late: it is not served (no command,
 not judged, so not in ``setpoints_received``) and is counted
 (``setpoints_late``). Status: WARN at once if it was OK, and the next
 setpoint served carries the count as a WARN note, as a sync drop does.
@@ -43,7 +44,7 @@ class LatenessBound:
             return None
         self.late += 1
         self.pending += 1
-        return (f'setpoint {(now_ns - stamp_ns) * 1e-9:.6f} s old when taken, older than '
+        return (f'setpoint {(now_ns - stamp_ns) * 1e-9:.6f} s old, older than '
                 f'max_latency {max_ns * 1e-9:g} s: not served')
 
     def warn(self, watchdog, reason):
@@ -59,7 +60,7 @@ class LatenessBound:
         if not self.pending:
             return ()
         count, self.pending = self.pending, 0
-        return (f'{count} setpoint(s) late (older than max_latency when taken): not served',)
+        return (f'{count} setpoint(s) late (older than max_latency): not served',)
 
 
 __all__ = ['LatenessBound']

@@ -17,6 +17,11 @@ whether the status changed. In this order, the first failing step rejects
 4. ``Watchdog.judge``: singularity (latched, hysteresis), joint limits,
    effort limit, non-finite results: ERROR, else WARN or OK.
 
+``late`` (optional), asked between 3 and 4, is the node's lateness bound
+(``max_latency``) checked again once the solve is done: True means the
+set is too old by now, and it is neither judged nor served (``LATE``, an
+Outcome with nothing to publish; the caller counts it).
+
 On ERROR, ``on_error: hold`` publishes nothing and ``zero_effort`` the
 last served positions with zero velocity and effort (nothing before the
 first served setpoint). The node and the fuzzer's oracle both judge with
@@ -59,6 +64,10 @@ class Outcome:
     def __repr__(self):
         what = 'served' if self.served else 'zero effort' if self.command else 'nothing'
         return f'Outcome({what}, rejected={self.rejected}, reason={self.reason!r})'
+
+
+#: The outcome of a set found late after its solve: nothing published, no status change.
+LATE = Outcome(False, None, None, None, None, False, None, False)
 
 
 class Server:
@@ -107,13 +116,16 @@ class Server:
             return f"wrench frame '{self.wrench_frame}' is not base_frame '{base}'"
         return None
 
-    def serve(self, pose_frame, twist_frame=None, accel_frame=None, now=None, notes=()):
+    def serve(self, pose_frame, twist_frame=None, accel_frame=None, now=None, notes=(),
+              late=None):
         """
         Judge the setpoint in ``state``; return its Outcome.
 
         ``twist_frame`` / ``accel_frame`` None: that part was not given (its
         columns hold zero). ``now``: a monotonic time [s] for the stale
-        check; ``notes``: WARN reasons from outside (e.g. a twist counted as zero).
+        check; ``notes``: WARN reasons from outside (e.g. a twist counted as
+        zero); ``late``: None or a callable, True if the set is too old once
+        solved (then ``LATE`` is returned: not judged, nothing to publish).
         """
         watchdog = self.watchdog
         problem = self.frame_problem(pose_frame, twist_frame, accel_frame)
@@ -126,6 +138,8 @@ class Server:
         except ValueError as exc:
             det, icond = self._singularity()
             return self._rejected(watchdog.reject(str(exc), now, det, icond), str(exc))
+        if late is not None and late():
+            return LATE
         q, qd, tau = sol.q, sol.qd, sol.tau     # each read makes a view: once
         changed = watchdog.judge(q, qd, tau, sol.det_jacobian, sol.inverse_condition, now,
                                  notes)
@@ -177,4 +191,4 @@ class Server:
         return Outcome(False, None, None, None, None, True, reason, changed)
 
 
-__all__ = ['Outcome', 'Server']
+__all__ = ['LATE', 'Outcome', 'Server']

@@ -427,7 +427,7 @@ class DynamicsNode(LifecycleNode):
         """
         stamp_ns, stamp, frame_id, values = pose
         lateness = self._lateness
-        if lateness.max_ns:             # max_latency: a set too old when taken is not served
+        if lateness.max_ns:             # max_latency: a set already too old is not served
             if self._too_late(stamp_ns):
                 return
             notes += lateness.take_notes()
@@ -440,8 +440,10 @@ class DynamicsNode(LifecycleNode):
         else:
             accel_frame, accel_values = accel[2], accel[3]
         cdr_setpoint.setpoint_values_into(values, twist_values, accel_values, self._data)
+        # With max_latency, checked again once solved: a stall in the solve is not published.
         self._publish_outcome(stamp, stamp_ns, self._server.serve(
-            frame_id, twist_frame, accel_frame, time.monotonic(), notes))
+            frame_id, twist_frame, accel_frame, time.monotonic(), notes,
+            partial(self._too_late, stamp_ns) if lateness.max_ns else None))
 
     def _too_late(self, stamp_ns):
         """True (counted, WARN) if ``stamp_ns`` is older than the clock's now - max_latency."""
