@@ -20,6 +20,11 @@ arrives (median and max over the repeats; aim <= 100 ms); ``joint_states`` at
 ``--rate`` beside setpoints at ``--rate`` (commands and measured poses
 received / sent: nothing may be lost).
 
+``--targets markers nomarkers`` compares dynamics_node with its markers on
+(``markers.rate`` 20 Hz, the default) and off (0), the driver subscribed to
+``robot_markers`` in both (markers are built only for a subscriber): the
+median of the per-round CPU ratios, aim <= 1.05.
+
 ``--rounds R`` runs relay and node R times per depth, in ABBA order, and
 prints medians (CPU per set and p50 per target, and the median of each
 round's node / relay ratio). ``--max-latency S`` is the node's
@@ -131,7 +136,7 @@ def relay_main(depth, executor_kind):
 class Driver:
     """Publishes setpoints at a fixed rate and records the commands' latencies."""
 
-    def __init__(self, namespace, depth, rows, receive_depth=None):
+    def __init__(self, namespace, depth, rows, receive_depth=None, markers=False):
         import rclpy
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
@@ -151,6 +156,10 @@ class Driver:
                                                  self._on_command, received)
         self.received = []
         self.published = {}         # stamp -> the command's DDS source timestamp [ns]
+        self.markers = 0            # robot_markers received (markers=True: subscribed)
+        if markers:
+            from visualization_msgs.msg import MarkerArray
+            self.node.create_subscription(MarkerArray, 'robot_markers', self._on_markers, 10)
         self.recording = False
         self.executor = make_executor('single', self.context)
         self.executor.add_node(self.node)
@@ -163,6 +172,9 @@ class Driver:
             key = stamp.sec * NS_PER_S + stamp.nanosec
             self.received.append((key, now))
             self.published[key] = info['source_timestamp']
+
+    def _on_markers(self, msg):
+        self.markers += self.recording
 
     def matched(self, timeout=20.0):
         end = time.monotonic() + timeout
@@ -451,17 +463,24 @@ def _counts(status):
                                                'setpoints_dropped', 'commands_published')}
 
 
+#: Targets whose robot_markers the driver subscribes to: dynamics_node with ``markers.rate``
+#: 20 Hz (the default; built and published) and 0 (off), for the markers' cost.
+MARKER_TARGETS = ('markers', 'nomarkers')
+
+
 def measure(target, depth, args, prefix, rows):
     """One run: start the target, drive it, return a result dict."""
     ns = f'/bench_{target}_{depth}'
     env = harness.ros_env(DOMAIN, prefix)
     env['UPSPRU_EXECUTOR'] = args.executor
-    if target == 'node':
+    if target != 'relay':
         params = Path(args.workdir) / f'node_{depth}.yaml'
         params.write_text('/**:\n  ros__parameters:\n    qos:\n'
                           f'      depth: {depth}\n'
                           + (f'    max_latency: {float(args.max_latency)!r}\n'
-                             if args.max_latency else ''))
+                             if args.max_latency else '')
+                          + ('    markers:\n      rate: 0.0\n' if target == 'nomarkers'
+                             else ''))
         argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '--params-file',
                 params, '-r', f'__ns:={ns}']
     else:
@@ -469,7 +488,8 @@ def measure(target, depth, args, prefix, rows):
                 '--executor', args.executor, '--ros-args', '-r', f'__ns:={ns}']
     proc = harness.NodeProcess(argv, env=env)
     # Under hogs the driver starves too: it receives deep, so that a loss is the target's.
-    driver = Driver(ns, depth, rows, receive_depth=1000 if args.hogs else None)
+    driver = Driver(ns, depth, rows, receive_depth=1000 if args.hogs else None,
+                    markers=target in MARKER_TARGETS)
     status = watch_status(driver)
     hogs, stopped = [], []
     try:
@@ -515,7 +535,8 @@ def measure(target, depth, args, prefix, rows):
             'p50': np.percentile(lat, 50) if lat.size else float('nan'),
             'p99': np.percentile(lat, 99) if lat.size else float('nan'),
             'max': lat.max() if lat.size else float('nan'),
-            'cpu_us': (cpu1 - cpu0) / max(len(sent), 1) * 1e6, 'exit': code}
+            'cpu_us': (cpu1 - cpu0) / max(len(sent), 1) * 1e6, 'exit': code,
+            'markers': driver.markers}
 
 
 # ------------------------------------------------------------------------- profile
@@ -763,7 +784,9 @@ def main():
     parser.add_argument('--depths', type=int, nargs='+', default=[10, 100])
     parser.add_argument('--depth', type=int, default=10, help='(relay mode)')
     parser.add_argument('--targets', nargs='+', default=['relay', 'node'],
-                        choices=['relay', 'node'])
+                        choices=['relay', 'node', *MARKER_TARGETS],
+                        help='node: markers built only for a subscriber (none here); markers / '
+                        'nomarkers: markers.rate 20 / 0 Hz, robot_markers subscribed')
     parser.add_argument('--executor', default=os.environ.get('UPSPRU_EXECUTOR', 'lean'),
                         choices=['lean', 'single', 'multi', 'events'],
                         help='executor of the relay, and of the node (lean or single)')
@@ -822,7 +845,8 @@ def main():
                       f"sent {res['sent']:>6} (loss {100 * res['loss']:6.3f} %)  latency p50 "
                       f"{res['p50']:7.3f} ms  p99 {res['p99']:8.3f} ms  max "
                       f"{res['max']:8.3f} ms  cpu {res['cpu_us']:6.1f} us/setpoint  exit "
-                      f"{res['exit']}", flush=True)
+                      f"{res['exit']}" + (f"  robot_markers {res['markers']}"
+                                          if target in MARKER_TARGETS else ''), flush=True)
                 if args.hogs or args.max_latency:
                     print_bound(res, args)
     print()
@@ -844,6 +868,13 @@ def main():
                   f'({"<=" if node["p50"] <= 1.0 else ">"} 1 ms), {ratio:.2f} x relay '
                   f'({"<=" if ratio <= 1.3 else ">"} 1.3); loss {extra:+.3f} % vs relay '
                   f'({"<=" if extra <= 0.1 else ">"} +0.1 %)')
+        if 'markers' in by and 'nomarkers' in by:
+            on, off = median_run(by['markers']), median_run(by['nomarkers'])
+            cpu = statistics.median(a['cpu_us'] / b['cpu_us'] for a, b in
+                                    zip(by['markers'], by['nomarkers']))
+            print(f'depth {depth:>4}, median of {len(by["markers"])} round(s): cpu markers on '
+                  f'(20 Hz, subscribed) {on["cpu_us"]:.1f} us/set, off {off["cpu_us"]:.1f} '
+                  f'us/set, {cpu:.3f} x (median of the per-round ratios; aim <= 1.05)')
     return 0
 
 

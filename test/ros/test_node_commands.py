@@ -184,6 +184,24 @@ def test_non_finite_and_huge_values_in_the_wrench(peer, column):
         peer.send_wrench((0, 0, 0), (0, 0, 0))
 
 
+@pytest.mark.parametrize('topic', ['pose', 'twist', 'accel', 'wrench'])
+@pytest.mark.parametrize('bad', ['truncated', 'big_endian'])
+def test_malformed_serialized_setpoint_is_rejected_naming_its_topic(peer, topic, bad):
+    """A publisher of the topic's type sending bytes that are no such message (raw)."""
+    from rclpy.serialization import serialize_message
+    k = ('pose', 'twist', 'accel', 'wrench').index(topic)
+    msg = (peer.messages(ROWS[20], next_stamp())[k] if k < 3 else
+           peer.pubs[3].msg_type())
+    data = serialize_message(msg)
+    data = data[:-8] if bad == 'truncated' else b'\x00\x00' + data[2:]     # a double short
+
+    def send(row, stamp):
+        peer.pubs[k].publish(data)
+
+    status = assert_rejected(peer, ROWS[20], f'setpoint/{topic}: ', send=send)
+    assert ('truncated' if bad == 'truncated' else 'not little-endian CDR') in status.message
+
+
 # ------------------------------------------------------------------------ watchdog
 def test_home_pose_is_singular(peer):
     status = assert_rejected(peer, expected.pose_row(0.45, 0.0), 'singular')
