@@ -574,7 +574,7 @@ class _TimedWriter:
 
 
 def _baseline_tree(rev):
-    """A git worktree of ``rev`` in a temporary folder (removed at exit): the whole old node."""
+    """Make a git worktree of ``rev`` in a temporary folder (removed at exit): the old node."""
     import atexit
     import tempfile
     tree = Path(tempfile.mkdtemp()) / 'baseline'

@@ -446,7 +446,7 @@ class DynamicsNode(LifecycleNode):
             partial(self._too_late, stamp_ns) if lateness.max_ns else None))
 
     def _too_late(self, stamp_ns):
-        """True (counted, WARN) if ``stamp_ns`` is older than the clock's now - max_latency."""
+        """Say whether ``stamp_ns`` is older than the clock's now - max_latency (counted, WARN)."""
         lateness = self._lateness
         late = lateness.check(stamp_ns, self.get_clock().now().nanoseconds)
         if late is None:
