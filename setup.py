@@ -15,7 +15,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.rviz')),
         ('share/' + PACKAGE + '/config/ros2_control', glob('config/ros2_control/*.yaml')),
-        ('share/' + PACKAGE + '/launch', glob('launch/*.launch.py')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'scipy', 'rosbags'],
     zip_safe=True,

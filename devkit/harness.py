@@ -2,7 +2,8 @@
 Process and topic harness of our node tests and benchmarks (needs this checkout).
 
 - ``install_prefix()``: ``colcon build`` of this repository into a temporary
-  workspace (once per process), the install prefix of upspru_dynamics.
+  workspace (once per process), the install prefix of upspru_dynamics;
+  ``colcon_build(ws)``: the same build of a workspace already laid out.
 - ``executable(prefix, name)``: the path ``ros2 run upspru_dynamics <name>``
   would run (ament index prefix + ``lib/upspru_dynamics/<name>``).
 - ``ros_env(domain, prefix)``: the environment a sourced workspace gives,
@@ -64,6 +65,12 @@ def install_prefix():
     atexit.register(shutil.rmtree, ws, True)
     (ws / 'src').mkdir()
     (ws / 'src' / PACKAGE).symlink_to(REPO)
+    return colcon_build(ws)
+
+
+def colcon_build(ws):
+    """Run ``colcon build`` on ``ws/src`` (logs in ``ws/log``); return our install prefix."""
+    ws = Path(ws)
     colcon = Path(sys.executable).parent / 'colcon'
     cmd = [str(colcon) if colcon.exists() else 'colcon', 'build', '--base-paths',
            str(ws / 'src'), '--build-base', str(ws / 'build'), '--install-base',

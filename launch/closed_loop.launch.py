@@ -18,20 +18,24 @@ to every node.
 """
 
 import os
+import runpy
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
 from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH as DEPTH
 from upspru_dynamics.logic.plant_node_parameters import LOOP_MAX_SETPOINT_AGE
 
 PACKAGE = 'upspru_dynamics'
 
+#: log_level and use_sim_time, as every launch file here takes them (installed beside this file).
+SHARED = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                     'shared_arguments.py'))
 
-def rviz(context, share):
+
+def rviz(context, share, sim_time):
     """rviz2 with config/upspru.rviz when ``rviz:=true`` and rviz2 is installed; else a note."""
     if LaunchConfiguration('rviz').perform(context).strip().lower() not in ('true', '1'):
         return []
@@ -49,17 +53,14 @@ def rviz(context, share):
         package='rviz2', executable='rviz2', name='rviz2',
         namespace=LaunchConfiguration('namespace'),
         arguments=['-d', config] if not notes else [], output='screen',
-        parameters=[{'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                                    value_type=bool)}])]
+        parameters=[sim_time])]
 
 
 def generate_launch_description():
     """Describe the three nodes of the closed loop (and rviz2 with rviz:=true)."""
     share = get_package_share_directory(PACKAGE)
     namespace = LaunchConfiguration('namespace')
-    ros_arguments = ['--log-level', LaunchConfiguration('log_level')]
-    sim_time = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                               value_type=bool)}
+    shared, ros_arguments, sim_time = SHARED['log_and_clock']()
     return LaunchDescription([
         DeclareLaunchArgument('params_file',
                               default_value=os.path.join(share, 'config', 'dynamics_node.yaml'),
@@ -74,10 +75,7 @@ def generate_launch_description():
         DeclareLaunchArgument('namespace', default_value='', description='of all three nodes'),
         DeclareLaunchArgument('rviz', default_value='false',
                               description='true: start rviz2 with config/upspru.rviz'),
-        DeclareLaunchArgument('log_level', default_value='info',
-                              description='log level of every node (debug, info, warn, ...)'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description='true: every node takes its clock from /clock'),
+        *shared,
         Node(package=PACKAGE, executable='plant_node', name='plant_node',
              namespace=namespace, output='screen', emulate_tty=True,
              ros_arguments=ros_arguments,
@@ -92,5 +90,5 @@ def generate_launch_description():
         Node(package=PACKAGE, executable='demo_setpoints', name='demo_setpoints',
              namespace=namespace, output='screen', ros_arguments=ros_arguments,
              parameters=[sim_time, {'qos.depth': DEPTH}]),
-        OpaqueFunction(function=rviz, args=[share]),
+        OpaqueFunction(function=rviz, args=[share, sim_time]),
     ])

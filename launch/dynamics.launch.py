@@ -10,6 +10,7 @@ and the commands answer its setpoints (flow control).
 """
 
 import os
+import runpy
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -17,7 +18,10 @@ from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
+
+#: log_level and use_sim_time, as every launch file here takes them (installed beside this file).
+SHARED = runpy.run_path(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                     'shared_arguments.py'))
 
 
 def generate_launch_description():
@@ -26,9 +30,7 @@ def generate_launch_description():
                                   'dynamics_node.yaml')
     params_file = LaunchConfiguration('params_file')
     namespace = LaunchConfiguration('namespace')
-    ros_arguments = ['--log-level', LaunchConfiguration('log_level')]
-    sim_time = {'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
-                                               value_type=bool)}
+    shared, ros_arguments, sim_time = SHARED['log_and_clock']()
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='dynamics_node parameters (--params-file form)'),
@@ -36,10 +38,7 @@ def generate_launch_description():
                               description='namespace of both nodes'),
         DeclareLaunchArgument('demo', default_value='false',
                               description='also start demo_setpoints (reference example)'),
-        DeclareLaunchArgument('log_level', default_value='info',
-                              description='log level of both nodes (debug, info, warn, ...)'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description='true: both nodes take their clock from /clock'),
+        *shared,
         Node(package='upspru_dynamics', executable='dynamics_node', name='dynamics_node',
              namespace=namespace, parameters=[params_file, sim_time], output='screen',
              emulate_tty=True, ros_arguments=ros_arguments),

@@ -8,7 +8,7 @@ of the same commands.
 
 import math
 
-from devkit import harness
+from devkit import harness, plant_peer
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
@@ -17,59 +17,13 @@ from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'plant_node'
 NS = '/test_plant_node'
-NAMES = ['act0', 'act1', 'act2', 'act3']
+NAMES = list(plant_peer.NAMES)
 T0 = 1_000_000_000_000          # first stamp [ns]
 
 
 @pytest.fixture(scope='module')
 def prefix():
     return harness.install_prefix()
-
-
-class CommandPeer:
-    """A Peer recording joint_states, with a publisher of actuator/command."""
-
-    def __init__(self, namespace):
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-        self.JointState = JointState
-        self.peer = harness.Peer(DOMAIN, namespace, command_topic='joint_states')
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = self.peer.node.create_publisher(JointState, 'actuator/command', qos)
-        from geometry_msgs.msg import PoseStamped
-        self.poses = {}
-        self.peer.node.create_subscription(PoseStamped, 'sim/platform_pose', self._on_pose, qos)
-
-    def _on_pose(self, msg):
-        self.poses[msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec] = msg
-
-    def wait_matched(self, timeout=15.0):
-        return harness.wait_for(lambda: self.pub.get_subscription_count() > 0
-                                and self.peer.command_sub.get_publisher_count() > 0
-                                and harness.plant_sees_peer(self.peer.statuses), timeout)
-
-    def send(self, stamp_ns, q, qd, effort, names=NAMES):
-        msg = self.JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10 ** 9)
-        msg.name = list(names)
-        msg.position, msg.velocity, msg.effort = (list(map(float, v)) for v in (q, qd, effort))
-        self.pub.publish(msg)
-
-    def step(self, stamp_ns, q, qd, effort):
-        """Send one command and wait for its joint state."""
-        self.send(stamp_ns, q, qd, effort)
-        return self.peer.wait_command(int(stamp_ns), timeout=5.0)
-
-    def status(self, predicate=lambda values: True, timeout=5.0):
-        """Wait for a fresh plant status whose key values satisfy ``predicate``."""
-        mark = self.peer.status_mark()
-        return self.peer.wait_status(
-            lambda s: s.name == 'plant_node: plant' and predicate(harness.key_values(s)),
-            timeout=timeout, start=mark)
-
-    def close(self):
-        self.peer.close()
 
 
 def start_plant(prefix, namespace, *ros_args):
@@ -81,16 +35,8 @@ def start_plant(prefix, namespace, *ros_args):
 @pytest.fixture
 def plant(prefix, request):
     ns = f'{NS}_{request.node.name.split("[")[0][5:]}'
-    proc = start_plant(prefix, ns)
-    peer = CommandPeer(ns)
-    try:
-        assert peer.wait_matched(), proc.output()
-        peer.proc = proc
+    with plant_peer.matched(start_plant(prefix, ns), DOMAIN, ns) as peer:
         yield peer
-    finally:
-        peer.close()
-        code = proc.stop()
-        assert code == 0 and 'Traceback' not in proc.output(), proc.output()
 
 
 def test_joint_states_match_the_core_simulation(plant):

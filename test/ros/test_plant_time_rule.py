@@ -12,14 +12,13 @@ intervals, one at a time (each answered before the next).
 
 import math
 
-from devkit import harness, reference_loop
+from devkit import harness, plant_peer, reference_loop
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
 
 DOMAIN = 'plant_time_rule'
 NS = '/test_plant_time_rule'
-NAMES = ['act0', 'act1', 'act2', 'act3']
 T0 = 2_000_000_000_000          # first stamp [ns]
 KP, KD, LIMIT = 0.09, 6.6e-4, 1.0
 Z0 = 0.42
@@ -29,41 +28,6 @@ Z0 = 0.42
 def prefix():
     """Build the package once for this module; its install prefix."""
     return harness.install_prefix()
-
-
-class CommandPeer:
-    """A Peer recording joint_states, with a publisher of actuator/command."""
-
-    def __init__(self, namespace):
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from sensor_msgs.msg import JointState
-        self.JointState = JointState
-        self.peer = harness.Peer(DOMAIN, namespace, command_topic='joint_states')
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = self.peer.node.create_publisher(JointState, 'actuator/command', qos)
-
-    def wait_matched(self, timeout=15.0):
-        """Wait until the node and this peer see each other on both topics."""
-        return harness.wait_for(lambda: self.pub.get_subscription_count() > 0
-                                and self.peer.command_sub.get_publisher_count() > 0
-                                and harness.plant_sees_peer(
-                                    self.peer.statuses,
-                                    ('command_publishers', 'joint_states_subscribers')),
-                                timeout)
-
-    def step(self, stamp_ns, q, qd, effort):
-        """Send one command and wait for its joint state."""
-        msg = self.JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 10 ** 9)
-        msg.name = list(NAMES)
-        msg.position, msg.velocity, msg.effort = (list(map(float, v)) for v in (q, qd, effort))
-        self.pub.publish(msg)
-        return self.peer.wait_command(int(stamp_ns), timeout=5.0)
-
-    def close(self):
-        """Close the peer's node."""
-        self.peer.close()
 
 
 def test_joint_states_follow_the_held_torque_rule(prefix, helpers):
@@ -78,9 +42,7 @@ def test_joint_states_follow_the_held_torque_rule(prefix, helpers):
          '-p', f'drive.kp:={KP}', '-p', f'drive.kd:={KD}', '-p', f'drive.torque_limit:={LIMIT}',
          '-p', 'use_feedforward:=true'],
         env=harness.ros_env(DOMAIN, prefix))
-    peer = CommandPeer(NS)
-    try:
-        assert peer.wait_matched(), proc.output()
+    with plant_peer.matched(proc, DOMAIN, NS) as peer:
         y = np.concatenate([[Z0], quat0 / np.linalg.norm(quat0), np.zeros(4)])
         q0 = ref.ik(Z0, quat0)
         tau_g = model.solve(PlatformState(position=(0, 0, Z0), orientation=quat0)).tau
@@ -116,7 +78,3 @@ def test_joint_states_follow_the_held_torque_rule(prefix, helpers):
             assert np.abs(np.asarray(msg.velocity) - qd).max() <= 1e-9, (offset, msg.velocity)
             assert np.abs(np.asarray(msg.effort) - held).max() <= 1e-9, (offset, msg.effort)
         assert np.abs(held).max() < LIMIT
-    finally:
-        peer.close()
-        code = proc.stop()
-    assert code == 0 and 'Traceback' not in proc.output(), proc.output()

@@ -101,13 +101,18 @@ def test_explicit_inertia_and_changed_values_take_effect(helpers, tmp_path, mode
                                model.solve(state).tau_parts['rotor']['acceleration'], rtol=1e-12)
 
 
+def _holder(data, path):
+    """Return the dict holding the dotted key ``path`` of ``data``, and the key's last part."""
+    *parents, leaf = path.split('.')
+    for part in parents:
+        data = data[part]
+    return data, leaf
+
+
 def _set(path, value):
     """Return a mutation that sets a dotted key of the robot dict."""
     def mutate(data):
-        *parents, leaf = path.split('.')
-        node = data
-        for part in parents:
-            node = node[part]
+        node, leaf = _holder(data, path)
         node[leaf] = value
     return mutate
 
@@ -115,10 +120,7 @@ def _set(path, value):
 def _drop(path):
     """Return a mutation that deletes a dotted key of the robot dict."""
     def mutate(data):
-        *parents, leaf = path.split('.')
-        node = data
-        for part in parents:
-            node = node[part]
+        node, leaf = _holder(data, path)
         del node[leaf]
     return mutate
 
@@ -193,10 +195,8 @@ BAD = {
 }
 
 
-@pytest.mark.parametrize('case', sorted(BAD))
-def test_bad_configuration_names_the_key(helpers, tmp_path, case):
-    """Check a bad robot description raises ValueError naming the key (dict and file)."""
-    mutate, key = BAD[case]
+def assert_refused_naming(helpers, tmp_path, mutate, key):
+    """Check the robot dict changed by ``mutate`` is refused naming ``key``, as dict and file."""
     data = helpers.robot_dict()
     mutate(data)
     with pytest.raises(ValueError) as err:
@@ -208,6 +208,12 @@ def test_bad_configuration_names_the_key(helpers, tmp_path, case):
         RobotModel.from_yaml(path)
     assert names_key(str(err.value), key), str(err.value)
     assert 'bad_robot.yaml' in str(err.value)
+
+
+@pytest.mark.parametrize('case', sorted(BAD))
+def test_bad_configuration_names_the_key(helpers, tmp_path, case):
+    """Check a bad robot description raises ValueError naming the key (dict and file)."""
+    assert_refused_naming(helpers, tmp_path, *BAD[case])
 
 
 def test_yaml_special_floats_are_refused(helpers, tmp_path):
@@ -265,13 +271,7 @@ def _friction(value):
 
 def _add_key(path, value=1.0):
     """Return a mutation that adds a (misspelt) key at a dotted path of the robot dict."""
-    def mutate(data):
-        *parents, leaf = path.split('.')
-        node = data
-        for part in parents:
-            node = node[part]
-        node[leaf] = value
-    return mutate
+    return _set(path, value)
 
 
 TENSOR = [[0.02, 0.001, 0.0], [0.001, 0.022, 0.0], [0.0, 0.0, 0.04]]
@@ -319,18 +319,7 @@ BAD_NEW = {
 @pytest.mark.parametrize('case', sorted(BAD_NEW))
 def test_bad_friction_tensor_and_unknown_keys_name_the_key(helpers, tmp_path, case):
     """Check friction values, inertia tensors and unknown keys are refused naming the key."""
-    mutate, key = BAD_NEW[case]
-    data = helpers.robot_dict()
-    mutate(data)
-    with pytest.raises(ValueError) as err:
-        parameters_from_dict(data, source='bad-robot')
-    assert names_key(str(err.value), key), str(err.value)
-    path = tmp_path / 'bad_robot.yaml'
-    path.write_text(yaml.safe_dump(data))
-    with pytest.raises(ValueError) as err:
-        RobotModel.from_yaml(path)
-    assert names_key(str(err.value), key), str(err.value)
-    assert 'bad_robot.yaml' in str(err.value)
+    assert_refused_naming(helpers, tmp_path, *BAD_NEW[case])
 
 
 @pytest.mark.parametrize('path, known', [

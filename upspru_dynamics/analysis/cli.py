@@ -22,6 +22,10 @@ def _model(config):
     return RobotModel.from_yaml(config) if config else RobotModel.default()
 
 
+def _wrote(summary, output):
+    return f'wrote {", ".join(p.name for p in summary["paths"])} in {output}'
+
+
 def _cmd_analyze(args):
     from .analyze import analyze_file
     summary = analyze_file(_model(args.config), args.setpoints, args.output, topic=args.topic)
@@ -39,8 +43,8 @@ def _cmd_example(args):
     start = time.perf_counter()
     summary = run_example(args.output, _model(args.config), error=args.error)
     print(format_table5(summary['work']))
-    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output} '
-          f'({summary["rows"]} rows) in {time.perf_counter() - start:.2f} s')
+    print(f'{_wrote(summary, args.output)} ({summary["rows"]} rows) in '
+          f'{time.perf_counter() - start:.2f} s')
     return 0
 
 
@@ -51,7 +55,7 @@ def _cmd_size(args):
     summary = run_size(args.setpoints, args.output, _model(args.config), motors,
                        topic=args.topic)
     print(format_report(summary, args.motors))
-    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
+    print(_wrote(summary, args.output))
     for motion in summary['motions']:
         for text in motion.warnings:
             print(f'{PROG}: warning: {text}', file=sys.stderr)
@@ -63,7 +67,7 @@ def _cmd_workspace(args):
     summary = run_workspace(args.output, _model(args.config), z_steps=args.z_steps,
                             angle_steps=args.angle_steps, max_angle_deg=args.max_angle)
     print(format_report(summary))
-    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output}')
+    print(_wrote(summary, args.output))
     return 0
 
 
@@ -140,8 +144,7 @@ def _cmd_identify(args):
     summary = run_identify(args.log, args.output, args.config, topic=args.topic,
                            joint_names=args.joint_names, validate=args.validate)
     print(format_report(summary))
-    print(f'wrote {", ".join(p.name for p in summary["paths"])} in {args.output} in '
-          f'{time.perf_counter() - start:.2f} s')
+    print(f'{_wrote(summary, args.output)} in {time.perf_counter() - start:.2f} s')
     return 0
 
 
@@ -176,6 +179,34 @@ def _at_least_two(text):
     return value
 
 
+def _subcommand(sub, name, func, **texts):
+    """Add the subcommand ``name`` (``texts``: add_parser's parents, help, description)."""
+    p = sub.add_parser(name, **texts)
+    p.set_defaults(func=func)
+    return p
+
+
+def _output_option(p, metavar):
+    p.add_argument('-o', '--output', required=True, metavar=metavar)
+
+
+def _setpoints_to_result(p):
+    p.add_argument('setpoints', metavar='SETPOINTS.csv')
+    _output_option(p, 'RESULT.csv')
+
+
+def _rate_option(p):
+    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
+                   help='sampling rate [Hz] (default 1000)')
+
+
+def _topic_option(p):
+    p.add_argument('--topic', metavar='T',
+                   help='setpoint topic when the input is a bag (rosbag2 directory, .mcap, '
+                   '.db3): a MultiDOFJointTrajectory topic (default setpoint/point, else '
+                   'setpoint/pose + setpoint/twist + setpoint/accel)')
+
+
 def build_parser():
     """Build the argument parser (sub-commands and their options)."""
     parser = argparse.ArgumentParser(
@@ -186,43 +217,42 @@ def build_parser():
     config.add_argument('--config', metavar='robot.yaml',
                         help='robot model file (default: the packaged config/robot.yaml)')
 
-    p = sub.add_parser('analyze', parents=[config], help='solve every row of a setpoint CSV',
-                       description='Solve every row of SETPOINTS.csv (columns: doc/interface.md) '
-                       'and write the result CSV (full float precision).')
-    p.add_argument('setpoints', metavar='SETPOINTS.csv')
-    p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    p = _subcommand(sub, 'analyze', _cmd_analyze, parents=[config],
+                    help='solve every row of a setpoint CSV',
+                    description='Solve every row of SETPOINTS.csv (columns: doc/interface.md) '
+                    'and write the result CSV (full float precision).')
+    _setpoints_to_result(p)
     _topic_option(p)
-    p.set_defaults(func=_cmd_analyze)
 
-    p = sub.add_parser('example', parents=[config], help='the reference example (doc/model.md §8)',
-                       description='Reference example: DIR/example.csv, DIR/work.csv, '
-                       'DIR/fig4.png..fig8.png; prints the work table beside the '
-                       "paper's Table 5.")
-    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p = _subcommand(sub, 'example', _cmd_example, parents=[config],
+                    help='the reference example (doc/model.md §8)',
+                    description='Reference example: DIR/example.csv, DIR/work.csv, '
+                    'DIR/fig4.png..fig8.png; prints the work table beside the '
+                    "paper's Table 5.")
+    _output_option(p, 'DIR')
     p.add_argument('--error', type=_positive, default=1e-6, metavar='E',
                    help='allowed error of the work integral [J] (default 1e-6)')
-    p.set_defaults(func=_cmd_example)
 
-    p = sub.add_parser('size', parents=[config], help='motor sizing over setpoint files',
-                       description='Peak and RMS torque, peak speed and power, work per '
-                       'actuator over every row of every file: DIR/sizing.csv; with --motors '
-                       'DIR/motors.csv (margins of each motor, with its own rotor inertia) '
-                       'and a recommendation; DIR/torque_speed.png.')
+    p = _subcommand(sub, 'size', _cmd_size, parents=[config],
+                    help='motor sizing over setpoint files',
+                    description='Peak and RMS torque, peak speed and power, work per '
+                    'actuator over every row of every file: DIR/sizing.csv; with --motors '
+                    'DIR/motors.csv (margins of each motor, with its own rotor inertia) '
+                    'and a recommendation; DIR/torque_speed.png.')
     p.add_argument('setpoints', nargs='+', metavar='SETPOINTS.csv')
-    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    _output_option(p, 'DIR')
     p.add_argument('--motors', metavar='motors.yaml',
                    help='motor catalog (format: config/motors.example.yaml)')
     _topic_option(p)
-    p.set_defaults(func=_cmd_size)
 
     from . import workspace as grid
-    p = sub.add_parser('workspace', parents=[config],
-                       help='reachable workspace and static holding torques (grid)',
-                       description='Grid over z (inside q0 limits), roll, pitch, yaw: '
-                       'DIR/workspace.csv (reachable, inverse condition, static torques), '
-                       'DIR/workspace_reachable.png, DIR/workspace_torque.png; prints the '
-                       'worst static torque per actuator.')
-    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    p = _subcommand(sub, 'workspace', _cmd_workspace, parents=[config],
+                    help='reachable workspace and static holding torques (grid)',
+                    description='Grid over z (inside q0 limits), roll, pitch, yaw: '
+                    'DIR/workspace.csv (reachable, inverse condition, static torques), '
+                    'DIR/workspace_reachable.png, DIR/workspace_torque.png; prints the '
+                    'worst static torque per actuator.')
+    _output_option(p, 'DIR')
     p.add_argument('--z-steps', type=_at_least_two, default=grid.Z_STEPS, metavar='N',
                    help=f'grid points over z (default {grid.Z_STEPS})')
     p.add_argument('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
@@ -231,26 +261,23 @@ def build_parser():
     p.add_argument('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
                    help='roll, pitch and yaw from -DEG to DEG (default '
                    f'{grid.MAX_ANGLE:g})')
-    p.set_defaults(func=_cmd_workspace)
 
-    p = sub.add_parser('trajectory', help='write a setpoint CSV for a point-to-point motion',
-                       description='7th-order rest-to-rest motion between two poses '
-                       '(z [m], roll, pitch, yaw [deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).')
-    p.add_argument('--start', nargs=4, type=float, required=True,
-                   metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
-    p.add_argument('--end', nargs=4, type=float, required=True,
-                   metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
+    p = _subcommand(sub, 'trajectory', _cmd_trajectory,
+                    help='write a setpoint CSV for a point-to-point motion',
+                    description='7th-order rest-to-rest motion between two poses '
+                    '(z [m], roll, pitch, yaw [deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).')
+    for pose in ('--start', '--end'):
+        p.add_argument(pose, nargs=4, type=float, required=True,
+                       metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
     p.add_argument('--duration', type=_positive, required=True, metavar='SECONDS')
-    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
-                   help='sampling rate [Hz] (default 1000)')
-    p.add_argument('-o', '--output', required=True, metavar='SETPOINTS.csv')
-    p.set_defaults(func=_cmd_trajectory)
+    _rate_option(p)
+    _output_option(p, 'SETPOINTS.csv')
 
-    p = sub.add_parser('singularity-map', parents=[config],
-                       help='inverse condition number over roll x pitch (PNG)',
-                       description='Inverse condition number of J_n over roll x pitch at '
-                       'height Z and yaw, with the watchdog thresholds as contours.')
-    p.add_argument('-o', '--output', required=True, metavar='FILE.png')
+    p = _subcommand(sub, 'singularity-map', _cmd_singularity_map, parents=[config],
+                    help='inverse condition number over roll x pitch (PNG)',
+                    description='Inverse condition number of J_n over roll x pitch at '
+                    'height Z and yaw, with the watchdog thresholds as contours.')
+    _output_option(p, 'FILE.png')
     p.add_argument('--z', type=_positive, required=True, metavar='Z', help='height [m]')
     p.add_argument('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]')
     p.add_argument('--extent', type=_positive, default=30.0, metavar='DEG',
@@ -260,20 +287,18 @@ def build_parser():
     p.add_argument('--node-config', metavar='dynamics_node.yaml',
                    help='node parameter file for the thresholds (default: the packaged '
                    'config/dynamics_node.yaml, else 0.01 / 0.004)')
-    p.set_defaults(func=_cmd_singularity_map)
 
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
-    p = sub.add_parser('simulate', parents=[config],
-                       help='closed loop: servo drives on a simulated robot (doc/model.md §9)',
-                       description='Each setpoint row is a command to one servo drive per '
-                       'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
-                       'clamped to +-T and held until the next row, on a simulated robot '
-                       '(RK4) that starts at row 0. Writes the plant and the error per row; '
-                       'prints RMS and max |error| per actuator. A loop whose state stops '
-                       f'being finite or whose error passes {DIVERGENCE_ERROR:g} m is reported '
-                       'as diverged (no file).')
-    p.add_argument('setpoints', metavar='SETPOINTS.csv')
-    p.add_argument('-o', '--output', required=True, metavar='RESULT.csv')
+    p = _subcommand(sub, 'simulate', _cmd_simulate, parents=[config],
+                    help='closed loop: servo drives on a simulated robot (doc/model.md §9)',
+                    description='Each setpoint row is a command to one servo drive per '
+                    'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
+                    'clamped to +-T and held until the next row, on a simulated robot '
+                    '(RK4) that starts at row 0. Writes the plant and the error per row; '
+                    'prints RMS and max |error| per actuator. A loop whose state stops '
+                    f'being finite or whose error passes {DIVERGENCE_ERROR:g} m is reported '
+                    'as diverged (no file).')
+    _setpoints_to_result(p)
     p.add_argument('--plant', metavar='plant.yaml',
                    help='robot file of the simulated plant (default: the --config model)')
     p.add_argument('--kp', type=_non_negative, default=KP, metavar='KP',
@@ -291,33 +316,30 @@ def build_parser():
                    help='also write the run as a ROS 2 bag (MCAP) directory OUT: '
                    'actuator/command, joint_states, sim/platform_pose')
     _topic_option(p)
-    p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser('excite', parents=[config],
-                       help='an excitation motion for identification (setpoint CSV)',
-                       description='A periodic Fourier-series motion of z, roll, pitch and '
-                       'yaw, optimised for the condition number of the stacked regressor, '
-                       'inside the joint limits by the watchdog margin, away from the '
-                       'singularity, at rest at both ends. Prints the condition number.')
-    p.add_argument('-o', '--output', required=True, metavar='MOTION.csv')
+    p = _subcommand(sub, 'excite', _cmd_excite, parents=[config],
+                    help='an excitation motion for identification (setpoint CSV)',
+                    description='A periodic Fourier-series motion of z, roll, pitch and '
+                    'yaw, optimised for the condition number of the stacked regressor, '
+                    'inside the joint limits by the watchdog margin, away from the '
+                    'singularity, at rest at both ends. Prints the condition number.')
+    _output_option(p, 'MOTION.csv')
     p.add_argument('--duration', type=_positive, default=30.0, metavar='S',
                    help='duration [s] (default 30)')
-    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
-                   help='sampling rate [Hz] (default 1000)')
+    _rate_option(p)
     p.add_argument('--seed', type=int, default=0, metavar='N',
                    help="seed of the optimiser's starting point (default 0)")
-    p.set_defaults(func=_cmd_excite)
 
-    p = sub.add_parser('identify', parents=[config],
-                       help="the robot's dynamic parameters from a log of q and tau",
-                       description='Identify the base parameters from a log (CSV with t, '
-                       'q0..q3, tau0..tau3, or a bag of JointState) by filtered '
-                       'differentiation and weighted least squares; writes '
-                       'DIR/robot_identified.yaml, DIR/identification.csv, '
-                       'DIR/residuals.png; prints rank, condition number and the held-out '
-                       'RMS torque error per actuator.')
+    p = _subcommand(sub, 'identify', _cmd_identify, parents=[config],
+                    help="the robot's dynamic parameters from a log of q and tau",
+                    description='Identify the base parameters from a log (CSV with t, '
+                    'q0..q3, tau0..tau3, or a bag of JointState) by filtered '
+                    'differentiation and weighted least squares; writes '
+                    'DIR/robot_identified.yaml, DIR/identification.csv, '
+                    'DIR/residuals.png; prints rank, condition number and the held-out '
+                    'RMS torque error per actuator.')
     p.add_argument('log', metavar='LOG')
-    p.add_argument('-o', '--output', required=True, metavar='DIR')
+    _output_option(p, 'DIR')
     p.add_argument('--topic', metavar='T',
                    help='JointState topic of a bag log (default joint_states)')
     p.add_argument('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
@@ -325,15 +347,7 @@ def build_parser():
                    help='joint names of actuators 0..3 in a bag (default act0..act3)')
     p.add_argument('--validate', type=_fraction, default=0.2, metavar='FRACTION',
                    help='last fraction of the log held out for validation (default 0.2)')
-    p.set_defaults(func=_cmd_identify)
     return parser
-
-
-def _topic_option(p):
-    p.add_argument('--topic', metavar='T',
-                   help='setpoint topic when the input is a bag (rosbag2 directory, .mcap, '
-                   '.db3): a MultiDOFJointTrajectory topic (default setpoint/point, else '
-                   'setpoint/pose + setpoint/twist + setpoint/accel)')
 
 
 def main(argv=None):
