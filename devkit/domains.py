@@ -46,6 +46,7 @@ REGISTRY = {
     'markers': 82,
     'plant_extras': 83,
     'plant_time_rule': 86,
+    'node_serialized': 87,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).

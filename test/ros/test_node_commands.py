@@ -6,33 +6,22 @@ installed params file, a namespace and a remap of actuator/command) serves
 every case of this module; ROS_DOMAIN_ID 11.
 """
 
-import functools
-import itertools
 import math
 import time
 
 from devkit import expected, harness
+from devkit.expected import owed        # the command the node owes a raw row
 import numpy as np
 import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from upspru_dynamics import RobotModel
 from upspru_dynamics.core.state import Column
-from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_commands'
 NS = '/test_node_commands'
-MODEL = RobotModel.default()
-owed = functools.partial(expected.solve_row, MODEL)     # the command the node owes a raw row
-
-
-ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
-_stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
-
-
-def next_stamp():
-    """Increasing stamps [ns], 1 ms apart."""
-    return next(_stamps)
+MODEL = expected.default_model()
+ROWS = expected.reference_rows()
+next_stamp = expected.stamp_counter().__next__      # increasing stamps [ns], 1 ms apart
 
 
 @pytest.fixture(scope='module')

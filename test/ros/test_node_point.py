@@ -6,27 +6,19 @@ own namespace; ROS_DOMAIN_ID 60. Every command is compared with the core's
 own solve of the point's state.
 """
 
-import functools
-import itertools
 import math
-import time
 
 from devkit import expected, harness
+from devkit.expected import owed        # the command the node owes a raw row
 from devkit.integration_topics import node_peer, point_msg
 import numpy as np
 import pytest
-from upspru_dynamics import RobotModel
 from upspru_dynamics.core.state import Column
-from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_point'
 NS = '/test_node_point'
-MODEL = RobotModel.default()
-owed = functools.partial(expected.solve_row, MODEL)     # the command the node owes a raw row
-
-
-ROWS = reference_example()(np.linspace(0.0, 4.0, 41)).data
-_stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
+ROWS = expected.reference_rows()
+next_stamp = expected.stamp_counter().__next__      # increasing stamps [ns], 1 ms apart
 
 
 @pytest.fixture(scope='module')
@@ -37,7 +29,7 @@ def peer():
 
 def send_point(peer, row, **options):
     """Publish ``row`` on setpoint/point; its stamp (header.stamp + time_from_start) [ns]."""
-    stamp = next(_stamps)
+    stamp = next_stamp()
     offset = options.pop('time_from_start_ns', 0)
     peer.integration.point_pub.publish(point_msg(row, stamp - offset,
                                                  time_from_start_ns=offset, **options))
@@ -69,7 +61,7 @@ def assert_point_rejected(peer, msg_or_row, reason, **options):
     if isinstance(msg_or_row, np.ndarray):
         stamp = send_point(peer, msg_or_row, **options)
     else:
-        stamp = next(_stamps)
+        stamp = next_stamp()
         msg_or_row.header.stamp.sec, msg_or_row.header.stamp.nanosec = divmod(stamp, 10 ** 9)
         peer.integration.point_pub.publish(msg_or_row)
     status = peer.wait_status(lambda s: harness.level(s) == 2, start=mark)
@@ -107,7 +99,7 @@ def test_points_and_sets_are_counted_alike(peer):
     assert_point_served(peer, ROWS[3])
     received, published = counters()
     assert_point_served(peer, ROWS[4])
-    stamp = next(_stamps)
+    stamp = next_stamp()
     peer.send(ROWS[5], stamp)
     assert peer.wait_command(stamp) is not None
     expected.assert_command(peer.commands[stamp], owed(ROWS[5]))
