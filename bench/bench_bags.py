@@ -6,9 +6,10 @@ The bag (60,001 MultiDOFJointTrajectory messages, MCAP) is written once into
 a temporary directory; then, over a few runs: reading it
 (``read_setpoint_bag``), reading and analysing it (every row solved with its
 split by body and cause, as ``analyze`` does, in memory), and the whole
-``analyze BAG -o RESULT.csv`` command, whose result CSV (60,001 rows of 171
-values, each written as its shortest exact text) takes most of its time.
-Target: read + analyse <= 5 s.
+``analyze BAG -o RESULT.csv`` command, which also writes the result CSV
+(60,001 rows of 163 values, each as its shortest exact text: ``repr``,
+made for whole arrays by ``float_text.format_rows``). Target: read + analyse,
+and the whole command, <= 5 s each.
 """
 
 import argparse
@@ -21,7 +22,7 @@ from upspru_dynamics.analysis.analyze import analyze_file, solve_rows
 from upspru_dynamics.analysis.bags import load_setpoints, read_setpoint_bag, write_setpoint_bag
 from upspru_dynamics.core.trajectory import PointToPoint
 
-TARGET = 5.0            # [s] read + analyse of the 60 s bag
+TARGET = 5.0            # [s] read + analyse of the 60 s bag, and the whole command
 DURATION = 60.0         # [s]
 RATE = 1000.0           # [Hz]
 
@@ -54,13 +55,18 @@ def main(argv=None):
             analyze_file(model, bag, f'{tmp}/result.csv')
             commands.append(time.perf_counter() - start)
     read, total = statistics.median(reads), statistics.median(analysed)
-    verdict = 'ok' if total <= TARGET else 'ABOVE TARGET'
+    command = statistics.median(commands)
     print(f'read the bag: {read:.2f} s (median of {args.runs})')
-    print(f'read + analyse (every row solved, with its parts): {total:.2f} s (target <= '
-          f'{TARGET:g} s: {verdict}; runs {", ".join(f"{x:.2f}" for x in analysed)})')
-    print(f'the whole analyze BAG -o RESULT.csv command: {statistics.median(commands):.2f} s '
-          '(the result CSV written at full precision is most of it)')
-    return 0 if total <= TARGET else 1
+    print(f'read + analyse (every row solved, with its parts): {total:.2f} s'
+          f'{_verdict(total, analysed)}')
+    print(f'the whole analyze BAG -o RESULT.csv command (the result CSV written at full '
+          f'precision): {command:.2f} s{_verdict(command, commands)}')
+    return 0 if max(total, command) <= TARGET else 1
+
+
+def _verdict(median, runs):
+    return (f' (target <= {TARGET:g} s: {"ok" if median <= TARGET else "ABOVE TARGET"}; runs '
+            f'{", ".join(f"{x:.2f}" for x in runs)})')
 
 
 if __name__ == '__main__':

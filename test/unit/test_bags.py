@@ -308,3 +308,36 @@ def test_bad_setpoint_messages_are_located(tmp_path, capsys):
     refused(['analyze', bag, '-o', tmp_path / 'o.csv'], capsys,
             "topic '/setpoint/point', message 10", 'quaternion')
     assert not (tmp_path / 'o.csv').exists()
+
+
+def test_the_result_csv_holds_the_repr_of_every_value(tmp_path, capsys):
+    """Each cell of ``analyze``'s result is the shortest text of its float: its ``repr``."""
+    t, states = motion(duration=0.4)
+    bag = write_bag(tmp_path / 'points', point_messages(t, states))
+    code, _, err = run(['analyze', bag, '-o', tmp_path / 'result.csv'], capsys)
+    assert code == 0, err
+    lines = (tmp_path / 'result.csv').read_text().splitlines()
+    cells = [line.split(',') for line in lines[1:]]
+    assert len(cells) == t.shape[0] and {len(row) for row in cells} == {len(lines[0].split(','))}
+    assert all(repr(float(cell)) == cell for row in cells for cell in row)
+
+
+def test_the_csv_readers_share_their_row_checks(tmp_path):
+    """``analyze``'s and the demo's CSV readers refuse a bad row alike: its first problem."""
+    from upspru_dynamics.analysis.csv_io import CsvError, read_setpoints
+    from upspru_dynamics.logic.motion_file import read_csv_motion
+    head = 't,z,qx,qy,qz,qw,vz,wx,wy,wz,az,dwx,dwy,dwz'
+    good = '0,0.4,0,0,0,1,0,0,0,0,0,0,0,0'
+    path = tmp_path / 'bad.csv'
+    for rows, where in (([good, '0.1,0.4'], 'line 3: 2 fields, expected 14 (as the header)'),
+                        ([good.replace('0.4', 'abc')], "line 2, column 'z': non-numeric value "
+                                                       "'abc'"),
+                        ([good, '0.1' + good[1:].replace(',1,', ',inf,')],
+                         "line 3, column 'qw': non-finite value 'inf'"),
+                        ([good.replace('0.4', 'x'), '0.1,0.4'],     # the first problem: line 2
+                         "line 2, column 'z': non-numeric value 'x'")):
+        path.write_text('\n'.join([head] + rows) + '\n')
+        for read, kind in ((read_setpoints, CsvError), (read_csv_motion, ValueError)):
+            with pytest.raises(kind) as info:
+                read(path)
+            assert str(info.value) == f'{path}: {where}'

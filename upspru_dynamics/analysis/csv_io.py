@@ -11,13 +11,17 @@ lines from 1, the header being line 1). The documented problems:
 - ``t = ... is not greater than the previous t = ... (line K)`` (the time
   axis must be strictly increasing);
 - a row with the wrong number of fields;
+
+(the first of them in the file, by line then column: ``core.csv_table.read_values``)
 - ``infeasible setpoint: ...`` (raised by ``analyze`` from the core's
   message, with the core's row mapped to the file's line).
 
 Blank lines are skipped. Values are written with ``repr`` (the shortest
-text that reads back to the identical float).
+text that reads back to the identical float); ``float_text.format_rows`` makes that text for
+a float array at once, with numpy (``repr`` costs about a microsecond a value).
 """
 
+import locale
 import os
 from pathlib import Path
 import tempfile
@@ -25,27 +29,18 @@ import tempfile
 import numpy as np
 
 from .columns import OPTIONAL, REQUIRED, SETPOINT, STATE_COLUMN
-from ..core.csv_table import read_table
+from .float_text import format_lines
+from ..core.csv_table import read_table, read_values, TableError
 from ..core.state import PlatformState, WIDTH
 
 
-class CsvError(ValueError):
+class CsvError(TableError):
     """
-    A problem in a CSV file, located by line and column.
+    A problem in a CSV file, located by line and column (``core.csv_table.TableError``).
 
     ``unit`` names what ``line`` counts: ``'line'`` in a CSV file; for a bag
     (``bags``) ``"topic 'T', message"``, the message's number in its topic.
     """
-
-    def __init__(self, path, line, column, problem, unit='line'):
-        if not column:
-            where = f'{unit} {line}'
-        elif ',' in column:
-            where = f'{unit} {line}, columns {column}'
-        else:
-            where = f'{unit} {line}, column {column!r}'
-        super().__init__(f'{path}: {where}: {problem}')
-        self.path, self.line, self.column, self.problem = str(path), line, column, problem
 
 
 def read_setpoints(path):
@@ -62,17 +57,7 @@ def read_setpoints(path):
     _check_header(path, header, header_line)
     if not rows:
         raise CsvError(path, header_line + 1, None, 'no data rows after the header')
-    width = len(header)
-    for row, line in zip(rows, lines):
-        if len(row) != width:
-            raise CsvError(path, line, None, f'{len(row)} fields, expected {width} (as the '
-                           'header)')
-    try:
-        values = np.array(rows, dtype=float)
-    except ValueError:
-        values = None
-    if values is None or not np.all(np.isfinite(values)):
-        values = _convert_checked(path, header, rows, lines)
+    values = read_values(path, header, rows, lines, CsvError)
     lines = np.array(lines)
     col = {name: k for k, name in enumerate(header)}
     t = values[:, col['t']]
@@ -103,26 +88,6 @@ def _check_header(path, header, line):
             raise CsvError(path, line, name, f'missing required column {name!r}')
 
 
-def _convert_checked(path, header, rows, lines):
-    """Cell by cell (the slow path, taken only when the fast one failed): locate the bad value."""
-    out = np.empty((len(rows), len(header)))
-    for r, (row, line) in enumerate(zip(rows, lines)):
-        for k, (name, cell) in enumerate(zip(header, row)):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise CsvError(path, line, name, f'non-numeric value {cell!r}') from None
-            if not np.isfinite(value):
-                raise CsvError(path, line, name, f'non-finite value {cell!r}')
-            out[r, k] = value
-    return out
-
-
-def format_rows(matrix):
-    """CSV text of a 2-D float array, one line per row, values as ``repr``."""
-    return ''.join(','.join(map(repr, row)) + '\n' for row in np.asarray(matrix).tolist())
-
-
 def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
     """
     Write ``header`` and the row blocks (iterable of 2-D arrays) to ``path``.
@@ -130,19 +95,22 @@ def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
     The text goes to a temporary file beside ``path`` that is renamed onto
     it at the end; on any error it is removed, so no partial file is left.
     ``progress``: optional callable(rows written so far). ``formatter``:
-    block -> CSV text (default ``format_rows``).
+    block -> CSV text, a str or bytes (default ``format_rows``). A str is
+    written in the locale's encoding (as ``open`` does), line ends as they are.
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path('.')
-    formatter = format_rows if formatter is None else formatter
+    formatter = format_lines if formatter is None else formatter
+    encoding = locale.getpreferredencoding(False)
     fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
     try:
         os.chmod(tmp, 0o666 & ~_umask())
-        with os.fdopen(fd, 'w', newline='') as out:
-            out.write(','.join(header) + '\n')
+        with os.fdopen(fd, 'wb') as out:
+            out.write((','.join(header) + '\n').encode(encoding))
             done = 0
             for block in blocks:
-                out.write(formatter(block))
+                text = formatter(block)
+                out.write(text.encode(encoding) if isinstance(text, str) else text)
                 done += len(block)
                 if progress is not None:
                     progress(done)

@@ -19,12 +19,11 @@ quaternion, twist, accel: what ``msg_adapters.fill_setpoint`` writes).
   twice the motion.
 """
 
-import math
 from pathlib import Path
 
 import numpy as np
 
-from ..core.csv_table import read_table
+from ..core.csv_table import read_table, read_values
 from ..core.state import Column
 from ..core.trajectory import reference_example
 
@@ -46,36 +45,22 @@ def read_csv_motion(path):
     """Return (t (N,) from 0 [s], rows (N, 19)) of a setpoint CSV; ValueError naming the line."""
     path = Path(path)
     header, header_line, rows, lines = read_table(path)
-    if header is not None:
+    if header is None:
+        values = np.empty((0, 0))
+    else:
         _check_header(path, header, header_line)
-    values = []
-    for row, line in zip(rows, lines):
-        if len(row) != len(header):
-            raise ValueError(f'{path}: line {line}: {len(row)} fields, '
-                             f'expected {len(header)} (as the header)')
-        numbers = []
-        for name, cell in zip(header, row):
-            try:
-                number = float(cell)
-            except ValueError:
-                raise ValueError(f'{path}: line {line}, column {name!r}: '
-                                 f'non-numeric value {cell!r}') from None
-            if not math.isfinite(number):
-                raise ValueError(f'{path}: line {line}, column {name!r}: '
-                                 f'non-finite value {cell!r}')
-            numbers.append(number)
-        values.append(numbers)
-    if header is None or not values:
+        values = read_values(path, header, rows, lines)      # ValueError (TableError)
+    if not values.shape[0]:
         raise ValueError(f'{path}: no setpoints (a header row and at least one data row are '
                          'required)')
-    values = np.array(values)
     col = {name: k for k, name in enumerate(header)}
     t = values[:, col['t']]
     step = np.diff(t)
     if np.any(step <= 0):
         k = int(np.argmax(step <= 0)) + 1
-        raise ValueError(f'{path}: line {lines[k]}: t = {t[k]!r} is not greater than the '
-                         f'previous t = {t[k - 1]!r}: the time axis must be strictly increasing')
+        raise ValueError(f'{path}: line {lines[k]}: t = {float(t[k])!r} is not greater than '
+                         f'the previous t = {float(t[k - 1])!r}: the time axis must be strictly '
+                         'increasing')
     rows = np.zeros((len(t), WIDTH))
     for name, k in col.items():
         column = getattr(Column, name.upper(), None) if name != 't' else None
