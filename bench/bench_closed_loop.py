@@ -7,14 +7,39 @@ of motion after the 2 s rest phase and prints: the commands sent, served and
 lost on each link; the wall time against the stamps' span (real-time factor);
 the plant's step time (its callback: take, integrate, publish; median and
 p99 from its status); the core's share of it (``ServoLoop.command``, timed
-here in-process on the same commands); each process's CPU use; the tracking
+here in-process on the same commands); each process's CPU use (from the
+first command on: the share of the wall time, and the CPU time per command
+served, which a loaded machine's slower loop does not dilute; their sum
+times the rate: the cores the loop needs at full speed); the tracking
 error. Not a test: numbers to read.
+
+``--baseline REV`` also runs the loop with plant_node, demo_setpoints and
+``logic.plant_server`` as of git revision REV (the rest of the package as
+checked out: a second colcon build), alternating with this checkout (ABBA,
+``--rounds`` runs each), and prints the medians of both.
+
+``--profile``: plant_node and demo_setpoints run in processes of this bench
+(``profile-plant``, ``profile-demo``) where each stage of their work per
+message is timed (a copy of the lean loop times every take and callback, the
+callees are wrapped with timers, ~0.5 us each); prints per stage the median
+time per call times the calls per command [us per command], and each
+process's CPU time per command, for this checkout and ``--baseline`` (the
+three files of REV loaded in their place). ``--clock thread`` (default)
+times the stages in the main thread's CPU time, which a loaded machine's
+preemptions do not inflate; ``wall`` in wall time.
 """
 
 import argparse
+import importlib.util
+import json
 import os
 from pathlib import Path
+import shutil
+import signal
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 from devkit import harness
@@ -25,6 +50,39 @@ from upspru_dynamics.core.simulation import Plant, ServoDrives, ServoLoop
 from upspru_dynamics.core.trajectory import reference_example
 
 REPO = Path(__file__).resolve().parents[1]
+#: The files a ``--baseline`` revision replaces (module name, path in the repository).
+BASELINE_FILES = (
+    ('upspru_dynamics.logic.plant_server', 'upspru_dynamics/logic/plant_server.py'),
+    ('upspru_dynamics.nodes.plant_node', 'upspru_dynamics/nodes/plant_node.py'),
+    ('upspru_dynamics.nodes.demo_setpoints', 'upspru_dynamics/nodes/demo_setpoints.py'),
+)
+#: plant_node's work per command, as the profile times it (time per call).
+PLANT_STAGES = (
+    ('take', 'rclpy take of actuator/command: a JointState (or its bytes, raw)'),
+    ('take empty', 'takes that found nothing'),
+    ('sequence gaps', 'losses.SequenceGaps.take_info'),
+    ('read command', 'msg_adapters.command_values, or the bytes reader'),
+    ('server.command', 'PlantServer.command: checks, ServoLoop, levels, PlantOutcome'),
+    ('  core', 'ServoLoop.command (inside server.command): RK4 + drives'),
+    ('fill joint state', 'fill_joint_state, or JointStateWriter.write'),
+    ('publish joint_states', 'rclpy publish: JointState (or bytes) -> DDS'),
+    ('fill pose', 'fill_pose (+ header), or the PoseStamped writer'),
+    ('publish pose', 'rclpy publish of sim/platform_pose'),
+    ('step time', 'PlantServer.step_time: the step-time histogram'),
+    ('callback rest', 'the command callback minus the stages above it'),
+    ('status', '_publish_diagnostics (10 Hz, and on level changes)'),
+    ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
+)
+#: demo_setpoints' work per setpoint set (three messages).
+DEMO_STAGES = (
+    ('take answers', '_take_answers: rclpy takes of the two answer topics and their stamps'),
+    ('fill', 'fill_setpoint + stamps, or the three writers'),
+    ('publish pose', 'rclpy publish of setpoint/pose'),
+    ('publish twist', 'rclpy publish of setpoint/twist'),
+    ('publish accel', 'rclpy publish of setpoint/accel'),
+    ('tick rest', 'tick minus the stages above it'),
+    ('housekeeping', 'the executor poll (every 10 ms)'),
+)
 
 
 def cpu_seconds(pid):
@@ -49,26 +107,62 @@ def core_step_us(count=3000):
     return statistics.median(times) * 1e6
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--seconds', type=float, default=30.0, help='motion after the rest')
-    parser.add_argument('--rate', type=float, default=1000.0, help='setpoint rate [Hz]')
-    parser.add_argument('--domain', default='bench_closed_loop',
-                        help='ROS_DOMAIN_ID or its name in devkit.domains (+ offset)')
-    args = parser.parse_args()
-    prefix = harness.install_prefix()
+def git_show(rev, path):
+    """Return the text of ``path`` at git revision ``rev``."""
+    return subprocess.run(['git', '-C', str(REPO), 'show', f'{rev}:{path}'],
+                          capture_output=True, text=True, check=True).stdout
+
+
+def baseline_prefix(rev):
+    """Build a copy of this checkout with BASELINE_FILES as of ``rev``; its install prefix."""
+    ws = Path(tempfile.mkdtemp(prefix='upspru_baseline_'))
+    src = ws / 'src' / harness.PACKAGE
+    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
+        '.venv', '.git', 'build', 'install', 'log', '__pycache__', '*.egg-info',
+        '.pytest_cache'))
+    for _, path in BASELINE_FILES:
+        (src / path).write_text(git_show(rev, path))
+    colcon = Path(sys.executable).parent / 'colcon'
+    cmd = [str(colcon) if colcon.exists() else 'colcon', 'build', '--base-paths',
+           str(ws / 'src'), '--build-base', str(ws / 'build'), '--install-base',
+           str(ws / 'install')]
+    env = dict(os.environ, COLCON_LOG_PATH=str(ws / 'log'))
+    result = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=300)
+    if result.returncode != 0:
+        raise RuntimeError(f'colcon build failed:\n{result.stdout}\n{result.stderr}')
+    return ws / 'install' / harness.PACKAGE
+
+
+class _Loop(ClosedLoop):
+    """``ClosedLoop`` whose named processes are replaced (argv before ``--ros-args``)."""
+
+    def __init__(self, *args, children=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.children = children or {}
+
+    def _start(self, name, *args):
+        if name not in self.children:
+            return super()._start(name, *args)
+        env = harness.ros_env(self.domain_id, self.prefix)
+        env['PYTHONPATH'] = os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')])
+        proc = harness.NodeProcess([*self.children[name], '--ros-args', '-r',
+                                    f'__ns:={self.namespace}', *args], env=env)
+        self.procs.append((name, proc))
+        return proc
+
+
+def run_loop(prefix, args, children=None):
+    """One closed-loop run; a dict of its numbers (and the lines to print)."""
     want = int((2.0 + args.seconds) * args.rate)
-    print(f'closed loop at {args.rate:g} Hz for 2 s rest + {args.seconds:g} s '
-          f'({want} commands), {os.cpu_count()} cores, load average '
-          f'{os.getloadavg()[0]:.2f}')
-    with ClosedLoop(prefix, args.domain, '/bench_closed_loop', rate=args.rate) as loop:
+    with _Loop(prefix, args.domain, '/bench_closed_loop', rate=args.rate,
+               children=children) as loop:
         rec = loop.recorder
         procs = {name: proc.proc.pid for name, proc in loop.procs}
-        cpu0 = {name: cpu_seconds(pid) for name, pid in procs.items()}
         harness.wait_for(lambda: len(rec.commands) >= 1, 60.0)
-        wall0 = time.monotonic()
+        cpu0 = {name: cpu_seconds(pid) for name, pid in procs.items()}
+        wall0, served0 = time.monotonic(), len(rec.states)
         harness.wait_for(lambda: len(rec.states) >= want, 4 * args.seconds + 60.0)
-        wall = time.monotonic() - wall0
+        wall, served = time.monotonic() - wall0, len(rec.states) - served0
         cpu = {name: cpu_seconds(pid) - cpu0[name] for name, pid in procs.items()}
         time.sleep(0.5)                                 # a last plant status
         stamps, errors = rec.errors()
@@ -80,24 +174,396 @@ def main():
     gaps = step > 1.5e9 / args.rate
     moving = commands[1:] > commands[0] + 2.5e9          # after the rest phase (2 s)
     missing = int(np.round(step[gaps & moving] * args.rate * 1e-9).sum() - (gaps & moving).sum())
-    print(f'commands recorded {len(commands)} over a stamp span of {span:.3f} s '
-          f'(expected {expected}: {expected - len(commands)} lost or never sent, in '
-          f'{int(gaps.sum())} gaps; after the rest phase {missing} in '
-          f'{int((gaps & moving).sum())} gaps); joint states {len(rec.states)}')
-    print(f"plant: commands_received {status.get('commands_received')}, steps "
-          f"{status.get('steps')}, ignored {status.get('commands_ignored')}, clock_restarts "
-          f"{status.get('clock_restarts')}, diverged {status.get('diverged')}")
-    print(f'wall time {wall:.2f} s for {span:.2f} s of stamps: real-time factor '
-          f'{span / wall:.3f}')
-    print(f"plant step time (callback) median {status.get('step_time_median_ms')} ms, "
-          f"p99 {status.get('step_time_p99_ms')} ms; of which the core "
-          f'(ServoLoop.command) median {core_step_us():.0f} us')
-    shares = [f'{name} {100 * c / wall:.0f} %' for name, c in cpu.items()]
-    print('CPU use over the run: ' + ', '.join(shares))
-    print(f'tracking max |q - q_cmd| per actuator [m]: {np.abs(errors).max(0)} '
-          f'({len(stamps)} matched stamps)')
-    print(f'exit codes {loop.codes}')
+    shares = {name: 100 * c / wall for name, c in cpu.items()}
+    per_command = {name: c / max(served, 1) * 1e6 for name, c in cpu.items()}
+    lines = [
+        f'commands recorded {len(commands)} over a stamp span of {span:.3f} s '
+        f'(expected {expected}: {expected - len(commands)} lost or never sent, in '
+        f'{int(gaps.sum())} gaps; after the rest phase {missing} in '
+        f'{int((gaps & moving).sum())} gaps); joint states {len(rec.states)}',
+        f"plant: commands_received {status.get('commands_received')}, steps "
+        f"{status.get('steps')}, ignored {status.get('commands_ignored')}, clock_restarts "
+        f"{status.get('clock_restarts')}, diverged {status.get('diverged')}",
+        f'wall time {wall:.2f} s for {span:.2f} s of stamps: real-time factor '
+        f'{span / wall:.3f}',
+        f"plant step time (callback) median {status.get('step_time_median_ms')} ms, "
+        f"p99 {status.get('step_time_p99_ms')} ms",
+        'CPU use over the run: ' + ', '.join(f'{n} {s:.0f} %' for n, s in shares.items())
+        + f' (total {sum(shares.values()) / 100:.2f} cores)',
+        'CPU per command served: ' + ', '.join(f'{n} {c:.0f} us' for n, c in
+                                               per_command.items())
+        + f' (total {sum(per_command.values()):.0f} us: '
+        f'{sum(per_command.values()) * args.rate * 1e-6:.2f} cores at {args.rate:g} Hz)',
+        f'tracking max |q - q_cmd| per actuator [m]: {np.abs(errors).max(0)} '
+        f'({len(stamps)} matched stamps)',
+        f'exit codes {loop.codes}',
+    ]
+    return {'lines': lines, 'rtf': span / wall, 'lost': expected - len(commands),
+            'states': len(rec.states), 'commands': len(commands), 'cpu': shares,
+            'cores': sum(shares.values()) / 100, 'per_command': per_command,
+            'cores_at_rate': sum(per_command.values()) * args.rate * 1e-6,
+            'step_median_ms': float(status.get('step_time_median_ms', 'nan')),
+            'step_p99_ms': float(status.get('step_time_p99_ms', 'nan')),
+            'tracking': float(np.abs(errors).max()) if len(errors) else float('nan'),
+            'codes': dict(loop.codes)}
+
+
+def print_medians(runs):
+    """Print the median over the runs of each variant, side by side."""
+    variants = list(runs)
+    rows = [('real-time factor', lambda r: r['rtf'], '.3f'),
+            ('commands lost', lambda r: r['lost'], '.0f'),
+            ('plant step median [ms]', lambda r: r['step_median_ms'], '.4f'),
+            ('plant step p99 [ms]', lambda r: r['step_p99_ms'], '.4f'),
+            ('total cores', lambda r: r['cores'], '.3f'),
+            ('cores at the full rate', lambda r: r['cores_at_rate'], '.3f')]
+    for name in runs[variants[0]][0]['cpu']:
+        rows.append((f'{name} CPU [%]', lambda r, n=name: r['cpu'][n], '.1f'))
+    for name in runs[variants[0]][0]['cpu']:
+        rows.append((f'{name} [us/command]', lambda r, n=name: r['per_command'][n], '.0f'))
+    rows.append(('tracking max [m]', lambda r: r['tracking'], '.3e'))
+    print(f"{'median of ' + str(len(runs[variants[0]])) + ' run(s)':>26} "
+          + ' '.join(f'{v:>12}' for v in variants), flush=True)
+    for label, get, fmt in rows:
+        print(f'{label:>26} ' + ' '.join(
+            f'{statistics.median(get(r) for r in runs[v]):>12{fmt}}' for v in variants),
+            flush=True)
+
+
+def bench(args):
+    """Run the loop's real executables: this checkout, alternating with --baseline (ABBA)."""
+    prefixes = {'current': harness.install_prefix()}
+    if args.baseline:
+        prefixes['baseline'] = baseline_prefix(args.baseline)
+    variants = list(prefixes)
+    want = int((2.0 + args.seconds) * args.rate)
+    print(f'closed loop at {args.rate:g} Hz for 2 s rest + {args.seconds:g} s '
+          f'({want} commands), {os.cpu_count()} cores, load average '
+          f'{os.getloadavg()[0]:.2f}; variants {", ".join(variants)}'
+          + (f' (baseline: {args.baseline})' if args.baseline else ''), flush=True)
+    runs = {v: [] for v in variants}
+    for r in range(args.rounds):
+        for variant in variants if r % 2 == 0 else variants[::-1]:
+            res = run_loop(prefixes[variant], args)
+            runs[variant].append(res)
+            print(f'--- {variant}, round {r + 1} (load average {os.getloadavg()[0]:.2f})',
+                  flush=True)
+            for line in res['lines']:
+                print('  ' + line, flush=True)
+    print(f'of which the core (ServoLoop.command) median {core_step_us():.0f} us')
+    if args.rounds > 1 or args.baseline:
+        print_medians(runs)
+
+
+# ------------------------------------------------------------------------- profile
+def _load_baseline(rev):
+    """Put BASELINE_FILES of ``rev`` in sys.modules in place of this checkout's."""
+    tmp = Path(tempfile.mkdtemp(prefix='upspru_profile_'))
+    for name, path in BASELINE_FILES:
+        file = tmp / Path(path).name
+        file.write_text(git_show(rev, path))
+        spec = importlib.util.spec_from_file_location(name, file)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+
+
+class _Timer:
+    """Times [ns] per stage (``clock``: 'thread' CPU or 'wall'); ``wrap`` times a callable."""
+
+    def __init__(self, clock='thread'):
+        self.times = {}
+        self.clock = time.thread_time_ns if clock == 'thread' else time.perf_counter_ns
+
+    def add(self, name, ns):
+        self.times.setdefault(name, []).append(ns)
+
+    def wrap(self, name, fn):
+        clock, add = self.clock, self.add
+
+        def wrapper(*a, **k):
+            t0 = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                add(name, clock() - t0)
+        return wrapper
+
+
+class _Proxy:
+    """An object whose ``methods`` (name -> stage) are timed; the rest passes through."""
+
+    def __init__(self, target, timer, methods):
+        object.__setattr__(self, '_target', target)
+        for method, stage in methods.items():
+            object.__setattr__(self, method, timer.wrap(stage, getattr(target, method)))
+
+    def __getattr__(self, name):
+        return getattr(self._target, name)
+
+    def __setattr__(self, name, value):
+        setattr(self._target, name, value)
+
+
+def _wrap_attrs(timer, owner, attrs):
+    """Time ``owner``'s attributes (name -> stage) that exist (functions or methods)."""
+    for attr, stage in attrs.items():
+        value = getattr(owner, attr, None)
+        if value is not None and callable(value):
+            setattr(owner, attr, timer.wrap(stage, value))
+
+
+def _wrap_objects(timer, owner, objects):
+    """Replace ``owner``'s objects (attribute -> {method: stage}) that exist by proxies."""
+    for attr, methods in objects.items():
+        value = getattr(owner, attr, None)
+        if value is not None:
+            setattr(owner, attr, _Proxy(value, timer, methods))
+
+
+def _write_result(path, timer, counted, cpu):
+    stages = {name: [len(v), statistics.median(v)] for name, v in timer.times.items() if v}
+    probe = _Timer('thread' if timer.clock is time.thread_time_ns else 'wall')
+    noop = probe.wrap('noop', lambda: None)
+    for _ in range(2000):
+        noop()
+    Path(path).write_text(json.dumps({'count': counted, 'cpu_us': cpu / max(counted, 1) * 1e6,
+                                      'stages': stages,
+                                      'timer_ns': statistics.median(probe.times['noop'])}))
+
+
+def profile_plant(args, ros_args):
+    """plant_node in this process, served by a timed copy of the lean loop, until SIGINT."""
+    if args.baseline:
+        _load_baseline(args.baseline)
+    import msg_adapters
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from upspru_dynamics.nodes import plant_node
+    timer = _Timer(args.clock)
+    clock, add = timer.clock, timer.add
+    rclpy.init(args=ros_args)
+    node = plant_node.PlantNode(lean=True)
+    server = node._server
+    _wrap_attrs(timer, msg_adapters, {'command_values': 'read command',
+                                      'fill_joint_state': 'fill joint state',
+                                      'fill_pose': 'fill pose'})
+    server.command = timer.wrap('server.command', server.command)
+    loop_class = type(server.loop)                 # __slots__: timed on the class
+    loop_class.command = timer.wrap('  core', loop_class.command)
+    server.step_time = timer.wrap('step time', server.step_time)
+    node._state_pub.publish = timer.wrap('publish joint_states', node._state_pub.publish)
+    node._pose_pub.publish = timer.wrap('publish pose', node._pose_pub.publish)
+    node._publish_diagnostics = timer.wrap('status', node._publish_diagnostics)
+    _wrap_objects(timer, node, {'_commands': {'read': 'read command'},
+                                '_state_writer': {'write': 'fill joint state'},
+                                '_pose_writer': {'write_platform': 'fill pose'}})
+    entries = [(s.handle, s.raw, s.msg_type, s.callback,
+                None if info is None else timer.wrap('sequence gaps', info))
+               for s, info in zip(node.realtime_subscriptions, node.realtime_info)]
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    with node.context.handle:
+        wait_set = _rclpy.WaitSet(len(entries), 0, 0, 0, 0, 0, node.context.handle)
+    inside = ('read command', 'server.command', 'fill joint state', 'publish joint_states',
+              'fill pose', 'publish pose', 'step time', 'status')
+    counted, cpu0, cpu1 = 0, None, None
+    housekeeping = 0.0
+    context = node.context
+    try:
+        while context.ok():
+            now = time.monotonic()
+            if now >= housekeeping:
+                t0 = clock()
+                executor.spin_once(timeout_sec=0.0)
+                add('housekeeping', clock() - t0)
+                housekeeping = now + 0.05
+            wait_set.clear_entities()
+            for entry in entries:
+                wait_set.add_subscription(entry[0])
+            wait_set.wait(max(int((housekeeping - time.monotonic()) * 1e9), 0))
+            taking = bool(wait_set.get_ready_entities('subscription'))
+            while taking and context.ok():
+                taking = False
+                for handle, raw, msg_type, callback, on_info in entries:
+                    t0 = clock()
+                    taken = handle.take_message(msg_type, raw)
+                    dt = clock() - t0
+                    if taken is None:
+                        add('take empty', dt)
+                        continue
+                    if cpu0 is None:             # the first command starts the count
+                        timer.times.clear()
+                        cpu0 = time.process_time()
+                    add('take', dt)
+                    if on_info is not None:
+                        on_info(taken[1])
+                    before = {k: len(timer.times.get(k, ())) for k in inside}
+                    t0 = clock()
+                    callback(taken[0])
+                    total = clock() - t0
+                    for k in inside:
+                        total -= sum(timer.times.get(k, [])[before[k]:])
+                    add('callback rest', total)
+                    counted += 1
+                    cpu1 = time.process_time()
+                    taking = True
+                if time.monotonic() >= housekeeping:
+                    break
+    except KeyboardInterrupt:
+        pass
+    except Exception:
+        if context.ok():
+            raise
+    _write_result(args.out, timer, counted, (cpu1 or 0.0) - (cpu0 or 0.0))
+    return 0
+
+
+def profile_demo(args, ros_args):
+    """demo_setpoints in this process with its per-set stages timed, until SIGINT."""
+    if args.baseline:
+        _load_baseline(args.baseline)
+    import msg_adapters
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from upspru_dynamics.nodes import demo_setpoints
+    timer = _Timer(args.clock)
+    clock, add = timer.clock, timer.add
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(rclpy.try_shutdown()))
+    node = demo_setpoints.DemoSetpoints()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    _wrap_attrs(timer, msg_adapters, {'fill_setpoint': 'fill'})
+    for topic in ('pose', 'twist', 'accel'):
+        pub = getattr(node, f'_{topic}_pub')
+        pub.publish = timer.wrap(f'publish {topic}', pub.publish)
+    _wrap_objects(timer, node, {'_writer': {'write': 'fill'}})
+    node._take_answers = timer.wrap('take answers', node._take_answers)
+    executor.spin_once = timer.wrap('housekeeping', executor.spin_once)
+    inside = ('fill', 'publish pose', 'publish twist', 'publish accel')
+    tick = node.tick
+    state = {'count': 0, 'cpu0': None, 'cpu1': None}
+
+    def timed_tick(*a):
+        if state['cpu0'] is None:
+            timer.times.clear()
+            state['cpu0'] = time.process_time()
+        before = {k: len(timer.times.get(k, ())) for k in inside}
+        t0 = clock()
+        result = tick(*a)
+        total = clock() - t0
+        for k in inside:
+            total -= sum(timer.times.get(k, [])[before[k]:])
+        add('tick rest', total)
+        state['count'] += 1
+        state['cpu1'] = time.process_time()
+        return result
+    node.tick = timed_tick
+    try:
+        node.run(executor)
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+    except Exception:
+        if node.context.ok():
+            raise
+    _write_result(args.out, timer, state['count'],
+                  (state['cpu1'] or 0.0) - (state['cpu0'] or 0.0))
+    return 0
+
+
+def profile(args):
+    """Profile runs of this checkout and --baseline, alternating (ABBA); the median table."""
+    prefix = harness.install_prefix()
+    variants = ['current'] + (['baseline'] if args.baseline else [])
+    tmp = Path(tempfile.mkdtemp(prefix='upspru_profile_out_'))
+    results = {v: {'plant': [], 'demo': [], 'loop': []} for v in variants}
+    print(f'profile: the closed loop at {args.rate:g} Hz, 2 s rest + {args.seconds:g} s a run, '
+          f'{args.rounds} round(s), plant_node and demo_setpoints timed in process'
+          + (f'; baseline {args.baseline} ({", ".join(p for _, p in BASELINE_FILES)})'
+             if args.baseline else ''), flush=True)
+    for r in range(args.rounds):
+        for variant in variants if r % 2 == 0 else variants[::-1]:
+            extra = ['--clock', args.clock]
+            extra += ['--baseline', args.baseline] if variant == 'baseline' else []
+            outs = {k: tmp / f'{k}-{variant}-{r}.json' for k in ('plant', 'demo')}
+            children = {name: [sys.executable, '-m', 'bench.bench_closed_loop',
+                               f'profile-{k}', '--out', str(outs[k]), *extra]
+                        for k, name in (('plant', 'plant_node'), ('demo', 'demo_setpoints'))}
+            res = run_loop(prefix, args, children)
+            results[variant]['loop'].append(res)
+            print(f'--- {variant}, round {r + 1}: RTF {res["rtf"]:.3f}, lost {res["lost"]}, '
+                  + ', '.join(f'{n} {s:.0f} %' for n, s in res['cpu'].items())
+                  + f' (load average {os.getloadavg()[0]:.2f})', flush=True)
+            for k, path in outs.items():
+                results[variant][k].append(json.loads(path.read_text()))
+    for kind, stages, unit in (('plant', PLANT_STAGES, 'command'),
+                               ('demo', DEMO_STAGES, 'setpoint set')):
+        print(f'{kind}: median {args.clock} time per call x calls per {unit} '
+              f'[us per {unit}]',
+              flush=True)
+        print(f"{'stage':>22} " + ' '.join(f'{v:>10} {"calls":>6}' for v in variants),
+              flush=True)
+        total = dict.fromkeys(variants, 0.0)
+        for stage, what in stages:
+            cells = []
+            for v in variants:
+                runs = [res for res in results[v][kind] if stage in res['stages']]
+                per = [res['stages'][stage][0] / res['count'] * res['stages'][stage][1] * 1e-3
+                       for res in runs]
+                calls = [res['stages'][stage][0] / res['count'] for res in runs]
+                value = statistics.median(per) if per else float('nan')
+                if per and not stage.startswith(' '):
+                    total[v] += value
+                cells.append(f'{value:10.2f} '
+                             f'{statistics.median(calls) if calls else float("nan"):6.2f}')
+            print(f'{stage:>22} ' + ' '.join(cells) + f'  {what}', flush=True)
+        print(f"{'sum of stages':>22} " + ' '.join(f'{total[v]:10.2f}' for v in variants),
+              flush=True)
+        print(f"{'process CPU/' + unit:>22} " + ' '.join(
+            f"{statistics.median(r['cpu_us'] for r in results[v][kind]):10.2f}"
+            for v in variants) + '  (time.process_time, every thread)', flush=True)
+        print(f"{'timer overhead/call':>22} " + ' '.join(
+            f"{statistics.median(r['timer_ns'] for r in results[v][kind]) * 1e-3:10.2f}"
+            for v in variants) + '  (a timed no-op: in each stage measured)', flush=True)
+    print_medians({v: results[v]['loop'] for v in variants})
+    return 0
+
+
+def main():
+    argv = sys.argv[1:]
+    ros_args = []
+    if '--ros-args' in argv:
+        k = argv.index('--ros-args')
+        argv, ros_args = argv[:k], ['--ros-args', *argv[k + 1:]]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('mode', nargs='?', default='bench',
+                        choices=['bench', 'profile-plant', 'profile-demo'])
+    parser.add_argument('--seconds', type=float, default=30.0, help='motion after the rest')
+    parser.add_argument('--rate', type=float, default=1000.0, help='setpoint rate [Hz]')
+    parser.add_argument('--domain', default='bench_closed_loop',
+                        help='ROS_DOMAIN_ID or its name in devkit.domains (+ offset)')
+    parser.add_argument('--rounds', type=int, default=1, help='runs of each variant (ABBA)')
+    parser.add_argument('--baseline', default='',
+                        help='git revision of plant_node, demo_setpoints and plant_server to '
+                        'alternate with')
+    parser.add_argument('--profile', action='store_true',
+                        help='time the stages of plant_node and demo_setpoints in process')
+    parser.add_argument('--clock', default='thread', choices=['thread', 'wall'],
+                        help="profile: time the stages in the thread's CPU time or wall time")
+    parser.add_argument('--out', default='', help='(profile children) result file')
+    args = parser.parse_args(argv)
+    if args.mode == 'profile-plant':
+        return profile_plant(args, ros_args)
+    if args.mode == 'profile-demo':
+        return profile_demo(args, ros_args)
+    if args.profile:
+        return profile(args)
+    return bench(args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -6,15 +6,19 @@ hostile kind: NaN / inf in any field, names renamed, missing, repeated or
 extra, arrays of other lengths, empty velocity / effort (zero: valid),
 stamps backwards, equal or negative, jumps over ``max_gap`` (the clock
 restarts), intervals over ``max_hold`` (a gap), huge finite values (the
-drives saturate; the plant may diverge and is reset). Good commands (the
+drives saturate; the plant may diverge and is reset), and serialized
+commands published as bytes, truncated or with a count, a length or bytes
+corrupted (the plant reads the bytes: what rclpy refuses to deserialize is
+ignored, the rest served as rclpy would read it). Good commands (the
 reference example's q, qd, tau) are interleaved; each chunk ends on a good
 barrier whose joint state is awaited, so every command is taken in send
-order (one topic). ``PlantOracle`` runs what ``plant_node._on_command``
-runs (``msg_adapters.command_values``, ``simulation.ServoLoop`` with the
-node's default parameters), since the plant's time follows the stamps.
+order (one topic). ``PlantOracle`` runs what plant_node did before it
+read the bytes itself (rclpy's ``deserialize_message``,
+``msg_adapters.command_values``, ``simulation.ServoLoop`` with the node's
+default parameters), since the plant's time follows the stamps.
 
 Checked: the node is alive, every ``joint_states`` message is finite and
-equals the oracle's (in order, to 1e-9), and the status counts what the
+equals the oracle's (in order, bit for bit), and the status counts what the
 oracle counts: ``commands_received``, ``commands_ignored``,
 ``clock_restarts``, ``gaps``, ``steps``, ``diverged``; ``commands_lost`` 0.
 """
@@ -39,11 +43,10 @@ from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 REPO = Path(__file__).resolve().parents[1]
 
 DEPTH = 1000
-TOLERANCE = 1e-9
 STATUS = 'plant_node: plant'
 NAMES = tuple(DEFAULTS['joint_names'])
 KINDS = {'good': 40, 'value': 12, 'names': 8, 'lengths': 8, 'empty': 5, 'backwards': 7,
-         'equal': 3, 'negative': 2, 'jump': 3, 'hold': 5, 'huge': 7}
+         'equal': 3, 'negative': 2, 'jump': 3, 'hold': 5, 'huge': 7, 'bytes': 6}
 HOSTILE = (math.nan, -math.nan, math.inf, -math.inf)
 KEYS = ('commands_received', 'commands_ignored', 'clock_restarts', 'gaps', 'steps', 'diverged')
 
@@ -62,6 +65,23 @@ class PlantOracle:
         self.loop.max_hold = DEFAULTS['max_hold']
         self.origin = None
         self.received = self.ignored = self.diverged = 0
+
+    def command_bytes(self, data):
+        """Return (q, qd, tau) for a serialized command, or None; its JointState or None."""
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+        data += bytes(-len(data) % 4)           # DDS delivers the payload padded to 4
+        msg = None
+        if data[:2] == b'\x00\x01':            # the plant reads CDR_LE only
+            try:
+                msg = deserialize_message(data, JointState)
+            except Exception:                   # rclpy raises RMWError
+                msg = None
+        if msg is None:
+            self.received += 1
+            self.ignored += 1
+            return None, None
+        return self.command(msg), msg
 
     def command(self, msg):
         """Return (q, qd, tau) of the joint state the node publishes for ``msg``, or None."""
@@ -184,10 +204,40 @@ class PlantGenerator:
         elif kind == 'huge':
             arrays[int(rng.integers(3))][int(rng.integers(4))] = float(
                 rng.choice((-1.0, 1.0)) * 10.0 ** rng.uniform(1.0, 308.0))
+        elif kind == 'bytes':
+            return self._bytes(stamp, names, arrays)
         msg, out = self._judge(self._msg(stamp, names, *arrays))
         if out is not None:                      # taken: the plant's time is its stamp
             self.stamp = max(self.stamp, stamp)
         return msg, out
+
+    def _bytes(self, stamp, names, arrays):
+        """Make a serialized command, corrupted (not its stamp); (bytes, expected or None)."""
+        from rclpy.serialization import serialize_message
+        rng = self.rng
+        data = bytearray(serialize_message(self._msg(stamp, names, *arrays)))
+        how = int(rng.integers(5))
+        if how == 0:                             # truncated anywhere but to nothing: an
+            del data[int(rng.integers(1, len(data))):]  # empty payload stalls the DDS stream
+        elif how == 1:                           # a count or length: small, or huge
+            at = 4 * int(rng.integers(3, len(data) // 4))
+            value = int(rng.integers(0, 12)) if rng.random() < 0.7 else int(
+                rng.integers(2 ** 16, 2 ** 32))
+            data[at:at + 4] = value.to_bytes(4, 'little')
+        elif how == 2:                           # random bytes after the stamp changed
+            for at in rng.integers(12, len(data), size=int(rng.integers(1, 4))):
+                data[at] = int(rng.integers(256))
+        elif how == 3:                           # another encapsulation
+            data[:2] = bytes([int(rng.integers(2)), int(rng.choice([0, 2, 3, 7, 9, 11]))])
+        else:                                    # intact, bytes after the message
+            data += bytes(rng.integers(256, size=int(rng.integers(1, 9)), dtype=np.uint8))
+        data = bytes(data)
+        out, msg = self.oracle.command_bytes(data)
+        if out is not None:
+            stamp = adapt.stamp_ns(msg.header.stamp)
+            self.expected.append((stamp, out))
+            self.stamp = max(self.stamp, stamp)
+        return data, out
 
 
 class CommandPeer:
@@ -286,12 +336,15 @@ def run(count, seed, cpeer, node, log=None):
     if stamps != [s for s, _ in gen.expected]:
         failures.append(f'{len(got)} joint states, the oracle expects {len(gen.expected)} '
                         '(or not in its order)')
-    worst = 0.0
+    worst, differ = 0.0, 0
     for v, (_, e) in zip(vectors, gen.expected):
-        if v.shape == e.shape:
-            worst = max(worst, float(np.abs(v - e).max()))
-    if worst > TOLERANCE:
-        failures.append(f'joint states differ from the oracle by up to {worst:.3g}')
+        if v.shape != e.shape or v.view(np.uint64).tolist() != e.view(np.uint64).tolist():
+            differ += 1
+            if v.shape == e.shape:
+                worst = max(worst, float(np.abs(v - e).max()))
+    if differ:
+        failures.append(f'{differ} joint state(s) differ from the oracle (bit for bit), by up '
+                        f'to {worst:.3g}')
     if not node.alive():
         failures.append(f'plant_node died (exit {node.proc.poll()})')
     if 'Traceback' in node.output():

@@ -16,8 +16,15 @@ Conversions between ROS 2 messages and the dynamics core's types (no node logic)
 - ``cdr_setpoint``: serialized PoseStamped / TwistStamped / AccelStamped /
   WrenchStamped read with struct (for ``raw=True`` subscriptions), and the
   command JointState written as bytes (``JointStateWriter``).
+- ``cdr_joint_state``: serialized JointState read with struct
+  (``read_joint_state``; commands by name: ``JointStateCommands``; stamps
+  only: ``JointStateStamps``), and
+  PoseStamped / TwistStamped / AccelStamped written as bytes
+  (``PoseStampedWriter``, ``SetpointWriter``, ``StampedWriter``).
 """
 
+from .cdr_joint_state import (JointStateCommands, JointStateStamps, PoseStampedWriter,
+                              read_joint_state, SetpointWriter, StampedWriter)
 from .cdr_setpoint import (JointStateWriter, read_accel_stamped, read_pose_stamped,
                            read_twist_stamped, read_wrench_into, read_wrench_stamped,
                            setpoint_values_into)
@@ -35,3 +42,5 @@ __all__ = ['accel_into', 'BREAKDOWN_ROWS', 'command_values', 'diagnostic_array',
            'read_wrench_into', 'read_wrench_stamped', 'setpoint_into', 'setpoint_values_into',
            'stamp_ns', 'twist_into', 'watchdog_status', 'wrench_into', 'zero_accel',
            'zero_twist']
+__all__ += ['JointStateCommands', 'JointStateStamps', 'PoseStampedWriter', 'read_joint_state',
+            'SetpointWriter', 'StampedWriter']

@@ -2,7 +2,8 @@
 plant_node's decisions, without ROS (doc/interface.md, Node ``plant_node``): ``PlantServer``.
 
 Beside ``serving.Server`` (dynamics_node's): the node translates a message
-(``msg_adapters.command_values``) and hands it to ``PlantServer.command``,
+(``msg_adapters.JointStateCommands``: the serialized command read as
+``msg_adapters.command_values`` reads rclpy's) and hands it to ``PlantServer.command``,
 which runs ``simulation.ServoLoop`` and returns a ``PlantOutcome``: the
 joint state to publish (with the measurement noise, if any), the plant's
 pose (ground truth, never noisy), and whether the level changed. Here too:
@@ -168,12 +169,14 @@ class PlantServer:
         Serve one command: ``values`` as ``msg_adapters.command_values`` gives it.
 
         That is (stamp [ns], q_cmd, qd_cmd, effort), or a reason (str) the
-        message could not be read. Returns a ``PlantOutcome``.
+        message could not be read; more items after those four (the header
+        stamp ``JointStateCommands.read`` adds) are ignored. Returns a
+        ``PlantOutcome``.
         """
         self.received += 1
         if isinstance(values, str):
             return self.ignore(values)
-        stamp, q_cmd, qd_cmd, effort = values
+        stamp, q_cmd, qd_cmd, effort = values[:4]
         if self.origin is None:
             self.origin = stamp
         t = (stamp - self.origin) * 1e-9
@@ -193,7 +196,10 @@ class PlantServer:
         restarted = loop.restarts != self._restarts
         self._restarts = loop.restarts
         previous, self.stamp = self.stamp, stamp
-        self.tracking = max(self.tracking, *(abs(a - b) for a, b in zip(q, q_cmd)))
+        error = max(abs(q[0] - q_cmd[0]), abs(q[1] - q_cmd[1]), abs(q[2] - q_cmd[2]),
+                    abs(q[3] - q_cmd[3]))           # 4 each: ServoLoop.check
+        if error > self.tracking:
+            self.tracking = error
         saturated = any(loop.saturated)
         self.saturated += saturated
         log = None

@@ -51,6 +51,9 @@ from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node, shutting_down
 
 NODE_NAME = 'demo_setpoints'
+#: [s] the executor (parameter services) is polled this often from the publishing loop: a
+#: poll rebuilds the wait set of every service (~0.3 ms), 100 times a second at 10 ms.
+HOUSEKEEPING_PERIOD = 0.05
 #: The reader of bag motion files, where installed (the analysis tools).
 BAGS_MODULE = 'upspru_dynamics.analysis.bags'
 TABLE = Table((
@@ -138,18 +141,18 @@ class DemoSetpoints(Node):
                                     len(self._loop_topics))
             answer_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, 100),
                                     reliability=ReliabilityPolicy.RELIABLE)
-            # taken in the publishing loop, never by the executor (a group it leaves alone)
+            # taken in the publishing loop, never by the executor (a group it leaves alone);
+            # raw: only the stamps are wanted (msg_adapters.JointStateStamps)
             self._answers = [self.create_subscription(JointState, topic, lambda msg: None,
-                                                      answer_qos, callback_group=lean_group())
+                                                      answer_qos, callback_group=lean_group(),
+                                                      raw=True)
                              for topic in self._loop_topics]
+            self._answer_stamps = adapt.JointStateStamps()
             with self.context.handle:
                 self._answer_wait = _rclpy.WaitSet(len(self._answers), 0, 0, 0, 0, 0,
                                                    self.context.handle)
-        self._pose = PoseStamped()
-        self._twist = TwistStamped()
-        self._accel = AccelStamped()
-        for msg in (self._pose, self._twist, self._accel):
-            msg.header.frame_id = self._frame
+        # published as bytes: the three messages of a row written by one struct.pack each
+        self._writer = adapt.SetpointWriter(self._frame)
         self._pose_pub = self.create_publisher(PoseStamped, 'setpoint/pose', qos)
         self._twist_pub = self.create_publisher(TwistStamped, 'setpoint/twist', qos)
         self._accel_pub = self.create_publisher(AccelStamped, 'setpoint/accel', qos)
@@ -170,7 +173,7 @@ class DemoSetpoints(Node):
         holds the first row at ``rate`` until the motion may start, then
         plays the rows at their times. A sleep-paced loop holds 1 kHz with
         far less CPU than an rclpy timer; the executor (parameter services)
-        is polled every 10 ms. After a stall of more than 0.1 s the pacing
+        is polled every ``HOUSEKEEPING_PERIOD`` s. After a stall of more than 0.1 s the pacing
         restarts instead of bursting (the stamps stay on their axis).
         """
         context = self.context
@@ -213,7 +216,7 @@ class DemoSetpoints(Node):
             now = time.monotonic()
             if now >= next_poll:
                 executor.spin_once(timeout_sec=0.0)
-                next_poll = now + 0.01
+                next_poll = now + HOUSEKEEPING_PERIOD
             delay = base + (stamp - origin) * 1e-9 - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
@@ -226,10 +229,14 @@ class DemoSetpoints(Node):
         flow = self._flow
         for k, sub in enumerate(self._answers):
             while True:
-                taken = sub.handle.take_message(sub.msg_type, False)
+                taken = sub.handle.take_message(sub.msg_type, True)
                 if taken is None:
                     break
-                flow.answer(k, adapt.stamp_ns(taken[0].header.stamp), time.monotonic())
+                try:
+                    stamp = self._answer_stamps.read(taken[0])
+                except ValueError:              # no JointState (bytes rclpy would refuse)
+                    continue
+                flow.answer(k, stamp, time.monotonic())
 
     def _wait_for_answers(self):
         """Before publishing: wait until fewer than flow_window setpoints are unanswered."""
@@ -253,16 +260,13 @@ class DemoSetpoints(Node):
 
     def tick(self, row, stamp_ns=None):
         """Publish ``row`` (pose, twist, accel) as one set stamped ``stamp_ns`` (None: now); it."""
-        pose, twist, accel = self._pose, self._twist, self._accel
         if stamp_ns is None:
             stamp = self.get_clock().now().to_msg()
-            pose.header.stamp = twist.header.stamp = accel.header.stamp = stamp
             stamp_ns = adapt.stamp_ns(stamp)
+            stamp = (stamp.sec, stamp.nanosec)
         else:
-            sec, nanosec = divmod(stamp_ns, adapt.NS_PER_S)
-            for msg in (pose, twist, accel):
-                msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-        adapt.fill_setpoint(row, pose, twist, accel)
+            stamp = divmod(stamp_ns, adapt.NS_PER_S)
+        pose, twist, accel = self._writer.write(stamp, row)
         self._pose_pub.publish(pose)
         self._twist_pub.publish(twist)
         self._accel_pub.publish(accel)

@@ -145,9 +145,11 @@ class PlantNode(LifecycleNode):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         command_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=COMMAND_DEPTH,
                                  reliability=ReliabilityPolicy.RELIABLE)
+        # Taken raw (bytes) and read by msg_adapters.JointStateCommands; the joint state and
+        # the pose are published as bytes (JointStateWriter, PoseStampedWriter).
         command_sub = self.create_subscription(
             JointState, 'actuator/command', self._on_command, command_qos,
-            callback_group=lean_group() if self._lean else None)
+            callback_group=lean_group() if self._lean else None, raw=True)
         # Commands lost on the way, from publication sequence gaps (the lean loop's infos).
         self._lost = SequenceGaps(command_sub.get_publisher_count,
                                   on_gap=self._on_commands_lost)
@@ -156,8 +158,6 @@ class PlantNode(LifecycleNode):
             params.period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
             self._on_diagnostics_timer)
         self._markers = adapt_markers.new_robot_markers(values['base_frame'])
-        self._joint_state = adapt.new_joint_state(values['joint_names'])
-        self._pose = PoseStamped()
         self._entities = [('publisher', p) for p in (self._state_pub, self._pose_pub,
                                                      self._markers_pub, self._diagnostics_pub)]
         self._entities += [('subscription', command_sub), ('service', self._reset_service),
@@ -204,8 +204,9 @@ class PlantNode(LifecycleNode):
         self._server.configure(values)
         self._joint_names = tuple(values['joint_names'])
         self._frame = values['base_frame']
-        self._joint_state = adapt.new_joint_state(self._joint_names)
-        self._pose.header.frame_id = self._frame
+        self._commands = adapt.JointStateCommands(self._joint_names)
+        self._state_writer = adapt.JointStateWriter(self._joint_names)
+        self._pose_writer = adapt.PoseStampedWriter(self._frame)
         for marker in self._markers.markers:
             marker.header.frame_id = self._frame
         self._diagnostics_timer.timer_period_ns = params.period_ns(values['diagnostics_rate'])
@@ -214,21 +215,20 @@ class PlantNode(LifecycleNode):
         self._markers_gate.changed()
 
     # ------------------------------------------------------------ the real-time path
-    def _on_command(self, msg):
+    def _on_command(self, data):
+        """Serve one serialized command (bytes): read, step the plant, publish (as bytes)."""
         start = time.perf_counter()
         if not self._active:
             self._inactive += 1
             return
         server = self._server
-        out = server.command(adapt.command_values(msg, self._joint_names))
+        values = self._commands.read(data)
+        out = server.command(values)
         if out.published:
-            adapt.fill_joint_state(self._joint_state, msg.header.stamp, out.q, out.qd,
-                                   out.effort)
-            self._state_pub.publish(self._joint_state)
+            stamp = values[4]                   # (sec, nanosec): the command's, as sent
+            self._state_pub.publish(self._state_writer.write(stamp, out.q, out.qd, out.effort))
             pose = out.pose
-            self._pose.header.stamp = msg.header.stamp
-            adapt.fill_pose(self._pose, pose[0], pose[1:5])
-            self._pose_pub.publish(self._pose)
+            self._pose_pub.publish(self._pose_writer.write_platform(stamp, pose[0], pose[1:5]))
             self._markers_gate.pending = True
         if out.log is not None:
             self._log(*out.log)
@@ -240,7 +240,12 @@ class PlantNode(LifecycleNode):
         server.step_time(time.perf_counter() - start)
 
     def _log(self, severity, text):
-        getattr(self.get_logger(), severity)(text, throttle_duration_sec=1.0)
+        # One call per severity: rclpy keys a throttled log by its call site and refuses
+        # another severity there (ValueError), e.g. a divergence's error after a warning.
+        if severity == 'error':
+            self.get_logger().error(text, throttle_duration_sec=1.0)
+        else:
+            self.get_logger().warn(text, throttle_duration_sec=1.0)
 
     def _on_commands_lost(self, count):
         self._log('warn', f'{count} command(s) lost on the way (publication sequence gap)')

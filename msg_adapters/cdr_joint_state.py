@@ -1,0 +1,361 @@
+"""
+JointState read from serialized CDR, and stamped setpoint messages written, with struct.
+
+rclpy builds a JointState of Python objects (a header, a list of names,
+three arrays) to take one, and converts a PoseStamped field by field to
+publish it. plant_node takes ``actuator/command`` raw (``raw=True``: bytes)
+and reads it here; demo_setpoints publishes its setpoints as bytes
+(``Publisher.publish(bytes)``) written here by one ``struct.pack`` each.
+
+JointState (XCDR1, little endian; alignment counted from the end of the
+4-byte encapsulation header ``00 01`` + 2 option bytes): header.stamp sec
+(int32) at 4, nanosec (uint32) at 8; header.frame_id (a string: uint32
+length with its NUL, then the bytes) at 12; ``name``: a uint32 count
+aligned to 4, then the strings, each aligned to 4; ``position``,
+``velocity``, ``effort``: each a uint32 count aligned to 4 and, when not
+empty, the doubles aligned to 8.
+
+``read_joint_state`` accepts exactly what rclpy's ``deserialize_message``
+accepts (with the encapsulation CDR_LE) and gives the same values bit for
+bit: bytes after the message are ignored; a string ends at its first NUL (a
+length of 0 is ''); invalid UTF-8 is replaced (U+FFFD). Bytes that are no
+JointState (too short for a field, a count or a string running past the
+end) raise ``CdrError`` (a ValueError) naming the field; nothing past the
+buffer is read, and a count is checked against the bytes left before
+anything is built. Like ``cdr_setpoint``'s readers (unlike rclpy) it also
+refuses another encapsulation than CDR_LE.
+
+The writers' bytes equal ``serialize_message``'s on every byte but the
+alignment padding, which Fast CDR leaves uninitialised and is zero here.
+"""
+
+import struct
+from types import SimpleNamespace
+
+from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S
+
+from .cdr import CdrError
+from .joint_state import command_values
+
+_ENCAPSULATION = b'\x00\x01\x00\x00'            # CDR_LE, no options
+_HEADER = struct.Struct('<iII')                 # stamp sec, nanosec, frame_id length (at 4)
+_STAMP = struct.Struct('<iI')
+_HEADER_END = 16                                # where frame_id's bytes start
+_U32 = struct.Struct('<I')
+_DOUBLES = {n: struct.Struct(f'<{n}d') for n in range(9)}
+_ACTUATORS = 4
+_FIELDS = ('position', 'velocity', 'effort')
+
+
+def _text(raw):
+    """Return a CDR string's text as rclpy gives it: up to the first NUL, bad UTF-8 replaced."""
+    nul = raw.find(0)
+    return (raw if nul < 0 else raw[:nul]).decode('utf-8', 'replace')
+
+
+def _truncated(field, size, what, off):
+    return CdrError(f'JointState: {field}: message truncated ({size} bytes, {what} at {off})')
+
+
+def read_joint_state(buffer):
+    """
+    Read a serialized sensor_msgs/JointState.
+
+    Returns ``(stamp_ns, (sec, nanosec), frame_id, names, position,
+    velocity, effort)``: ``stamp_ns`` as ``setpoint.stamp_ns`` of
+    header.stamp, ``names`` a list of str, the arrays tuples of floats (as
+    rclpy's ``msg.name``, ``msg.position``, ...). CdrError (a ValueError)
+    naming the field if the bytes are no JointState.
+    """
+    if type(buffer) is not bytes:
+        buffer = bytes(buffer)
+    return _parse(buffer)
+
+
+def _parse(buffer, payloads=None):
+    """Return read_joint_state's tuple of ``buffer`` (bytes); ``payloads``: see _skeleton."""
+    size = len(buffer)
+    if size < _HEADER_END:
+        raise CdrError(f'JointState: header: {size} bytes, too short for a header '
+                       f'({_HEADER_END} at least)')
+    if buffer[0] or buffer[1] != 1:
+        raise CdrError(f'JointState: not little-endian CDR (encapsulation {buffer[:4].hex()})')
+    sec, nanosec, length = _HEADER.unpack_from(buffer, 4)
+    off = _HEADER_END + length
+    if off > size:
+        raise CdrError(f'JointState: header.frame_id: string of {length} bytes runs past the '
+                       f'end of the {size}-byte message')
+    frame_id = _text(buffer[_HEADER_END:off]) if length else ''
+    off += -off % 4
+    if off + 4 > size:
+        raise _truncated('name', size, 'the count', off)
+    unpack = _U32.unpack_from
+    count = unpack(buffer, off)[0]
+    off += 4
+    if count > (size - off) // 4:               # each string takes 4 bytes at least
+        raise CdrError(f'JointState: name: {count} strings cannot fit in the {size - off} '
+                       'bytes left')
+    names = []
+    for k in range(count):
+        off += -off % 4
+        if off + 4 > size:
+            raise _truncated(f'name[{k}]', size, 'the length', off)
+        length = unpack(buffer, off)[0]
+        off += 4
+        end = off + length
+        if end > size:
+            raise CdrError(f'JointState: name[{k}]: string of {length} bytes runs past the end '
+                           f'of the {size}-byte message')
+        names.append(_text(buffer[off:end]) if length else '')
+        off = end
+    arrays = []
+    for field in _FIELDS:
+        off += -off % 4
+        if off + 4 > size:
+            raise _truncated(field, size, 'the count', off)
+        count = unpack(buffer, off)[0]
+        off += 4
+        if not count:
+            arrays.append(())
+            continue
+        off += (4 - off) % 8                    # doubles: aligned to 8 after the encapsulation
+        end = off + 8 * count
+        if end > size:
+            raise CdrError(f'JointState: {field}: {count} values run past the end of the '
+                           f'{size}-byte message')
+        codec = _DOUBLES.get(count) or struct.Struct(f'<{count}d')
+        arrays.append(codec.unpack_from(buffer, off))
+        if payloads is not None:
+            payloads.append((off, end))
+        off = end
+    if payloads is not None:
+        payloads.append((off, off))             # the end of the message
+    return (sec * NS_PER_S + nanosec, (sec, nanosec), frame_id, names, *arrays)
+
+
+def _skeleton(payloads):
+    """(start, stop) of every byte the parse read but the stamp's and the doubles'."""
+    ranges, start = [(0, 4)], 12
+    for lo, hi in payloads:
+        ranges.append((start, lo))
+        start = hi
+    return tuple(ranges)
+
+
+class JointStateStamps:
+    """
+    The header stamps [ns] of serialized JointStates, refused as ``read_joint_state`` refuses.
+
+    For demo_setpoints' answers (only their stamps count). A message of the
+    size and the structure of one read before (the same bytes everywhere
+    but in the stamp and the values: encapsulation, frame_id, counts,
+    names, padding) parses as that one did: its stamp is read at once. Any
+    other is read by ``read_joint_state`` (CdrError) and its structure
+    remembered for its size (the latest one; ``MAX_LAYOUTS`` sizes at most).
+    """
+
+    MAX_LAYOUTS = 16
+    __slots__ = ('_layouts',)
+
+    def __init__(self):
+        """Start with no structure known."""
+        self._layouts = {}                      # size -> (byte ranges, their bytes)
+
+    def read(self, buffer):
+        """Return the stamp [ns] of a serialized JointState; CdrError if it is none."""
+        if type(buffer) is not bytes:
+            buffer = bytes(buffer)
+        layout = self._layouts.get(len(buffer))
+        if layout is not None and b''.join([buffer[a:b] for a, b in layout[0]]) == layout[1]:
+            sec, nanosec = _STAMP.unpack_from(buffer, 4)
+            return sec * NS_PER_S + nanosec
+        payloads = []
+        stamp_ns = _parse(buffer, payloads)[0]
+        if len(buffer) in self._layouts or len(self._layouts) < self.MAX_LAYOUTS:
+            ranges = _skeleton(payloads)
+            self._layouts[len(buffer)] = (ranges, b''.join([buffer[a:b] for a, b in ranges]))
+        return stamp_ns
+
+
+class JointStateCommands:
+    """
+    Serialized JointState commands by name, into the order of fixed ``joint_names``.
+
+    ``read(buffer)`` gives what ``joint_state.command_values`` gives for the
+    message rclpy would deserialize, plus its stamp as (sec, nanosec); a
+    command naming ``joint_names`` in order with four values in every array
+    (what dynamics_node sends) is read by one ``struct.unpack``, any other
+    through ``read_joint_state`` and ``command_values`` itself.
+    """
+
+    __slots__ = ('joint_names', '_names', '_layouts')
+
+    def __init__(self, joint_names):
+        """Prepare for ``joint_names`` (a sequence of str)."""
+        self.joint_names = tuple(joint_names)
+        self._layouts = {}                      # frame_id length -> (Struct, constants)
+        try:
+            names = [name.encode() for name in self.joint_names]
+        except UnicodeEncodeError:              # never in a message: the general path
+            names = None
+        if names is not None and any(b'\x00' in name for name in names):
+            names = None                        # rclpy would cut it: the general path
+        self._names = names
+
+    def _layout(self, frame_length):
+        """(Struct, constants) of the expected command after a frame_id of that length."""
+        names = self._names
+        fmt = ['<4xiII', f'{frame_length}x']
+        off = _HEADER_END + frame_length
+        constants = [frame_length]
+
+        def skip_to(align):
+            nonlocal off
+            pad = -(off - 4) % align
+            if pad:
+                fmt.append(f'{pad}x')
+            off += pad
+
+        skip_to(4)
+        fmt.append('I')
+        off += 4
+        constants.append(len(names))
+        for name in names:
+            skip_to(4)
+            fmt.append(f'I{len(name) + 1}s')
+            off += 4 + len(name) + 1
+            constants += [len(name) + 1, name + b'\x00']
+        for _ in _FIELDS:
+            skip_to(4)
+            fmt.append('I')
+            off += 4
+            skip_to(8)
+            fmt.append(f'{_ACTUATORS}d')
+            off += 8 * _ACTUATORS
+        layout = (struct.Struct(''.join(fmt)), tuple(constants))
+        if len(self._layouts) < 64:
+            self._layouts[frame_length] = layout
+        return layout
+
+    def read(self, buffer):
+        """
+        Read one command: ``(stamp_ns, q, qd, effort, (sec, nanosec))`` or a reason (str).
+
+        ``q``, ``qd``, ``effort``: lists of floats in ``joint_names`` order
+        (empty velocity or effort arrays: zeros). A reason when the names or
+        array lengths do not fit (``command_values``' words) or the bytes
+        are no JointState (the CdrError's text).
+        """
+        if type(buffer) is not bytes:
+            buffer = bytes(buffer)
+        if (self._names is not None and len(self._names) == _ACTUATORS
+                and len(buffer) >= _HEADER_END and buffer[0] == 0 and buffer[1] == 1):
+            frame_length = _U32.unpack_from(buffer, 12)[0]
+            layout = self._layouts.get(frame_length)
+            if layout is None and frame_length <= len(buffer):
+                layout = self._layout(frame_length)
+            if layout is not None and len(buffer) >= layout[0].size:
+                v = layout[0].unpack_from(buffer)
+                if v[2:12] == layout[1] and v[12] == v[17] == v[22] == _ACTUATORS:
+                    sec, nanosec = v[0], v[1]
+                    return (sec * NS_PER_S + nanosec, list(v[13:17]), list(v[18:22]),
+                            list(v[23:27]), (sec, nanosec))
+        try:
+            _, stamp, _, names, position, velocity, effort = read_joint_state(buffer)
+        except CdrError as exc:
+            return str(exc)
+        msg = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(
+            sec=stamp[0], nanosec=stamp[1])), name=names, position=position,
+            velocity=velocity, effort=effort)
+        values = command_values(msg, self.joint_names)
+        if isinstance(values, str):
+            return values
+        return (*values, stamp)
+
+
+# ------------------------------------------------------------------ writers
+class StampedWriter:
+    """
+    Serialized messages of a std_msgs/Header and ``count`` doubles, for a fixed frame_id.
+
+    That is PoseStamped (7: position x y z, orientation x y z w),
+    TwistStamped, AccelStamped, WrenchStamped (6: linear / force x y z,
+    angular / torque x y z). Everything but the stamp and the doubles is
+    built once; ``write`` packs a message with one ``struct.pack``.
+    """
+
+    __slots__ = ('kind', 'count', 'size', '_pack', '_middle')
+
+    def __init__(self, kind, count, frame_id=''):
+        """Build the constant part of a ``kind`` message (a name for errors) for ``frame_id``."""
+        data = frame_id.encode().split(b'\x00', 1)[0] + b'\x00'     # rclpy keeps up to a NUL
+        off = _HEADER_END + len(data)
+        pad = (4 - off) % 8                     # doubles: aligned to 8 after the encapsulation
+        self._middle = _U32.pack(len(data)) + data + b'\x00' * pad
+        self.kind, self.count = kind, int(count)
+        self._pack = struct.Struct(f'<4siI{len(self._middle)}s{self.count}d').pack
+        #: Bytes of each message.
+        self.size = off + pad + 8 * self.count
+
+    def write(self, stamp, values):
+        """
+        Return the bytes of one message, for ``Publisher.publish``.
+
+        ``stamp``: (sec, nanosec), or an object with ``sec`` and ``nanosec``
+        (builtin_interfaces/Time); ``values``: ``count`` numbers. ValueError
+        if a value does not fit its field (a stamp out of int32 / uint32, not
+        ``count`` numbers).
+        """
+        if type(stamp) is tuple:
+            sec, nanosec = stamp
+        else:
+            sec, nanosec = stamp.sec, stamp.nanosec
+        try:
+            return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *values)
+        except struct.error as exc:
+            raise ValueError(f'{self.kind}: {exc}') from None
+
+
+class PoseStampedWriter(StampedWriter):
+    """Serialized geometry_msgs/PoseStamped (values: position x y z, orientation x y z w)."""
+
+    __slots__ = ()
+
+    def __init__(self, frame_id=''):
+        """Build the constant part for ``frame_id``."""
+        super().__init__('PoseStamped', 7, frame_id)
+
+    def write_platform(self, stamp, z, quat):
+        """Return the bytes of the platform pose: position (0, 0, z) [m], orientation quat."""
+        return self.write(stamp, (0.0, 0.0, z, *quat))
+
+
+class SetpointWriter:
+    """
+    Serialized PoseStamped, TwistStamped and AccelStamped of one state row, one stamp.
+
+    ``write(stamp, row)`` returns the three messages (bytes) that
+    ``setpoint.fill_setpoint`` fills from ``row`` (its pose, twist and accel
+    columns), with header.stamp ``stamp`` and header.frame_id ``frame_id``.
+    """
+
+    __slots__ = ('pose', 'twist', 'accel')
+
+    def __init__(self, frame_id=''):
+        """Build the three writers for ``frame_id``."""
+        self.pose = PoseStampedWriter(frame_id)
+        self.twist = StampedWriter('TwistStamped', 6, frame_id)
+        self.accel = StampedWriter('AccelStamped', 6, frame_id)
+
+    def write(self, stamp, row):
+        """Return (pose, twist, accel) bytes of ``row`` (a state row, 19 columns at least)."""
+        if type(stamp) is not tuple:
+            stamp = (stamp.sec, stamp.nanosec)
+        return (self.pose.write(stamp, row[Column.POSE]),
+                self.twist.write(stamp, row[Column.TWIST]),
+                self.accel.write(stamp, row[Column.ACCEL]))
+
+
+__all__ = ['CdrError', 'JointStateCommands', 'JointStateStamps', 'PoseStampedWriter',
+           'read_joint_state', 'SetpointWriter', 'StampedWriter']
