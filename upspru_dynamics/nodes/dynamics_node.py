@@ -83,7 +83,7 @@ def diagnostics_period_ns(rate):
     return params.period_ns(rate)
 
 
-class DynamicsNode(LifecycleNode):
+class DynamicsNode(managed.ServingTransitions, LifecycleNode):
     """Feedforward inverse dynamics with a singularity watchdog; see the module docstring."""
 
     def __init__(self, lean=False, **kwargs):
@@ -134,18 +134,6 @@ class DynamicsNode(LifecycleNode):
             ('publisher', 'subscription', 'timer'), before, after) for entity in new - old]
         self.realtime_generation += 1
         self._configured = True
-        return managed.SUCCESS
-
-    def on_activate(self, state):
-        """Serve setpoints."""
-        self._active = True
-        self._publish_diagnostics()
-        return managed.SUCCESS
-
-    def on_deactivate(self, state):
-        """Stop serving: setpoints are counted as ``setpoints_inactive``."""
-        self._active = False
-        self._publish_diagnostics()
         return managed.SUCCESS
 
     def on_cleanup(self, state):

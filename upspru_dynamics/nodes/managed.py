@@ -14,6 +14,8 @@ Both are ``rclpy.lifecycle.LifecycleNode``s with the standard services
 - ``end_process_soon(node)``: after the shutdown transition the process
   ends (exit 0), once the service has answered.
 - ``state_label(node)``: 'unconfigured', 'inactive', 'active', 'finalized', ...
+- ``ServingTransitions``: the activate / deactivate transitions both nodes
+  share (a base class before ``LifecycleNode``).
 """
 
 import rclpy
@@ -70,6 +72,28 @@ def autostart(node):
         raise ParameterError('activate failed')
 
 
+class ServingTransitions:
+    """
+    Activate serves, deactivate stops serving; each publishes the status at once.
+
+    For a node with ``_active`` (read by its callbacks: an inactive node serves
+    nothing and counts what arrives, ``setpoints_inactive`` /
+    ``commands_inactive``) and ``_publish_diagnostics()``.
+    """
+
+    def on_activate(self, state):
+        """Serve."""
+        self._active = True
+        self._publish_diagnostics()
+        return SUCCESS
+
+    def on_deactivate(self, state):
+        """Stop serving: what arrives is counted, not served."""
+        self._active = False
+        self._publish_diagnostics()
+        return SUCCESS
+
+
 def end_process_soon(node):
     """Shut the node's context down in ``END_DELAY`` s: the spin ends, the process exits 0."""
     def end():
@@ -78,5 +102,5 @@ def end_process_soon(node):
     timer = node.create_timer(END_DELAY, end)
 
 
-__all__ = ['autostart', 'end_process_soon', 'FAILURE', 'refuse_unavailable', 'state_label',
-           'SUCCESS']
+__all__ = ['autostart', 'end_process_soon', 'FAILURE', 'refuse_unavailable',
+           'ServingTransitions', 'state_label', 'SUCCESS']

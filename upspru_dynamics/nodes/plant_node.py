@@ -51,7 +51,7 @@ COMMAND_DEPTH = LOOP_DEPTH
 _QOS_DEPTH = 10
 
 
-class PlantNode(LifecycleNode):
+class PlantNode(managed.ServingTransitions, LifecycleNode):
     """Simulated robot and drives; see the module docstring."""
 
     def __init__(self, lean=False, **kwargs):
@@ -108,18 +108,6 @@ class PlantNode(LifecycleNode):
             f"{self.resolve_topic_name('actuator/command')} -> "
             f"{self.resolve_topic_name('joint_states')} (kp {values['drive.kp']:g}, "
             f"kd {values['drive.kd']:g}, feedforward {values['use_feedforward']})")
-        return managed.SUCCESS
-
-    def on_activate(self, state):
-        """Serve commands."""
-        self._active = True
-        self._publish_diagnostics()
-        return managed.SUCCESS
-
-    def on_deactivate(self, state):
-        """Stop serving: commands are counted as ``commands_inactive``."""
-        self._active = False
-        self._publish_diagnostics()
         return managed.SUCCESS
 
     def on_cleanup(self, state):
