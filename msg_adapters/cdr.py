@@ -64,9 +64,9 @@ class _Reader:
 
     def string(self):
         size = self.u32()
-        if size == 0 or self.off + size > len(self.buf):
+        if self.off + size > len(self.buf):
             raise CdrError('bad string in message')
-        text = bytes(self.buf[self.off:self.off + size - 1]).decode('utf-8', 'replace')
+        text = _text(self.buf, self.off, size)
         self.off += size
         return text
 
@@ -76,6 +76,13 @@ class _Reader:
             raise CdrError('message truncated')
         self.off = off + 8 * count
         return off
+
+
+def _text(buf, start, size):
+    """A CDR string's ``size`` bytes from ``start`` as rclpy reads them: up to the first NUL."""
+    data = bytes(buf[start:start + size])
+    nul = data.find(0)
+    return (data if nul < 0 else data[:nul]).decode('utf-8', 'replace')
 
 
 def _header(reader):
@@ -227,9 +234,9 @@ def read_single_point(buffer):
             raise CdrError(f'not little-endian CDR (encapsulation {bytes(buf[:4]).hex()})')
         sec, nanosec = _TIME.unpack_from(buf, 4)
         length = _U32.unpack_from(buf, 12)[0]
-        if length == 0 or 16 + length > size:
+        if 16 + length > size:
             raise CdrError('bad string in message')
-        frame_id = bytes(buf[16:15 + length]).decode('utf-8', 'replace')
+        frame_id = _text(buf, 16, length)
         off = 16 + length
         off += (-(off - _BASE)) % 4
         names = _U32.unpack_from(buf, off)[0]

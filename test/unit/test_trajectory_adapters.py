@@ -210,3 +210,17 @@ def test_effort_command_message():
     adapt.fill_effort_command(msg, [0.5, -0.25, 0.125, 1.0])
     assert msg.data.tolist() == [0.5, -0.25, 0.125, 1.0]
     assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [('actuator', 4, 4)]
+
+
+@pytest.mark.parametrize('wire, name', [(b'base\x00junk', b'pla\x00tfrm'),
+                                        (b'\xff\xfebase', b'plat\xc3form'),
+                                        (b'basement!', b'platform!')])
+def test_strings_read_as_rclpy_reads_them(wire, name):
+    """A frame_id or joint name cut at its first NUL, invalid UTF-8 replaced, as rclpy does."""
+    msg = multi_dof([(1, 1, 1)], frame='x' * len(wire), names=['y' * len(name)])
+    data = serialize_message(msg).replace(b'x' * len(wire), wire).replace(b'y' * len(name),
+                                                                          name)
+    theirs = deserialize_message(data, MultiDOFJointTrajectory)
+    pose, _, _ = adapt.point_setpoint(data)
+    assert pose.header.frame_id == theirs.header.frame_id
+    assert adapt.trajectory_rows(data).frame_id == theirs.header.frame_id
