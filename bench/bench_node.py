@@ -483,6 +483,8 @@ def measure(target, depth, args, prefix, rows):
                              else ''))
         argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '--params-file',
                 params, '-r', f'__ns:={ns}']
+        if args.rt_priority:            # SCHED_FIFO: the hogs cannot preempt the node
+            argv = ['chrt', '-f', str(args.rt_priority), *argv]
     else:
         argv = [sys.executable, '-m', 'bench.bench_node', 'relay', '--depth', str(depth),
                 '--executor', args.executor, '--ros-args', '-r', f'__ns:={ns}']
@@ -806,6 +808,9 @@ def main():
                         help='busy-loop processes running during the measured --duration')
     parser.add_argument('--recovery', type=float, default=5.0,
                         help='seconds driven after the hogs stop (with --hogs)')
+    parser.add_argument('--rt-priority', type=int, default=0,
+                        help='run dynamics_node under chrt -f N (SCHED_FIFO, needs the right '
+                        'to; 0: the normal scheduler)')
     parser.add_argument('--max-latency', type=float, default=0.0,
                         help="the node's max_latency [s] (0: off, the default)")
     parser.add_argument('--baseline', default=None,
