@@ -122,15 +122,7 @@ def baseline_prefix(rev):
         '.pytest_cache'))
     for _, path in BASELINE_FILES:
         (src / path).write_text(git_show(rev, path))
-    colcon = Path(sys.executable).parent / 'colcon'
-    cmd = [str(colcon) if colcon.exists() else 'colcon', 'build', '--base-paths',
-           str(ws / 'src'), '--build-base', str(ws / 'build'), '--install-base',
-           str(ws / 'install')]
-    env = dict(os.environ, COLCON_LOG_PATH=str(ws / 'log'))
-    result = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=300)
-    if result.returncode != 0:
-        raise RuntimeError(f'colcon build failed:\n{result.stdout}\n{result.stderr}')
-    return ws / 'install' / harness.PACKAGE
+    return harness.colcon_build(ws)
 
 
 class _Loop(ClosedLoop):

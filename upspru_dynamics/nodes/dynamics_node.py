@@ -122,10 +122,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
                 raise ParameterError(problem)
             model = load_model(values['model_file'])
         except ParameterError as exc:
-            self.configure_error = str(exc)
-            if not self.autostarting:           # else run_node's FATAL line says it
-                self.get_logger().error(f'configure failed: {exc}')
-            return managed.FAILURE
+            return managed.configure_failed(self, exc)
         self.configure_error = None
         before = self._entity_sets()
         self._create(values, model, self._lean)

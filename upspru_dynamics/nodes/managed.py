@@ -11,6 +11,7 @@ Both are ``rclpy.lifecycle.LifecycleNode``s with the standard services
 - ``autostart(node)``: configure, then activate, at start-up (parameter
   ``autostart``); a failure raises ``ParameterError`` with the reason the
   node's ``configure_error`` holds (exit code 2, as a bad parameter).
+- ``configure_failed(node, problem)``: a failed configure kept and logged.
 - ``end_process_soon(node)``: after the shutdown transition the process
   ends (exit 0), once the service has answered.
 - ``state_label(node)``: 'unconfigured', 'inactive', 'active', 'finalized', ...
@@ -94,6 +95,18 @@ class ServingTransitions:
         return SUCCESS
 
 
+def configure_failed(node, problem):
+    """
+    Keep ``problem`` as the node's ``configure_error`` and log it; return FAILURE.
+
+    Not logged while autostarting: ``run_node``'s FATAL line says it then.
+    """
+    node.configure_error = str(problem)
+    if not node.autostarting:
+        node.get_logger().error(f'configure failed: {problem}')
+    return FAILURE
+
+
 def end_process_soon(node):
     """Shut the node's context down in ``END_DELAY`` s: the spin ends, the process exits 0."""
     def end():
@@ -102,5 +115,5 @@ def end_process_soon(node):
     timer = node.create_timer(END_DELAY, end)
 
 
-__all__ = ['autostart', 'end_process_soon', 'FAILURE', 'refuse_unavailable',
+__all__ = ['autostart', 'configure_failed', 'end_process_soon', 'FAILURE', 'refuse_unavailable',
            'ServingTransitions', 'state_label', 'SUCCESS']

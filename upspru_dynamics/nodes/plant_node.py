@@ -93,10 +93,7 @@ class PlantNode(managed.ServingTransitions, LifecycleNode):
                                      f'is invalid ({exc}); allowed: '
                                      f"{TABLE['initial_pose'].allowed}") from None
         except ParameterError as exc:
-            self.configure_error = str(exc)
-            if not self.autostarting:           # else run_node's FATAL line says it
-                self.get_logger().error(f'configure failed: {exc}')
-            return managed.FAILURE
+            return managed.configure_failed(self, exc)
         self.configure_error = None
         server.parameters_rejected = self._parameters_rejected
         server.losses_counted = self._lean
