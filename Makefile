@@ -25,9 +25,10 @@ endif
 test: setup
 	$(PY) -m pytest -q test
 
-# The tests that start no ROS process (no DDS): a quick check while developing.
+# The tests that start no ROS process (no DDS): a quick check while developing, on every
+# core (pytest-xdist; each worker takes the next test as it frees up).
 test-unit: setup
-	$(PY) -m pytest -q test/unit
+	$(PY) -m pytest -q -n auto --dist worksteal test/unit
 
 # The closed loop demo_setpoints -> dynamics_node -> plant_node on the packaged defaults
 # (DURATION=s to stop; USE_FEEDFORWARD=false: the drives as PD alone; PLANT_MODEL=robot.yaml).

@@ -79,7 +79,7 @@ class _Reader:
 
 
 def _text(buf, start, size):
-    """A CDR string's ``size`` bytes from ``start`` as rclpy reads them: up to the first NUL."""
+    """Read a CDR string's ``size`` bytes from ``start`` as rclpy does: up to the first NUL."""
     data = bytes(buf[start:start + size])
     nul = data.find(0)
     return (data if nul < 0 else data[:nul]).decode('utf-8', 'replace')

@@ -1,18 +1,18 @@
 """``example``: the reference example's files, work table and figures, checked independently."""
 
+import contextlib
 import csv
+import io
 import math
 from pathlib import Path
 import struct
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
+from upspru_dynamics.analysis.cli import main
 from upspru_dynamics.core.trajectory import reference_example
 
-REPO = Path(__file__).resolve().parents[2]
 PAPER = ('4.471097', '0.018114', '0.030194', '0.020261', '4.539666')
 # doc/model.md §8: start and end poses (z [m], roll, pitch, yaw [deg]) of the reference example
 START = (0.38, -5.0, 5.0, 10.0)
@@ -21,13 +21,14 @@ END = (0.53, 10.0, -10.0, 20.0)
 
 @pytest.fixture(scope='module')
 def example(tmp_path_factory):
+    """Run ``example -o DIR`` on the command line (in this process): DIR, stdout, work.csv."""
     out = tmp_path_factory.mktemp('example')
-    run = subprocess.run([sys.executable, '-m', 'upspru_dynamics', 'example', '-o', str(out)],
-                         capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert run.returncode == 0, run.stderr
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        assert main(['example', '-o', str(out)]) == 0
     with open(out / 'work.csv', newline='') as f:
         rows = list(csv.DictReader(f))
-    return out, run.stdout, rows
+    return out, stdout.getvalue(), rows
 
 
 @pytest.fixture(scope='module')

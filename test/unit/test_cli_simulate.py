@@ -1,25 +1,37 @@
-"""The ``simulate`` subcommand: output columns, summary, figure, bad input, divergence."""
+"""
+The ``simulate`` subcommand: output columns, summary, figure, bad input, divergence.
 
+The command line runs in this process (``cli.main``, what ``python -m
+upspru_dynamics`` calls; test_cli.py and the README's blocks start that
+process): its exit code, stdout and stderr as the shell would see them.
+"""
+
+import contextlib
 import csv
-from pathlib import Path
-import subprocess
-import sys
+import io
+import types
 
 import numpy as np
 import pytest
+from upspru_dynamics.analysis.cli import main
 from upspru_dynamics.analysis.csv_io import write_setpoints
 from upspru_dynamics.core.simulation import RESULT_COLUMNS
 from upspru_dynamics.core.trajectory import reference_example
 
-REPO = Path(__file__).resolve().parents[2]
 #: doc/interface.md's columns, spelt out here (not taken from the code under test).
 COLUMNS = ['t', 'z', 'qx', 'qy', 'qz', 'qw', 'vz', 'wx', 'wy', 'wz'] + [
     f'{name}{i}' for i in range(4) for name in ('q_ref', 'q', 'error', 'tau', 'tau_ff')]
 
 
 def run(*args):
-    return subprocess.run([sys.executable, '-m', 'upspru_dynamics', 'simulate', *map(str, args)],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    """Run ``simulate ARGS``: returncode, stdout and stderr (a usage error exits 2)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(['simulate', *map(str, args)])
+        except SystemExit as exc:                  # argparse: usage errors
+            code = exc.code
+    return types.SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 @pytest.fixture(scope='module')

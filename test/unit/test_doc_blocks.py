@@ -4,7 +4,9 @@ Every code block of README.md and doc/ runs as written, as a new user would run 
 Python blocks of one file run in order in one namespace (a later block may
 use an earlier one's names); shell blocks run with bash in the same
 scratch directory, with the venv's ``python`` first on PATH and ``config/``
-reachable as in the repository root. A block that cannot run here (it needs
+reachable as in the repository root; each file has a scratch directory of
+its own, so the files are independent (they may run in parallel). A block
+that cannot run here (it needs
 the ``ros2`` CLI, or takes minutes) is preceded by a comment
 ``<!-- not run: the reason -->``; a block in any other language is data
 (YAML, CSV, program output) and is only checked to be labelled.
@@ -58,12 +60,11 @@ def test_every_block_is_labelled_and_every_skip_says_why():
         assert skip is None or len(skip) > 10, f'{where}: say why the block is not run'
 
 
-@pytest.fixture(scope='module')
-def scratch(tmp_path_factory):
+@pytest.fixture
+def scratch(tmp_path):
     """Make a working directory like the repository root: config/ there, nothing else."""
-    work = tmp_path_factory.mktemp('doc_blocks')
-    (work / 'config').symlink_to(REPO / 'config')
-    return work
+    (tmp_path / 'config').symlink_to(REPO / 'config')
+    return tmp_path
 
 
 RUNNABLE = [p for p in FILES if any(c[0] == p and c[2] in RUN and c[4] is None for c in CASES)]

@@ -26,5 +26,6 @@ REPO = Path(__file__).resolve().parents[2]
 def test_pep257(monkeypatch):
     """Check every Python file of the repository (not .venv, build, install, log)."""
     monkeypatch.chdir(REPO)
-    rc = main(argv=['.', 'test', '--exclude', 'build', 'install', 'log'])
+    # '.' reaches test/ too: naming it again (ament's template) would check its files twice
+    rc = main(argv=['.', '--exclude', 'build', 'install', 'log'])
     assert rc == 0, 'Found code style errors / warnings'

@@ -75,10 +75,16 @@ def reference():
     return reference_example().sample(1000)
 
 
-def test_feedforward_tracks_exact_and_heavier_plant(helpers, model, reference):
+@pytest.fixture(scope='module')
+def exact_pd(model, reference):
+    """Run the reference example on the model's own plant, drives as PD alone (read only)."""
+    t, states = reference
+    return simulate(model, t, states, feedforward=False)
+
+
+def test_feedforward_tracks_exact_and_heavier_plant(helpers, model, reference, exact_pd):
     t, states = reference
     exact_ff = simulate(model, t, states)
-    exact_pd = simulate(model, t, states, feedforward=False)
     assert exact_ff.rms_error.max() <= 1e-6
     assert np.all(exact_pd.rms_error >= 1000 * exact_ff.rms_error)
     heavy = _model(helpers, platform_mass_factor=1.2)
@@ -93,10 +99,12 @@ def test_feedforward_tracks_exact_and_heavier_plant(helpers, model, reference):
     assert np.abs(np.linalg.norm(exact_pd.plant[:, 1:5], axis=1) - 1).max() <= 4e-16
 
 
-def test_integrator_error_against_a_ten_times_finer_run(model, reference):
+def test_integrator_error_against_a_twice_finer_run(model, reference, exact_pd):
+    # RK4 is 4th order: the half step leaves 1/16 of the error, so the difference is 15/16
+    # of the 1 ms run's own error (plant state: 2.0e-11 here, 2.1e-11 from a 10x finer run)
     t, states = reference
-    coarse = simulate(model, t, states, feedforward=False)
-    fine = simulate(model, t, states, feedforward=False, max_step=1e-4)
+    coarse = exact_pd                         # the default step, 1 ms
+    fine = simulate(model, t, states, feedforward=False, max_step=5e-4)
     assert np.abs(coarse.q - fine.q).max() <= 1e-9
     assert np.abs(coarse.plant - fine.plant).max() <= 1e-9
 

@@ -1,6 +1,8 @@
 """``size``: motor sizing checked against per-row ``solve`` and a hand-written trapezoid."""
 
+import contextlib
 import csv
+import io
 import math
 
 import numpy as np
@@ -145,7 +147,22 @@ def test_at_rest_rms_equals_static_torque(tmp_path, model):
         assert np.all(got[name] == 0.0), name
 
 
-def test_time_reverse_same_peaks(tmp_path, motions):
+@pytest.fixture(scope='module')
+def recommended(tmp_path_factory, motions):
+    """Size motion a, a catalog where mid fits best and huge fits too: (DIR, catalog, stdout)."""
+    d = tmp_path_factory.mktemp('recommended')
+    catalog = write_catalog(d / 'motors.yaml', [
+        motor_entry('huge', 3.0, 9.0, 6000, '1e-5'),
+        motor_entry('mid', 0.1, 0.3, 5000, '2.5e-6'),
+        motor_entry('slow', 0.5, 1.5, 10, '2.5e-6')])
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        assert main(['size', str(motions[0]), '-o', str(d / 'o'), '--motors',
+                     str(catalog)]) == 0
+    return d / 'o', catalog, stdout.getvalue()
+
+
+def test_time_reverse_same_peaks(tmp_path, motions, recommended):
     header, rows = read_csv(motions[0])
     values = np.array(rows, dtype=float)
     col = {name: k for k, name in enumerate(header)}
@@ -154,9 +171,10 @@ def test_time_reverse_same_peaks(tmp_path, motions):
     for name in ('vz', 'wx', 'wy', 'wz', 'jz', 'ddwx', 'ddwy', 'ddwz'):   # odd in time
         back[:, col[name]] *= -1.0
     reverse = write_rows(tmp_path / 'reverse.csv', header, back)
-    assert main(['size', str(motions[0]), '-o', str(tmp_path / 'fwd')]) == 0
-    assert main(['size', str(reverse), '-o', str(tmp_path / 'rev')]) == 0
-    fwd, rev = sizing_csv(tmp_path / 'fwd'), sizing_csv(tmp_path / 'rev')
+    fwd_dir, catalog, _ = recommended       # motion a forward, sized with this catalog
+    assert main(['size', str(reverse), '-o', str(tmp_path / 'rev'), '--motors',
+                 str(catalog)]) == 0
+    fwd, rev = sizing_csv(fwd_dir), sizing_csv(tmp_path / 'rev')
     for name in ('peak_torque', 'rms_torque', 'peak_speed', 'peak_power', 'required_work'):
         np.testing.assert_allclose(rev[name], fwd[name], rtol=1e-9, err_msg=name)
     # P flips sign: what was regenerated is now delivered, and the other way round
@@ -208,18 +226,12 @@ def test_motor_margins_with_own_rotor_inertia(motions, sized, helpers):
         assert [r[2] for r in mine] == ['true' if f else 'false' for f in fits]
 
 
-def test_recommendation_on_stdout(tmp_path, motions, capsys):
-    catalog = write_catalog(tmp_path / 'motors.yaml', [
-        motor_entry('huge', 3.0, 9.0, 6000, '1e-5'),
-        motor_entry('mid', 0.1, 0.3, 5000, '2.5e-6'),
-        motor_entry('slow', 0.5, 1.5, 10, '2.5e-6')])
-    assert main(['size', str(motions[0]), '-o', str(tmp_path / 'o'), '--motors',
-                 str(catalog)]) == 0
-    out = capsys.readouterr().out
+def test_recommendation_on_stdout(recommended):
+    out_dir, _, out = recommended
     for i in range(4):
         line = next(x for x in out.splitlines() if x.startswith(f'actuator {i}: '))
         assert line.startswith(f'actuator {i}: mid (') and 'also fit: huge' in line
-    assert (tmp_path / 'o' / 'torque_speed.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert (out_dir / 'torque_speed.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
 def test_no_motor_fits_says_so(tmp_path, motions, capsys):
