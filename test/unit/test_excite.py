@@ -1,8 +1,8 @@
 """
 ``excite``: the excitation motion's setpoint CSV, checked row by row from the file.
 
-The optimiser's budget is cut (``excite.MAX_EVALUATIONS``) to keep the tests
-short; the checks do not depend on how well it optimised.
+The optimiser's budget is cut (``--evaluations``) to keep the tests short;
+the checks do not depend on how well it optimised.
 """
 
 import numpy as np
@@ -23,14 +23,10 @@ def run_excite_cli(path, seed=3):
     """``excite`` on the command line with a small optimiser budget: its stdout."""
     import contextlib
     import io
-    saved, excite.MAX_EVALUATIONS = excite.MAX_EVALUATIONS, 150
     out = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(out):
-            code = main(['excite', '-o', str(path), '--duration', str(DURATION), '--rate',
-                         str(RATE), '--seed', str(seed)])
-    finally:
-        excite.MAX_EVALUATIONS = saved
+    with contextlib.redirect_stdout(out):
+        code = main(['excite', '-o', str(path), '--duration', str(DURATION), '--rate',
+                     str(RATE), '--seed', str(seed), '--evaluations', '150'])
     assert code == 0
     return out.getvalue()
 
@@ -120,3 +116,21 @@ def test_refused_duration(tmp_path, capsys):
     assert main(['excite', '-o', str(tmp_path / 'm.csv'), '--duration', '0.5']) == 1
     assert 'duration' in capsys.readouterr().err
     assert not (tmp_path / 'm.csv').exists()
+
+
+@pytest.mark.parametrize('value', ['0', '-3', '2.5', 'many'])
+def test_refused_evaluations(tmp_path, capsys, value):
+    with pytest.raises(SystemExit) as exit_:
+        main(['excite', '-o', str(tmp_path / 'm.csv'), '--evaluations', value])
+    assert exit_.value.code == 2
+    assert '--evaluations' in capsys.readouterr().err
+    assert not (tmp_path / 'm.csv').exists()
+
+
+def test_the_budget_is_spent_as_asked(monkeypatch):
+    calls = []
+    real = excite._Problem.cost
+    monkeypatch.setattr(excite._Problem, 'cost',
+                        lambda self, x, *a: calls.append(1) or real(self, x, *a))
+    excite.design(RobotModel.default(), 2.0, seed=1, evaluations=40)
+    assert len(calls) == 1 + 40             # the start point, then the budget

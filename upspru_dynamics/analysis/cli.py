@@ -128,7 +128,7 @@ def _cmd_excite(args):
     from .excite import run_excite
     start = time.perf_counter()
     summary = run_excite(args.output, _model(args.config), duration=args.duration,
-                         rate=args.rate, seed=args.seed)
+                         rate=args.rate, seed=args.seed, evaluations=args.evaluations)
     print(f'condition number: {summary["condition"]:.6g}')
     print(f'{args.output}: {summary["rows"]} setpoints over {args.duration:g} s at '
           f'{args.rate:g} Hz; min inverse condition {summary["min_inverse_condition"]:.4g}, '
@@ -169,14 +169,21 @@ def _positive(text):
     return value
 
 
-def _at_least_two(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'must be an integer >= 2, got {text!r}') from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f'must be an integer >= 2, got {text!r}')
-    return value
+def _integer_at_least(minimum):
+    """Make an argparse type: an integer >= ``minimum``."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f'must be an integer >= {minimum}, got {text!r}')
+        return value
+    return parse
+
+
+_at_least_two = _integer_at_least(2)
+_positive_int = _integer_at_least(1)
 
 
 def _subcommand(sub, name, func, **texts):
@@ -329,6 +336,9 @@ def build_parser():
     _rate_option(p)
     p.add_argument('--seed', type=int, default=0, metavar='N',
                    help="seed of the optimiser's starting point (default 0)")
+    p.add_argument('--evaluations', type=_positive_int, default=None, metavar='N',
+                   help='cost evaluations the optimiser may spend (default: its full '
+                   'budget, 2500; fewer: quicker, a less well-conditioned motion)')
 
     p = _subcommand(sub, 'identify', _cmd_identify, parents=[config],
                     help="the robot's dynamic parameters from a log of q and tau",

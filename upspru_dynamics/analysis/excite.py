@@ -201,9 +201,12 @@ def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None):
     return problem, best[1], best[0]
 
 
-def run_excite(output, model, duration=30.0, rate=1000.0, seed=0):
+def run_excite(output, model, duration=30.0, rate=1000.0, seed=0, evaluations=None):
     """
     Write the excitation motion's setpoint CSV; return a summary dict.
+
+    ``evaluations``: the optimiser's budget of cost evaluations (default
+    ``MAX_EVALUATIONS``; fewer: a quicker, less well-conditioned motion).
 
     Summary: ``condition`` (of the whole sampled motion), ``rows``,
     ``min_inverse_condition``, ``q_min``, ``q_max``, ``motion``
@@ -213,9 +216,11 @@ def run_excite(output, model, duration=30.0, rate=1000.0, seed=0):
         raise ValueError(f'--duration must be at least 1 s, got {duration:g}')
     if not (math.isfinite(rate) and rate > 0):
         raise ValueError(f'--rate must be positive, got {rate:g}')
+    if evaluations is not None and not (isinstance(evaluations, int) and evaluations >= 1):
+        raise ValueError(f'--evaluations must be a whole number >= 1, got {evaluations!r}')
     n = int(round(duration * rate)) + 1
     t = np.arange(n) / rate
-    problem, x, _ = design(model, float(t[-1]), seed)
+    problem, x, _ = design(model, float(t[-1]), seed, evaluations=evaluations)
     shrink = 1.0
     for _ in range(30):
         motion = problem.motion(x, shrink)
