@@ -12,6 +12,7 @@ the same thing).
 from array import array
 import struct
 
+from devkit.hostile_floats import HOSTILE
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from msg_adapters import cdr_setpoint as codec
 from msg_adapters import fill_joint_state, new_joint_state, setpoint_into, stamp_ns, wrench_into
@@ -23,22 +24,6 @@ from sensor_msgs.msg import JointState
 from upspru_dynamics.core.state import Column, WIDTH
 
 RNG = np.random.default_rng(23)
-#: Bit patterns no float arithmetic should touch.
-HOSTILE_BITS = [
-    0x7ff0000000000001,         # signalling NaN, payload 1
-    0x7ff4000000000000,         # signalling NaN
-    0x7ff8000000000000,         # quiet NaN
-    0x7ff8dead0000beef,         # quiet NaN with a payload
-    0xfff8000000000001,         # negative NaN with a payload
-    0x7ff0000000000000,         # +inf
-    0xfff0000000000000,         # -inf
-    0x8000000000000000,         # -0.0
-    0x0000000000000001,         # smallest denormal
-    0x800fffffffffffff,         # largest negative denormal
-    0x0010000000000000,         # smallest normal
-    0x7fefffffffffffff,         # largest finite
-]
-HOSTILE = [struct.unpack('<d', struct.pack('<Q', b))[0] for b in HOSTILE_BITS]
 FRAMES = ['', 'b', 'ba', 'bas', 'base', 'base_', 'base_l', 'base_li', 'base_link',
           'é', 'bâse', '基座', 'frame/with/slashes/and_a_long_tail_of_text_0123456789']
 STAMPS = [(0, 0), (17, 999_999_999), (-1, 5), (-2 ** 31, 0), (2 ** 31 - 1, 2 ** 32 - 1),
