@@ -219,7 +219,6 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
                     self._on_setpoint, POSE, cdr_setpoint.read_pose_stamped)))]
         # Losses on the way, from publication sequence gaps (the lean loop gives the
         # infos): a lost pose is a lost setpoint; every topic's count is in the status.
-        self._lean = lean
         self._gaps = [SequenceGaps(sub.get_publisher_count) for sub in
                       self.realtime_subscriptions]
         self._gaps[-1].on_gap = self._on_setpoints_lost
@@ -312,9 +311,8 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
             return
         try:
             part = read(raw)
-        except ValueError as exc:           # not the type's CDR: no ROS publisher sends it
-            self._publish_outcome((0, 0), 0, self._server.reject(
-                f'setpoint/{("pose", "twist", "accel")[slot]}: {exc}', time.monotonic()))
+        except ValueError as exc:
+            self._unreadable(('pose', 'twist', 'accel')[slot], exc)
             return
         sync = self._sync
         done = sync.add(slot, part[0], part)
@@ -335,11 +333,15 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         """Hold the latest wrench (serialized); its frame is checked with each setpoint."""
         try:
             frame_id = cdr_setpoint.read_wrench_into(raw, self._data)[2]
-        except ValueError as exc:           # not the type's CDR: no ROS publisher sends it
-            self._publish_outcome((0, 0), 0, self._server.reject(
-                f'setpoint/wrench: {exc}', time.monotonic()))
+        except ValueError as exc:
+            self._unreadable('wrench', exc)
             return
         self._server.hold_wrench(frame_id)
+
+    def _unreadable(self, topic, exc):
+        """Reject bytes on setpoint/``topic`` that are not its type's CDR (no ROS publisher's)."""
+        self._publish_outcome((0, 0), 0, self._server.reject(f'setpoint/{topic}: {exc}',
+                                                             time.monotonic()))
 
     def _on_point(self, raw):
         """setpoint/point (serialized): served at once, as a pose / twist / accel set is."""
