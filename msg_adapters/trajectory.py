@@ -9,7 +9,8 @@ The integration topics' messages <-> the core's arrays (doc/interface.md, "Integ
 - ``trajectory_rows``: the points of a serialized platform trajectory
   (``cdr.read_multi_dof_trajectory``) as state rows (N, 31) and times [ns].
 - ``joint_trajectory_bytes``: the actuators' trajectory, serialized.
-- ``joint_positions``: a sensor_msgs/JointState matched by name to our joints.
+- ``joint_positions``: a sensor_msgs/JointState matched by name to our joints
+  (``joint_values``: the same of its fields, read serialized).
 - ``fill_pose``, ``fill_twist``: a measured PlatformState into PoseStamped /
   TwistStamped; ``new_effort_command`` / ``fill_effort_command``: the efforts
   of a command as std_msgs/Float64MultiArray.
@@ -212,8 +213,15 @@ def joint_positions(msg, joint_names):
     ValueError saying what is wrong: a name missing or repeated, position (or a
     non-empty velocity) of another length than name, a non-finite value.
     """
-    names = list(msg.name)
-    position, velocity = msg.position, msg.velocity
+    return joint_values(list(msg.name), msg.position, msg.velocity, joint_names)
+
+
+def joint_values(names, position, velocity, joint_names):
+    """
+    ``joint_positions`` of a JointState's ``names``, ``position`` and ``velocity``.
+
+    As ``msg_adapters.read_joint_state`` gives them (serialized joint_states).
+    """
     if len(position) != len(names):
         raise ValueError(f'joint_states has {len(names)} names but {len(position)} positions')
     if len(velocity) not in (0, len(names)):
@@ -235,9 +243,17 @@ def joint_positions(msg, joint_names):
     return np.array(q), (None if qd is None else np.array(qd))
 
 
+def _set_stamp(header, stamp):
+    """Set header.stamp from a builtin_interfaces/Time or a (sec, nanosec) tuple."""
+    if type(stamp) is tuple:
+        header.stamp.sec, header.stamp.nanosec = stamp
+    else:
+        header.stamp = stamp
+
+
 def fill_pose(msg, stamp, frame_id, position, orientation):
-    """Write a measured pose into a PoseStamped (stamp: builtin_interfaces/Time)."""
-    msg.header.stamp = stamp
+    """Write a measured pose into a PoseStamped (stamp: Time, or (sec, nanosec))."""
+    _set_stamp(msg.header, stamp)
     msg.header.frame_id = frame_id
     p, o = msg.pose.position, msg.pose.orientation
     p.x, p.y, p.z = (float(v) for v in position)
@@ -245,8 +261,8 @@ def fill_pose(msg, stamp, frame_id, position, orientation):
 
 
 def fill_twist(msg, stamp, frame_id, linear, angular):
-    """Write a measured twist into a TwistStamped."""
-    msg.header.stamp = stamp
+    """Write a measured twist into a TwistStamped (stamp as ``fill_pose``'s)."""
+    _set_stamp(msg.header, stamp)
     msg.header.frame_id = frame_id
     v, w = msg.twist.linear, msg.twist.angular
     v.x, v.y, v.z = (float(x) for x in linear)
@@ -272,6 +288,6 @@ def fill_effort_command(msg, effort):
             effort.tolist() if isinstance(effort, np.ndarray) else effort)
 
 
-__all__ = ['joint_positions', 'joint_trajectory_bytes', 'fill_effort_command', 'fill_pose',
+__all__ = ['joint_positions', 'joint_values', 'joint_trajectory_bytes', 'fill_effort_command', 'fill_pose',
            'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_parts',
            'point_setpoint', 'point_time_ns', 'PointError', 'trajectory_rows']

@@ -224,15 +224,15 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         self._gaps[-1].on_gap = self._on_setpoints_lost
         self._dds_lost = 0                  # what DDS's message_lost events report
         self.realtime_info = [gaps.take_info for gaps in self._gaps]
-        # The integration inputs, after the setpoint topics (no sequence-gap counting):
-        # setpoint/point and trajectory/platform are taken serialized (msg_adapters.cdr).
+        # The integration inputs, after the setpoint topics (no sequence-gap counting), all
+        # taken serialized (msg_adapters.cdr): joint_states is read only when it is due.
         self.realtime_subscriptions += [
             self.create_subscription(kind, topic, callback, qos, callback_group=group,
                                      raw=raw)
             for kind, topic, callback, raw in (
                 (MultiDOFJointTrajectory, 'setpoint/point', self._on_point, True),
                 (MultiDOFJointTrajectory, 'trajectory/platform', self._on_trajectory, True),
-                (JointState, 'joint_states', self._on_joint_states, False))]
+                (JointState, 'joint_states', self._on_joint_states, True))]
         self.realtime_info += [None] * 3
         self._diagnostics_timer = self.create_timer(
             diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
@@ -376,19 +376,20 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
             self.get_logger().warn(f'trajectory rejected: {error}', throttle_duration_sec=1.0)
         self._level_changed(force=True)        # rare: its outcome at once
 
-    def _on_joint_states(self, msg):
-        """joint_states: measured pose (and twist) by forward kinematics, the measures."""
+    def _on_joint_states(self, raw):
+        """joint_states (serialized, read when due): measured pose and twist by FK, measures."""
         measured = self._measured
         if not self._active or not measured.due(time.monotonic()):
             return
         try:
-            q, qd = adapt_traj.joint_positions(msg, self._joint_names)
+            stamp_ns, stamp, _, names, position, velocity, _ = adapt.read_joint_state(raw)
+            q, qd = adapt_traj.joint_values(names, position, velocity, self._joint_names)
             state, icond = measured.solve(q, qd)
         except ValueError as exc:
             if self._watchdog.measured(f'measured state: {exc}'):
                 self._level_changed()
             return
-        stamp, base = msg.header.stamp, self._server.base_frame
+        base = self._server.base_frame
         adapt_traj.fill_pose(self._measured_pose, stamp, base, state.position,
                              state.orientation)
         self._pose_pub.publish(self._measured_pose)
@@ -401,7 +402,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
             f'measured pose near singular: inverse condition {icond:.4g} below '
             f'warn_threshold {warn:g}')
         if self._watchdog.measured(problem, icond,
-                                   measured.tracking_error(adapt.stamp_ns(stamp), q)):
+                                   measured.tracking_error(stamp_ns, q)):
             self._level_changed()
 
     # ------------------------------------------------------------ the real-time path
