@@ -288,6 +288,6 @@ def fill_effort_command(msg, effort):
             effort.tolist() if isinstance(effort, np.ndarray) else effort)
 
 
-__all__ = ['joint_positions', 'joint_values', 'joint_trajectory_bytes', 'fill_effort_command', 'fill_pose',
-           'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_parts',
+__all__ = ['joint_positions', 'joint_values', 'joint_trajectory_bytes', 'fill_effort_command',
+           'fill_pose', 'fill_twist', 'new_effort_command', 'PlatformTrajectory', 'point_parts',
            'point_setpoint', 'point_time_ns', 'PointError', 'trajectory_rows']
