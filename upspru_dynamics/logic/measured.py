@@ -23,14 +23,17 @@ class CommandHistory:
         self.q = np.zeros((capacity, 4))
         self.count = 0
         self._next = 0
+        self._capacity = capacity
 
     def add(self, stamp_ns, q):
         """Record a published command."""
         k = self._next
         self.stamps[k] = stamp_ns
         self.q[k] = q
-        self._next = (k + 1) % self.stamps.shape[0]
-        self.count = min(self.count + 1, self.stamps.shape[0])
+        k += 1
+        self._next = 0 if k == self._capacity else k
+        if self.count < self._capacity:
+            self.count += 1
 
     def nearest(self, stamp_ns):
         """(stamp, q) of the command whose stamp is nearest ``stamp_ns``, or None if none yet."""

@@ -32,7 +32,11 @@ import math
 
 from .trajectory_judge import judge_trajectory
 from .watchdog import ERROR
+from ..core.solution import SLICE
 from ..core.state import Column
+
+_Q, _QD, _TAU = SLICE['q'], SLICE['qd'], SLICE['tau']
+_DET, _ICOND = SLICE['det_jacobian'].start, SLICE['inverse_condition'].start
 
 
 class Outcome:
@@ -40,7 +44,7 @@ class Outcome:
     The verdict on one setpoint.
 
     ``command``: publish a command, namely ``position``, ``velocity``,
-    ``effort`` ((4,) arrays, or floats to broadcast); ``served``: that
+    ``effort`` (lists of 4 floats, or floats to broadcast); ``served``: that
     command is the setpoint's own (``solution`` holds it), not on_error's
     zero effort. ``rejected``: ERROR, ``reason`` says why. ``changed``: the
     watchdog's level changed (publish the status now).
@@ -140,14 +144,14 @@ class Server:
             return self._rejected(watchdog.reject(str(exc), now, det, icond), str(exc))
         if late is not None and late():
             return LATE
-        q, qd, tau = sol.q, sol.qd, sol.tau     # each read makes a view: once
-        changed = watchdog.judge(q, qd, tau, sol.det_jacobian, sol.inverse_condition, now,
-                                 notes)
+        flat = sol.flat.tolist()                # plain floats: cheaper than views of 4
+        q, qd, tau = flat[_Q], flat[_QD], flat[_TAU]
+        changed = watchdog.judge(q, qd, tau, flat[_DET], flat[_ICOND], now, notes)
         if watchdog.level == ERROR:
             return self._rejected(changed, watchdog.reason)
         watchdog.published()
         self.last_q = q
-        return Outcome(True, q, qd, sol.force if self.joint_force else tau, sol,
+        return Outcome(True, q, qd, sol.force.tolist() if self.joint_force else tau, sol,
                        False, watchdog.reason, changed)
 
     def trajectory(self, traj, max_points):

@@ -66,6 +66,11 @@ class WatchdogConfig:
         return self.error_threshold * (1.0 + self.hysteresis)
 
 
+def _floats(values):
+    """Return a list of floats of (4,) ``values`` (an array or a sequence)."""
+    return np.asarray(values, dtype=float).tolist()
+
+
 class Watchdog:
     """
     Judges setpoints and holds the status the node publishes.
@@ -165,14 +170,15 @@ class Watchdog:
         """
         Level of a solved setpoint: q (4,) [m], qd (4,) [m/s], motor torques tau (4,) [N m].
 
+        Each of the three a list of floats (the fast case) or an array.
         ``notes`` are WARN reasons from outside (e.g. a twist counted as zero).
         Returns True when the level changed. Commands may flow unless ERROR.
         """
         self._arrived(now)
         cfg = self.config
         icond = float(inverse_condition)
-        q = q.tolist()                  # plain floats: cheaper than numpy on 4 values
-        tau = tau.tolist()
+        if type(q) is not list:         # plain floats: cheaper than numpy on 4 values
+            q, qd, tau = _floats(q), _floats(qd), _floats(tau)
         self.det_jacobian = float(det_jacobian)
         self.inverse_condition = icond
         self.q_min = min(q)
@@ -183,7 +189,7 @@ class Watchdog:
             self.singular_latched = False
         error = None
         lower, upper = self._lower, self._upper
-        if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qd.tolist()))
+        if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qd))
                 and all(map(math.isfinite, tau)) and math.isfinite(icond)):
             error = 'non-finite result'
         elif self.singular_latched:
