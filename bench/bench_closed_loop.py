@@ -20,11 +20,12 @@ checked out: a second colcon build), alternating with this checkout (ABBA,
 
 ``--profile``: plant_node and demo_setpoints run in processes of this bench
 (``profile-plant``, ``profile-demo``) where each stage of their work per
-message is timed (a copy of the lean loop times every take and callback, the
-callees are wrapped with timers, ~0.5 us each); prints per stage the median
-time per call times the calls per command [us per command], and each
-process's CPU time per command, for this checkout and ``--baseline`` (the
-three files of REV loaded in their place). ``--clock thread`` (default)
+message is timed (the lean loop itself, ``bench.timed_spin.TimedSpinner``,
+times every take and callback; the callees are wrapped with timers, ~0.5 us
+each); prints per stage the median time per call times the calls per
+command [us per command], and each process's CPU time per command, for
+this checkout and ``--baseline`` (the three files of REV loaded in their
+place). ``--clock thread`` (default)
 times the stages in the main thread's CPU time, which a loaded machine's
 preemptions do not inflate; ``wall`` in wall time.
 """
@@ -42,6 +43,7 @@ import sys
 import tempfile
 import time
 
+from bench.timed_spin import StageTimer, TimedSpinner
 from devkit import harness
 from devkit.loop_harness import ClosedLoop
 import numpy as np
@@ -260,28 +262,6 @@ def _load_baseline(rev):
         spec.loader.exec_module(module)
 
 
-class _Timer:
-    """Times [ns] per stage (``clock``: 'thread' CPU or 'wall'); ``wrap`` times a callable."""
-
-    def __init__(self, clock='thread'):
-        self.times = {}
-        self.clock = time.thread_time_ns if clock == 'thread' else time.perf_counter_ns
-
-    def add(self, name, ns):
-        self.times.setdefault(name, []).append(ns)
-
-    def wrap(self, name, fn):
-        clock, add = self.clock, self.add
-
-        def wrapper(*a, **k):
-            t0 = clock()
-            try:
-                return fn(*a, **k)
-            finally:
-                add(name, clock() - t0)
-        return wrapper
-
-
 class _Proxy:
     """An object whose ``methods`` (name -> stage) are timed; the rest passes through."""
 
@@ -313,9 +293,22 @@ def _wrap_objects(timer, owner, objects):
             setattr(owner, attr, _Proxy(value, timer, methods))
 
 
-def _write_result(path, timer, counted, cpu):
+def _run_until_sigint(run, context):
+    """Call ``run()``; an end by SIGINT (or an error while the context shuts down) returns."""
+    from rclpy.executors import ExternalShutdownException
+    try:
+        run()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+    except Exception:
+        if context.ok():
+            raise
+
+
+def _write_result(path, timer):
+    counted, cpu = timer.count, (timer.cpu1 or 0.0) - (timer.cpu0 or 0.0)
     stages = {name: [len(v), statistics.median(v)] for name, v in timer.times.items() if v}
-    probe = _Timer('thread' if timer.clock is time.thread_time_ns else 'wall')
+    probe = StageTimer('thread' if timer.clock is time.thread_time_ns else 'wall')
     noop = probe.wrap('noop', lambda: None)
     for _ in range(2000):
         noop()
@@ -325,16 +318,13 @@ def _write_result(path, timer, counted, cpu):
 
 
 def profile_plant(args, ros_args):
-    """plant_node in this process, served by a timed copy of the lean loop, until SIGINT."""
+    """plant_node in this process, served by the lean loop with its stages timed, until SIGINT."""
     if args.baseline:
         _load_baseline(args.baseline)
     import msg_adapters
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from upspru_dynamics.nodes import plant_node
-    timer = _Timer(args.clock)
-    clock, add = timer.clock, timer.add
+    timer = StageTimer(args.clock)
     rclpy.init(args=ros_args)
     node = plant_node.PlantNode(lean=True)
     server = node._server
@@ -351,64 +341,16 @@ def profile_plant(args, ros_args):
     _wrap_objects(timer, node, {'_commands': {'read': 'read command'},
                                 '_state_writer': {'write': 'fill joint state'},
                                 '_pose_writer': {'write_platform': 'fill pose'}})
-    entries = [(s.handle, s.raw, s.msg_type, s.callback,
-                None if info is None else timer.wrap('sequence gaps', info))
-               for s, info in zip(node.realtime_subscriptions, node.realtime_info)]
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    with node.context.handle:
-        wait_set = _rclpy.WaitSet(len(entries), 0, 0, 0, 0, 0, node.context.handle)
     inside = ('read command', 'server.command', 'fill joint state', 'publish joint_states',
               'fill pose', 'publish pose', 'step time', 'status')
-    counted, cpu0, cpu1 = 0, None, None
-    housekeeping = 0.0
-    context = node.context
-    try:
-        while context.ok():
-            now = time.monotonic()
-            if now >= housekeeping:
-                t0 = clock()
-                executor.spin_once(timeout_sec=0.0)
-                add('housekeeping', clock() - t0)
-                housekeeping = now + 0.05
-            wait_set.clear_entities()
-            for entry in entries:
-                wait_set.add_subscription(entry[0])
-            wait_set.wait(max(int((housekeeping - time.monotonic()) * 1e9), 0))
-            taking = bool(wait_set.get_ready_entities('subscription'))
-            while taking and context.ok():
-                taking = False
-                for handle, raw, msg_type, callback, on_info in entries:
-                    t0 = clock()
-                    taken = handle.take_message(msg_type, raw)
-                    dt = clock() - t0
-                    if taken is None:
-                        add('take empty', dt)
-                        continue
-                    if cpu0 is None:             # the first command starts the count
-                        timer.times.clear()
-                        cpu0 = time.process_time()
-                    add('take', dt)
-                    if on_info is not None:
-                        on_info(taken[1])
-                    before = {k: len(timer.times.get(k, ())) for k in inside}
-                    t0 = clock()
-                    callback(taken[0])
-                    total = clock() - t0
-                    for k in inside:
-                        total -= sum(timer.times.get(k, [])[before[k]:])
-                    add('callback rest', total)
-                    counted += 1
-                    cpu1 = time.process_time()
-                    taking = True
-                if time.monotonic() >= housekeeping:
-                    break
-    except KeyboardInterrupt:
-        pass
-    except Exception:
-        if context.ok():
-            raise
-    _write_result(args.out, timer, counted, (cpu1 or 0.0) - (cpu0 or 0.0))
+
+    def served(subscription, callback):
+        return timer.counted(timer.rest('callback rest', callback, inside))
+    spinner = TimedSpinner(node, timer, callback=served,
+                           subscriptions=node.realtime_subscriptions,
+                           info_callbacks=node.realtime_info)
+    _run_until_sigint(spinner.spin, node.context)
+    _write_result(args.out, timer)
     return 0
 
 
@@ -418,11 +360,10 @@ def profile_demo(args, ros_args):
         _load_baseline(args.baseline)
     import msg_adapters
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from upspru_dynamics.nodes import demo_setpoints
-    timer = _Timer(args.clock)
-    clock, add = timer.clock, timer.add
+    timer = StageTimer(args.clock)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(rclpy.try_shutdown()))
@@ -437,33 +378,15 @@ def profile_demo(args, ros_args):
     node._take_answers = timer.wrap('take answers', node._take_answers)
     executor.spin_once = timer.wrap('housekeeping', executor.spin_once)
     inside = ('fill', 'publish pose', 'publish twist', 'publish accel')
-    tick = node.tick
-    state = {'count': 0, 'cpu0': None, 'cpu1': None}
+    tick = timer.counted(timer.rest('tick rest', node.tick, inside))
 
     def timed_tick(*a):
-        if state['cpu0'] is None:
-            timer.times.clear()
-            state['cpu0'] = time.process_time()
-        before = {k: len(timer.times.get(k, ())) for k in inside}
-        t0 = clock()
-        result = tick(*a)
-        total = clock() - t0
-        for k in inside:
-            total -= sum(timer.times.get(k, [])[before[k]:])
-        add('tick rest', total)
-        state['count'] += 1
-        state['cpu1'] = time.process_time()
-        return result
+        if timer.started is None:       # the first tick starts the count
+            timer.start()
+        return tick(*a)
     node.tick = timed_tick
-    try:
-        node.run(executor)
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-    except Exception:
-        if node.context.ok():
-            raise
-    _write_result(args.out, timer, state['count'],
-                  (state['cpu1'] or 0.0) - (state['cpu0'] or 0.0))
+    _run_until_sigint(lambda: node.run(executor), node.context)
+    _write_result(args.out, timer)
     return 0
 
 

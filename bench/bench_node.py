@@ -37,12 +37,12 @@ stop to the last set not served (0: none after the stop).
 
 ``profile`` mode (``python -m bench.bench_node profile --duration 10 --rounds 4
 --baseline REV``): dynamics_node in a process of its own, its setpoint
-subscriptions served by a copy of the lean loop that times every take and
-callback, the callees wrapped with timers, driven at ``--rate`` from another
-process; prints per stage of one three-topic set the median wall time per
-call times the calls per set, alternating this checkout with the whole node
-and profile of git revision REV (run from a temporary worktree; ABBA, one
-process a run).
+subscriptions served by the lean loop with every take and callback timed
+(``bench.timed_spin``), the callees wrapped with timers, driven at
+``--rate`` from another process; prints per stage of one three-topic set the
+median wall time per call times the calls per set, alternating this checkout
+with the whole node and profile of git revision REV (run from a temporary
+worktree; ABBA, one process a run).
 """
 
 import argparse
@@ -591,30 +591,21 @@ def profile_node(args):
     """
     One profile run: dynamics_node in this process, its per-set path timed by stage.
 
-    The setpoint subscriptions are served by a copy of the lean loop that
-    times each take and callback; the callees are wrapped with timers (about
-    0.2 us each). Prints one JSON line: per stage the calls and the median
-    wall time per call [ns]; the sets; the process CPU time per set.
+    The setpoint subscriptions are served by the lean loop itself with each
+    take and callback timed (``bench.timed_spin.TimedSpinner``); the callees
+    are wrapped with timers (about 0.2 us each). Prints one JSON line: per
+    stage the calls and the median wall time per call [ns]; the sets; the
+    process CPU time per set.
     """
     from functools import partial
     import json
     os.environ.update(harness.ros_env(DOMAIN))
+    from bench.timed_spin import StageTimer, TimedSpinner
     from msg_adapters import cdr_setpoint
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from upspru_dynamics.nodes import dynamics_node
-    clock = time.perf_counter_ns
-    times = {}
-
-    def timed(name, fn):
-        def wrapper(*a, **k):
-            t0 = clock()
-            try:
-                return fn(*a, **k)
-            finally:
-                times.setdefault(name, []).append(clock() - t0)
-        return wrapper
+    timer = StageTimer('wall')
+    timed, times = timer.wrap, timer.times
 
     rclpy.init(args=['--ros-args', '-r', '__ns:=/bench_profile', '-p',
                      f'qos.depth:={args.depths[-1]}'])
@@ -631,56 +622,20 @@ def profile_node(args):
     node._command_pub.publish = timed('publish command', node._command_pub.publish)
     node._measured.history.add = timed('command history', node._measured.history.add)
     node._publish_diagnostics = timed('status', node._publish_diagnostics)
-    callbacks = [s.callback for s in node.realtime_subscriptions]
-    for i, callback in enumerate(callbacks):
+
+    def timed_read(subscription, callback):
         if isinstance(callback, partial) and callback.func == node._on_setpoint:
             slot, read = callback.args
-            callbacks[i] = partial(node._on_setpoint, slot, timed('read setpoints', read))
-    entries = [(s.handle, s.raw, s.msg_type, callback,
-                None if info is None else timed('sequence gaps', info),
-                'take ' + s.topic_name.rsplit('/', 1)[1])
-               for s, info, callback in zip(node.realtime_subscriptions, node.realtime_info,
-                                            callbacks)]
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    with node.context.handle:
-        wait_set = _rclpy.WaitSet(len(entries), 0, 0, 0, 0, 0, node.context.handle)
+            return partial(node._on_setpoint, slot, timed('read setpoints', read))
+        return callback
+    spinner = TimedSpinner(node, timer, callback=timed_read,
+                           take_stage=lambda sub: 'take ' + sub.topic_name.rsplit('/', 1)[1],
+                           subscriptions=node.realtime_subscriptions,
+                           info_callbacks=node.realtime_info)
     print('ready', flush=True)
-    end = cpu0 = None
-    housekeeping = 0.0
-    while end is None or time.monotonic() < end:
-        now = time.monotonic()
-        if now >= housekeeping:
-            t0 = clock()
-            executor.spin_once(timeout_sec=0.0)
-            times.setdefault('housekeeping', []).append(clock() - t0)
-            housekeeping = now + 0.05
-        wait_set.clear_entities()
-        for entry in entries:
-            wait_set.add_subscription(entry[0])
-        wait_set.wait(max(int((housekeeping - time.monotonic()) * 1e9), 0))
-        taking = bool(wait_set.get_ready_entities('subscription'))
-        while taking:
-            taking = False
-            for handle, raw, msg_type, callback, on_info, name in entries:
-                t0 = clock()
-                taken = handle.take_message(msg_type, raw)
-                dt = clock() - t0
-                if taken is None:
-                    times.setdefault('take empty', []).append(dt)
-                    continue
-                if end is None:             # the first message starts the clock
-                    times.clear()
-                    end, cpu0 = time.monotonic() + args.duration, time.process_time()
-                    dt = 0
-                times.setdefault(name, []).append(dt)
-                if on_info is not None:
-                    on_info(taken[1])
-                callback(taken[0])
-                taking = True
-            if time.monotonic() >= housekeeping:
-                break
-    cpu = time.process_time() - cpu0
+    spinner.spin_while(lambda: timer.started is None
+                       or time.monotonic() < timer.started + args.duration)
+    cpu = time.process_time() - timer.cpu0
     sets = max(len(times.get('take pose', ())), 1)
     print(json.dumps({'sets': sets, 'cpu_us': cpu / sets * 1e6, 'stages': {
         name: [len(v), statistics.median(v)] for name, v in times.items()}}), flush=True)

@@ -593,19 +593,15 @@ def main():
     prefix = harness.install_prefix()
     ns = f'/fuzz_{os.getpid()}'
     node = start_node(prefix, args.domain, ns, args.workdir, sync_policy=args.sync_policy)
-    peer = None
-    try:
-        peer = harness.Peer(args.domain, ns, depth=DEPTH)
-        if not peer.wait_matched(wrench=args.wrench):
-            print('node not matched:\n' + node.output())
-            return 1
-        res = run(args.count, seed, peer, node, rate=args.rate,
-                  log=lambda s: print(s, flush=True), wrench=args.wrench,
-                  sync_policy=args.sync_policy)
-    finally:
-        if peer is not None:
-            peer.close()
-        code = node.stop()
+    res, code = harness.run_matched(
+        node, lambda: harness.Peer(args.domain, ns, depth=DEPTH),
+        lambda peer: run(args.count, seed, peer, node, rate=args.rate,
+                         log=lambda s: print(s, flush=True), wrench=args.wrench,
+                         sync_policy=args.sync_policy),
+        matched=lambda peer: peer.wait_matched(wrench=args.wrench))
+    if res is None:
+        print('node not matched:\n' + node.output())
+        return 1
     print(format_report(res, seed))
     print(f'  node exit {code}')
     if res['failures'] and 'Traceback' in node.output():

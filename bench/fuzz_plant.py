@@ -378,17 +378,12 @@ def main():
     prefix = harness.install_prefix()
     ns = f'/fuzz_plant_{os.getpid()}'
     node = start_plant(prefix, args.domain, ns)
-    cpeer = None
-    try:
-        cpeer = CommandPeer(args.domain, ns)
-        if not cpeer.wait_matched():
-            print('plant not matched:\n' + node.output())
-            return 1
-        res = run(args.count, seed, cpeer, node, log=lambda s: print(s, flush=True))
-    finally:
-        if cpeer is not None:
-            cpeer.close()
-        code = node.stop()
+    res, code = harness.run_matched(
+        node, lambda: CommandPeer(args.domain, ns),
+        lambda cpeer: run(args.count, seed, cpeer, node, log=lambda s: print(s, flush=True)))
+    if res is None:
+        print('plant not matched:\n' + node.output())
+        return 1
     print(format_report(res, seed))
     print(f'  node exit {code}')
     return 0 if not res['failures'] and code == 0 else 1

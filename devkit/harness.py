@@ -11,7 +11,10 @@ Process and topic harness of our node tests and benchmarks (needs this checkout)
 - ``NodeProcess``: one executable as a child process, stopped with SIGINT;
   ``serving(...)``: dynamics_node with given parameters and its matched Peer.
 - ``Peer``: the public ``upspru_dynamics.testing.TopicPeer`` (setpoint
-  publisher and command recorder, spun in a thread) on a test domain.
+  publisher and command recorder, spun in a thread) on a test domain;
+  ``peer_of(proc, ...)``: a context with a Peer matched with a process;
+  ``run_matched(proc, make_peer, work)``: a program's run against a process
+  (its result and the process's exit code).
 - ``ParameterClient``: the node's parameter services, called from a Peer.
 - ``wait_for(predicate, timeout)``: poll until it holds.
 
@@ -209,6 +212,26 @@ def peer_of(proc, domain_id, namespace, wrench=True, **peer_options):
         if peer is not None:
             peer.close()
         proc.stop()
+
+
+def run_matched(proc, make_peer, work, matched=None):
+    """
+    Return (``work(peer)``, the exit code of ``proc``), ``peer = make_peer()`` matched with it.
+
+    ``matched(peer)`` (default ``peer.wait_matched()``) false: the result is None and
+    ``work`` does not run. The peer is closed and ``proc`` stopped in any case (a
+    program's main; a test asserts the match with ``peer_of``).
+    """
+    peer = result = None
+    try:
+        peer = make_peer()
+        if matched(peer) if matched else peer.wait_matched():
+            result = work(peer)
+    finally:
+        if peer is not None:
+            peer.close()
+        code = proc.stop()
+    return result, code
 
 
 def serving(workdir, domain_id, namespace, parameters=None, **peer_options):

@@ -6,9 +6,11 @@ The integration topics for topic-level tests, beside a ``harness.Peer``.
 ``trajectory/actuators``, ``actuator/effort_command``, ``platform/pose`` and
 ``platform/twist``; ``node_peer`` starts dynamics_node and yields such a peer.
 ``point_msg``, ``trajectory_msg`` and ``joint_state_msg`` build the messages
-from state rows (31,) and actuator positions.
+from state rows (31,) and actuator positions; ``joint_state`` builds any
+JointState (any stamp pair, frame, values bit for bit) for the codec tests.
 """
 
+from array import array
 from contextlib import contextmanager
 import threading
 import time
@@ -84,15 +86,22 @@ def trajectory_msg(rows, times_ns, stamp_ns=0, frame='base'):
     return msg
 
 
-def joint_state_msg(names, position, velocity=(), stamp_ns=0):
-    """Make a JointState."""
+def joint_state(names, position, velocity=(), effort=(), frame='', stamp=(0, 0)):
+    """Make a JointState: ``stamp`` (sec, nanosec) as given, the values bit for bit."""
     from sensor_msgs.msg import JointState
     msg = JointState()
-    _stamp(msg.header.stamp, stamp_ns)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+    msg.header.frame_id = frame
     msg.name = list(names)
-    msg.position = [float(v) for v in position]
-    msg.velocity = [float(v) for v in velocity]
+    msg.position = array('d', position)
+    msg.velocity = array('d', velocity)
+    msg.effort = array('d', effort)
     return msg
+
+
+def joint_state_msg(names, position, velocity=(), stamp_ns=0):
+    """Make a JointState stamped ``stamp_ns`` [ns]."""
+    return joint_state(names, position, velocity, stamp=divmod(int(stamp_ns), NS_PER_S))
 
 
 class Integration:

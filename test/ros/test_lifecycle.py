@@ -10,6 +10,7 @@ deactivate, cleanup, shutdown from each primary state (the process exits
 Inactive, nothing is served and setpoints are counted.
 """
 
+from contextlib import contextmanager
 import time
 
 from devkit import expected, harness
@@ -39,6 +40,23 @@ def start(prefix, exe, ns, *args):
                                env=harness.ros_env(DOMAIN, prefix))
 
 
+@contextmanager
+def running(prefix, exe, ns, *args, **peer_options):
+    """
+    Start ``exe`` unconfigured in ``ns`` (``start``) and a peer; yield (process, peer).
+
+    At the end the peer closes and the process stops: it must exit 0, no traceback.
+    """
+    proc = start(prefix, exe, ns, *args)
+    peer = harness.Peer(DOMAIN, ns, **peer_options)
+    try:
+        yield proc, peer
+    finally:
+        peer.close()
+        code = proc.stop()
+    assert code == 0 and 'Traceback' not in proc.output(), proc.output()
+
+
 class Lifecycle:
     """The lifecycle services of one node, called from a peer."""
 
@@ -60,6 +78,12 @@ def wait_exit(proc, timeout=10.0):
     return None if proc.alive() else proc.proc.returncode
 
 
+def shut_down(life, proc, transition):
+    """Shut the node down by ``transition``: finalized, its process exits 0."""
+    assert life.change(transition)
+    assert wait_exit(proc) == 0, proc.output()
+
+
 def status_of(peer, name, predicate, timeout=5.0):
     mark = peer.status_mark()
     return peer.wait_status(lambda s: s.name == name and predicate(harness.key_values(s)),
@@ -68,9 +92,8 @@ def status_of(peer, name, predicate, timeout=5.0):
 
 def test_dynamics_node_every_transition(prefix):
     ns = '/test_lifecycle_dynamics'
-    proc = start(prefix, 'dynamics_node', ns, '-p', 'model_file:=/nonexistent/robot.yaml')
-    peer = harness.Peer(DOMAIN, ns)
-    try:
+    with running(prefix, 'dynamics_node', ns, '-p',
+                 'model_file:=/nonexistent/robot.yaml') as (proc, peer):
         life = Lifecycle(peer, ns, 'dynamics_node')
         assert life.state() == 'unconfigured', proc.output()
         # not offered in this state: refused, the node lives on
@@ -121,19 +144,12 @@ def test_dynamics_node_every_transition(prefix):
         peer.send(row, stamp + 30)
         assert peer.wait_command(stamp + 30) is not None, peer.explain(proc)
         # shutdown from active: finalized, the process exits 0
-        assert life.change(Transition.TRANSITION_ACTIVE_SHUTDOWN)
-        assert wait_exit(proc) == 0, proc.output()
-    finally:
-        peer.close()
-        code = proc.stop()
-    assert code == 0 and 'Traceback' not in proc.output(), proc.output()
+        shut_down(life, proc, Transition.TRANSITION_ACTIVE_SHUTDOWN)
 
 
 def test_plant_node_every_transition(prefix):
     ns = '/test_lifecycle_plant'
-    proc = start(prefix, 'plant_node', ns)
-    peer = harness.Peer(DOMAIN, ns, command_topic='joint_states')
-    try:
+    with running(prefix, 'plant_node', ns, command_topic='joint_states') as (proc, peer):
         pub = peer.node.create_publisher(JointState, 'actuator/command', reliable(100))
         life = Lifecycle(peer, ns, 'plant_node')
         assert life.state() == 'unconfigured', proc.output()
@@ -164,12 +180,7 @@ def test_plant_node_every_transition(prefix):
         send(t0 + 2_000_000)
         assert peer.wait_command(t0 + 2_000_000, timeout=1.0) is None
         # shutdown from inactive
-        assert life.change(Transition.TRANSITION_INACTIVE_SHUTDOWN)
-        assert wait_exit(proc) == 0, proc.output()
-    finally:
-        peer.close()
-        code = proc.stop()
-    assert code == 0 and 'Traceback' not in proc.output(), proc.output()
+        shut_down(life, proc, Transition.TRANSITION_INACTIVE_SHUTDOWN)
 
 
 def test_shutdown_from_unconfigured_and_autostart(prefix):
@@ -182,8 +193,7 @@ def test_shutdown_from_unconfigured_and_autostart(prefix):
         assert Lifecycle(peer, f'{ns}_auto', 'dynamics_node').state() == 'active'
         life = Lifecycle(peer, ns, 'plant_node')
         assert life.state() == 'unconfigured'
-        assert life.change(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
-        assert wait_exit(proc) == 0, proc.output()
+        shut_down(life, proc, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
         assert State.PRIMARY_STATE_FINALIZED == 4
     finally:
         peer.close()
@@ -194,9 +204,7 @@ def test_shutdown_from_unconfigured_and_autostart(prefix):
 
 def test_run_time_parameters_while_unconfigured_are_checked(prefix):
     ns = '/test_lifecycle_parameters'
-    proc = start(prefix, 'dynamics_node', ns)
-    peer = harness.Peer(DOMAIN, ns)
-    try:
+    with running(prefix, 'dynamics_node', ns) as (proc, peer):
         client = harness.ParameterClient(peer, ns)
         assert not client.try_set('markers.rate', 101.0).successful
         assert not client.set_atomically(Parameter('watchdog.error_threshold', value=0.5)) \
@@ -206,7 +214,3 @@ def test_run_time_parameters_while_unconfigured_are_checked(prefix):
         assert life.change(label='configure') and life.state() == 'inactive'
         assert life.change(label='activate') and life.state() == 'active'
         assert proc.alive()
-    finally:
-        peer.close()
-        code = proc.stop()
-    assert code == 0 and 'Traceback' not in proc.output(), proc.output()

@@ -11,9 +11,10 @@ otherwise read the same thing). ``JointStateCommands.read`` must give what
 ``command_values`` gives for the message rclpy deserializes.
 """
 
-from array import array
+from functools import partial
 import struct
 
+from devkit import integration_topics
 from devkit.hostile_floats import HOSTILE
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 import msg_adapters as adapt
@@ -52,15 +53,7 @@ def random_values(n):
     return out
 
 
-def joint_state(names, position, velocity=(), effort=(), frame='', stamp=(12, 345)):
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
-    msg.header.frame_id = frame
-    msg.name = list(names)
-    msg.position = array('d', position)
-    msg.velocity = array('d', velocity)
-    msg.effort = array('d', effort)
-    return msg
+joint_state = partial(integration_topics.joint_state, stamp=(12, 345))
 
 
 def random_joint_state():

@@ -1,22 +1,15 @@
 """msg_adapters.joint_state: JointState commands by name, the plant pose into a PoseStamped."""
 
-from array import array
+from functools import partial
 
+from devkit.integration_topics import joint_state
 from geometry_msgs.msg import PoseStamped
 import msg_adapters as adapt
-from sensor_msgs.msg import JointState
 
 NAMES = ('act0', 'act1', 'act2', 'act3')
 
 
-def _msg(names, position, velocity=(), effort=(), stamp=(12, 345)):
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
-    msg.name = list(names)
-    msg.position = array('d', position)
-    msg.velocity = array('d', velocity)
-    msg.effort = array('d', effort)
-    return msg
+_msg = partial(joint_state, stamp=(12, 345))
 
 
 def test_in_order_and_reordered_by_name():

@@ -40,14 +40,18 @@ def _motion(helpers):
     return [(zk, helpers.euler_quat(r, p, y)) for zk, r, p, y in zip(z, roll, pitch, yaw)]
 
 
-def test_follows_the_negative_yaw_branch_from_the_last_pose(helpers, model):
-    """Seeded on the branch: every measured pose, twist and guess is the true one."""
-    ref = helpers.Reference(model.parameters)
-    motion = _motion(helpers)
+def _seeded(helpers, model):
+    """Return the Reference, the motion and a MeasuredState seeded on the branch."""
     measured = MeasuredState(model, max_rate=0.0)
     # the last measured pose before this motion: on the branch, 2 deg of yaw away
     measured.guess = helpers.euler_quat(math.radians(-5.0), math.radians(5.0),
                                         math.radians(-6.0))
+    return helpers.Reference(model.parameters), _motion(helpers), measured
+
+
+def test_follows_the_negative_yaw_branch_from_the_last_pose(helpers, model):
+    """Seeded on the branch: every measured pose, twist and guess is the true one."""
+    ref, motion, measured = _seeded(helpers, model)
     for k, (z, quat) in enumerate(motion):
         q = ref.ik(z, quat)
         qd = ref.jacobian(z, quat) @ TWIST
@@ -65,11 +69,7 @@ def test_follows_the_negative_yaw_branch_from_the_last_pose(helpers, model):
 
 def test_a_parameter_change_keeps_the_branch_and_a_new_model_forgets_it(helpers, model):
     """configure() with the same model keeps the last pose; with another it starts afresh."""
-    ref = helpers.Reference(model.parameters)
-    motion = _motion(helpers)
-    measured = MeasuredState(model, max_rate=0.0)
-    measured.guess = helpers.euler_quat(math.radians(-5.0), math.radians(5.0),
-                                        math.radians(-6.0))
+    ref, motion, measured = _seeded(helpers, model)
     for z, quat in motion[:10]:
         measured.solve(ref.ik(z, quat))
     measured.configure(model, 50.0)

@@ -45,6 +45,7 @@ import tempfile
 import numpy as np
 
 from ..core.state import Column, PlatformState, WIDTH
+from ..logic.motion_file import first_not_increasing
 
 #: Storage files ``rosbags`` reads besides a rosbag2 directory.
 BAG_SUFFIXES = ('.mcap', '.db3')
@@ -186,9 +187,8 @@ class _Bag:
 
 
 def _check_times(label, topic, t, numbers):
-    step = np.diff(t)
-    if np.any(step <= 0):
-        k = int(np.argmax(step <= 0)) + 1
+    k = first_not_increasing(t)
+    if k is not None:
         raise BagError(f'{label}: topic {topic!r}, message {numbers[k]}: t = {t[k]!r} is not '
                        f'greater than the previous t = {t[k - 1]!r} (message {numbers[k - 1]}): '
                        'the time axis must be strictly increasing')

@@ -186,32 +186,148 @@ _at_least_two = _integer_at_least(2)
 _positive_int = _integer_at_least(1)
 
 
-def _subcommand(sub, name, func, **texts):
-    """Add the subcommand ``name`` (``texts``: add_parser's parents, help, description)."""
-    p = sub.add_parser(name, **texts)
-    p.set_defaults(func=func)
-    return p
+def _arg(*flags, **keywords):
+    """Hold one ``add_argument`` call: its name or flags and its keywords."""
+    return flags, keywords
 
 
-def _output_option(p, metavar):
-    p.add_argument('-o', '--output', required=True, metavar=metavar)
+def _output(metavar):
+    """Return the required ``-o/--output`` argument, shown as ``metavar``."""
+    return _arg('-o', '--output', required=True, metavar=metavar)
 
 
-def _setpoints_to_result(p):
-    p.add_argument('setpoints', metavar='SETPOINTS.csv')
-    _output_option(p, 'RESULT.csv')
+_SETPOINTS = _arg('setpoints', metavar='SETPOINTS.csv')
+_RATE = _arg('--rate', type=_positive, default=1000.0, metavar='HZ',
+             help='sampling rate [Hz] (default 1000)')
+_TOPIC = _arg('--topic', metavar='T',
+              help='setpoint topic when the input is a bag (rosbag2 directory, .mcap, '
+              '.db3): a MultiDOFJointTrajectory topic (default setpoint/point, else '
+              'setpoint/pose + setpoint/twist + setpoint/accel)')
 
 
-def _rate_option(p):
-    p.add_argument('--rate', type=_positive, default=1000.0, metavar='HZ',
-                   help='sampling rate [Hz] (default 1000)')
+def _command(name, func, summary, description, *arguments, config=True):
+    """Describe a subcommand: its arguments in order, after ``--config`` if ``config``."""
+    return {'name': name, 'func': func, 'summary': summary, 'description': description,
+            'arguments': arguments, 'config': config}
 
 
-def _topic_option(p):
-    p.add_argument('--topic', metavar='T',
-                   help='setpoint topic when the input is a bag (rosbag2 directory, .mcap, '
-                   '.db3): a MultiDOFJointTrajectory topic (default setpoint/point, else '
-                   'setpoint/pose + setpoint/twist + setpoint/accel)')
+def _commands():
+    """Return the subcommands, in the order of the help (constants imported on demand)."""
+    from . import workspace as grid
+    from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
+    return (
+        _command('analyze', _cmd_analyze, 'solve every row of a setpoint CSV',
+                 'Solve every row of SETPOINTS.csv (columns: doc/interface.md) and write the '
+                 'result CSV (full float precision).',
+                 _SETPOINTS, _output('RESULT.csv'), _TOPIC),
+        _command('example', _cmd_example, 'the reference example (doc/model.md §8)',
+                 'Reference example: DIR/example.csv, DIR/work.csv, DIR/fig4.png..fig8.png; '
+                 "prints the work table beside the paper's Table 5.",
+                 _output('DIR'),
+                 _arg('--error', type=_positive, default=1e-6, metavar='E',
+                      help='allowed error of the work integral [J] (default 1e-6)')),
+        _command('size', _cmd_size, 'motor sizing over setpoint files',
+                 'Peak and RMS torque, peak speed and power, work per actuator over every '
+                 'row of every file: DIR/sizing.csv; with --motors DIR/motors.csv (margins '
+                 'of each motor, with its own rotor inertia) and a recommendation; '
+                 'DIR/torque_speed.png.',
+                 _arg('setpoints', nargs='+', metavar='SETPOINTS.csv'), _output('DIR'),
+                 _arg('--motors', metavar='motors.yaml',
+                      help='motor catalog (format: config/motors.example.yaml)'),
+                 _TOPIC),
+        _command('workspace', _cmd_workspace,
+                 'reachable workspace and static holding torques (grid)',
+                 'Grid over z (inside q0 limits), roll, pitch, yaw: DIR/workspace.csv '
+                 '(reachable, inverse condition, static torques), '
+                 'DIR/workspace_reachable.png, DIR/workspace_torque.png; prints the worst '
+                 'static torque per actuator.',
+                 _output('DIR'),
+                 _arg('--z-steps', type=_at_least_two, default=grid.Z_STEPS, metavar='N',
+                      help=f'grid points over z (default {grid.Z_STEPS})'),
+                 _arg('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
+                      metavar='N', help='grid points over each of roll, pitch, yaw '
+                      f'(default {grid.ANGLE_STEPS})'),
+                 _arg('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
+                      help=f'roll, pitch and yaw from -DEG to DEG (default {grid.MAX_ANGLE:g})')),
+        _command('trajectory', _cmd_trajectory,
+                 'write a setpoint CSV for a point-to-point motion',
+                 '7th-order rest-to-rest motion between two poses (z [m], roll, pitch, yaw '
+                 '[deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).',
+                 *(_arg(pose, nargs=4, type=float, required=True,
+                        metavar=('Z', 'ROLL', 'PITCH', 'YAW')) for pose in ('--start', '--end')),
+                 _arg('--duration', type=_positive, required=True, metavar='SECONDS'),
+                 _RATE, _output('SETPOINTS.csv'), config=False),
+        _command('singularity-map', _cmd_singularity_map,
+                 'inverse condition number over roll x pitch (PNG)',
+                 'Inverse condition number of J_n over roll x pitch at height Z and yaw, with '
+                 'the watchdog thresholds as contours.',
+                 _output('FILE.png'),
+                 _arg('--z', type=_positive, required=True, metavar='Z', help='height [m]'),
+                 _arg('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]'),
+                 _arg('--extent', type=_positive, default=30.0, metavar='DEG',
+                      help='roll and pitch from -DEG to DEG (default 30)'),
+                 _arg('--resolution', type=int, default=121, metavar='N',
+                      help='grid points per axis (default 121)'),
+                 _arg('--node-config', metavar='dynamics_node.yaml',
+                      help='node parameter file for the thresholds (default: the packaged '
+                      'config/dynamics_node.yaml, else 0.01 / 0.004)')),
+        _command('simulate', _cmd_simulate,
+                 'closed loop: servo drives on a simulated robot (doc/model.md §9)',
+                 'Each setpoint row is a command to one servo drive per motor: tau = tau_ff '
+                 '+ KP (G q_ref - G q) + KD (G qd_ref - G qd), clamped to +-T and held until '
+                 'the next row, on a simulated robot (RK4) that starts at row 0. Writes the '
+                 'plant and the error per row; prints RMS and max |error| per actuator. A '
+                 'loop whose state stops being finite or whose error passes '
+                 f'{DIVERGENCE_ERROR:g} m is reported as diverged (no file).',
+                 _SETPOINTS, _output('RESULT.csv'),
+                 _arg('--plant', metavar='plant.yaml',
+                      help='robot file of the simulated plant (default: the --config model)'),
+                 _arg('--kp', type=_non_negative, default=KP, metavar='KP',
+                      help=f'drive position gain on the motor angle [N m/rad] (default {KP:g})'),
+                 _arg('--kd', type=_non_negative, default=KD, metavar='KD',
+                      help=f'drive velocity gain [N m s/rad] (default {KD:g}; the defaults '
+                      'are stable at 1 kHz on the packaged robot)'),
+                 _arg('--no-feedforward', action='store_true',
+                      help='drives without the model torque (PD alone)'),
+                 _arg('--torque-limit', type=_positive, default=TORQUE_LIMIT, metavar='T',
+                      help=f'drive torque limit [N m] (default {TORQUE_LIMIT:g})'),
+                 _arg('--plot', metavar='FIG.png',
+                      help='error of each actuator over time, with and without feedforward'),
+                 _arg('--bag', metavar='OUT',
+                      help='also write the run as a ROS 2 bag (MCAP) directory OUT: '
+                      'actuator/command, joint_states, sim/platform_pose'),
+                 _TOPIC),
+        _command('excite', _cmd_excite,
+                 'an excitation motion for identification (setpoint CSV)',
+                 'A periodic Fourier-series motion of z, roll, pitch and yaw, optimised for '
+                 'the condition number of the stacked regressor, inside the joint limits by '
+                 'the watchdog margin, away from the singularity, at rest at both ends. '
+                 'Prints the condition number.',
+                 _output('MOTION.csv'),
+                 _arg('--duration', type=_positive, default=30.0, metavar='S',
+                      help='duration [s] (default 30)'),
+                 _RATE,
+                 _arg('--seed', type=int, default=0, metavar='N',
+                      help="seed of the optimiser's starting point (default 0)"),
+                 _arg('--evaluations', type=_positive_int, default=None, metavar='N',
+                      help='cost evaluations the optimiser may spend (default: its full '
+                      'budget, 2500; fewer: quicker, a less well-conditioned motion)')),
+        _command('identify', _cmd_identify,
+                 "the robot's dynamic parameters from a log of q and tau",
+                 'Identify the base parameters from a log (CSV with t, q0..q3, tau0..tau3, '
+                 'or a bag of JointState) by filtered differentiation and weighted least '
+                 'squares; writes DIR/robot_identified.yaml, DIR/identification.csv, '
+                 'DIR/residuals.png; prints rank, condition number and the held-out RMS '
+                 'torque error per actuator.',
+                 _arg('log', metavar='LOG'), _output('DIR'),
+                 _arg('--topic', metavar='T',
+                      help='JointState topic of a bag log (default joint_states)'),
+                 _arg('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
+                      metavar=('A', 'B', 'C', 'D'),
+                      help='joint names of actuators 0..3 in a bag (default act0..act3)'),
+                 _arg('--validate', type=_fraction, default=0.2, metavar='FRACTION',
+                      help='last fraction of the log held out for validation (default 0.2)')),
+    )
 
 
 def build_parser():
@@ -223,140 +339,12 @@ def build_parser():
     config = argparse.ArgumentParser(add_help=False)
     config.add_argument('--config', metavar='robot.yaml',
                         help='robot model file (default: the packaged config/robot.yaml)')
-
-    p = _subcommand(sub, 'analyze', _cmd_analyze, parents=[config],
-                    help='solve every row of a setpoint CSV',
-                    description='Solve every row of SETPOINTS.csv (columns: doc/interface.md) '
-                    'and write the result CSV (full float precision).')
-    _setpoints_to_result(p)
-    _topic_option(p)
-
-    p = _subcommand(sub, 'example', _cmd_example, parents=[config],
-                    help='the reference example (doc/model.md §8)',
-                    description='Reference example: DIR/example.csv, DIR/work.csv, '
-                    'DIR/fig4.png..fig8.png; prints the work table beside the '
-                    "paper's Table 5.")
-    _output_option(p, 'DIR')
-    p.add_argument('--error', type=_positive, default=1e-6, metavar='E',
-                   help='allowed error of the work integral [J] (default 1e-6)')
-
-    p = _subcommand(sub, 'size', _cmd_size, parents=[config],
-                    help='motor sizing over setpoint files',
-                    description='Peak and RMS torque, peak speed and power, work per '
-                    'actuator over every row of every file: DIR/sizing.csv; with --motors '
-                    'DIR/motors.csv (margins of each motor, with its own rotor inertia) '
-                    'and a recommendation; DIR/torque_speed.png.')
-    p.add_argument('setpoints', nargs='+', metavar='SETPOINTS.csv')
-    _output_option(p, 'DIR')
-    p.add_argument('--motors', metavar='motors.yaml',
-                   help='motor catalog (format: config/motors.example.yaml)')
-    _topic_option(p)
-
-    from . import workspace as grid
-    p = _subcommand(sub, 'workspace', _cmd_workspace, parents=[config],
-                    help='reachable workspace and static holding torques (grid)',
-                    description='Grid over z (inside q0 limits), roll, pitch, yaw: '
-                    'DIR/workspace.csv (reachable, inverse condition, static torques), '
-                    'DIR/workspace_reachable.png, DIR/workspace_torque.png; prints the '
-                    'worst static torque per actuator.')
-    _output_option(p, 'DIR')
-    p.add_argument('--z-steps', type=_at_least_two, default=grid.Z_STEPS, metavar='N',
-                   help=f'grid points over z (default {grid.Z_STEPS})')
-    p.add_argument('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
-                   metavar='N', help='grid points over each of roll, pitch, yaw '
-                   f'(default {grid.ANGLE_STEPS})')
-    p.add_argument('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
-                   help='roll, pitch and yaw from -DEG to DEG (default '
-                   f'{grid.MAX_ANGLE:g})')
-
-    p = _subcommand(sub, 'trajectory', _cmd_trajectory,
-                    help='write a setpoint CSV for a point-to-point motion',
-                    description='7th-order rest-to-rest motion between two poses '
-                    '(z [m], roll, pitch, yaw [deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).')
-    for pose in ('--start', '--end'):
-        p.add_argument(pose, nargs=4, type=float, required=True,
-                       metavar=('Z', 'ROLL', 'PITCH', 'YAW'))
-    p.add_argument('--duration', type=_positive, required=True, metavar='SECONDS')
-    _rate_option(p)
-    _output_option(p, 'SETPOINTS.csv')
-
-    p = _subcommand(sub, 'singularity-map', _cmd_singularity_map, parents=[config],
-                    help='inverse condition number over roll x pitch (PNG)',
-                    description='Inverse condition number of J_n over roll x pitch at '
-                    'height Z and yaw, with the watchdog thresholds as contours.')
-    _output_option(p, 'FILE.png')
-    p.add_argument('--z', type=_positive, required=True, metavar='Z', help='height [m]')
-    p.add_argument('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]')
-    p.add_argument('--extent', type=_positive, default=30.0, metavar='DEG',
-                   help='roll and pitch from -DEG to DEG (default 30)')
-    p.add_argument('--resolution', type=int, default=121, metavar='N',
-                   help='grid points per axis (default 121)')
-    p.add_argument('--node-config', metavar='dynamics_node.yaml',
-                   help='node parameter file for the thresholds (default: the packaged '
-                   'config/dynamics_node.yaml, else 0.01 / 0.004)')
-
-    from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
-    p = _subcommand(sub, 'simulate', _cmd_simulate, parents=[config],
-                    help='closed loop: servo drives on a simulated robot (doc/model.md §9)',
-                    description='Each setpoint row is a command to one servo drive per '
-                    'motor: tau = tau_ff + KP (G q_ref - G q) + KD (G qd_ref - G qd), '
-                    'clamped to +-T and held until the next row, on a simulated robot '
-                    '(RK4) that starts at row 0. Writes the plant and the error per row; '
-                    'prints RMS and max |error| per actuator. A loop whose state stops '
-                    f'being finite or whose error passes {DIVERGENCE_ERROR:g} m is reported '
-                    'as diverged (no file).')
-    _setpoints_to_result(p)
-    p.add_argument('--plant', metavar='plant.yaml',
-                   help='robot file of the simulated plant (default: the --config model)')
-    p.add_argument('--kp', type=_non_negative, default=KP, metavar='KP',
-                   help=f'drive position gain on the motor angle [N m/rad] (default {KP:g})')
-    p.add_argument('--kd', type=_non_negative, default=KD, metavar='KD',
-                   help=f'drive velocity gain [N m s/rad] (default {KD:g}; the defaults are '
-                   'stable at 1 kHz on the packaged robot)')
-    p.add_argument('--no-feedforward', action='store_true',
-                   help='drives without the model torque (PD alone)')
-    p.add_argument('--torque-limit', type=_positive, default=TORQUE_LIMIT, metavar='T',
-                   help=f'drive torque limit [N m] (default {TORQUE_LIMIT:g})')
-    p.add_argument('--plot', metavar='FIG.png',
-                   help='error of each actuator over time, with and without feedforward')
-    p.add_argument('--bag', metavar='OUT',
-                   help='also write the run as a ROS 2 bag (MCAP) directory OUT: '
-                   'actuator/command, joint_states, sim/platform_pose')
-    _topic_option(p)
-
-    p = _subcommand(sub, 'excite', _cmd_excite, parents=[config],
-                    help='an excitation motion for identification (setpoint CSV)',
-                    description='A periodic Fourier-series motion of z, roll, pitch and '
-                    'yaw, optimised for the condition number of the stacked regressor, '
-                    'inside the joint limits by the watchdog margin, away from the '
-                    'singularity, at rest at both ends. Prints the condition number.')
-    _output_option(p, 'MOTION.csv')
-    p.add_argument('--duration', type=_positive, default=30.0, metavar='S',
-                   help='duration [s] (default 30)')
-    _rate_option(p)
-    p.add_argument('--seed', type=int, default=0, metavar='N',
-                   help="seed of the optimiser's starting point (default 0)")
-    p.add_argument('--evaluations', type=_positive_int, default=None, metavar='N',
-                   help='cost evaluations the optimiser may spend (default: its full '
-                   'budget, 2500; fewer: quicker, a less well-conditioned motion)')
-
-    p = _subcommand(sub, 'identify', _cmd_identify, parents=[config],
-                    help="the robot's dynamic parameters from a log of q and tau",
-                    description='Identify the base parameters from a log (CSV with t, '
-                    'q0..q3, tau0..tau3, or a bag of JointState) by filtered '
-                    'differentiation and weighted least squares; writes '
-                    'DIR/robot_identified.yaml, DIR/identification.csv, '
-                    'DIR/residuals.png; prints rank, condition number and the held-out '
-                    'RMS torque error per actuator.')
-    p.add_argument('log', metavar='LOG')
-    _output_option(p, 'DIR')
-    p.add_argument('--topic', metavar='T',
-                   help='JointState topic of a bag log (default joint_states)')
-    p.add_argument('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
-                   metavar=('A', 'B', 'C', 'D'),
-                   help='joint names of actuators 0..3 in a bag (default act0..act3)')
-    p.add_argument('--validate', type=_fraction, default=0.2, metavar='FRACTION',
-                   help='last fraction of the log held out for validation (default 0.2)')
+    for command in _commands():
+        p = sub.add_parser(command['name'], parents=[config] if command['config'] else [],
+                           help=command['summary'], description=command['description'])
+        p.set_defaults(func=command['func'])
+        for flags, keywords in command['arguments']:
+            p.add_argument(*flags, **keywords)
     return parser
 
 

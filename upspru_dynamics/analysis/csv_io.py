@@ -32,6 +32,7 @@ from .columns import OPTIONAL, REQUIRED, SETPOINT, STATE_COLUMN
 from .float_text import format_lines
 from ..core.csv_table import read_table, read_values, TableError
 from ..core.state import PlatformState, WIDTH
+from ..logic.motion_file import first_not_increasing
 
 
 class CsvError(TableError):
@@ -61,9 +62,8 @@ def read_setpoints(path):
     lines = np.array(lines)
     col = {name: k for k, name in enumerate(header)}
     t = values[:, col['t']]
-    step = np.diff(t)
-    if np.any(step <= 0):
-        k = int(np.argmax(step <= 0)) + 1
+    k = first_not_increasing(t)
+    if k is not None:
         raise CsvError(path, int(lines[k]), 't', f't = {float(t[k])!r} is not greater than '
                        f'the previous t = {float(t[k - 1])!r} (line {lines[k - 1]}): the time '
                        'axis must be strictly increasing')

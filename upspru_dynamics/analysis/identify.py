@@ -48,6 +48,7 @@ from ..core.parameters import packaged_robot_yaml
 from ..core.regressor import base_parameters, INDEX
 from ..core.state import Column, PlatformState
 from ..core.yaml12 import read_yaml_file
+from ..logic.motion_file import first_not_increasing
 
 #: Columns a CSV log must have.
 LOG_COLUMNS = ('t',) + tuple(f'q{i}' for i in range(4)) + tuple(f'tau{i}' for i in range(4))
@@ -138,9 +139,8 @@ def check_log(log):
         row, col = np.argwhere(bad)[0]
         raise CsvError(log.source, int(where[row]), names[col],
                        f'non-finite value {block[row, col]!r}', unit=log.unit)
-    step = np.diff(log.t)
-    if np.any(step <= 0):
-        k = int(np.argmax(step <= 0)) + 1
+    k = first_not_increasing(log.t)
+    if k is not None:
         raise CsvError(log.source, int(where[k]), 't', f't = {log.t[k]!r} is not greater than '
                        f'the previous t = {log.t[k - 1]!r}: the time axis must be strictly '
                        'increasing', unit=log.unit)

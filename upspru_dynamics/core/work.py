@@ -55,6 +55,11 @@ class WorkNotConverged(RuntimeError):
         self.result = result
 
 
+def _total(field, reduce, kind, doc):
+    """Make the read-only property ``kind(reduce(self.<field>))``: one value over the motors."""
+    return property(lambda self: kind(reduce(getattr(self, field))), doc=doc)
+
+
 @dataclass
 class WorkResult:
     """
@@ -81,30 +86,14 @@ class WorkResult:
         """Whether every motor met the allowed error."""
         return bool(np.all(self.converged))
 
-    @property
-    def total_required(self):
-        """Sum over motors of the required work [J]."""
-        return float(self.required.sum())
-
-    @property
-    def total_net(self):
-        """Sum over motors of the net work [J]."""
-        return float(self.net.sum())
-
-    @property
-    def total_positive(self):
-        """Sum over motors of the positive work [J]."""
-        return float(self.positive.sum())
-
-    @property
-    def total_n(self):
-        """Largest n over the motors."""
-        return int(self.n.max())
-
-    @property
-    def total_error(self):
-        """Sum over motors of the errors [J] (a bound on the sum's change)."""
-        return float(self.error.sum())
+    total_required = _total('required', np.sum, float,
+                            'Sum over motors of the required work [J].')
+    total_net = _total('net', np.sum, float, 'Sum over motors of the net work [J].')
+    total_positive = _total('positive', np.sum, float,
+                            'Sum over motors of the positive work [J].')
+    total_n = _total('n', np.max, int, 'Largest n over the motors.')
+    total_error = _total('error', np.sum, float,
+                         "Sum over motors of the errors [J] (a bound on the sum's change).")
 
     def rows(self):
         """

@@ -13,6 +13,9 @@ quaternion, twist, accel: what ``msg_adapters.fill_setpoint`` writes).
   setpoint columns optional, 0 when absent), one row per setpoint,
   ``t`` strictly increasing. Problems raise ``ValueError`` naming the file
   and line.
+- ``first_not_increasing(t)``: the index of the first time not greater
+  than the one before (None: ``t`` is strictly increasing), for every
+  reader of a time axis to name the offending row.
 - ``back_and_forth(t, rows)``: the loop forth and back (on the way back
   velocities change sign, accelerations do not), with its times: the
   return leg takes the intervals of the way out in reverse; a cycle lasts
@@ -55,9 +58,8 @@ def read_csv_motion(path):
                          'required)')
     col = {name: k for k, name in enumerate(header)}
     t = values[:, col['t']]
-    step = np.diff(t)
-    if np.any(step <= 0):
-        k = int(np.argmax(step <= 0)) + 1
+    k = first_not_increasing(t)
+    if k is not None:
         raise ValueError(f'{path}: line {lines[k]}: t = {float(t[k])!r} is not greater than '
                          f'the previous t = {float(t[k - 1])!r}: the time axis must be strictly '
                          'increasing')
@@ -67,6 +69,14 @@ def read_csv_motion(path):
         if column is not None and column < WIDTH:
             rows[:, column] = values[:, k]
     return t - t[0], rows
+
+
+def first_not_increasing(t):
+    """Return the index of the first time not greater than the one before, None if none."""
+    step = np.diff(t)
+    if np.any(step <= 0):
+        return int(np.argmax(step <= 0)) + 1
+    return None
 
 
 def _check_header(path, header, line):
@@ -104,5 +114,5 @@ def cycle_duration(t):
     return 2.0 * float(t[-1] - t[0])
 
 
-__all__ = ['back_and_forth', 'cycle_duration', 'read_csv_motion', 'reference_motion',
-           'REQUIRED', 'WIDTH']
+__all__ = ['back_and_forth', 'cycle_duration', 'first_not_increasing', 'read_csv_motion',
+           'reference_motion', 'REQUIRED', 'WIDTH']

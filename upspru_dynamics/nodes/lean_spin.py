@@ -88,10 +88,15 @@ class LeanSpinner:
 
     def spin(self):
         """Run until the context shuts down (ExternalShutdownException) or Ctrl-C."""
+        self.spin_while(self.context.ok)
+        raise ExternalShutdownException()
+
+    def spin_while(self, running):
+        """Serve while ``running()`` is true (checked between waits); return when it is not."""
         context = self.context
         wait_set, entries = self._entries()
         next_housekeeping = 0.0
-        while context.ok():
+        while running():
             try:
                 if self._dynamic and self.node.realtime_generation != self._generation:
                     wait_set, entries = self._entries()
@@ -100,17 +105,21 @@ class LeanSpinner:
                 if not shutting_down(context):
                     raise
                 break           # SIGINT / SIGTERM shut the context down mid-way (take, publish)
-        raise ExternalShutdownException()
 
     def _entries(self):
-        """(wait set, entries) of the subscriptions served (the node's, when dynamic)."""
+        """
+        Return the wait set and the entries of the subscriptions served (the node's, when dynamic).
+
+        An entry: (handle, take, raw, msg_type, callback, info callback), ``take``
+        the handle's bound ``take_message`` (a subclass may put a timed one there).
+        """
         if self._dynamic:
             node = self.node
             self._generation = node.realtime_generation
             self.subscriptions = list(node.realtime_subscriptions)
             infos = getattr(node, 'realtime_info', None)
             self.info_callbacks = list(infos or [None] * len(self.subscriptions))
-        entries = [(s.handle, s.raw, s.msg_type, s.callback, info)
+        entries = [(s.handle, s.handle.take_message, s.raw, s.msg_type, s.callback, info)
                    for s, info in zip(self.subscriptions, self.info_callbacks)]
         with self.context.handle:
             wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, self.context.handle)
@@ -145,8 +154,8 @@ class LeanSpinner:
             taking = False
             if self._dynamic and self.node.realtime_generation != generation:
                 break           # a transition destroyed or made the subscriptions
-            for handle, raw, msg_type, callback, on_info in entries:
-                taken = handle.take_message(msg_type, raw)
+            for _, take, raw, msg_type, callback, on_info in entries:
+                taken = take(msg_type, raw)
                 if taken is not None:
                     if on_info is not None:
                         on_info(taken[1])

@@ -1,0 +1,115 @@
+"""
+The lean loop with its stages timed, for the profile modes of the benches.
+
+``TimedSpinner`` is ``LeanSpinner`` itself (one wait set, the round robin,
+the housekeeping poll), given timed stand-ins in its entries: the poll is
+timed as 'housekeeping', every take as ``take_stage(subscription)`` (one
+that found nothing as 'take empty'), every info callback as 'sequence
+gaps'; ``callback(subscription, callback)`` (optional) returns what serves
+each subscription in place of its callback. The first message taken clears
+the times and starts the count (``StageTimer.start``). The untimed
+``LeanSpinner`` pays nothing for it.
+
+``StageTimer`` holds the times [ns] per stage (``wrap`` times a callable,
+``rest`` times it less the stages timed inside it) and the count: from
+``start`` (``started``: the monotonic time, ``cpu0``: the process CPU time)
+to the last call ``counted`` wraps (``count`` calls, ``cpu1``).
+"""
+
+import time
+
+from upspru_dynamics.nodes.lean_spin import LeanSpinner
+
+
+class StageTimer:
+    """Times [ns] per stage (``clock``: 'thread' CPU or 'wall'); ``wrap`` times a callable."""
+
+    def __init__(self, clock='thread'):
+        self.times = {}         # cleared in place, never replaced: the wrappers hold it
+        self.clock = time.thread_time_ns if clock == 'thread' else time.perf_counter_ns
+        self.started = self.cpu0 = self.cpu1 = None
+        self.count = 0
+
+    def start(self):
+        """Start the count, once: clear the times, note the monotonic and process CPU time."""
+        if self.started is None:
+            self.times.clear()
+            self.started, self.cpu0 = time.monotonic(), time.process_time()
+
+    def counted(self, fn):
+        """Return ``fn`` counted: ``count`` calls, ``cpu1`` the process CPU time after the last."""
+        def wrapper(*a):
+            result = fn(*a)
+            self.count += 1
+            self.cpu1 = time.process_time()
+            return result
+        return wrapper
+
+    def add(self, name, ns):
+        """Add one time [ns] to stage ``name``."""
+        self.times.setdefault(name, []).append(ns)
+
+    def wrap(self, name, fn):
+        """Return ``fn`` timed as stage ``name``."""
+        clock, times = self.clock, self.times
+
+        def wrapper(*a, **k):
+            t0 = clock()
+            try:
+                return fn(*a, **k)
+            finally:
+                times.setdefault(name, []).append(clock() - t0)
+        return wrapper
+
+    def rest(self, name, fn, inside):
+        """Return ``fn`` timed as stage ``name``, less the time of the ``inside`` stages in it."""
+        clock, times, add = self.clock, self.times, self.add
+
+        def wrapper(*a):
+            before = {k: len(times.get(k, ())) for k in inside}
+            t0 = clock()
+            result = fn(*a)
+            total = clock() - t0
+            for k in inside:
+                total -= sum(times.get(k, [])[before[k]:])
+            add(name, total)
+            return result
+        return wrapper
+
+
+class TimedSpinner(LeanSpinner):
+    """A ``LeanSpinner`` whose housekeeping, takes and info callbacks ``timer`` times."""
+
+    def __init__(self, node, timer, take_stage=lambda subscription: 'take', callback=None,
+                 **options):
+        super().__init__(node, **options)
+        self.timer, self._take_stage, self._callback = timer, take_stage, callback
+        self.executor.spin_once = timer.wrap('housekeeping', self.executor.spin_once)
+
+    def _entries(self):
+        wait_set, entries = super()._entries()
+        wrap, serve = self.timer.wrap, self._callback
+        return wait_set, [
+            (handle, self._timed_take(take, self._take_stage(sub)), raw, msg_type,
+             callback if serve is None else serve(sub, callback),
+             None if on_info is None else wrap('sequence gaps', on_info))
+            for sub, (handle, take, raw, msg_type, callback, on_info)
+            in zip(self.subscriptions, entries)]
+
+    def _timed_take(self, take, stage):
+        """Return ``take`` timed as ``stage`` ('take empty' when it finds nothing)."""
+        timer = self.timer
+        clock, times = timer.clock, timer.times
+
+        def timed(msg_type, raw):
+            t0 = clock()
+            taken = take(msg_type, raw)
+            dt = clock() - t0
+            if taken is None:
+                times.setdefault('take empty', []).append(dt)
+                return None
+            if timer.started is None:           # the first message starts the count
+                timer.start()
+            times.setdefault(stage, []).append(dt)
+            return taken
+        return timed
