@@ -212,8 +212,10 @@ class PlantNode(managed.ServingTransitions, LifecycleNode):
         if out.published:
             stamp = values[4]                   # (sec, nanosec): the command's, as sent
             self._state_pub.publish(self._state_writer.write(stamp, out.q, out.qd, out.effort))
-            pose = out.pose
-            self._pose_pub.publish(self._pose_writer.write_platform(stamp, pose[0], pose[1:5]))
+            if self._pose_pub.get_subscription_count():     # ground truth: often unheard
+                pose = out.pose
+                writer = self._pose_writer
+                self._pose_pub.publish(writer.write_platform(stamp, pose[0], pose[1:5]))
             self._markers_gate.pending = True
         if out.log is not None:
             self._log(*out.log)
