@@ -45,13 +45,14 @@ PACKAGE = 'upspru_dynamics'
 
 def domain(domain_id):
     """
-    ``domain_id`` (a number or a name in ``domains.REGISTRY``) shifted by the offset.
+    ``domain_id`` (a number, its digits, or a name in ``domains.REGISTRY``) shifted by the offset.
 
     The offset is ``UPSPRU_TEST_DOMAIN_OFFSET`` (default 0): two checkouts
     testing on one machine at once set different offsets, so their nodes
     never hear each other. A shifted id above ``domains.MAX_DOMAIN`` is refused.
     """
-    base = domains.of(domain_id) if isinstance(domain_id, str) else int(domain_id)
+    named = isinstance(domain_id, str) and not domain_id.isdigit()   # '10': a command line's
+    base = domains.of(domain_id) if named else int(domain_id)
     shifted = base + int(os.environ.get('UPSPRU_TEST_DOMAIN_OFFSET', '0'))
     if not 0 <= shifted <= domains.MAX_DOMAIN:
         raise ValueError(f'test domain {base} + UPSPRU_TEST_DOMAIN_OFFSET = {shifted} is outside '

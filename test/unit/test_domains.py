@@ -60,3 +60,11 @@ def test_the_integrators_example_uses_its_registered_number():
 def test_an_unknown_name_is_refused_naming_the_known_ones():
     with pytest.raises(KeyError, match='no test domain registered as .*plant_node'):
         domains.of('no_such_module')
+
+
+@pytest.mark.parametrize('given', [17, '17'], ids=['number', 'digits'])
+def test_a_number_or_its_digits_is_a_domain_id(monkeypatch, given):
+    from devkit import harness
+    monkeypatch.setenv('UPSPRU_TEST_DOMAIN_OFFSET', '3')
+    assert harness.domain(given) == 20
+    assert harness.domain('bench_node') == domains.of('bench_node') + 3
