@@ -5,8 +5,9 @@ rclpy's executors rebuild a wait set of every entity of the node (the six
 parameter services, timers, guard conditions) and wrap each callback in a
 task for every message. ``LeanSpinner`` instead waits on one reused wait
 set holding only the real-time subscriptions, drains the ready ones round
-robin (one message of each in turn, in the order given) and calls their
-callbacks directly; the rest of the node (parameter services, QoS events, the
+robin (one message of each in turn, in the order given; a subscription that
+had no publisher at the last poll only when the wait found it ready) and
+calls their callbacks directly; the rest of the node (parameter services, QoS events, the
 diagnostics timer) is served by a SingleThreadedExecutor polled every
 ``housekeeping_period`` s, and when one of the node's timers is due, also
 in the middle of a backlog. A poll costs ~0.5 ms (rclpy rebuilds the wait
@@ -80,6 +81,7 @@ class LeanSpinner:
             self.subscriptions = list(subscriptions)
             self.info_callbacks = list(info_callbacks or [None] * len(self.subscriptions))
         self.period = float(housekeeping_period)
+        self._heard, self._unheard, self._heard_of = [], set(), None     # see _sort_heard
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(node)
         with self.context.handle:
@@ -128,33 +130,43 @@ class LeanSpinner:
     def _spin_once(self, wait_set, entries, next_housekeeping):
         """Housekeeping when due, one wait, then serve what is ready; the next due time."""
         now = time.monotonic()
-        if now >= next_housekeeping:
-            self.executor.spin_once(timeout_sec=0.0)
-            next_housekeeping = now + self._until_housekeeping()
-            if self._dynamic and self.node.realtime_generation != self._generation:
-                return next_housekeeping        # a transition changed the subscriptions
+        if now >= next_housekeeping or self._heard_of is not entries:
+            if now >= next_housekeeping:
+                self.executor.spin_once(timeout_sec=0.0)
+                next_housekeeping = now + self._until_housekeeping()
+                if self._dynamic and self.node.realtime_generation != self._generation:
+                    return next_housekeeping    # a transition changed the subscriptions
+            self._sort_heard(entries)
         wait_set.clear_entities()
         for handle, *_ in entries:
             wait_set.add_subscription(handle)
         wait_set.add_guard_condition(self._wake)
         wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
-        if not wait_set.get_ready_entities('subscription'):
+        ready = wait_set.get_ready_entities('subscription')
+        if not ready:
             return next_housekeeping
+        turn = self._heard
+        if self._unheard and not self._unheard.isdisjoint(ready):
+            turn = [e for e in entries if e[0].pointer not in self._unheard
+                    or e[0].pointer in ready]
         context_ok = self.context.ok
         # Round robin, one message per subscription a turn: a backlog of sets (after a
         # stall, or a burst) completes set by set in stamp order instead of piling up one
-        # topic's messages as partial sets (bounded, then dropped). Every subscription gets
-        # its turn in each round (one that had nothing may have received since), until a
-        # round takes nothing or the housekeeping is due: a backlog that does not drain (the
-        # machine serves slower than the messages come) must not starve the diagnostics
-        # timer, the parameter services or the shutdown.
+        # topic's messages as partial sets (bounded, then dropped). Every subscription with
+        # a publisher gets its turn in each round (one that had nothing may have received
+        # since), until a round takes nothing or the housekeeping is due: a backlog that
+        # does not drain (the machine serves slower than the messages come) must not starve
+        # the diagnostics timer, the parameter services or the shutdown. A subscription
+        # without a publisher at the last poll (most of the integration inputs, usually)
+        # takes part only when this wait found it ready: an empty take costs ~1 us, and
+        # 7 subscriptions made ~19 of them per set.
         taking = True
         generation = getattr(self.node, 'realtime_generation', None)
         while taking and context_ok():
             taking = False
             if self._dynamic and self.node.realtime_generation != generation:
                 break           # a transition destroyed or made the subscriptions
-            for _, take, raw, msg_type, callback, on_info in entries:
+            for _, take, raw, msg_type, callback, on_info in turn:
                 taken = take(msg_type, raw)
                 if taken is not None:
                     if on_info is not None:
@@ -164,6 +176,16 @@ class LeanSpinner:
             if time.monotonic() >= next_housekeeping:
                 break
         return next_housekeeping
+
+    def _sort_heard(self, entries):
+        """Split ``entries`` by whether their subscription has a publisher (at each poll)."""
+        heard, unheard = [], set()
+        for entry in entries:
+            if entry[0].get_publisher_count():
+                heard.append(entry)
+            else:
+                unheard.add(entry[0].pointer)
+        self._heard, self._unheard, self._heard_of = heard, unheard, entries
 
     def _until_housekeeping(self):
         """Return the seconds to the next poll: the period, or less when a timer is due."""
