@@ -136,11 +136,13 @@ def relay_main(depth, executor_kind):
 class Driver:
     """Publishes setpoints at a fixed rate and records the commands' latencies."""
 
-    def __init__(self, namespace, depth, rows, receive_depth=None, markers=False):
+    def __init__(self, namespace, depth, rows, receive_depth=None, markers=False,
+                 catch_up='burst'):
         import rclpy
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
         self.rows = rows
+        self.catch_up, self.skipped = catch_up, 0        # see paced
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=harness.domain(DOMAIN))
         self.node = rclpy.create_node('bench_driver', namespace=namespace,
@@ -202,21 +204,35 @@ class Driver:
         return self.paced(rate, duration, record, send)
 
     def paced(self, rate, duration, record, send):
-        """Call ``send(row, stamp_ns)`` at ``rate`` for ``duration`` s; the stamps (recording)."""
+        """
+        Call ``send(row, stamp_ns)`` at ``rate`` for ``duration`` s; the stamps (recording).
+
+        ``self.catch_up`` 'burst': the ticks a stall of the driver missed are
+        sent at once afterwards; 'skip': after a stall of more than 0.1 s they
+        are skipped (counted in ``self.skipped``), as a real-time setpoint
+        source (demo_setpoints) restarts its pacing.
+        """
         rows = self.rows
         period = 1.0 / rate
         count = int(round(rate * duration))
+        skip = self.catch_up == 'skip'
         sent = []
         self.recording = record
         start = time.monotonic()
-        for i in range(count):
+        i = 0
+        while i < count:
             stamp_ns = time.time_ns()
             send(rows[i % len(rows)], stamp_ns)
             if record:
                 sent.append(stamp_ns)
-            delay = start + (i + 1) * period - time.monotonic()
+            i += 1
+            delay = start + i * period - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+            elif skip and delay < -0.1:
+                missed = int(-delay / period)
+                i += missed
+                self.skipped += missed
         return sent
 
     def close(self):
@@ -491,7 +507,7 @@ def measure(target, depth, args, prefix, rows):
     proc = harness.NodeProcess(argv, env=env)
     # Under hogs the driver starves too: it receives deep, so that a loss is the target's.
     driver = Driver(ns, depth, rows, receive_depth=1000 if args.hogs else None,
-                    markers=target in MARKER_TARGETS)
+                    markers=target in MARKER_TARGETS, catch_up=args.catch_up)
     status = watch_status(driver)
     hogs, stopped = [], []
     try:
@@ -525,6 +541,7 @@ def measure(target, depth, args, prefix, rows):
     unserved_after = [s for s in sent if s not in served and stopped and s >= stopped[0]]
     bound_ms = args.max_latency * 1e3
     return {'target': target, 'depth': depth, 'sent': len(sent), 'received': lat.size,
+            'skipped': driver.skipped,
             'late': counts['setpoints_late'], 'lost': counts['setpoints_lost'],
             'dropped': counts['setpoints_dropped'],
             'published': counts['commands_published'],
@@ -720,6 +737,9 @@ def print_bound(res, args):
                  else 'NOT ACCOUNTED FOR') + '); published, not received by the driver: '
               f"{res['published'] - res['received']}", flush=True)
     if args.hogs:
+        if args.catch_up == 'skip':
+            print(f"{'':>6}   ticks the starved driver skipped (never sent): {res['skipped']}",
+                  flush=True)
         when = f"{res['recovery_ms']:.0f} ms after the hogs stopped"
         recovered = res['recovery_ms'] < (args.recovery - 0.5) * 1e3
         what = 'back to zero loss ' if recovered else 'still losing sets at the end, '
@@ -766,6 +786,9 @@ def main():
     parser.add_argument('--rt-priority', type=int, default=0,
                         help='run dynamics_node under chrt -f N (SCHED_FIFO, needs the right '
                         'to; 0: the normal scheduler)')
+    parser.add_argument('--catch-up', choices=['burst', 'skip'], default='burst',
+                        help='ticks a stall of the driver missed: sent at once afterwards '
+                        '(burst), or skipped after a stall of > 0.1 s, as demo_setpoints does')
     parser.add_argument('--max-latency', type=float, default=0.0,
                         help="the node's max_latency [s] (0: off, the default)")
     parser.add_argument('--baseline', default=None,
