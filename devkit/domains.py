@@ -47,6 +47,8 @@ REGISTRY = {
     'plant_extras': 83,
     'plant_time_rule': 86,
     'node_serialized': 87,
+    'lean_spin': 88,
+    'node_measured_bytes': 89,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).
