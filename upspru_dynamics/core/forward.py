@@ -226,14 +226,15 @@ def generalized_inertia(geo, pose):
         gamma = (mu_eu - (k_base + k_plat) * iq) * iq        # (kb + cd) / q of strut_forces
         mu = m_u - mu_eu * iq - gamma
         nu = gamma + mu_eu * iq + rotor
-        part = _point_inertia(mu, limb.r, 0.0)
-        j = (limb.s[2],) + limb.c
-        n = 0
-        for row in range(4):
-            nj = nu * j[row]
-            for col in range(row, 4):
-                a[n] = a[n] + part[n] + nj * j[col]
-                n += 1
+        p = _point_inertia(mu, limb.r, 0.0)
+        # + nu j j^T, j = (s_z, c), upper triangle row by row (written out: the plant's
+        # hot path, 4 times a step)
+        sz, (cx, cy, cz) = limb.s[2], limb.c
+        n0, n1, n2, n3 = nu * sz, nu * cx, nu * cy, nu * cz
+        a = [a[0] + p[0] + n0 * sz, a[1] + p[1] + n0 * cx, a[2] + p[2] + n0 * cy,
+             a[3] + p[3] + n0 * cz, a[4] + p[4] + n1 * cx, a[5] + p[5] + n1 * cy,
+             a[6] + p[6] + n1 * cz, a[7] + p[7] + n2 * cy, a[8] + p[8] + n2 * cz,
+             a[9] + p[9] + n3 * cz]
     return a
 
 
@@ -289,7 +290,7 @@ def task_acceleration(geo, pose, vz, omega, tau, wrench):
     or (N,) arrays; no input checks (J must be regular).
     """
     w2 = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]
-    rates = [LimbRates(limb, vz, omega, w2, 0.0, _ZERO3, 0.0, _ZERO3) for limb in pose.limbs]
+    rates = [LimbRates(limb, vz, omega, w2, None, None, None, None) for limb in pose.limbs]
     q_h = generalized_forces(geo, pose, rates, omega, None, True, wrench, by_group=False)
     g = geo.transmission
     kr = geo.rotor_inertia * g * g

@@ -129,35 +129,42 @@ class LimbRates:
                  'qdd_acc', 'qdd_vel', 'qddd_jerk', 'qddd_acc', 'qddd_vel')
 
     def __init__(self, limb, vz, omega, omega_sq, az, alpha, jz, eps):
-        """Rates for xd = (vz, omega), |omega|^2, xdd = (az, alpha), xddd = (jz, eps)."""
+        """
+        Rates for xd = (vz, omega), |omega|^2, xdd = (az, alpha), xddd = (jz, eps).
+
+        ``alpha`` None: the velocity terms alone (``qd``, ``*_vel``; xdd and
+        xddd unused), as the forward dynamics needs them.
+        """
         rx, ry, rz = limb.r
         sx, sy, sz = limb.s
         q, iq = limb.q, limb.inv_q
         wx, wy, wz = omega
-        ux, uy, uz = alpha
         # w x r, and v_Ai = v_z z + w x r
         wrx, wry, wrz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
         vaz = wrz + vz
         self.qd = qd = sx * wrx + sy * wry + sz * vaz
         sdx, sdy, sdz = (wrx - qd * sx) * iq, (wry - qd * sy) * iq, (vaz - qd * sz) * iq
         sd2 = sdx * sdx + sdy * sdy + sdz * sdz
-        # a_Ai|acc = a_z z + dw x r ; a_Ai|vel = w x (w x r)
-        arx, ary, arz = uy * rz - uz * ry, uz * rx - ux * rz, ux * ry - uy * rx
-        aaz = arz + az
+        # a_Ai|vel = w x (w x r)
         avx, avy, avz = wy * wrz - wz * wry, wz * wrx - wx * wrz, wx * wry - wy * wrx
-        self.a_acc = (arx, ary, aaz)
         self.a_vel = (avx, avy, avz)
-        self.qdd_acc = qdd_a = sx * arx + sy * ary + sz * aaz          # also s . a|acc
         self.a_vel_axial = ka_v = sx * avx + sy * avy + sz * avz       # s . a|vel
         self.qdd_vel = qdd_v = ka_v + q * sd2
-        # sdd|acc = (a|acc - qdd|acc s) / q, normal to s;
         # sdd|vel = (a|vel - qdd|vel s - 2 qd sdot) / q, with s . sdd|vel = -|sdot|^2
-        self.sdd_acc = sa = ((arx - qdd_a * sx) * iq, (ary - qdd_a * sy) * iq,
-                             (aaz - qdd_a * sz) * iq)
         t = 2.0 * qd
         self.sdd_vel = sv = ((avx - qdd_v * sx - t * sdx) * iq, (avy - qdd_v * sy - t * sdy) * iq,
                              (avz - qdd_v * sz - t * sdz) * iq)
         self.sdd_vel_axial = -sd2
+        if alpha is None:
+            return
+        # a_Ai|acc = a_z z + dw x r; sdd|acc = (a|acc - qdd|acc s) / q, normal to s
+        ux, uy, uz = alpha
+        arx, ary, arz = uy * rz - uz * ry, uz * rx - ux * rz, ux * ry - uy * rx
+        aaz = arz + az
+        self.a_acc = (arx, ary, aaz)
+        self.qdd_acc = qdd_a = sx * arx + sy * ary + sz * aaz          # also s . a|acc
+        self.sdd_acc = sa = ((arx - qdd_a * sx) * iq, (ary - qdd_a * sy) * iq,
+                             (aaz - qdd_a * sz) * iq)
         # jerk of A_i: j_z z + ddw x r [jerk], 2 dw x (w x r) + w x (dw x r) [acc],
         # w x (w x (w x r)) = -|w|^2 w x r [vel]; s . (ddw x r) = ddw . c
         ex, ey, ez = eps
