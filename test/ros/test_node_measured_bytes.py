@@ -197,6 +197,8 @@ def test_bytes_that_are_no_joint_state_warn_and_setpoints_go_on(peer, what):
     assert status is not None, f'{what}: no status naming the measured state:\n' \
         f'{peer.explain(peer.proc)}'
     assert harness.level(status) == 1, status.message
+    assert harness.key_values(status)['measured_problem'].startswith('measured state'), \
+        status.message
     assert integration.none_after('pose', mark_pose, quiet=0.2)
     stamp = next(_stamps)
     peer.send(ROWS[12], stamp)
@@ -210,6 +212,7 @@ def test_bytes_that_are_no_joint_state_warn_and_setpoints_go_on(peer, what):
     assert_fk(pose, q, guess, twist, qd)
     cleared = peer.wait_status(lambda s: 'measured state' not in s.message, start=mark)
     assert cleared is not None, peer.explain(peer.proc)
+    assert harness.key_values(cleared)['measured_problem'] == '', cleared.message
 
 
 # ------------------------------------------------------------------ names and order

@@ -189,3 +189,17 @@ def test_watchdog_measured_problem_is_a_warn_note_until_cleared():
     assert dog.level == OK
     keys = dict(dog.key_values())
     assert keys['measured_inverse_condition'] == '0.05' and keys['tracking_error'] == '0.001'
+
+
+def test_watchdog_measured_problem_shows_in_the_status_while_stale():
+    dog = Watchdog(CONFIG)
+    sol = MODEL.solve(PlatformState.from_array(CURVE(np.array([1.0])).data[0].copy()))
+    dog.judge(sol.q, sol.qd, sol.tau, sol.det_jacobian, sol.inverse_condition, now=0.0)
+    dog.published()
+    assert dog.check_stale(CONFIG.stale_timeout + 1.0) and 'stale input' in dog.reason
+    assert dict(dog.key_values())['measured_problem'] == ''
+    assert not dog.measured('measured state: lacks act2')       # the reason stays stale
+    assert 'stale input' in dog.reason
+    assert dict(dog.key_values())['measured_problem'] == 'measured state: lacks act2'
+    dog.measured(None, 0.05, 0.001)
+    assert dict(dog.key_values())['measured_problem'] == ''

@@ -336,6 +336,7 @@ class Watchdog:
             ('trajectories_rejected', str(self.trajectories_rejected)),
             ('measured_inverse_condition', f'{self.measured_inverse_condition:.6g}'),
             ('tracking_error', f'{self.tracking_error:.6g}'),
+            ('measured_problem', self.measured_problem or ''),
         ]
 
     def _arrived(self, now):
