@@ -31,7 +31,7 @@ import math
 
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .setpoint import NS_PER_S
+from .setpoint import set_stamp
 
 NAMESPACE = 'upspru'
 BASE_ID, PLATFORM_ID = 0, 1
@@ -94,14 +94,6 @@ def _set_quat(quat, xyzw):
     quat.x, quat.y, quat.z, quat.w = (float(v) for v in xyzw)
 
 
-def _set_stamp(stamp, value):
-    """``value``: builtin_interfaces/Time, or integer nanoseconds."""
-    if isinstance(value, int):
-        stamp.sec, stamp.nanosec = divmod(value, NS_PER_S)
-    else:
-        stamp.sec, stamp.nanosec = value.sec, value.nanosec
-
-
 def fill_robot_markers(array, b, A, orientation, level, text, stamp=None):
     """
     Refill ``array`` (from ``new_robot_markers``) in place; return it.
@@ -117,7 +109,7 @@ def fill_robot_markers(array, b, A, orientation, level, text, stamp=None):
     r, g, bl = LEVEL_COLOURS.get(level, UNKNOWN_COLOUR)
     for m in markers:
         if stamp is not None:
-            _set_stamp(m.header.stamp, stamp)
+            set_stamp(m.header.stamp, stamp)
         m.color.r, m.color.g, m.color.b = r, g, bl
         m.color.a = 1.0
     base, platform = markers[BASE_ID], markers[PLATFORM_ID]

@@ -21,6 +21,16 @@ def stamp_ns(stamp):
     return stamp.sec * NS_PER_S + stamp.nanosec
 
 
+def set_stamp(stamp, value):
+    """Copy ``value`` into ``stamp``: a builtin_interfaces/Time, integer ns or (sec, nanosec)."""
+    if isinstance(value, int):
+        stamp.sec, stamp.nanosec = divmod(value, NS_PER_S)
+    elif type(value) is tuple:
+        stamp.sec, stamp.nanosec = value
+    else:
+        stamp.sec, stamp.nanosec = value.sec, value.nanosec
+
+
 def pose_into(msg, data):
     """PoseStamped: position of A0 [m] -> Column.POSITION, orientation -> Column.ORIENTATION."""
     p = msg.pose.position

@@ -26,7 +26,7 @@ import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from . import cdr
-from .setpoint import NS_PER_S
+from .setpoint import NS_PER_S, set_stamp
 
 ACTUATORS = 4
 
@@ -243,17 +243,9 @@ def joint_values(names, position, velocity, joint_names):
     return np.array(q), (None if qd is None else np.array(qd))
 
 
-def _set_stamp(header, stamp):
-    """Set header.stamp from a builtin_interfaces/Time or a (sec, nanosec) tuple."""
-    if type(stamp) is tuple:
-        header.stamp.sec, header.stamp.nanosec = stamp
-    else:
-        header.stamp = stamp
-
-
 def fill_pose(msg, stamp, frame_id, position, orientation):
     """Write a measured pose into a PoseStamped (stamp: Time, or (sec, nanosec))."""
-    _set_stamp(msg.header, stamp)
+    set_stamp(msg.header.stamp, stamp)
     msg.header.frame_id = frame_id
     p, o = msg.pose.position, msg.pose.orientation
     p.x, p.y, p.z = (float(v) for v in position)
@@ -262,7 +254,7 @@ def fill_pose(msg, stamp, frame_id, position, orientation):
 
 def fill_twist(msg, stamp, frame_id, linear, angular):
     """Write a measured twist into a TwistStamped (stamp as ``fill_pose``'s)."""
-    _set_stamp(msg.header, stamp)
+    set_stamp(msg.header.stamp, stamp)
     msg.header.frame_id = frame_id
     v, w = msg.twist.linear, msg.twist.angular
     v.x, v.y, v.z = (float(x) for x in linear)

@@ -130,12 +130,13 @@ class LeanSpinner:
     def _spin_once(self, wait_set, entries, next_housekeeping):
         """Housekeeping when due, one wait, then serve what is ready; the next due time."""
         now = time.monotonic()
-        if now >= next_housekeeping or self._heard_of is not entries:
-            if now >= next_housekeeping:
-                self.executor.spin_once(timeout_sec=0.0)
-                next_housekeeping = now + self._until_housekeeping()
-                if self._dynamic and self.node.realtime_generation != self._generation:
-                    return next_housekeeping    # a transition changed the subscriptions
+        if now >= next_housekeeping:
+            self.executor.spin_once(timeout_sec=0.0)
+            next_housekeeping = now + self._until_housekeeping()
+            if self._dynamic and self.node.realtime_generation != self._generation:
+                return next_housekeeping        # a transition changed the subscriptions
+            self._sort_heard(entries)
+        elif self._heard_of is not entries:     # entries rebuilt since (a transition)
             self._sort_heard(entries)
         wait_set.clear_entities()
         for handle, *_ in entries:
