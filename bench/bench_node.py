@@ -566,7 +566,7 @@ PROFILE_STAGES = (
     ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped'),
     ('take twist', 'rclpy take: TwistStamped'),
     ('take accel', 'rclpy take: AccelStamped'),
-    ('take empty', 'takes that found nothing (the round robin over 7 subscriptions)'),
+    ('take empty', 'takes that found nothing (round robin: subscriptions with a publisher)'),
     ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set'),
     ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set'),
     ('sync.add', 'ExactSync.add, 3 per set'),
@@ -581,7 +581,7 @@ PROFILE_STAGES = (
     ('publish command', 'rclpy publish: bytes (or JointState) -> DDS'),
     ('command history', 'measured.CommandHistory.add'),
     ('status', '_publish_diagnostics (10 Hz, and on each level change)'),
-    ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
+    ('housekeeping', 'the executor poll of the lean loop (50 ms, and timers due)'),
 )
 
 
