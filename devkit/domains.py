@@ -40,6 +40,7 @@ REGISTRY = {
     'plant_fuzz': 73,
     'bench_fuzz_plant': 74,
     'bag_roundtrip': 75,
+    'bench_signal_stress': 76,
     'bench_closed_loop': 79,
     'defaults_loop': 80,
     'lifecycle': 81,

@@ -48,7 +48,7 @@ from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter,
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.node_parameters import ParameterError
-from upspru_dynamics.nodes.process import run_node, shutting_down
+from upspru_dynamics.nodes.process import run_node, running, shutting_down
 
 NODE_NAME = 'demo_setpoints'
 #: [s] the executor (parameter services) is polled this often from the publishing loop: a
@@ -177,7 +177,7 @@ class DemoSetpoints(Node):
         restarts instead of bursting (the stamps stay on their axis).
         """
         context = self.context
-        while context.ok() and not self._matched():
+        while running(context) and not self._matched():
             executor.spin_once(timeout_sec=0.01)
         origin = self.get_clock().now().nanoseconds
         stamp = origin                   # schedule time [ns] of the next setpoint
@@ -185,7 +185,7 @@ class DemoSetpoints(Node):
         base = time.monotonic()          # monotonic time of the schedule's origin
         next_poll = 0.0
         index, cycle = 0, 0
-        while context.ok():
+        while running(context):
             if start is None:
                 row = self._rows[0]
                 if not self._loop_topics or self.count_publishers(self._loop_topics[0]) > 0:
@@ -243,7 +243,7 @@ class DemoSetpoints(Node):
         flow, wait = self._flow, self._answer_wait
         self._take_answers()
         was_open = flow.open
-        while not flow.may_publish(time.monotonic()) and self.context.ok():
+        while not flow.may_publish(time.monotonic()) and running(self.context):
             wait.clear_entities()
             for sub in self._answers:
                 wait.add_subscription(sub.handle)

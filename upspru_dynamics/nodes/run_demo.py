@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
 from upspru_dynamics.logic.watchdog import LEVEL_NAMES
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
+from upspru_dynamics.nodes.process import ignore_signals, note_signals, running
 
 
 def packaged_node_yaml():
@@ -159,15 +160,10 @@ class _Done(Exception):
     """End of the demo (DURATION reached, or a child exited: the message)."""
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main():
     """Run the demo; exit 0 on Ctrl-C, SIGTERM or after DURATION seconds."""
     duration = float(os.environ.get('DURATION', 0) or 0)
-    signal.signal(signal.SIGTERM, _interrupt)
-    signal.signal(signal.SIGINT, _interrupt)      # also when started with SIGINT ignored
+    note_signals()      # recorded only (never raised); also when started with SIGINT ignored
     plant = ['-p', f"use_feedforward:={os.environ.get('USE_FEEDFORWARD', 'true')}"]
     if os.environ.get('PLANT_MODEL'):
         plant += ['-p', f"model_file:={os.environ['PLANT_MODEL']}"]
@@ -195,7 +191,7 @@ def main():
 
         node.create_timer(0.1, watch)
         spinner = LeanSpinner(node, [monitor.pose_sub, monitor.command_sub, monitor.state_sub])
-        spinner.spin()
+        spinner.spin_while(lambda: running(node.context))
     except _Done as done:
         if done.args:
             print(done.args[0], file=sys.stderr)
@@ -207,6 +203,7 @@ def main():
         rclpy.try_shutdown()
         for child in reversed(children):
             stop(child)
+        ignore_signals()
     return code
 
 
