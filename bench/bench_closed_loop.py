@@ -149,7 +149,7 @@ def run_loop(prefix, args, children=None):
     """One closed-loop run; a dict of its numbers (and the lines to print)."""
     want = int((2.0 + args.seconds) * args.rate)
     with _Loop(prefix, args.domain, '/bench_closed_loop', rate=args.rate,
-               children=children) as loop:
+               children=children, demo_params=args.demo_param) as loop:
         rec = loop.recorder
         procs = {name: proc.proc.pid for name, proc in loop.procs}
         harness.wait_for(lambda: len(rec.commands) >= 1, 60.0)
@@ -371,13 +371,16 @@ def profile_demo(args, ros_args):
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     _wrap_attrs(timer, msg_adapters, {'fill_setpoint': 'fill'})
-    for topic in ('pose', 'twist', 'accel'):
-        pub = getattr(node, f'_{topic}_pub')
-        pub.publish = timer.wrap(f'publish {topic}', pub.publish)
+    pubs = getattr(node, '_pubs', None) or [getattr(node, f'_{topic}_pub')   # older: by name
+                                            for topic in ('pose', 'twist', 'accel')]
+    published = []
+    for pub in pubs:
+        published.append(f'publish {pub.topic_name.rsplit("/", 1)[-1]}')
+        pub.publish = timer.wrap(published[-1], pub.publish)
     _wrap_objects(timer, node, {'_writer': {'write': 'fill'}})
     node._take_answers = timer.wrap('take answers', node._take_answers)
     executor.spin_once = timer.wrap('housekeeping', executor.spin_once)
-    inside = ('fill', 'publish pose', 'publish twist', 'publish accel')
+    inside = ('fill', *published)
     tick = timer.counted(timer.rest('tick rest', node.tick, inside))
 
     def timed_tick(*a):
@@ -470,6 +473,9 @@ def main():
     parser.add_argument('--clock', default='thread', choices=['thread', 'wall'],
                         help="profile: time the stages in the thread's CPU time or wall time")
     parser.add_argument('--out', default='', help='(profile children) result file')
+    parser.add_argument('--demo-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a parameter of demo_setpoints (repeatable), e.g. '
+                        'setpoint_topics:=point')
     args = parser.parse_args(argv)
     if args.mode == 'profile-plant':
         return profile_plant(args, ros_args)

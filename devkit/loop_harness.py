@@ -13,7 +13,8 @@ statuses; ``Recorder.diagnosis()`` puts the counters that tell a lossy run
 import threading
 import time
 
-from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
+from upspru_dynamics.logic.plant_node_parameters import (loop_demo_arguments, LOOP_DEPTH,
+                                                         LOOP_MAX_SETPOINT_AGE)
 
 from . import harness
 
@@ -31,7 +32,7 @@ class Recorder:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=harness.domain(domain_id))
+        rclpy.init(context=self.context, args=[], domain_id=harness.domain(domain_id))
         self.node = rclpy.create_node('loop_recorder', namespace=namespace,
                                       context=self.context)
         qos = reliable(DEPTH)
@@ -140,13 +141,17 @@ class ClosedLoop:
     ``with ClosedLoop(prefix, domain, ns, plant_params) as loop``: the three nodes, recorded.
 
     ``plant_params``: ``-p`` overrides of plant_node (e.g. ``use_feedforward:=false``);
+    ``demo_params``: those of demo_setpoints, after the loop's own
+    (``loop_demo_arguments``; e.g. ``setpoint_topics:=pose_twist_accel``);
     ``hold`` [s]: demo_setpoints' rest phase. Every process is stopped on exit
     (their exit codes in ``codes``).
     """
 
-    def __init__(self, prefix, domain_id, namespace, plant_params=(), hold=2.0, rate=1000.0):
+    def __init__(self, prefix, domain_id, namespace, plant_params=(), hold=2.0, rate=1000.0,
+                 demo_params=()):
         self.prefix, self.domain_id, self.namespace = prefix, domain_id, namespace
         self.plant_params, self.hold, self.rate = list(plant_params), hold, rate
+        self.demo_params = list(demo_params)
         self.procs, self.codes, self.recorder = [], {}, None
 
     def _start(self, name, *args):
@@ -173,7 +178,8 @@ class ClosedLoop:
             time.sleep(0.5)
             self.demo = self._start('demo_setpoints', '-p', 'stamps:=schedule', '-p',
                                     f'start_hold:={self.hold}', '-p', f'qos.depth:={DEPTH}',
-                                    '-p', f'rate:={self.rate}')
+                                    '-p', f'rate:={self.rate}', *loop_demo_arguments(),
+                                    *[a for p in self.demo_params for a in ('-p', p)])
         except BaseException:
             self.__exit__(None, None, None)
             raise

@@ -5,11 +5,13 @@ ros2 launch upspru_dynamics closed_loop.launch.py [use_feedforward:=false]
     [plant_model_file:=heavy.yaml] [params_file:=...] [plant_params_file:=...]
     [namespace:=...] [rviz:=true] [log_level:=debug] [use_sim_time:=true]
 
-demo_setpoints runs with its defaults: every setpoint stamped with its
-schedule time, nothing published before its subscribers are matched, a
-2 s rest phase once plant_node publishes joint_states, and at most a few
-setpoints ahead of the plant's answers (a loaded machine slows the loop
-down instead of losing commands). Every link also keeps a history of
+demo_setpoints runs with its defaults but two (``LOOP_DEMO_PARAMETERS``:
+each setpoint as one message on setpoint/point, answered by the plant's
+joint_states alone): every setpoint stamped with its schedule time,
+nothing published before its subscribers are matched, a 2 s rest phase
+once plant_node publishes joint_states, and at most a few setpoints ahead
+of the plant's answers (a loaded machine slows the loop down instead of
+losing commands). Every link also keeps a history of
 ``LOOP_DEPTH`` (10000) messages. ``rviz:=true`` starts rviz2 with
 ``config/upspru.rviz`` (robot_markers and sim/robot_markers, fixed frame
 ``base``) where rviz2 is installed, and says so where it is not.
@@ -25,6 +27,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from upspru_dynamics.logic.plant_node_parameters import LOOP_DEMO_PARAMETERS
 from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH as DEPTH
 from upspru_dynamics.logic.plant_node_parameters import LOOP_MAX_SETPOINT_AGE
 
@@ -89,6 +92,6 @@ def generate_launch_description():
                          {'qos.depth': DEPTH, 'max_setpoint_age': LOOP_MAX_SETPOINT_AGE}]),
         Node(package=PACKAGE, executable='demo_setpoints', name='demo_setpoints',
              namespace=namespace, output='screen', ros_arguments=ros_arguments,
-             parameters=[sim_time, {'qos.depth': DEPTH}]),
+             parameters=[sim_time, {'qos.depth': DEPTH, **LOOP_DEMO_PARAMETERS}]),
         OpaqueFunction(function=rviz, args=[share, sim_time]),
     ])

@@ -335,5 +335,52 @@ def write_joint_trajectory(stamp, frame_id, joint_names, columns, time_from_star
     return out.tobytes()
 
 
+class SinglePointWriter:
+    """
+    Serialized trajectory_msgs/MultiDOFJointTrajectory of one point, for a fixed frame and joint.
+
+    The message ``setpoint/point`` takes: ``transforms[0]`` the pose,
+    ``velocities[0]`` the twist, ``accelerations[0]`` the acceleration (one
+    each), ``time_from_start`` 0, ``joint_names`` [``joint_name``]. Everything
+    but the stamp and the 19 doubles is built once; ``write`` packs a message
+    with one ``struct.pack`` (the inverse of ``read_single_point``).
+    """
+
+    __slots__ = ('size', '_pack', '_middle')
+
+    def __init__(self, frame_id='', joint_name='platform'):
+        """Build the constant part for ``frame_id`` and ``joint_name``."""
+        parts = []
+        offset = _write_string(parts, _BASE + 8, frame_id.split('\x00', 1)[0])
+        pad = _align(offset, 4) - offset
+        parts.append(b'\x00' * pad + _U32.pack(1))                    # joint_names: one
+        offset = _write_string(parts, offset + pad + 4, joint_name.split('\x00', 1)[0])
+        pad = _align(offset, 4) - offset
+        parts.append(b'\x00' * pad + _U32.pack(1) + _U32.pack(1))     # one point, one transform
+        offset += pad + 8
+        pad = _align(offset, 8) - offset
+        parts.append(b'\x00' * pad)
+        self._middle = b''.join(parts)
+        # after 7 doubles (aligned to 8): a count, 4 bytes to the next 8, 6 doubles, twice;
+        # then time_from_start (0, 0)
+        self._pack = struct.Struct(f'<4siI{len(self._middle)}s7dI4x6dI4x6d8x').pack
+        #: Bytes of each message.
+        self.size = _BASE + 8 + len(self._middle) + 8 * 19 + 2 * 8 + 8
+
+    def write(self, stamp, pose, twist, accel):
+        """
+        Return the bytes of one message, for ``Publisher.publish``.
+
+        ``stamp``: (sec, nanosec); ``pose``: 7 numbers (position xyz [m],
+        orientation xyzw); ``twist``, ``accel``: 6 each (linear, angular).
+        ValueError if a value does not fit its field.
+        """
+        try:
+            return self._pack(_ENCAPSULATION, stamp[0], stamp[1], self._middle, *pose, 1, *twist,
+                              1, *accel)
+        except struct.error as exc:
+            raise ValueError(f'MultiDOFJointTrajectory: {exc}') from None
+
+
 __all__ = ['CdrError', 'MultiDOFPoints', 'read_multi_dof_trajectory', 'read_single_point',
-           'write_joint_trajectory']
+           'SinglePointWriter', 'write_joint_trajectory']

@@ -19,7 +19,7 @@ from upspru_dynamics.core.geometry import joint_centres, rotation_matrix
 from upspru_dynamics.core.simulation import Plant, ServoDrives, ServoLoop
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.logic import motion_file
-from upspru_dynamics.logic.flow import FlowWindow
+from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 from upspru_dynamics.logic.plant_server import (CONDITIONS, initial_state, PlantServer,
                                                 seconds_text, StepTimes)
@@ -186,6 +186,27 @@ def test_flow_window():
     assert not flow.may_publish(0.2) and flow.may_publish(0.3) and flow.open   # silence
     flow.answer(0, 3, 0.31)
     assert flow.may_publish(0.31) and not flow.open
+
+
+def test_flow_window_waits_less_before_the_first_answer():
+    # the answers of the first setpoints are lost while the loop is being matched
+    flow = FlowWindow(2, 2.0)
+    assert flow.start_timeout == START_TIMEOUT == 0.1 and flow.waited == 0.1
+    for k in range(2):
+        assert flow.may_publish(10.0)
+        flow.sent(k)
+    assert not flow.may_publish(10.05) and not flow.open
+    assert flow.may_publish(10.11) and flow.open                 # 0.1 s, not 2 s
+    flow.sent(2)
+    flow.answer(0, 2, 10.2)                                        # answers come: closed
+    assert flow.waited == 2.0 and flow.may_publish(10.2) and not flow.open
+    for k in range(3, 5):
+        flow.sent(k)
+    assert not flow.may_publish(11.0) and not flow.open          # now the full timeout
+    assert not flow.may_publish(12.1) and flow.may_publish(12.21) and flow.open
+    assert FlowWindow(2, 0.05).start_timeout == 0.05              # never above the timeout
+    with pytest.raises(ValueError, match='start_timeout'):
+        FlowWindow(2, 1.0, start_timeout=0.0)
 
 
 def test_motion_files(tmp_path):

@@ -9,8 +9,13 @@ publisher down instead of overflowing a queue on the way. The answers of
 the first topic (in priority order, the end of the loop first) that
 answered within ``timeout`` s count; a topic that stopped answering hands
 over to the next. No answer on any topic for ``timeout`` s: ``open`` (the
-publisher goes on without waiting) until answers come back. Stamps are
-integers [ns], times a monotonic clock [s].
+publisher goes on without waiting) until answers come back. Before the
+first answer ever, the loop is still being discovered (a setpoint sent
+while a link further on is not matched yet is never answered), so the
+window waits ``start_timeout`` s at most (default ``START_TIMEOUT``, never
+more than ``timeout``): a start with the answers of the first setpoints
+lost costs 0.1 s, not ``timeout``. Stamps are integers [ns], times a
+monotonic clock [s].
 """
 
 from bisect import bisect_right
@@ -18,16 +23,21 @@ from collections import deque
 
 #: Stamps of published setpoints remembered (the oldest are forgotten).
 MEMORY = 4096
+#: [s] longest wait for answers before the first answer ever came.
+START_TIMEOUT = 0.1
 
 
 class FlowWindow:
     """At most ``window`` setpoints unanswered; ``topics`` answer topics, the end first."""
 
-    def __init__(self, window, timeout, topics=1):
-        if window < 1 or not timeout > 0:
-            raise ValueError(f'window must be >= 1 and timeout > 0, got {window!r}, '
-                             f'{timeout!r}')
+    def __init__(self, window, timeout, topics=1, start_timeout=START_TIMEOUT):
+        if window < 1 or not timeout > 0 or not start_timeout > 0:
+            raise ValueError(f'window must be >= 1, timeout and start_timeout > 0, got '
+                             f'{window!r}, {timeout!r}, {start_timeout!r}')
         self.window, self.timeout = int(window), float(timeout)
+        self.start_timeout = min(float(start_timeout), self.timeout)
+        #: [s] the wait for answers in force: start_timeout until the first answer, then timeout
+        self.waited = self.start_timeout
         self.answered = [None] * topics       # newest stamp answered per topic
         self.progress = [None] * topics       # when each topic last answered a new stamp
         self.published = deque(maxlen=MEMORY)
@@ -40,6 +50,7 @@ class FlowWindow:
         if last is None or stamp > last:
             self.answered[topic] = stamp
             self.progress[topic] = now
+            self.waited = self.timeout
 
     def answered_stamp(self, now):
         """Return the newest stamp answered by the first topic answering lately, or None."""
@@ -63,8 +74,8 @@ class FlowWindow:
             self.open = False
             return True
         latest = max((p for p in self.progress if p is not None), default=self.since)
-        # nothing answered for the timeout: go on without waiting, until answers come back
-        self.open = now - max(latest, self.since) > self.timeout
+        # nothing answered for the wait in force: go on without waiting, until answers come back
+        self.open = now - max(latest, self.since) > self.waited
         return self.open
 
     def sent(self, stamp):
@@ -72,4 +83,4 @@ class FlowWindow:
         self.published.append(stamp)
 
 
-__all__ = ['FlowWindow']
+__all__ = ['FlowWindow', 'START_TIMEOUT']

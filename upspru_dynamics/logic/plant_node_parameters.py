@@ -26,6 +26,19 @@ LOOP_DEPTH = 10000
 #: others (a reliable repair of a lost packet, a backlog) by up to this long without its
 #: sets being dropped (the exact sync then keeps 320 partial sets per second of it).
 LOOP_MAX_SETPOINT_AGE = 5.0
+#: demo_setpoints' parameters in the closed loop (launch file, make run, the loop's tests and
+#: bench): each setpoint as one message on setpoint/point (one DDS delivery, not three), and
+#: answered by the plant alone (no subscription to actuator/command, the fallback for a loop
+#: without a plant). Together ~10 % of the loop's CPU (doc/performance.md).
+LOOP_DEMO_PARAMETERS = {'setpoint_topics': 'point', 'loop_topics': ['joint_states']}
+
+
+def loop_demo_arguments():
+    """``LOOP_DEMO_PARAMETERS`` as command-line arguments: ['-p', 'name:=value', ...]."""
+    return [arg for name, value in LOOP_DEMO_PARAMETERS.items()
+            for arg in ('-p', f'{name}:=' + (f'[{", ".join(value)}]' if isinstance(value, list)
+                                             else value))]
+
 
 #: The reference example's start: z [m], then the quaternion (x, y, z, w).
 INITIAL_POSE = [REFERENCE_START[0]] + [float(v) for v in euler_to_quaternion(*REFERENCE_START[1:])]
@@ -77,4 +90,5 @@ TABLE = Table((
 ))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['DEFAULTS', 'INITIAL_POSE', 'LOOP_DEPTH', 'LOOP_MAX_SETPOINT_AGE', 'TABLE']
+__all__ = ['DEFAULTS', 'INITIAL_POSE', 'LOOP_DEMO_PARAMETERS', 'LOOP_DEPTH',
+           'LOOP_MAX_SETPOINT_AGE', 'loop_demo_arguments', 'TABLE']

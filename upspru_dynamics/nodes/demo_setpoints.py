@@ -1,8 +1,10 @@
 """
-demo_setpoints: a motion on the three setpoint topics, looping forth and back.
+demo_setpoints: a motion on the three setpoint topics (or ``setpoint/point``), forth and back.
 
 Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel`` (one
-stamp per set): the reference example (doc/model.md §8) sampled at
+stamp per set), or with ``setpoint_topics: point`` the same values as one
+message on ``setpoint/point`` (one DDS delivery instead of three: the
+closed loop's configuration): the reference example (doc/model.md §8) sampled at
 ``rate`` [Hz], or ``motion_file`` (a setpoint CSV, or a bag where
 ``upspru_dynamics.analysis.bags`` is installed) at its own times, paced by
 sleeping, forth and back (on the way back velocities change sign,
@@ -14,7 +16,7 @@ schedule time on the node's clock (the clock's now when publishing
 starts, plus the motion's time): a jitter-free time axis that plant_node's
 time follows; after a stall the stamps stay on that axis and fall behind
 the clock. ``clock``: the node clock's now at publication. Nothing is
-published before all three topics have a subscriber (a message sent
+published before every setpoint topic has a subscriber (a message sent
 before would be lost); then the first row, at rest, is repeated until
 the first of ``loop_topics`` (default ``joint_states``, the plant or the
 robot at the end of the loop, then ``actuator/command``) has a publisher,
@@ -25,7 +27,8 @@ stamps): at most ``flow_window`` setpoints go ahead of the answers
 machine) slows the demo down instead of overflowing the controller's
 queues (``qos.depth`` 10); the stamps stay on the schedule. No answer for
 ``flow_timeout`` s (nothing listens, or nothing is served): the demo goes
-on at the schedule's pace until answers come back. ``loop_topics: ['']``
+on at the schedule's pace until answers come back; before the first answer
+ever, after ``logic.flow.START_TIMEOUT`` (0.1 s). ``loop_topics: ['']``
 or ``flow_window: 0``: no wait, no flow control.
 """
 
@@ -36,12 +39,15 @@ import time
 
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 import msg_adapters as adapt
+from msg_adapters.cdr import SinglePointWriter
 import numpy as np
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
@@ -51,6 +57,7 @@ from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node, running, shutting_down
 
 NODE_NAME = 'demo_setpoints'
+_POSE, _TWIST, _ACCEL = Column.POSE, Column.TWIST, Column.ACCEL
 #: [s] the executor (parameter services) is polled this often from the publishing loop: a
 #: poll rebuilds the wait set of every service (~0.3 ms), 100 times a second at 10 ms.
 HOUSEKEEPING_PERIOD = 0.05
@@ -66,8 +73,13 @@ TABLE = Table((
               "values are for (the clock's now at the start + the motion's time); 'clock': "
               "the node clock's now at publication", OneOf('schedule', 'clock'),
               read_only=True),
+    Parameter('setpoint_topics', 'pose_twist_accel', "'pose_twist_accel': each setpoint on "
+              "setpoint/pose, setpoint/twist and setpoint/accel; 'point': as one "
+              'MultiDOFJointTrajectory point on setpoint/point',
+              OneOf('pose_twist_accel', 'point'), read_only=True),
     Parameter('start_hold', 2.0, '[s] repeat the first row (at rest) this long before the '
-              'motion, once the three topics and wait_for_subscriber have a subscriber',
+              'motion, once the setpoint topics have subscribers and the first of loop_topics '
+              'a publisher',
               Interval(0.0, 3600.0), read_only=True),
     Parameter('loop_topics', ['joint_states', 'actuator/command'],
               'JointState topics answering the setpoints (their stamps), the end of the loop '
@@ -152,15 +164,21 @@ class DemoSetpoints(Node):
                 self._answer_wait = _rclpy.WaitSet(len(self._answers), 0, 0, 0, 0, 0,
                                                    self.context.handle)
         # published as bytes: the three messages of a row written by one struct.pack each
-        self._writer = adapt.SetpointWriter(self._frame)
-        self._pose_pub = self.create_publisher(PoseStamped, 'setpoint/pose', qos)
-        self._twist_pub = self.create_publisher(TwistStamped, 'setpoint/twist', qos)
-        self._accel_pub = self.create_publisher(AccelStamped, 'setpoint/accel', qos)
+        self._point = values['setpoint_topics'] == 'point'
+        if self._point:
+            self._writer = SinglePointWriter(self._frame)
+            self._pubs = [self.create_publisher(MultiDOFJointTrajectory, 'setpoint/point', qos)]
+        else:
+            self._writer = adapt.SetpointWriter(self._frame)
+            self._pubs = [self.create_publisher(kind, f'setpoint/{name}', qos)
+                          for kind, name in ((PoseStamped, 'pose'), (TwistStamped, 'twist'),
+                                             (AccelStamped, 'accel'))]
         self.period = 1.0 / rate
         what = (values['motion_file'] or 'the reference example') + (
             f' at {rate:g} Hz' if not values['motion_file'] else ' at its own times')
         self.get_logger().info(
-            f'publishing {what} on {self.resolve_topic_name("setpoint/pose")} and siblings '
+            f'publishing {what} on {self.resolve_topic_name(self._pubs[0].topic)}'
+            f'{"" if self._point else " and siblings"} '
             f"(stamps {values['stamps']}); starting once they have subscribers"
             + (f' and {self.resolve_topic_name(self._loop_topics[0])} has a publisher'
                if self._loop_topics else ''))
@@ -169,7 +187,7 @@ class DemoSetpoints(Node):
         """
         Publish on an absolute schedule until shutdown; ``executor`` serves the rest.
 
-        Waits (publishing nothing) until the three topics are matched, then
+        Waits (publishing nothing) until the setpoint topics are matched, then
         holds the first row at ``rate`` until the motion may start, then
         plays the rows at their times. A sleep-paced loop holds 1 kHz with
         far less CPU than an rclpy timer; the executor (parameter services)
@@ -250,13 +268,18 @@ class DemoSetpoints(Node):
             wait.wait(2_000_000)                        # 2 ms at most, then look again
             self._take_answers()
         if flow.open and not was_open:
-            self.get_logger().warn(
-                f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
-                "publishing at the schedule's pace until answers come back")
+            topics = ', '.join(self._loop_topics)
+            if flow.waited < flow.timeout:      # none yet: the loop may still be matching
+                self.get_logger().info(
+                    f'no answer yet on {topics} after {flow.waited:g} s: publishing at the '
+                    "schedule's pace until answers come")
+            else:
+                self.get_logger().warn(
+                    f'no answer on {topics} for {flow.waited:g} s: publishing at the '
+                    "schedule's pace until answers come back")
 
     def _matched(self):
-        return all(pub.get_subscription_count() > 0
-                   for pub in (self._pose_pub, self._twist_pub, self._accel_pub))
+        return all(pub.get_subscription_count() > 0 for pub in self._pubs)
 
     def tick(self, row, stamp_ns=None):
         """Publish ``row`` (pose, twist, accel) as one set stamped ``stamp_ns`` (None: now); it."""
@@ -266,10 +289,15 @@ class DemoSetpoints(Node):
             stamp = (stamp.sec, stamp.nanosec)
         else:
             stamp = divmod(stamp_ns, adapt.NS_PER_S)
+        if self._point:
+            self._pubs[0].publish(self._writer.write(stamp, row[_POSE], row[_TWIST],
+                                                     row[_ACCEL]))
+            return stamp_ns
         pose, twist, accel = self._writer.write(stamp, row)
-        self._pose_pub.publish(pose)
-        self._twist_pub.publish(twist)
-        self._accel_pub.publish(accel)
+        pose_pub, twist_pub, accel_pub = self._pubs
+        pose_pub.publish(pose)
+        twist_pub.publish(twist)
+        accel_pub.publish(accel)
         return stamp_ns
 
 

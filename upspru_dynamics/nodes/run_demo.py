@@ -24,15 +24,17 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
-from msg_adapters import stamp_ns
+from msg_adapters import NS_PER_S, stamp_ns
+from msg_adapters.cdr import CdrError, read_single_point
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, LOOP_MAX_SETPOINT_AGE
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from upspru_dynamics.logic.plant_node_parameters import (loop_demo_arguments, LOOP_DEPTH,
+                                                         LOOP_MAX_SETPOINT_AGE)
 from upspru_dynamics.logic.watchdog import LEVEL_NAMES
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.process import ignore_signals, note_signals, running
@@ -95,14 +97,20 @@ class Monitor:
                                                     callback_group=lean_group())
         self.state_sub = node.create_subscription(JointState, 'joint_states', self.on_state,
                                                   qos, callback_group=lean_group())
-        self.pose_sub = node.create_subscription(PoseStamped, 'setpoint/pose', self.on_pose,
-                                                 qos, callback_group=lean_group())
+        # the loop's setpoints come on setpoint/point (LOOP_DEMO_PARAMETERS); only their stamps
+        self.point_sub = node.create_subscription(MultiDOFJointTrajectory, 'setpoint/point',
+                                                  self.on_point, qos,
+                                                  callback_group=lean_group(), raw=True)
         node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
         self.last = time.monotonic()
 
-    def on_pose(self, msg):
+    def on_point(self, raw):
+        try:
+            sec, nanosec = read_single_point(raw)[0]
+        except CdrError:
+            return
         if len(self.arrivals) < 10 * LOOP_DEPTH:          # bounded if nothing answers
-            self.arrivals[stamp_ns(msg.header.stamp)] = time.monotonic_ns()
+            self.arrivals[sec * NS_PER_S + nanosec] = time.monotonic_ns()
 
     def on_command(self, msg):
         now = time.time_ns()
@@ -172,7 +180,7 @@ def main():
                 start('dynamics_node', '--params-file', str(packaged_node_yaml()), '-p', depth,
                       '-p', f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}'),
                 start('demo_setpoints', '-p', 'stamps:=schedule', '-p', 'start_hold:=2.0',
-                      '-p', depth)]
+                      '-p', depth, *loop_demo_arguments())]
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('run_demo_monitor')
     code = 0
@@ -190,7 +198,7 @@ def main():
                                   (f'{child.args[2]} exited with {child.returncode}',)))
 
         node.create_timer(0.1, watch)
-        spinner = LeanSpinner(node, [monitor.pose_sub, monitor.command_sub, monitor.state_sub])
+        spinner = LeanSpinner(node, [monitor.point_sub, monitor.command_sub, monitor.state_sub])
         spinner.spin_while(lambda: running(node.context))
     except _Done as done:
         if done.args:
