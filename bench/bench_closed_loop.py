@@ -75,15 +75,16 @@ PLANT_STAGES = (
     ('status', '_publish_diagnostics (10 Hz, and on level changes)'),
     ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
 )
-#: demo_setpoints' work per setpoint set (three messages).
+#: demo_setpoints' work per setpoint set (three messages, or one point).
 DEMO_STAGES = (
-    ('take answers', '_take_answers: rclpy takes of the two answer topics and their stamps'),
-    ('fill', 'fill_setpoint + stamps, or the three writers'),
+    ('take answers', '_take_answers: rclpy takes of the loop_topics and their stamps'),
+    ('fill', 'fill_setpoint + stamps, or the writers (three, or the point)'),
     ('publish pose', 'rclpy publish of setpoint/pose'),
     ('publish twist', 'rclpy publish of setpoint/twist'),
     ('publish accel', 'rclpy publish of setpoint/accel'),
+    ('publish point', 'rclpy publish of setpoint/point (setpoint_topics: point, the loop)'),
     ('tick rest', 'tick minus the stages above it'),
-    ('housekeeping', 'the executor poll (every 10 ms)'),
+    ('housekeeping', 'the executor poll (every 50 ms)'),
 )
 
 
