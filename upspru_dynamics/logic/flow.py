@@ -36,8 +36,6 @@ class FlowWindow:
                              f'{window!r}, {timeout!r}, {start_timeout!r}')
         self.window, self.timeout = int(window), float(timeout)
         self.start_timeout = min(float(start_timeout), self.timeout)
-        #: [s] the wait for answers in force: start_timeout until the first answer, then timeout
-        self.waited = self.start_timeout
         self.answered = [None] * topics       # newest stamp answered per topic
         self.progress = [None] * topics       # when each topic last answered a new stamp
         self.published = deque(maxlen=MEMORY)
@@ -50,7 +48,11 @@ class FlowWindow:
         if last is None or stamp > last:
             self.answered[topic] = stamp
             self.progress[topic] = now
-            self.waited = self.timeout
+
+    @property
+    def waited(self):
+        """[s] The wait in force: ``start_timeout`` before the first answer, then ``timeout``."""
+        return self.timeout if any(p is not None for p in self.progress) else self.start_timeout
 
     def answered_stamp(self, now):
         """Return the newest stamp answered by the first topic answering lately, or None."""

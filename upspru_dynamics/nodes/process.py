@@ -51,7 +51,7 @@ def _note_signal(signum, frame):
 
 
 def note_signals():
-    """Make SIGINT and SIGTERM only recorded (``signalled``, ``running``), never raised."""
+    """Make SIGINT and SIGTERM only recorded (``running`` reads it), never raised."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _note_signal)
 
@@ -67,11 +67,6 @@ def ignore_signals():
     """
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
-
-
-def signalled():
-    """Tell whether SIGINT or SIGTERM has been received (``note_signals``)."""
-    return bool(_signalled)
 
 
 def running(context):
@@ -127,4 +122,4 @@ def run_node(name, make_node, spin, args=None, fatal=(ParameterError,), python_s
     return code
 
 
-__all__ = ['ignore_signals', 'note_signals', 'run_node', 'running', 'shutting_down', 'signalled']
+__all__ = ['ignore_signals', 'note_signals', 'run_node', 'running', 'shutting_down']
