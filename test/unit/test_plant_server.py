@@ -188,22 +188,38 @@ def test_flow_window():
     assert flow.may_publish(0.31) and not flow.open
 
 
-def test_flow_window_waits_less_before_the_first_answer():
+def test_flow_window_sends_another_window_before_the_first_answer():
     # the answers of the first setpoints are lost while the loop is being matched
     flow = FlowWindow(2, 2.0)
-    assert flow.start_timeout == START_TIMEOUT == 0.1 and flow.waited == 0.1
+    assert flow.start_timeout == START_TIMEOUT == 0.1
     for k in range(2):
         assert flow.may_publish(10.0)
         flow.sent(k)
     assert not flow.may_publish(10.05) and not flow.open
-    assert flow.may_publish(10.11) and flow.open                 # 0.1 s, not 2 s
-    flow.sent(2)
-    flow.answer(0, 2, 10.2)                                        # answers come: closed
-    assert flow.waited == 2.0 and flow.may_publish(10.2) and not flow.open
-    for k in range(3, 5):
+    assert flow.may_publish(10.11) and not flow.open             # another window, still closed
+    assert flow.outstanding(10.11) == 0
+    for k in range(2, 4):
+        assert flow.may_publish(10.11)
         flow.sent(k)
-    assert not flow.may_publish(11.0) and not flow.open          # now the full timeout
+    assert not flow.may_publish(10.15)                            # at most a window at a time
+    flow.answer(0, 3, 10.2)                                        # answers come
+    assert flow.may_publish(10.2) and not flow.open
+    for k in range(4, 6):
+        flow.sent(k)
+    assert not flow.may_publish(10.5) and not flow.open          # answered once: no more probes
     assert not flow.may_publish(12.1) and flow.may_publish(12.21) and flow.open
+    # nothing answers at all: windows every 0.1 s, then open after the timeout, as ever
+    silent = FlowWindow(1, 0.5)
+    sent = 0
+    for k in range(100):
+        now = 0.01 * k
+        if silent.may_publish(now):
+            if silent.open:
+                assert now > 0.5
+                break
+            silent.sent(k)
+            sent += 1
+    assert silent.open and sent <= 6
     assert FlowWindow(2, 0.05).start_timeout == 0.05              # never above the timeout
     with pytest.raises(ValueError, match='start_timeout'):
         FlowWindow(2, 1.0, start_timeout=0.0)

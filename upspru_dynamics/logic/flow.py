@@ -11,10 +11,12 @@ answered within ``timeout`` s count; a topic that stopped answering hands
 over to the next. No answer on any topic for ``timeout`` s: ``open`` (the
 publisher goes on without waiting) until answers come back. Before the
 first answer ever, the loop is still being discovered (a setpoint sent
-while a link further on is not matched yet is never answered), so the
-window waits ``start_timeout`` s at most (default ``START_TIMEOUT``, never
-more than ``timeout``): a start with the answers of the first setpoints
-lost costs 0.1 s, not ``timeout``. Stamps are integers [ns], times a
+while a link further on is not matched yet is never answered): every
+``start_timeout`` s (default ``START_TIMEOUT``, never more than
+``timeout``) without an answer, the unanswered setpoints are taken as lost
+and another ``window`` may go, so a start whose first answers were lost
+costs 0.1 s, not ``timeout``, and the queues on the way still see at most
+``window`` setpoints at a time. Stamps are integers [ns], times a
 monotonic clock [s].
 """
 
@@ -40,6 +42,7 @@ class FlowWindow:
         self.progress = [None] * topics       # when each topic last answered a new stamp
         self.published = deque(maxlen=MEMORY)
         self.since = None                     # when waiting for answers began
+        self._probe = None                    # when the last window went out unanswered
         self.open = False
 
     def answer(self, topic, stamp, now):
@@ -48,11 +51,6 @@ class FlowWindow:
         if last is None or stamp > last:
             self.answered[topic] = stamp
             self.progress[topic] = now
-
-    @property
-    def waited(self):
-        """[s] The wait in force: ``start_timeout`` before the first answer, then ``timeout``."""
-        return self.timeout if any(p is not None for p in self.progress) else self.start_timeout
 
     def answered_stamp(self, now):
         """Return the newest stamp answered by the first topic answering lately, or None."""
@@ -71,13 +69,19 @@ class FlowWindow:
     def may_publish(self, now):
         """Tell whether the next setpoint may go out now (else wait for answers, ask again)."""
         if self.since is None:
-            self.since = now
+            self.since = self._probe = now
         if self.outstanding(now) < self.window:
             self.open = False
             return True
+        if (now - self._probe > self.start_timeout and now - self.since <= self.timeout
+                and all(p is None for p in self.progress)):
+            # no answer ever: those went out before the loop was matched; another window may go
+            self.published.clear()
+            self._probe = now
+            return True
         latest = max((p for p in self.progress if p is not None), default=self.since)
-        # nothing answered for the wait in force: go on without waiting, until answers come back
-        self.open = now - max(latest, self.since) > self.waited
+        # nothing answered for the timeout: go on without waiting, until answers come back
+        self.open = now - max(latest, self.since) > self.timeout
         return self.open
 
     def sent(self, stamp):

@@ -27,8 +27,9 @@ stamps): at most ``flow_window`` setpoints go ahead of the answers
 machine) slows the demo down instead of overflowing the controller's
 queues (``qos.depth`` 10); the stamps stay on the schedule. No answer for
 ``flow_timeout`` s (nothing listens, or nothing is served): the demo goes
-on at the schedule's pace until answers come back; before the first answer
-ever, after ``logic.flow.START_TIMEOUT`` (0.1 s). ``loop_topics: ['']``
+on at the schedule's pace until answers come back. Before the first answer
+ever, another ``flow_window`` goes out every ``logic.flow.START_TIMEOUT``
+(0.1 s): the answers of a start before the loop was matched are lost. ``loop_topics: ['']``
 or ``flow_window: 0``: no wait, no flow control.
 """
 
@@ -268,15 +269,9 @@ class DemoSetpoints(Node):
             wait.wait(2_000_000)                        # 2 ms at most, then look again
             self._take_answers()
         if flow.open and not was_open:
-            topics = ', '.join(self._loop_topics)
-            if flow.waited < flow.timeout:      # none yet: the loop may still be matching
-                self.get_logger().info(
-                    f'no answer yet on {topics} after {flow.waited:g} s: publishing at the '
-                    "schedule's pace until answers come")
-            else:
-                self.get_logger().warn(
-                    f'no answer on {topics} for {flow.waited:g} s: publishing at the '
-                    "schedule's pace until answers come back")
+            self.get_logger().warn(
+                f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
+                "publishing at the schedule's pace until answers come back")
 
     def _matched(self):
         return all(pub.get_subscription_count() > 0 for pub in self._pubs)
