@@ -16,6 +16,7 @@ from devkit import expected, harness
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.testing import reliable
 from visualization_msgs.msg import Marker, MarkerArray
 import yaml
@@ -110,7 +111,7 @@ def test_commanded_robot_markers_follow_pose_and_level(prefix, tmp_path):
         mark = log.mark()
         peer.send(row, stamp)
         assert peer.wait_command(stamp) is not None
-        quat = row[3:7]
+        quat = row[Column.ORIENTATION]
         msg = log.wait(lambda m: text(m).startswith('OK'), mark)
         assert msg is not None, peer.explain(peer.proc)
         worst = check_limbs(msg, 0.45, quat)
@@ -128,7 +129,7 @@ def test_commanded_robot_markers_follow_pose_and_level(prefix, tmp_path):
             msg = log.wait(lambda m: text(m).startswith(level), mark)
             assert msg is not None, (level, peer.explain(peer.proc))
             assert check(colour(msg)), (level, colour(msg))
-            check_limbs(msg, 0.45, row[3:7])
+            check_limbs(msg, 0.45, row[Column.ORIENTATION])
         assert peer.wait_command(stamp, timeout=0.3) is None        # ERROR: no command
         # markers.rate: refused out of [0, 100]; 0 stops the markers
         client = harness.ParameterClient(peer, f'{NS}_dynamics')

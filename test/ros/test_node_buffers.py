@@ -15,6 +15,7 @@ from geometry_msgs.msg import TwistStamped
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.core.units import NS_PER_S
 
@@ -114,7 +115,7 @@ def test_unmatched_twists_keep_buffer_and_memory_flat(peer):
 def test_rejections_and_drops_keep_the_log_bounded(peer):
     before = len(peer.proc.output())
     row = ROWS[12].copy()
-    row[15] = float('nan')
+    row[Column.AZ] = float('nan')
     start = time.monotonic()
     for k in range(10_000):
         peer.send(row, next(_stamps))

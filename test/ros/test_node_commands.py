@@ -93,11 +93,11 @@ def test_external_wrench_holds(peer):
     try:
         row = ROWS[15].copy()
         stamp, cmd = serve(peer, row)
-        row[25:28], row[28:31] = force, moment
+        row[Column.EXTERNAL_FORCE], row[Column.EXTERNAL_MOMENT] = force, moment
         np.testing.assert_allclose(cmd.effort, owed(row).tau, rtol=0, atol=1e-9)
         stamp, cmd = serve(peer, ROWS[16])                 # the latest wrench still holds
         row = ROWS[16].copy()
-        row[25:28], row[28:31] = force, moment
+        row[Column.EXTERNAL_FORCE], row[Column.EXTERNAL_MOMENT] = force, moment
         np.testing.assert_allclose(cmd.effort, owed(row).tau, rtol=0, atol=1e-9)
     finally:
         peer.send_wrench((0, 0, 0), (0, 0, 0))
@@ -242,7 +242,7 @@ def test_joint_within_the_margin_warns(peer):
 
 def test_torque_above_effort_limit(peer):
     row = ROWS[20].copy()
-    row[15] = 400.0                                        # a_z [m/s^2]
+    row[Column.AZ] = 400.0                                 # a_z [m/s^2]
     assert abs(owed(row).tau).max() > 1.0
     assert_rejected(peer, row, 'effort_limit')
 

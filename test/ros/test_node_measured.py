@@ -81,7 +81,7 @@ def test_measured_poses_follow_a_motion(peer):
         pose, twist, stamp = measure(peer, row)
         assert_pose(pose, row, stamp)
         v, w = twist.twist.linear, twist.twist.angular
-        np.testing.assert_allclose([v.x, v.y, v.z, w.x, w.y, w.z], row[7:13], rtol=0,
+        np.testing.assert_allclose([v.x, v.y, v.z, w.x, w.y, w.z], row[Column.TWIST], rtol=0,
                                    atol=1e-8)
         assert twist.header.frame_id == 'base'
 

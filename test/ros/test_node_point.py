@@ -43,9 +43,9 @@ def assert_point_served(peer, row, **options):
     assert cmd is not None, f'no command for point {stamp}:\n{peer.explain(peer.proc)}'
     data = np.array(row, dtype=float)
     if not options.get('velocities', True):
-        data[7:13] = 0.0
+        data[Column.TWIST] = 0.0
     if not options.get('accelerations', True):
-        data[13:19] = 0.0
+        data[Column.ACCEL] = 0.0
     sol = owed(data)
     assert list(cmd.name) == ['act0', 'act1', 'act2', 'act3']
     expected.assert_command(cmd, sol, f'point {stamp}')
@@ -184,7 +184,7 @@ def test_zero_effort_answers_a_bad_point_like_a_bad_set(peer):
     try:
         mark = peer.integration.count('effort')
         row = ROWS[16].copy()
-        row[0] = 0.01                                  # x motion: ERROR
+        row[Column.X] = 0.01                                  # x motion: ERROR
         stamp = send_point(peer, row)
         cmd = peer.wait_command(stamp)
         assert cmd is not None, 'zero_effort sent nothing'

@@ -26,6 +26,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from upspru_dynamics.core.state import Column, WIDTH
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.testing import reliable
 
 DOMAIN = 'node_serialized'
@@ -35,7 +36,6 @@ ROWS = expected.reference_rows()
 NAMES = ['act0', 'act1', 'act2', 'act3']
 TOPICS = ('pose', 'twist', 'accel', 'wrench')
 TYPES = (PoseStamped, TwistStamped, AccelStamped, WrenchStamped)
-NS_PER_S = 1_000_000_000
 PLANAR = (Column.X, Column.Y, Column.VX, Column.VY, Column.AX, Column.AY)
 next_stamp = expected.stamp_counter().__next__      # increasing stamps [ns], 1 ms apart
 

@@ -7,6 +7,7 @@ from devkit import expected, harness
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_sync'
@@ -118,7 +119,8 @@ def test_latest_uses_the_newest_twist_and_accel(latest):
     stamp2 = stamp + 20 * MS                       # within max_setpoint_age: reused
     latest.send(ROWS[5], stamp2, skip=('twist', 'accel'))
     row = ROWS[5].copy()
-    row[7:19] = ROWS[4][7:19]
+    twist_accel = slice(Column.TWIST.start, Column.ACCEL.stop)
+    row[twist_accel] = ROWS[4][twist_accel]
     assert_command(latest.wait_command(stamp2), solve(row))
 
 

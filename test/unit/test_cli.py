@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.analysis.cli import main
+from upspru_dynamics.analysis.columns import SETPOINT
 from upspru_dynamics.analysis.progress import Progress
 from upspru_dynamics.analysis.singularity_map import inverse_condition_grid, watchdog_thresholds
 
 REPO = Path(__file__).resolve().parents[2]
+QUATERNION = slice(SETPOINT.index('qx'), SETPOINT.index('qw') + 1)   # CSV columns qx..qw
 
 
 def run(*args):
@@ -69,13 +71,15 @@ def test_trajectory_rate_and_ends(tmp_path):
                  '30', '--duration', '0.5', '--rate', '100', '-o', str(out)]) == 0
     v = np.loadtxt(out, delimiter=',', skiprows=1)
     assert v.shape == (51, 18)
-    np.testing.assert_allclose(np.diff(v[:, 0]), 0.01, rtol=1e-9)
+    np.testing.assert_allclose(np.diff(v[:, SETPOINT.index('t')]), 0.01, rtol=1e-9)
     # pure yaw from 10 to 30 degrees: q = (0, 0, sin(yaw / 2), cos(yaw / 2))
     for row, yaw in ((v[0], 10.0), (v[-1], 30.0)):
         half = math.radians(yaw) / 2
-        np.testing.assert_allclose(row[2:6], [0, 0, math.sin(half), math.cos(half)], atol=1e-12)
+        np.testing.assert_allclose(row[QUATERNION], [0, 0, math.sin(half), math.cos(half)],
+                                   atol=1e-12)
     # the yaw rate wz integrates (trapezoid) to the 20 degree change
-    assert np.trapezoid(v[:, 9], v[:, 0]) == pytest.approx(math.radians(20.0), rel=1e-4)
+    t, wz = v[:, SETPOINT.index('t')], v[:, SETPOINT.index('wz')]
+    assert np.trapezoid(wz, t) == pytest.approx(math.radians(20.0), rel=1e-4)
 
 
 def png_size(path):

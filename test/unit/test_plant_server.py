@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.geometry import joint_centres, rotation_matrix
-from upspru_dynamics.core.simulation import Plant, ServoDrives, ServoLoop
+from upspru_dynamics.core.simulation import Plant, PlantIndex, ServoDrives, ServoLoop
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
@@ -64,7 +64,7 @@ def test_the_server_is_the_servo_loop(model, commands):
         assert out.published and not out.log
         assert out.q == list(want[0]) or np.allclose(out.q, want[0], atol=0, rtol=0)
         assert np.array_equal(out.effort, want[2])
-    assert out.pose == loop.plant.y[:5]
+    assert out.pose == loop.plant.y[PlantIndex.POSE]
     assert (srv.level, srv.message) == (OK, 'ok')
     values = dict(srv.key_values())
     assert values['steps'] == '300' and values['commands_received'] == '300'

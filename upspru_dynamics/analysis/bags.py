@@ -45,6 +45,7 @@ import tempfile
 import numpy as np
 
 from ..core.state import Column, PlatformState, WIDTH
+from ..core.units import NS_PER_S
 from ..logic.motion_file import first_not_increasing
 
 #: Storage files ``rosbags`` reads besides a rosbag2 directory.
@@ -62,7 +63,6 @@ TWIST_TYPE = 'geometry_msgs/msg/TwistStamped'
 ACCEL_TYPE = 'geometry_msgs/msg/AccelStamped'
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 MARKERS_TYPE = 'visualization_msgs/msg/MarkerArray'
-NS_PER_S = 1_000_000_000
 #: Rate of ``sim/robot_markers`` in a written bag [Hz] (the nodes' default ``markers.rate``).
 MARKERS_RATE = 20.0
 

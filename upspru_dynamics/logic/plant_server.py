@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from .watchdog import ERROR, OK, WARN
-from ..core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop
+from ..core.simulation import Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop
 from ..core.state import PlatformState
 
 #: The status ``message`` of each condition (stable: no numbers; those are in ``reason``).
@@ -219,7 +219,7 @@ class PlantServer:
         y = loop.plant.y
         if self.noise != (0.0, 0.0, 0.0):
             q, qd, tau = self._noisy(q, qd, tau)
-        return PlantOutcome(changed, log, q, qd, tau, y[:5])
+        return PlantOutcome(changed, log, q, qd, tau, y[PlantIndex.POSE])
 
     def _noisy(self, q, qd, tau):
         """Return q, qd, tau with Gaussian noise of the configured deviations (lists)."""
@@ -277,7 +277,7 @@ class PlantServer:
 
     def pose(self):
         """Return the plant's pose now: (z, qx, qy, qz, qw)."""
-        return self.loop.plant.y[:5]
+        return self.loop.plant.y[PlantIndex.POSE]
 
     def key_values(self):
         """(key, value string) pairs of the plant's own status; resets ``tracking_error``."""
