@@ -4,7 +4,9 @@ Benchmark of the closed loop demo_setpoints -> dynamics_node -> plant_node at 1 
 
 Runs the loop (as ``closed_loop.launch.py`` configures it) for ``--seconds``
 of motion after the 2 s rest phase and prints: the commands sent, served and
-lost on each link; the wall time against the stamps' span (real-time factor);
+lost on each link; the wall time against the stamps' span, and over the motion
+(from the end of the rest phase's 2 s of commands on: the real-time factor,
+which a slow start, the loop still being discovered, does not dilute);
 the plant's step time (its callback: take, integrate, publish; median and
 p99 from its status); the core's share of it (``ServoLoop.command``, timed
 here in-process on the same commands); each process's CPU use (from the
@@ -146,6 +148,12 @@ class _Loop(ClosedLoop):
         return proc
 
 
+def newest_state(rec):
+    """Return the stamp [ns] of the joint state ``rec`` received last."""
+    with rec.lock:
+        return next(reversed(rec.states))
+
+
 def run_loop(prefix, args, children=None):
     """One closed-loop run; a dict of its numbers (and the lines to print)."""
     want = int((2.0 + args.seconds) * args.rate)
@@ -156,8 +164,12 @@ def run_loop(prefix, args, children=None):
         harness.wait_for(lambda: len(rec.commands) >= 1, 60.0)
         cpu0 = {name: cpu_seconds(pid) for name, pid in procs.items()}
         wall0, served0 = time.monotonic(), len(rec.states)
+        rest = int(2.0 * args.rate)
+        harness.wait_for(lambda: len(rec.states) >= rest, 60.0)
+        motion0 = (time.monotonic(), newest_state(rec))
         harness.wait_for(lambda: len(rec.states) >= want, 4 * args.seconds + 60.0)
         wall, served = time.monotonic() - wall0, len(rec.states) - served0
+        motion = time.monotonic() - motion0[0], (newest_state(rec) - motion0[1]) * 1e-9
         cpu = {name: cpu_seconds(pid) - cpu0[name] for name, pid in procs.items()}
         time.sleep(0.5)                                 # a last plant status
         stamps, errors = rec.errors()
@@ -179,8 +191,8 @@ def run_loop(prefix, args, children=None):
         f"plant: commands_received {status.get('commands_received')}, steps "
         f"{status.get('steps')}, ignored {status.get('commands_ignored')}, clock_restarts "
         f"{status.get('clock_restarts')}, diverged {status.get('diverged')}",
-        f'wall time {wall:.2f} s for {span:.2f} s of stamps: real-time factor '
-        f'{span / wall:.3f}',
+        f'wall time {wall:.2f} s for {span:.2f} s of stamps; the motion {motion[0]:.2f} s for '
+        f'{motion[1]:.2f} s: real-time factor {motion[1] / motion[0]:.3f}',
         f"plant step time (callback) median {status.get('step_time_median_ms')} ms, "
         f"p99 {status.get('step_time_p99_ms')} ms",
         'CPU use over the run: ' + ', '.join(f'{n} {s:.0f} %' for n, s in shares.items())
@@ -193,7 +205,7 @@ def run_loop(prefix, args, children=None):
         f'({len(stamps)} matched stamps)',
         f'exit codes {loop.codes}',
     ]
-    return {'lines': lines, 'rtf': span / wall, 'lost': expected - len(commands),
+    return {'lines': lines, 'rtf': motion[1] / motion[0], 'lost': expected - len(commands),
             'states': len(rec.states), 'commands': len(commands), 'cpu': shares,
             'cores': sum(shares.values()) / 100, 'per_command': per_command,
             'cores_at_rate': sum(per_command.values()) * args.rate * 1e-6,
