@@ -137,7 +137,7 @@ class Generator:
         """Return the (topic, msg) pairs that carry a setpoint: the set, or (latest) the pose."""
         return [(POSE, msgs[0])] if self.latest else list(enumerate(msgs))
 
-    def _record(self, stamp, outcome):
+    def record(self, stamp, outcome):
         """Book a judged setpoint and its outcome."""
         self.judged.append([stamp, outcome])
         self.expected[stamp] = outcome
@@ -152,7 +152,7 @@ class Generator:
         """Make a complete set (latest: a pose) at a fresh stamp, judged by the oracle."""
         stamp = self.next_stamp()
         msgs = self.messages(row, stamp, frames)
-        self._record(stamp, self.oracle.judge_messages(msgs))
+        self.record(stamp, self.oracle.judge_messages(msgs))
         if kind == 'good':
             self.good.append(stamp)
         self.previous = msgs
@@ -290,7 +290,7 @@ class Generator:
         """Resend the previous set, the same messages: exact drops it, latest judges it again."""
         if self.latest:
             stamp = stamp_ns(self.previous[0].header.stamp)
-            self._record(stamp, self.oracle.judge_pose(self.previous[0]))
+            self.record(stamp, self.oracle.judge_pose(self.previous[0]))
             return kind, [(POSE, self.previous[0])], stamp
         return kind, list(enumerate(self.previous)), None
 
@@ -299,7 +299,7 @@ class Generator:
         msgs = self.messages(self.good_row(), stamp)
         if not self.latest:
             return kind, list(enumerate(msgs)), None
-        self._record(stamp, self.oracle.judge_pose(msgs[0]))
+        self.record(stamp, self.oracle.judge_pose(msgs[0]))
         self.previous = msgs
         return kind, [(POSE, msgs[0])], stamp
 
@@ -476,7 +476,7 @@ class Generator:
                     f'{["rejected" if o is None else "served" for o in plan.outcomes]})')
         first = matches[0]
         self.oracle = plan.forks[first]
-        self._record(plan.stamp, plan.outcomes[first])
+        self.record(plan.stamp, plan.outcomes[first])
         self.probes += 1
         self.sent_sets += 1
         if first == len(plan.candidates) - 1:

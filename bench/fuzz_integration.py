@@ -151,7 +151,7 @@ class Integration:
             raw = raw[:4 * int(rng.integers(1, len(raw) // 4))] if rng.random() < 0.8 \
                 else b'\x00\x00' + raw[2:]              # big-endian encapsulation
         judged, outcome = gen.oracle.judge_point(raw)
-        gen._record(judged, outcome)
+        gen.record(judged, outcome)
         if kind == 'point_good' and outcome is not None:
             gen.good.append(judged)
         gen.sent_sets += 1
@@ -163,7 +163,7 @@ class Integration:
         stamp = gen.next_stamp()
         raw = serialize_message(self._point_msg(gen.good_row(), stamp))
         judged, outcome = gen.oracle.judge_point(raw)
-        gen._record(judged, outcome)
+        gen.record(judged, outcome)
         if outcome is not None:
             gen.good.append(judged)
         gen.sent_sets += 1

@@ -581,7 +581,8 @@ def main():
     parser.add_argument('--count', type=int, default=100_000, help='fuzz items (>= 100000)')
     parser.add_argument('--seed', type=int, default=None, help='replay a seed')
     parser.add_argument('--rate', type=float, default=5000.0, help='mean items per second')
-    parser.add_argument('--domain', type=int, default=31)
+    parser.add_argument('--domain', default=DOMAIN,
+                        help='ROS_DOMAIN_ID, or a name in devkit.domains (before the offset)')
     parser.add_argument('--workdir', default='/tmp')
     parser.add_argument('--wrench', action='store_true',
                         help='update the held external wrench (good and hostile) too')

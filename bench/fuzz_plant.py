@@ -104,9 +104,7 @@ class PlantOracle:
             q, qd, tau = loop.command(t, q_cmd, qd_cmd, effort)
         except PlantDiverged:
             self.diverged += 1
-            loop.plant.reset(self.initial)
-            loop.time = None
-            loop.torque = [0.0, 0.0, 0.0, 0.0]
+            loop.restart(self.initial)
             return None
         return np.concatenate([np.asarray(q, float), np.asarray(qd, float),
                                np.asarray(tau, float)])

@@ -31,7 +31,7 @@ def pose_row(z, yaw_deg, roll_deg=0.0, pitch_deg=0.0):
     return row
 
 
-def solve_row(model, row, twist=True, accel=True):
+def solve_row(model, row, twist=True, accel=True, parts=False):
     """
     Return the command dynamics_node owes a raw state row (31,): ``model.solve`` totals.
 
@@ -40,6 +40,7 @@ def solve_row(model, row, twist=True, accel=True):
     the planar components (x, y of A0 and of its rates) set to zero (both
     within the node's tolerances, or the row is rejected). ``twist`` /
     ``accel`` False: that part counted as zero (a ``latest`` node without one).
+    ``parts`` True: with the breakdown (``tau_by_body``, ``tau_by_cause``).
     """
     data = np.array(row, dtype=float)
     qx, qy, qz, qw = data[Column.ORIENTATION].tolist()
@@ -51,7 +52,7 @@ def solve_row(model, row, twist=True, accel=True):
         data[Column.TWIST] = 0.0
     if not accel:
         data[Column.ACCEL] = 0.0
-    return model.solve(PlatformState.from_array(data), parts=False)
+    return model.solve(PlatformState.from_array(data), parts=parts)
 
 
 @functools.lru_cache(maxsize=None)

@@ -42,10 +42,11 @@ def _fill_point(point, row, velocities=True, accelerations=True):
     from geometry_msgs.msg import Transform, Twist
     r = [float(v) for v in row[:Column.ACCEL.stop]]
     t = Transform()
-    t.translation.x, t.translation.y, t.translation.z = r[0:3]
+    t.translation.x, t.translation.y, t.translation.z = r[Column.POSITION]
     t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = r[Column.ORIENTATION]
     point.transforms = [t]
-    for attr, lo, wanted in (('velocities', 7, velocities), ('accelerations', 13, accelerations)):
+    for attr, lo, wanted in (('velocities', Column.TWIST.start, velocities),
+                             ('accelerations', Column.ACCEL.start, accelerations)):
         if wanted:
             w = Twist()
             w.linear.x, w.linear.y, w.linear.z = r[lo:lo + 3]

@@ -70,10 +70,10 @@ def read_joint_state(buffer):
     """
     if type(buffer) is not bytes:
         buffer = bytes(buffer)
-    return _parse(buffer)
+    return parse(buffer)
 
 
-def _parse(buffer, payloads=None):
+def parse(buffer, payloads=None):
     """Return read_joint_state's tuple of ``buffer`` (bytes); ``payloads``: see _skeleton."""
     size = len(buffer)
     if size < _HEADER_END:
@@ -171,7 +171,7 @@ class JointStateStamps:
             sec, nanosec = _STAMP.unpack_from(buffer, 4)
             return sec * NS_PER_S + nanosec
         payloads = []
-        stamp_ns = _parse(buffer, payloads)[0]
+        stamp_ns = parse(buffer, payloads)[0]
         if len(buffer) in self._layouts or len(self._layouts) < self.MAX_LAYOUTS:
             ranges = _skeleton(payloads)
             self._layouts[len(buffer)] = (ranges, b''.join([buffer[a:b] for a, b in ranges]))

@@ -1,5 +1,5 @@
 """
-The three nodes started by hand with their defaults close the loop (domain 80).
+The three nodes started by hand with their defaults close the loop.
 
 ``demo_setpoints``, ``dynamics_node`` and ``plant_node`` are started one
 after the other in one namespace, with no parameter at all, as ``ros2 run``

@@ -10,7 +10,7 @@ history, every message acknowledged before it counts as arrived). The
 spinner's ``running()`` is a ``Stepper`` where a test needs the spinner
 paused: it blocks between waits until the test grants a turn, so the
 spinner stays inside one ``spin_while`` (with the headings of its last poll)
-while backlogs are filled. ROS_DOMAIN_ID 88 (+ offset).
+while backlogs are filled. Its own domain (+ offset).
 """
 
 import collections

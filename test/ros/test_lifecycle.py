@@ -1,5 +1,5 @@
 """
-dynamics_node and plant_node as managed (lifecycle) nodes over lifecycle_msgs (domain 81).
+dynamics_node and plant_node as managed (lifecycle) nodes over lifecycle_msgs.
 
 With ``autostart: false`` a node waits unconfigured; every transition of
 lifecycle_msgs is driven through the standard ``~/change_state`` and

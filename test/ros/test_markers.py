@@ -1,5 +1,5 @@
 """
-robot_markers (dynamics_node) and sim/robot_markers (plant_node) over DDS (domain 82).
+robot_markers (dynamics_node) and sim/robot_markers (plant_node) over DDS.
 
 The joint centres are computed here from the robot YAML alone (b_i and
 a_i of ``config/robot.yaml``, A_i = p + R a_i with R from the quaternion),

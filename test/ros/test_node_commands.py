@@ -3,7 +3,7 @@ dynamics_node at topic level, default parameters: commands, watchdog, bad input.
 
 One node process (built by colcon, started as ``ros2 run`` would, with the
 installed params file, a namespace and a remap of actuator/command) serves
-every case of this module; ROS_DOMAIN_ID 11.
+every case of this module, in its own domain.
 """
 
 import math
@@ -116,7 +116,8 @@ def test_quaternion_of_norm_two_is_rejected(peer):
     assert_rejected(peer, row, 'quaternion')
 
 
-@pytest.mark.parametrize('column', [0, 1, 7, 8, 13, 14])
+@pytest.mark.parametrize('column', [Column.X, Column.Y, Column.VX, Column.VY, Column.AX,
+                                    Column.AY])
 def test_planar_offsets(peer, column):
     row = ROWS[8].copy()
     row[column] = 5e-5                                     # within position_tolerance
@@ -147,7 +148,7 @@ def test_wrong_frame_on_the_wrench(peer):
 BAD_VALUES = [math.nan, math.inf, -math.inf, 1e308, -1e308]
 
 
-@pytest.mark.parametrize('column', list(range(19)))
+@pytest.mark.parametrize('column', list(range(Column.ACCEL.stop)))
 def test_non_finite_and_huge_values_in_any_setpoint_field(peer, column):
     for value in BAD_VALUES:
         row = ROWS[14].copy()
@@ -155,7 +156,7 @@ def test_non_finite_and_huge_values_in_any_setpoint_field(peer, column):
         assert_rejected(peer, row)
 
 
-@pytest.mark.parametrize('column', list(range(25, 31)))
+@pytest.mark.parametrize('column', list(range(Column.WRENCH.start, Column.WRENCH.stop)))
 def test_non_finite_and_huge_values_in_the_wrench(peer, column):
     def send(row, stamp):
         peer.send_wrench(wrench[:3], wrench[3:])
@@ -166,7 +167,7 @@ def test_non_finite_and_huge_values_in_the_wrench(peer, column):
     try:
         for value in BAD_VALUES:
             wrench = np.zeros(6)
-            wrench[column - 25] = value
+            wrench[column - Column.WRENCH.start] = value
             mark = peer.status_mark()
             assert_rejected(peer, ROWS[14], send=send)
     finally:

@@ -32,6 +32,7 @@ owed = functools.partial(expected.solve_row, MODEL)     # the command the node o
 
 GOOD = reference_example()(np.linspace(0.0, 4.0, 41)).data
 STALE_TIMEOUT = 0.5                  # the default
+YAML_DOMAIN = 'faults_yaml'          # every broken robot.yaml case shares it
 
 
 @pytest.fixture(scope='module')
@@ -274,7 +275,7 @@ KINDS = ['missing_key', 'wrong_shape', 'wrong_point_shape', 'negative_mass', 'na
 
 
 def test_every_broken_robot_yaml_exits_non_zero_with_one_line(prefix, tmp_path):
-    domain = 39
+    domain = YAML_DOMAIN
     cases = {}
     for kind in KINDS:
         path = tmp_path / f'{kind}.yaml'

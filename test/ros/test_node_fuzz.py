@@ -1,12 +1,13 @@
 """
-Topic-level fuzzing of dynamics_node, the short CI versions (domains 33, 43, 44).
+Topic-level fuzzing of dynamics_node, the short CI versions (three domains).
 
 The generator, oracle and checks are bench/fuzz_node.py's (``make fuzz``
 runs >= 100,000 items). Each case has a fixed seed, printed with its
 report; UPSPRU_FUZZ_SEED=n runs every case with seed n instead.
-Domain 33: ``sync_policy: exact``, no wrench (and a backlog of good sets);
-43: exact with updates of the held wrench, good and hostile; 44:
-``sync_policy: latest`` (poses, held twist and accel) with wrench updates.
+``DOMAIN``: ``sync_policy: exact``, no wrench (and a backlog of good sets);
+``WRENCH_DOMAIN``: exact with updates of the held wrench, good and hostile;
+``LATEST_DOMAIN``: ``sync_policy: latest`` (poses, held twist and accel)
+with wrench updates.
 Every case also sends the integration inputs (bench/fuzz_integration.py):
 chunks of ``setpoint/point`` messages, whole ``trajectory/platform``
 trajectories and ``joint_states``, good and hostile. plant_node's
@@ -17,10 +18,9 @@ import os
 import time
 
 from bench import fuzz_node as fuzz
-from devkit import harness
+from devkit import expected, harness
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.state import Column, WIDTH
 
 DOMAIN = 'node_fuzz'
@@ -85,11 +85,10 @@ def test_a_backlog_of_complete_sets_is_served_in_full(fuzzed):
            for m in fuzzed.command_log[before:]}
     missing = [s for s in stamps if s not in got]
     assert not missing, f'{len(missing)} of 500 sets not served'
-    model = RobotModel.default()
     for k in (0, 137, 499):
         data = np.zeros(WIDTH)
         data[:Column.JX] = rows[k % len(rows)]          # pose, twist, accel
-        sol = model.solve(PlatformState.from_array(data), parts=False)
+        sol = expected.owed(data)
         np.testing.assert_allclose(got[stamps[k]].effort, sol.tau, rtol=0, atol=1e-9)
 
 

@@ -2,7 +2,7 @@
 dynamics_node at topic level: ``joint_states`` -> ``platform/pose``, ``platform/twist``.
 
 One node process (``measured_state.max_rate`` 0: every joint state) in its own
-namespace; ROS_DOMAIN_ID 62. Joint states are made from known poses by the
+namespace and domain. Joint states are made from known poses by the
 core's inverse kinematics (``solve``); the measured pose must give them back.
 """
 

@@ -10,7 +10,7 @@ order, even when the stamps go back); joint names other than the defaults
 core's ``forward_kinematics`` of measured positions computed here (not
 poses made by ``solve``); what the status counts; and that a joint state
 the rate limit skips is never read (its bytes cannot warn). One node process
-started as ``ros2 run`` would, in its own namespace; ROS_DOMAIN_ID 89.
+started as ``ros2 run`` would, in its own namespace and domain.
 """
 
 import itertools

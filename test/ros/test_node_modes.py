@@ -1,19 +1,19 @@
-"""dynamics_node in joint_force mode with the breakdown and on_error: zero_effort (domain 12)."""
+"""dynamics_node in joint_force mode with the breakdown and on_error: zero_effort."""
 
 import itertools
 import time
 
-from devkit import harness
+from devkit import expected, harness
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 import yaml
 
 DOMAIN = 'node_modes'
 NS = '/test_node_modes'
 NAMES = ['lift', 'leg1', 'leg2', 'leg3']
-MODEL = RobotModel.default()
+MODEL = expected.default_model()
 ROWS = reference_example()(np.linspace(0.0, 4.0, 21)).data
 _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
@@ -42,7 +42,7 @@ def test_joint_force_effort_is_the_axial_force(peer):
     for row in ROWS[1::4]:
         stamp, cmd = serve(peer, row)
         assert cmd is not None, peer.explain(peer.proc)
-        sol = MODEL.solve(PlatformState.from_array(row.copy()), parts=False)
+        sol = expected.owed(row)
         assert list(cmd.name) == NAMES
         np.testing.assert_allclose(cmd.position, sol.q, rtol=0, atol=1e-9)
         np.testing.assert_allclose(cmd.effort, sol.force, rtol=0, atol=1e-9)
@@ -68,7 +68,7 @@ def test_breakdown_rows_sum_to_the_effort(peer):
     rows = np.array(msg.data).reshape(8, 4)
     np.testing.assert_allclose(rows[:4].sum(0), cmd.effort, rtol=0, atol=1e-9)
     np.testing.assert_allclose(rows[4:].sum(0), cmd.effort, rtol=0, atol=1e-9)
-    sol = MODEL.solve(PlatformState.from_array(ROWS[7].copy()), parts=True)
+    sol = expected.solve_row(MODEL, ROWS[7], parts=True)
     np.testing.assert_allclose(rows[:4], sol.tau_by_body * MODEL.transmission, atol=1e-9)
     np.testing.assert_allclose(rows[4:], sol.tau_by_cause * MODEL.transmission, atol=1e-9)
 
@@ -77,7 +77,7 @@ def test_zero_effort_on_error_holds_the_last_valid_position(peer):
     stamp, good = serve(peer, ROWS[9])
     assert good is not None
     bad = ROWS[10].copy()
-    bad[2] = float('nan')
+    bad[Column.Z] = float('nan')
     stamp, cmd = serve(peer, bad)
     assert cmd is not None, 'zero_effort publishes for a rejected setpoint'
     assert list(cmd.position) == list(good.position)

@@ -2,7 +2,7 @@
 dynamics_node at topic level: ``setpoint/point`` and ``actuator/effort_command``.
 
 One node process (default parameters, ``publish_effort_command`` true) in its
-own namespace; ROS_DOMAIN_ID 60. Every command is compared with the core's
+own namespace and domain. Every command is compared with the core's
 own solve of the point's state.
 """
 
@@ -106,14 +106,15 @@ def test_points_and_sets_are_counted_alike(peer):
     assert counters() == (received + 2, published + 2)
 
 
-@pytest.mark.parametrize('column', [0, 1, 7, 8, 13, 14])
+@pytest.mark.parametrize('column', [Column.X, Column.Y, Column.VX, Column.VY, Column.AX,
+                                    Column.AY])
 def test_planar_motion_is_rejected(peer, column):
     row = ROWS[8].copy()
     row[column] = 2e-4
     assert_point_rejected(peer, row, 'off zero')
 
 
-@pytest.mark.parametrize('column', list(range(19)))
+@pytest.mark.parametrize('column', list(range(Column.ACCEL.stop)))
 def test_non_finite_anywhere_is_rejected(peer, column):
     for value in (math.nan, math.inf, -math.inf):
         row = ROWS[14].copy()

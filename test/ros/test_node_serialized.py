@@ -10,7 +10,7 @@ its stamp, names and frame_id; and the command's own bytes (taken by a raw
 subscription) must deserialize to the JointState the typed subscription
 got. Byte-level cases (a NUL or invalid UTF-8 in a frame_id, bytes after
 the payload) are published raw, built here from the CDR layout. One node
-process (started as ``ros2 run`` would, default parameters); ROS_DOMAIN_ID 87.
+process (started as ``ros2 run`` would, default parameters), in its own domain.
 """
 
 import contextlib

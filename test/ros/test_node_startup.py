@@ -1,4 +1,4 @@
-"""dynamics_node start-up and shutdown: invalid parameters, signals, demo_setpoints (domain 14)."""
+"""dynamics_node start-up and shutdown: invalid parameters, signals, demo_setpoints."""
 
 import signal
 import time

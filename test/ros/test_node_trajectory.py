@@ -1,7 +1,7 @@
 """
 dynamics_node at topic level: ``trajectory/platform`` -> ``trajectory/actuators``.
 
-One node process (default parameters) in its own namespace; ROS_DOMAIN_ID 61.
+One node process (default parameters) in its own namespace and domain.
 Every field of every converted point is compared with the core's own solve of
 that point (one ``solve`` per point, not the batch path the node uses); every
 bad trajectory must give an ERROR naming the point, nothing on
@@ -16,13 +16,12 @@ from devkit import expected, harness
 from devkit.integration_topics import node_peer, trajectory_msg
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'node_trajectory'
 NS = '/test_node_trajectory'
-MODEL = RobotModel.default()
+MODEL = expected.default_model()
 CURVE = reference_example()
 _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 
@@ -59,9 +58,7 @@ def assert_matches_solve(out, rows, times, stamp_ns, effort='tau'):
     assert list(out.joint_names) == ['act0', 'act1', 'act2', 'act3']
     assert len(out.points) == len(rows)
     for k, (point, row, t) in enumerate(zip(out.points, rows, times)):
-        data = np.array(row, dtype=float)
-        data[Column.ORIENTATION] /= np.linalg.norm(data[Column.ORIENTATION])
-        sol = MODEL.solve(PlatformState.from_array(data), parts=False)
+        sol = expected.solve_row(MODEL, row)
         for name, want in (('positions', sol.q), ('velocities', sol.qd),
                            ('accelerations', sol.qdd), ('effort', getattr(sol, effort))):
             np.testing.assert_allclose(getattr(point, name), want, rtol=1e-12, atol=1e-9,
@@ -113,7 +110,7 @@ def test_the_latest_wrench_holds_for_every_point(peer):
         rows, times = rows_and_times(7)
         out = convert(peer, rows, times)
         loaded = rows.copy()
-        loaded[:, 25:28], loaded[:, 28:31] = force, moment
+        loaded[:, Column.EXTERNAL_FORCE], loaded[:, Column.EXTERNAL_MOMENT] = force, moment
         assert_matches_solve(out, loaded, times, 123_000_000_456)
         peer.send_wrench(force, moment, frame='world')   # refuses sets and trajectories
         mark, out_mark = peer.status_mark(), peer.integration.count('trajectory')
@@ -157,7 +154,7 @@ def bad(rows, times, k, column, value):
     return trajectory_msg(rows, times)
 
 
-@pytest.mark.parametrize('column', list(range(19)))
+@pytest.mark.parametrize('column', list(range(Column.ACCEL.stop)))
 def test_non_finite_anywhere_names_the_point(peer, column):
     rows, times = rows_and_times(20)
     value = (math.nan, math.inf, -math.inf)[column % 3]
@@ -171,17 +168,18 @@ def test_wrong_frame(peer):
                     "trajectory frame 'world' is not base_frame 'base'")
 
 
-@pytest.mark.parametrize('column', [0, 1, 7, 8, 13, 14])
+@pytest.mark.parametrize('column', [Column.X, Column.Y, Column.VX, Column.VY, Column.AX,
+                                    Column.AY])
 def test_x_y_motion(peer, column):
     rows, times = rows_and_times(10)
     assert_rejected(peer, bad(rows, times, 6, column, 1e-3),
-                    'point 6: ' + ('position' if column < 2 else 'linear_'))
+                    'point 6: ' + ('position' if column in (Column.X, Column.Y) else 'linear_'))
 
 
 def test_bad_quaternion_joint_limit_singular_and_effort(peer):
     rows, times = rows_and_times(10)
     quat = rows.copy()
-    quat[4, 3:7] *= 2.0
+    quat[4, Column.ORIENTATION] *= 2.0
     assert_rejected(peer, trajectory_msg(quat, times), 'point 4: orientation quaternion norm')
     limit = rows.copy()
     limit[5] = expected.pose_row(0.60, 10.0)
@@ -190,14 +188,14 @@ def test_bad_quaternion_joint_limit_singular_and_effort(peer):
     singular[8] = expected.pose_row(0.45, 0.0)
     assert_rejected(peer, trajectory_msg(singular, times), 'point 8: singular')
     effort = rows.copy()
-    effort[2, 15] = 400.0
+    effort[2, Column.AZ] = 400.0
     assert_rejected(peer, trajectory_msg(effort, times), 'point 2: motor torque')
 
 
 def test_the_first_bad_point_is_named(peer):
     rows, times = rows_and_times(10)
     rows[7] = expected.pose_row(0.45, 0.0)              # singular
-    rows[3, 15] = 400.0                                # effort, earlier
+    rows[3, Column.AZ] = 400.0                         # effort, earlier
     assert_rejected(peer, trajectory_msg(rows, times), 'point 3: motor torque')
 
 

@@ -1,5 +1,5 @@
 """
-plant_node's ~/reset, measurement noise and status hygiene over DDS (domain 83).
+plant_node's ~/reset, measurement noise and status hygiene over DDS.
 
 ``~/reset`` (std_srvs/Trigger) puts the plant back at initial_pose at rest
 with its counters kept; noise is on ``joint_states`` only and the same for

@@ -1,5 +1,5 @@
 """
-Topic-level fuzzing of plant_node, the short CI version (domain 71).
+Topic-level fuzzing of plant_node, the short CI version.
 
 The generator, oracle and checks are bench/fuzz_plant.py's: hostile
 ``actuator/command`` JointStates (NaN / inf, wrong names and lengths,
@@ -37,7 +37,7 @@ def test_plant_fuzz_short(plant):
     cpeer, node = plant
     seed = int(os.environ.get('UPSPRU_FUZZ_SEED') or 71)
     print(f'plant fuzz seed {seed} (replay: UPSPRU_FUZZ_SEED={seed}; '
-          f'bench/fuzz_plant.py --seed {seed})')
+          f'python -m bench.fuzz_plant --seed {seed})')
     res = fuzz.run(3000, seed, cpeer, node)
     print(fuzz.format_report(res, seed))
     assert not res['failures'], fuzz.format_report(res, seed)

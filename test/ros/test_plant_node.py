@@ -1,5 +1,5 @@
 """
-plant_node over real DDS (domain 70): the core's simulation, bad input, parameters.
+plant_node over real DDS: the core's simulation, bad input, parameters.
 
 Commands come from a test publisher, one at a time (each answered before the
 next), so the run is deterministic and compared with ``simulation.simulate``
@@ -12,7 +12,7 @@ from devkit import harness, plant_peer
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
-from upspru_dynamics.core.simulation import simulate
+from upspru_dynamics.core.simulation import PlantIndex, simulate
 from upspru_dynamics.core.trajectory import reference_example
 
 DOMAIN = 'plant_node'
@@ -59,7 +59,8 @@ def test_joint_states_match_the_core_simulation(plant):
     assert pose is not None and pose.header.frame_id == 'base'
     p, o = pose.pose.position, pose.pose.orientation
     assert (p.x, p.y) == (0.0, 0.0)
-    assert np.abs(np.array([p.z, o.x, o.y, o.z, o.w]) - core.plant[-1, :5]).max() <= 1e-9
+    pose_error = np.array([p.z, o.x, o.y, o.z, o.w]) - core.plant[-1, PlantIndex.POSE]
+    assert np.abs(pose_error).max() <= 1e-9
     assert np.abs(np.array(got_tau) - core.tau).max() <= 1e-9
     assert np.abs(np.array(got_qd)).max() > 0.0
     status = plant.status(lambda v: v['steps'] == str(n))

@@ -1,5 +1,5 @@
 """
-Every executable ends with exit code 0 and no traceback on SIGINT and SIGTERM (domain 72).
+Every executable ends with exit code 0 and no traceback on SIGINT and SIGTERM.
 
 Also two signals in a row, as ``ros2 launch`` gives on Ctrl-C (the terminal's
 SIGINT to the process group, then launch's own to each child), and

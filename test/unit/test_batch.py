@@ -8,7 +8,7 @@ from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
 
-CHUNK = model_module._chunk_rows(int(2.5 * model_module._MAX_CHUNK), 2)   # rows, 2 workers
+CHUNK = model_module.chunk_rows(int(2.5 * model_module.MAX_CHUNK), 2)   # rows, 2 workers
 
 
 @pytest.fixture(scope='module')
@@ -19,7 +19,7 @@ def robot():
 @pytest.fixture(scope='module')
 def motion_states():
     """2.5 full-size chunks of the reference example (rows differ, so a mix-up would show)."""
-    n = int(2.5 * model_module._MAX_CHUNK)
+    n = int(2.5 * model_module.MAX_CHUNK)
     return reference_example()(np.linspace(0.0, 4.0, n))
 
 
@@ -69,11 +69,11 @@ def test_workers_are_checked_for_a_one_chunk_batch_too(robot, motion_states, wor
 @pytest.mark.parametrize('n', [1, 15999, 16000, 16001, 40000, 100000, 1000003])
 @pytest.mark.parametrize('workers', [1, 2, 3, 4])
 def test_chunks_cover_the_batch_evenly(n, workers):
-    rows = model_module._chunk_rows(n, workers)
+    rows = model_module.chunk_rows(n, workers)
     chunks = -(-n // rows)
-    assert rows <= model_module._MAX_CHUNK
+    assert rows <= model_module.MAX_CHUNK
     assert (chunks - 1) * rows < n <= chunks * rows
-    if n > model_module._MAX_CHUNK:           # every worker gets as many rows, to a few
+    if n > model_module.MAX_CHUNK:           # every worker gets as many rows, to a few
         assert chunks % workers == 0
         assert rows - (n - (chunks - 1) * rows) < chunks
 

@@ -269,11 +269,11 @@ def test_stamps_as_read_joint_state():
     for data in valid:
         stamps.read(data)                   # the structure of the latest read is remembered
         data = data[:4] + struct.pack('<iI', -7, 8) + data[12:]
-        original, codec._parse = codec._parse, general
+        original, codec.parse = codec.parse, general
         try:
             assert stamps.read(data) == -7 * 10 ** 9 + 8
         finally:
-            codec._parse = original
+            codec.parse = original
     for n in range(120):                    # more sizes than remembered: all still read
         data = serialize_message(joint_state(['x' * n], [1.0]))
         assert stamps.read(data) == ours(data)[0]

@@ -17,10 +17,13 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from upspru_dynamics.core.state import Column
 
 RNG = np.random.default_rng(31)
 NAMES = ['', 'b', 'ba', 'bas', 'base', 'base_', 'base_l', 'base_li', 'base_link', 'é', '基座']
 STAMPS = [(0, 0), (17, 999_999_999), (-2 ** 31, 0), (2 ** 31 - 1, 2 ** 32 - 1)]
+#: A point's values: the state's pose, twist and accel columns (19).
+VALUES = Column.ACCEL.stop
 
 
 def _bits(values):
@@ -34,10 +37,10 @@ def _message(stamp, frame, joint, v):
     msg.header.frame_id, msg.joint_names = frame, [joint]
     pose, twist, accel = Transform(), Twist(), Twist()
     (pose.translation.x, pose.translation.y, pose.translation.z,
-     pose.rotation.x, pose.rotation.y, pose.rotation.z, pose.rotation.w) = v[:7]
-    for target, lo in ((twist, 7), (accel, 13)):
+     pose.rotation.x, pose.rotation.y, pose.rotation.z, pose.rotation.w) = v[Column.POSE]
+    for target, columns in ((twist, Column.TWIST), (accel, Column.ACCEL)):
         (target.linear.x, target.linear.y, target.linear.z,
-         target.angular.x, target.angular.y, target.angular.z) = v[lo:lo + 6]
+         target.angular.x, target.angular.y, target.angular.z) = v[columns]
     msg.points = [MultiDOFJointTrajectoryPoint(transforms=[pose], velocities=[twist],
                                                accelerations=[accel])]
     return msg
@@ -57,8 +60,8 @@ def _values(msg):
 def test_written_point_is_what_rclpy_reads_and_serializes(frame, joint):
     writer = SinglePointWriter(frame, joint)
     for stamp in STAMPS:
-        v = [float(x) for x in RNG.normal(size=19)]
-        data = writer.write(stamp, v[:7], v[7:13], v[13:])
+        v = [float(x) for x in RNG.normal(size=VALUES)]
+        data = writer.write(stamp, v[Column.POSE], v[Column.TWIST], v[Column.ACCEL])
         msg = deserialize_message(data, MultiDOFJointTrajectory)
         built = _message(stamp, frame, joint, v)
         assert msg == built
@@ -74,9 +77,9 @@ def test_written_point_is_what_rclpy_reads_and_serializes(frame, joint):
 def test_hostile_floats_pass_bit_for_bit():
     writer = SinglePointWriter('base')
     floats = list(HOSTILE)
-    for k in range(0, len(floats), 19):
-        v = (floats[k:k + 19] * 19)[:19]
-        data = writer.write((1, 2), v[:7], v[7:13], v[13:])
+    for k in range(0, len(floats), VALUES):
+        v = (floats[k:k + VALUES] * VALUES)[:VALUES]
+        data = writer.write((1, 2), v[Column.POSE], v[Column.TWIST], v[Column.ACCEL])
         assert _bits(_values(deserialize_message(data, MultiDOFJointTrajectory))) == _bits(v)
         assert _bits(read_single_point(data)[4]) == _bits(v)
 

@@ -16,10 +16,11 @@ from upspru_dynamics.analysis import columns
 from upspru_dynamics.analysis.cli import build_parser
 from upspru_dynamics.core.dynamics import BODIES, CAUSES
 from upspru_dynamics.core.kinematics import LimbRates
-from upspru_dynamics.core.model import _Constants
+from upspru_dynamics.core.model import Constants
 from upspru_dynamics.logic.dynamics_node_parameters import TABLE as DYNAMICS_TABLE
 from upspru_dynamics.logic.param_table import dotted
 from upspru_dynamics.logic.plant_node_parameters import TABLE as PLANT_TABLE
+from upspru_dynamics.logic.serving import status_values
 from upspru_dynamics.logic.watchdog import Watchdog
 import yaml
 
@@ -179,7 +180,7 @@ def test_robot_yaml_keys_and_values_are_documented():
 
 def test_precomputed_constants_and_limb_rates_are_documented():
     """Check each constant of model._precompute and each LimbRates field is named in model.md."""
-    for name in _Constants.__slots__ + LimbRates.__slots__:
+    for name in Constants.__slots__ + LimbRates.__slots__:
         assert f'`{name}`' in MODEL, name
 
 
@@ -203,7 +204,11 @@ def test_every_dynamics_node_topic_is_documented():
 def test_every_dynamics_node_status_key_is_documented():
     """Check the keys the node adds to the watchdog's (and each *_publishers) are documented."""
     source = (REPO / 'upspru_dynamics' / 'nodes' / 'dynamics_node.py').read_text()
-    keys = re.findall(r"values\.append\(\('(\w+)'", source)
+    watchdog = Watchdog()
+    values = status_values(watchdog, late=0, partial_sets=0, joint_states_received=0, gaps=[],
+                           dds_lost=0, lean=True, publishers=[], subscribers=[],
+                           lifecycle_state='active', inactive=0, node='/dynamics_node')
+    keys = [key for key, _ in values[len(watchdog.key_values()):]]
     assert 'partial_sets' in keys and 'dds_messages_lost' in keys, keys
     topics = re.findall(r"\(\w+, '(?:setpoint|trajectory)/(\w+)', [\w.(]", source)
     topics += ['joint_states']

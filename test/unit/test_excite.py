@@ -129,8 +129,8 @@ def test_refused_evaluations(tmp_path, capsys, value):
 
 def test_the_budget_is_spent_as_asked(monkeypatch):
     calls = []
-    real = excite._Problem.cost
-    monkeypatch.setattr(excite._Problem, 'cost',
+    real = excite.Problem.cost
+    monkeypatch.setattr(excite.Problem, 'cost',
                         lambda self, x, *a: calls.append(1) or real(self, x, *a))
     excite.design(RobotModel.default(), 2.0, seed=1, evaluations=40)
     assert len(calls) == 1 + 40             # the start point, then the budget

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import euler_to_quaternion, reference_example
 
 
@@ -165,9 +166,9 @@ def test_fd_tau_round_trip(which, request):
         assert np.abs(model.solve(one).tau - tau[k]).max() <= 1e-9 * np.abs(tau[k]).max()
         assert np.abs(one.data - moved.data[k]).max() <= 1e-12 * (1 + np.abs(one.data).max())
     # the copy keeps pose, twist and wrench; accelerations replaced, jerks zero
-    keep = np.r_[0:13, 25:31]
+    keep = np.r_[Column.POSE, Column.TWIST, Column.WRENCH]
     assert np.array_equal(moved.data[:, keep], states.data[:, keep])
-    assert np.all(moved.data[:, 19:25] == 0.0)
+    assert np.all(moved.data[:, Column.JERK] == 0.0)
     assert np.all(moved.linear_acceleration[:, :2] == 0.0)
 
 

@@ -10,18 +10,18 @@ import math
 
 import numpy as np
 import pytest
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.dynamics_node_parameters import TABLE
 from upspru_dynamics.logic.latency import LatenessBound
 from upspru_dynamics.logic.watchdog import ERROR, OK, WARN, Watchdog
 
-S = 1_000_000_000
-NOW = 1_800_000_000 * S + 123_456_789
+NOW = 1_800_000_000 * NS_PER_S + 123_456_789
 
 
 def test_off_by_default_serves_every_stamp():
     bound = LatenessBound()
     assert not bound.active and bound.max_ns == 0
-    for stamp in (0, NOW - 3600 * S, NOW, NOW + S):
+    for stamp in (0, NOW - 3600 * NS_PER_S, NOW, NOW + NS_PER_S):
         assert bound.check(stamp, NOW) is None
     assert bound.late == 0 and bound.take_notes() == ()
 
@@ -31,17 +31,17 @@ def test_a_set_older_than_now_minus_max_latency_is_late():
     assert bound.active and bound.max_ns == 100_000_000
     assert bound.check(NOW - 100_000_000, NOW) is None          # exactly at the bound
     assert bound.check(NOW - 99_999_999, NOW) is None
-    assert bound.check(NOW + S, NOW) is None                    # from the future: not late
+    assert bound.check(NOW + NS_PER_S, NOW) is None             # from the future: not late
     reason = bound.check(NOW - 100_000_001, NOW)
     assert reason is not None and 'max_latency 0.1 s' in reason and 'not served' in reason
-    assert bound.check(NOW - 5 * S, NOW).startswith('setpoint 5.000000 s old')
+    assert bound.check(NOW - 5 * NS_PER_S, NOW).startswith('setpoint 5.000000 s old')
     assert bound.late == 2 and bound.pending == 2
 
 
 def test_notes_say_the_count_once_and_reset():
     bound = LatenessBound(0.01)
     for k in range(3):
-        bound.check(NOW - S - k, NOW)
+        bound.check(NOW - NS_PER_S - k, NOW)
     assert bound.take_notes() == ('3 setpoint(s) late (older than max_latency): '
                                   'not served',)
     assert bound.take_notes() == ()
@@ -50,11 +50,11 @@ def test_notes_say_the_count_once_and_reset():
 
 def test_reconfigure_keeps_the_counts_and_zero_turns_it_off():
     bound = LatenessBound(0.5)
-    bound.check(NOW - S, NOW)
+    bound.check(NOW - NS_PER_S, NOW)
     bound.configure(0.0)
-    assert not bound.active and bound.check(NOW - 9 * S, NOW) is None and bound.late == 1
+    assert not bound.active and bound.check(NOW - 9 * NS_PER_S, NOW) is None and bound.late == 1
     bound.configure(10.0)
-    assert bound.max_ns == 10 * S and bound.check(NOW - 9 * S, NOW) is None
+    assert bound.max_ns == 10 * NS_PER_S and bound.check(NOW - 9 * NS_PER_S, NOW) is None
 
 
 @pytest.mark.parametrize('max_latency', [1e-9, 0.1, 10.0])
@@ -67,7 +67,7 @@ def test_warn_raises_ok_only_and_the_next_served_set_carries_the_note():
     watchdog.judge(*_good_solution(), now=0.0)
     assert watchdog.level == OK
     bound = LatenessBound(0.1)
-    reason = bound.check(NOW - S, NOW)
+    reason = bound.check(NOW - NS_PER_S, NOW)
     assert bound.warn(watchdog, reason) is True
     assert (watchdog.level, watchdog.reason) == (WARN, reason)
     assert bound.warn(watchdog, reason) is False                # already WARN

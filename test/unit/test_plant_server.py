@@ -17,6 +17,7 @@ import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.geometry import joint_centres, rotation_matrix
 from upspru_dynamics.core.simulation import Plant, PlantIndex, ServoDrives, ServoLoop
+from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
@@ -112,8 +113,8 @@ def test_reset_keeps_the_counters(model, commands):
     srv.reset()
     assert srv.resets == 1 and srv.loop.steps == 50 and srv.received == 50
     assert srv.pose() != moved and srv.message == 'reset to initial_pose'
-    assert np.allclose(srv.pose(), initial_state(DEFAULTS['initial_pose']).data[[2, 3, 4, 5,
-                                                                                6]])
+    pose_columns = np.r_[Column.Z, Column.ORIENTATION]
+    assert np.allclose(srv.pose(), initial_state(DEFAULTS['initial_pose']).data[pose_columns])
     assert srv.loop.time is None and srv.loop.torque == [0.0] * 4
     q, qd, tau = commands
     out = srv.command((T0 + 10 ** 9, q[0], qd[0], tau[0]))    # a new clock, no gap
@@ -227,15 +228,17 @@ def test_flow_window_sends_another_window_before_the_first_answer():
 
 def test_motion_files(tmp_path):
     t, rows = motion_file.reference_motion(100.0)
-    assert t[0] == 0.0 and rows.shape == (len(t), 19)
+    assert t[0] == 0.0 and rows.shape == (len(t), motion_file.WIDTH)
     times, cycle = motion_file.back_and_forth(t, rows)
     assert len(times) == 2 * len(t) - 2 and np.all(np.diff(times) > 0)
     assert motion_file.cycle_duration(t) == pytest.approx(2 * t[-1])
-    assert np.allclose(cycle[len(t)], rows[-2] * np.r_[np.ones(7), -np.ones(6), np.ones(6)])
+    sign = np.ones(motion_file.WIDTH)
+    sign[Column.TWIST] = -1.0                             # the way back: twist reversed
+    assert np.allclose(cycle[len(t)], rows[-2] * sign)
     path = tmp_path / 'm.csv'
     path.write_text('t,z,qx,qy,qz,qw,vz\n1.0,0.4,0,0,0,1,0.1\n1.5,0.41,0,0,0,1,0\n')
     t, rows = motion_file.read_csv_motion(path)
-    assert list(t) == [0.0, 0.5] and rows[0, 2] == 0.4 and rows[0, 7 + 2] == 0.1
+    assert list(t) == [0.0, 0.5] and rows[0, Column.Z] == 0.4 and rows[0, Column.VZ] == 0.1
     for text, problem in (('t,z,qx,qy,qz\n0,1,0,0,0\n', "missing required column 'qw'"),
                           ('t,z,qx,qy,qz,qw,nope\n', "column 'nope'"),
                           ('t,z,qx,qy,qz,qw\n0,0.4,0,0,0,1\n0,0.4,0,0,0,1\n', 'line 3'),

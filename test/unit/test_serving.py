@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.state import Column, WIDTH
 from upspru_dynamics.core.trajectory import euler_to_quaternion, reference_example
 from upspru_dynamics.logic.serving import Server
 from upspru_dynamics.logic.watchdog import ERROR, OK, WARN, Watchdog, WatchdogConfig
@@ -38,7 +38,7 @@ def put(srv, row, twist=True, accel=True):
 
 
 def pose_row(z, yaw_deg, roll_deg=0.0):
-    row = np.zeros(31)
+    row = np.zeros(WIDTH)
     row[Column.Z] = z
     row[Column.ORIENTATION] = euler_to_quaternion(math.radians(roll_deg), 0.0,
                                                   math.radians(yaw_deg))

@@ -96,7 +96,7 @@ def test_feedforward_tracks_exact_and_heavier_plant(helpers, model, reference, e
     assert np.array_equal(exact_ff.q_ref, sol.q) and np.array_equal(exact_ff.tau_ff, sol.tau)
     assert np.all(exact_pd.tau_ff == 0.0)
     assert np.array_equal(exact_ff.error, exact_ff.q - exact_ff.q_ref)
-    assert np.abs(np.linalg.norm(exact_pd.plant[:, 1:5], axis=1) - 1).max() <= 4e-16
+    assert np.abs(np.linalg.norm(exact_pd.plant[:, PlantIndex.QUAT], axis=1) - 1).max() <= 4e-16
 
 
 def test_integrator_error_against_a_twice_finer_run(model, reference, exact_pd):

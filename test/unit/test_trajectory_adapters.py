@@ -17,7 +17,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory, \
     MultiDOFJointTrajectoryPoint
-from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.state import Column, WIDTH
 
 RNG = np.random.default_rng(11)
 JOINTS = ['act0', 'act1', 'act2', 'act3']
@@ -29,7 +29,7 @@ def multi_dof(shapes, frame='base', names=('platform',), values=None):
     msg.header.frame_id = frame
     msg.header.stamp.sec, msg.header.stamp.nanosec = 17, 999_999_999
     msg.joint_names = list(names)
-    values = RNG.normal(size=(len(shapes), 19)) if values is None else values
+    values = RNG.normal(size=(len(shapes), Column.ACCEL.stop)) if values is None else values
     for k, (nt, nv, na) in enumerate(shapes):
         point = MultiDOFJointTrajectoryPoint()
         v = values[k].tolist()
@@ -54,13 +54,14 @@ def multi_dof(shapes, frame='base', names=('platform',), values=None):
 
 
 def expected_values(msg):
-    out = np.zeros((len(msg.points), 19))
+    out = np.zeros((len(msg.points), Column.ACCEL.stop))
     for k, p in enumerate(msg.points):
         if p.transforms:
             t = p.transforms[0]
-            out[k, 0:7] = [t.translation.x, t.translation.y, t.translation.z, t.rotation.x,
-                           t.rotation.y, t.rotation.z, t.rotation.w]
-        for lo, items in ((7, p.velocities), (13, p.accelerations)):
+            out[k, Column.POSE] = [t.translation.x, t.translation.y, t.translation.z,
+                                   t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w]
+        for lo, items in ((Column.TWIST.start, p.velocities),
+                          (Column.ACCEL.start, p.accelerations)):
             if items:
                 w = items[0]
                 out[k, lo:lo + 6] = [w.linear.x, w.linear.y, w.linear.z, w.angular.x,
@@ -133,7 +134,7 @@ def test_corrupt_bytes_raise_cdr_error_only():
 def test_trajectory_rows_and_structure_reasons():
     msg = multi_dof([(1, 1, 1), (1, 0, 0)])
     traj = adapt.trajectory_rows(serialize_message(msg))
-    assert traj.rows.shape == (2, 31) and not traj.rows[:, 19:].any()
+    assert traj.rows.shape == (2, WIDTH) and not traj.rows[:, Column.JERK.start:].any()
     np.testing.assert_array_equal(traj.rows[:, :Column.ACCEL.stop], expected_values(msg))
     assert traj.times_ns.tolist() == [-2_000_000_000, -1_000_000_000 + 7919]
     for shapes, reason in (([(1, 1, 1), (0, 1, 1)], 'point 1 has 0 transforms'),
@@ -151,7 +152,7 @@ def test_point_setpoint_views():
     pose, twist, accel = adapt.point_setpoint(serialize_message(msg))
     assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == (12, 100_000_000)
     assert pose.header.frame_id == twist.header.frame_id == accel.header.frame_id == 'bas'
-    row = np.zeros(31)
+    row = np.zeros(WIDTH)
     setpoint_into(pose, twist, accel, row)
     np.testing.assert_array_equal(row[:Column.ACCEL.stop], expected_values(msg)[0])
     pose, twist, accel = adapt.point_setpoint(serialize_message(multi_dof([(1, 0, 0)])))

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.state import Column, WIDTH
 from upspru_dynamics.core.trajectory import euler_to_quaternion, reference_example
 from upspru_dynamics.logic.measured import CommandHistory, MeasuredState
 from upspru_dynamics.logic.trajectory_judge import judge_trajectory
@@ -28,7 +28,7 @@ def trajectory(n=50):
 
 
 def level_pose(z, yaw_deg):
-    row = np.zeros(31)
+    row = np.zeros(WIDTH)
     row[Column.Z] = z
     row[Column.ORIENTATION] = euler_to_quaternion(0.0, 0.0, np.radians(yaw_deg))
     return row
@@ -98,8 +98,8 @@ def test_a_bad_point_is_named_as_the_watchdog_names_it(spoil, words, k):
 def test_the_first_bad_point_whatever_the_kinds():
     rows, times = trajectory()
     rows[30] = level_pose(0.45, 0.0)         # singular: refused before solving
-    rows[20, 15] = 500.0                     # effort: refused after solving
-    rows[40, 9] = math.nan
+    rows[20, Column.AZ] = 500.0              # effort: refused after solving
+    rows[40, Column.VZ] = math.nan
     verdict = judge_trajectory(MODEL, rows, times, CONFIG, 1000)
     assert verdict.error.startswith('point 20: motor torque')
     rows[10] = level_pose(0.45, 0.0)
@@ -121,11 +121,12 @@ def test_counts_and_times():
 
 def test_tolerated_offsets_are_fixed_like_screen():
     rows, times = trajectory(5)
-    rows[2, 0] = 5e-5
-    rows[3, 3:7] *= 1.0005
+    rows[2, Column.X] = 5e-5
+    rows[3, Column.ORIENTATION] *= 1.0005
     verdict = judge_trajectory(MODEL, rows, times, CONFIG, 9)
     assert verdict.error is None
-    assert rows[2, 0] == 0.0 and abs(np.linalg.norm(rows[3, 3:7]) - 1.0) < 1e-15
+    assert rows[2, Column.X] == 0.0
+    assert abs(np.linalg.norm(rows[3, Column.ORIENTATION]) - 1.0) < 1e-15
 
 
 def test_warnings_name_the_first_point():

@@ -121,7 +121,8 @@ def _row(**fields):
     return state.data.copy()
 
 
-@pytest.mark.parametrize('column', [0, 1, 7, 8, 13, 14])
+@pytest.mark.parametrize('column', [Column.X, Column.Y, Column.VX, Column.VY, Column.AX,
+                                    Column.AY])
 def test_screen_planar_offsets(column):
     wd = Watchdog(WatchdogConfig(position_tolerance=1e-4))
     data = _row()
@@ -141,7 +142,7 @@ def test_screen_quaternion_and_non_finite():
     assert 'norm' in wd.screen(data)
     for value in (math.nan, math.inf, -math.inf):
         data = _row()
-        data[28] = value
+        data[Column.MX] = value
         assert 'external_moment[x]' in wd.screen(data)
 
 

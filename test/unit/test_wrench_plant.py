@@ -19,12 +19,14 @@ from devkit import reference_loop
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState
-from upspru_dynamics.core.simulation import Plant, simulate
+from upspru_dynamics.core.simulation import Plant, PlantIndex, simulate
 
 Z = 0.45
 EULER = (math.radians(-4.0), math.radians(6.0), math.radians(12.0))
 FORCE = (3.0, -2.0, 6.0)            # [N] at the platform COM
 MOMENT = (0.15, -0.1, 0.05)         # [N m]
+#: The rates in the plant state y: v_z and the angular velocity.
+RATES = slice(PlantIndex.VZ, PlantIndex.OMEGA.stop)
 
 
 def _rest(helpers, force=(0.0, 0.0, 0.0), moment=(0.0, 0.0, 0.0), z=Z):
@@ -63,8 +65,8 @@ def test_hand_statics_torque_holds_the_wrench(helpers, request, which):
         for _ in range(5):
             plant.advance(list(tau), 0.01)
         y = np.asarray(plant.y)
-        assert np.abs(y[:5] - start[:5]).max() <= 1e-10, y - start
-        assert np.abs(y[5:]).max() <= 1e-9, y[5:]
+        assert np.abs(y[PlantIndex.POSE] - start[PlantIndex.POSE]).max() <= 1e-10, y - start
+        assert np.abs(y[RATES]).max() <= 1e-9, y[RATES]
 
 
 def test_hand_statics_vertical_force_only_moves_the_central_motor(helpers, model):
@@ -151,4 +153,4 @@ def test_simulate_holds_a_wrench_by_feedforward(helpers, model):
     out = simulate(model, t, states)
     assert np.abs(out.tau_ff - tau).max() <= 1e-9 * np.abs(tau).max()
     assert np.abs(out.error).max() <= 1e-10, np.abs(out.error).max()
-    assert np.abs(out.plant[:, 5:]).max() <= 1e-8
+    assert np.abs(out.plant[:, RATES]).max() <= 1e-8

@@ -44,6 +44,7 @@ import tempfile
 
 import numpy as np
 
+from ..core.simulation import PlantIndex
 from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import NS_PER_S
 from ..logic.motion_file import first_not_increasing
@@ -533,7 +534,8 @@ def write_simulation_bag(path, result, model, plant_model=None, qd_ref=None,
                 store, ns, joint_names, result.q_ref[k], qd_ref[k], result.tau_ff[k]))
             out.write('/joint_states', ns, _joint_state(
                 store, ns, joint_names, result.q[k], qd_plant[k], result.tau[k]))
-            pose = _pose(store, ns, base_frame, result.plant[k, 0], result.plant[k, 1:5])
+            pose = _pose(store, ns, base_frame, result.plant[k, PlantIndex.Z],
+                         result.plant[k, PlantIndex.QUAT])
             out.write('/sim/platform_pose', ns, pose)
             for topic in ('/actuator/command', '/joint_states', '/sim/platform_pose'):
                 counts[topic] += 1

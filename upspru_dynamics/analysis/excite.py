@@ -107,7 +107,7 @@ def condition_number(model, states, base=None):
     return float(math.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else math.inf
 
 
-class _Problem:
+class Problem:
     """The optimiser's view: a vector x (centre, free coefficients) -> motion, cost."""
 
     def __init__(self, model, period, harmonics, margin, min_icond):
@@ -157,7 +157,7 @@ class _Budget(Exception):
 
 def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None):
     """
-    Optimise the motion for ``duration`` [s]: (``_Problem``, best x, its cost).
+    Optimise the motion for ``duration`` [s]: (``Problem``, best x, its cost).
 
     L-BFGS-B (finite-difference gradients) from a seeded random start, stopped
     after ``evaluations`` (default ``MAX_EVALUATIONS``) cost evaluations with
@@ -168,7 +168,7 @@ def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None):
     margin = float(DEFAULTS['watchdog.joint_margin'])
     min_icond = 2.0 * float(DEFAULTS['watchdog.error_threshold'])
     periods = max(1, int(math.ceil(duration / MAX_PERIOD - 1e-9)))
-    problem = _Problem(model, duration / periods, harmonics, margin, min_icond)
+    problem = Problem(model, duration / periods, harmonics, margin, min_icond)
     limits = np.asarray(model.joint_limits, dtype=float)
     z_mid = 0.5 * (limits[0, 0] + limits[0, 1])
     rng = np.random.default_rng(seed)

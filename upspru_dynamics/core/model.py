@@ -31,7 +31,7 @@ _VZ, _WX, _WY, _WZ = TASK_COLUMNS['velocity'].tolist()
 _AZ, _DWX, _DWY, _DWZ = TASK_COLUMNS['acceleration'].tolist()
 _JZ, _DDWX, _DDWY, _DDWZ = TASK_COLUMNS['jerk'].tolist()
 _NO_FRICTION = (0.0, 0.0, 0.0, 0.0)
-_MAX_CHUNK = 16000  # batch rows per pass: (N,) temporaries stay below glibc's mmap threshold
+MAX_CHUNK = 16000  # batch rows per pass: (N,) temporaries stay below glibc's mmap threshold
 _MAX_WORKERS = 4
 _pools = {}
 
@@ -53,9 +53,9 @@ def _thread_pool(workers):
     return _pools[workers], workers
 
 
-def _chunk_rows(n, workers):
-    """Rows per chunk: at most ``_MAX_CHUNK``, in a multiple of ``workers`` chunks (balanced)."""
-    chunks = -(-n // _MAX_CHUNK)
+def chunk_rows(n, workers):
+    """Rows per chunk: at most ``MAX_CHUNK``, in a multiple of ``workers`` chunks (balanced)."""
+    chunks = -(-n // MAX_CHUNK)
     if chunks > 1:
         chunks = -(-chunks // workers) * workers
     return -(-n // chunks)
@@ -155,7 +155,7 @@ class RobotModel:
         result = np.empty((_SIZE[parts], n)) if out is None else _reusable(out, n, parts)
         by_column = data.T if data.flags.f_contiguous else np.ascontiguousarray(data.T)
         pool, count = _thread_pool(workers)
-        rows = _chunk_rows(n, count)
+        rows = chunk_rows(n, count)
 
         def solve_chunk(start):
             stop = min(start + rows, n)
@@ -362,7 +362,7 @@ def _evaluate(geo, c, parts, singular_check):
         jacobian_rows=(l1.s[2], *l1.c, l2.s[2], *l2.c, l3.s[2], *l3.c), tau_cells=cells)
 
 
-class _Constants:
+class Constants:
     """Everything derived from the parameters alone (floats and tuples; slots: fast access)."""
 
     __slots__ = ('outer_points', 'length', 'gravity', 'm_platform', 'platform_inertia',
@@ -375,12 +375,12 @@ class _Constants:
 
 
 def _precompute(p):
-    """Compute the constants of ``_Constants`` from ``RobotParameters`` p."""
+    """Compute the constants of ``Constants`` from ``RobotParameters`` p."""
     it_u = float(p.platform_strut_inertia[0])
     it_d = float(p.base_strut_inertia[0])
     m_u, e_u = p.platform_strut_mass, p.platform_strut_com_offset
     m_d, e_d = p.base_strut_mass, p.base_strut_com_offset
-    return _Constants(
+    return Constants(
         outer_points=tuple((tuple(map(float, a)), tuple(map(float, b)))
                            for a, b in zip(p.platform_points[1:], p.base_points[1:])),
         length=float(np.linalg.norm(p.platform_points[1])),

@@ -215,7 +215,7 @@ class ServoLoop:
             raise ValueError(f'max_hold must be > 0, got {max_hold!r}')
         self.plant, self.drives, self.max_gap = plant, drives, float(max_gap)
         self.max_hold = float(max_hold)
-        self.time = None
+        self.time = None        # the plant time [s]; None: the next command starts the clock
         self.torque = [0.0, 0.0, 0.0, 0.0]
         self.saturated = [False] * 4
         self.steps = 0          # commands served
@@ -224,11 +224,22 @@ class ServoLoop:
         self.hold = 0.0         # the interval the last command closed [s]
         self.longest_hold = 0.0
 
+    def restart(self, state):
+        """Put the plant at ``state`` (a PlatformState) and start the clock at the next command."""
+        self.plant.reset(state)
+        self.time = None
+        self.torque = [0.0, 0.0, 0.0, 0.0]
+        self.saturated = [False] * 4
+
+    def before(self, t):
+        """Tell whether ``t`` [s] is before the plant time (a command there is refused)."""
+        return self.time is not None and t < self.time
+
     def check(self, t, q_cmd, qd_cmd, tau_ff):
         """Reason (str) the command would be refused, or None: time backwards, non-finite."""
         if not math.isfinite(t):
             return f'non-finite stamp {t!r}'
-        if self.time is not None and t < self.time:
+        if self.before(t):
             return f'stamp {t!r} s is before the plant time {self.time!r} s'
         for name, values in (('position', q_cmd), ('velocity', qd_cmd), ('effort', tau_ff)):
             if len(values) != 4:

@@ -35,6 +35,7 @@ import numpy as np
 from .watchdog import ERROR, OK, WARN
 from ..core.simulation import Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop
 from ..core.state import PlatformState
+from ..core.units import NS_PER_S
 
 #: The status ``message`` of each condition (stable: no numbers; those are in ``reason``).
 CONDITIONS = {
@@ -86,7 +87,7 @@ class StepTimes:
 
 def seconds_text(stamp):
     """Return a stamp [ns] (int) as seconds with 9 decimals, exactly (no float rounding)."""
-    sec, nsec = divmod(abs(stamp), 10 ** 9)
+    sec, nsec = divmod(abs(stamp), NS_PER_S)
     return f"{'-' if stamp < 0 else ''}{sec}.{nsec:09d}"
 
 
@@ -181,10 +182,10 @@ class PlantServer:
             self.origin = stamp
         t = (stamp - self.origin) * 1e-9
         loop = self.loop
+        if loop.before(t):      # said in nanoseconds, as the stamps were given
+            return self.ignore(f'stamp {stamp} ns is before the plant time {self.stamp} ns')
         reason = loop.check(t, q_cmd, qd_cmd, effort)
         if reason is not None:
-            if 'before the plant time' in reason:
-                reason = f'stamp {stamp} ns is before the plant time {self.stamp} ns'
             return self.ignore(reason)
         if not self.feedforward:
             effort = [0.0, 0.0, 0.0, 0.0]
@@ -248,11 +249,7 @@ class PlantServer:
         return PlantOutcome(self._set(ERROR, 'diverged', reason), ('error', reason))
 
     def _rest(self):
-        loop = self.loop
-        loop.plant.reset(self.initial)
-        loop.time = None
-        loop.torque = [0.0, 0.0, 0.0, 0.0]
-        loop.saturated = [False] * 4
+        self.loop.restart(self.initial)
 
     def reset(self):
         """Back to ``initial_pose`` at rest, the clock at the next command; counters kept."""

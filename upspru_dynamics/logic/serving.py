@@ -26,6 +26,10 @@ On ERROR, ``on_error: hold`` publishes nothing and ``zero_effort`` the
 last served positions with zero velocity and effort (nothing before the
 first served setpoint). The node and the fuzzer's oracle both judge with
 this one function.
+
+``status_values`` builds the rest of the node's status (after the
+watchdog's keys): its counters and its wiring, from plain numbers the node
+reads off its entities.
 """
 
 import math
@@ -195,4 +199,49 @@ class Server:
         return Outcome(False, None, None, None, None, True, reason, changed)
 
 
-__all__ = ['LATE', 'Outcome', 'Server']
+def loss_attribution(lean, publishers, gaps):
+    """
+    Say whether ``setpoints_lost`` can be trusted (one publisher per topic) or why not.
+
+    ``lean``: the node runs the lean loop (the only one that gives sequence
+    numbers); ``publishers``: (topic name, publisher count) of the topics
+    whose ``gaps`` (``losses.SequenceGaps``, in the same order) are counted.
+    """
+    if not lean:
+        return 'not counted (sequence numbers need the lean loop)'
+    several = [f'{count} on setpoint/{name}' for name, count in publishers if count > 1]
+    if several:
+        return 'cannot attribute gaps: publishers ' + ', '.join(several)
+    skipped = sum(g.unattributed for g in gaps)
+    if skipped:
+        return f'{skipped} gap(s) not counted (several publishers were matched)'
+    return 'sequence gaps, one publisher per topic'
+
+
+def status_values(watchdog, *, late, partial_sets, joint_states_received, gaps, dds_lost, lean,
+                  publishers, subscribers, lifecycle_state, inactive, node):
+    """
+    Return dynamics_node's status as (key, value string) pairs, the watchdog's keys first.
+
+    The node reads the numbers off its entities: ``late`` (``setpoints_late``),
+    ``partial_sets``, ``joint_states_received``, ``dds_lost`` (DDS's
+    message_lost events), ``inactive`` (setpoints while not active): counts;
+    ``gaps``: the ``SequenceGaps`` of the first topics of ``publishers``
+    ((topic name, publisher count) of every input, a wiring check);
+    ``subscribers``: (status key, subscription count) of each output;
+    ``lifecycle_state``, ``node`` (the full name): text.
+    """
+    values = watchdog.key_values()
+    values += [('setpoints_late', str(late)), ('partial_sets', str(partial_sets)),
+               ('joint_states_received', str(joint_states_received)),
+               ('messages_lost', str(sum(g.lost for g in gaps))),
+               ('loss_attribution', loss_attribution(lean, publishers[:len(gaps)], gaps)),
+               ('dds_messages_lost', str(dds_lost))]
+    values += [(f'{name}_publishers', str(count)) for name, count in publishers]
+    values += [(key, str(count)) for key, count in subscribers]
+    values += [('lifecycle_state', lifecycle_state), ('setpoints_inactive', str(inactive)),
+               ('node', node)]
+    return values
+
+
+__all__ = ['LATE', 'loss_attribution', 'Outcome', 'Server', 'status_values']

@@ -256,6 +256,14 @@ class Watchdog:
             return self._set(WARN, f'trajectory converted: {warning}')
         return self._set(OK, 'OK')
 
+    def measured_pose(self, inverse_condition, tracking_error=math.nan):
+        """Take a measured pose's measures: a WARN problem while it is below warn_threshold."""
+        warn = self.config.warn_threshold
+        problem = None if inverse_condition >= warn else (
+            f'measured pose near singular: inverse condition {inverse_condition:.4g} below '
+            f'warn_threshold {warn:g}')
+        return self.measured(problem, inverse_condition, tracking_error)
+
     def measured(self, problem=None, inverse_condition=math.nan, tracking_error=math.nan):
         """
         Take a measured state: its measures, or ``problem`` (a WARN reason; None: fine).

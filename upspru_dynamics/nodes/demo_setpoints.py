@@ -5,8 +5,8 @@ Publishes ``setpoint/pose``, ``setpoint/twist`` and ``setpoint/accel`` (one
 stamp per set), or with ``setpoint_topics: point`` the same values as one
 message on ``setpoint/point`` (one DDS delivery instead of three: the
 closed loop's configuration): the reference example (doc/model.md §8) sampled at
-``rate`` [Hz], or ``motion_file`` (a setpoint CSV, or a bag where
-``upspru_dynamics.analysis.bags`` is installed) at its own times, paced by
+``rate`` [Hz], or ``motion_file`` (a setpoint CSV, or a bag read by
+``upspru_dynamics.analysis.bags``) at its own times, paced by
 sleeping, forth and back (on the way back velocities change sign,
 accelerations do not).
 
@@ -33,7 +33,6 @@ ever, another ``flow_window`` goes out every ``logic.flow.START_TIMEOUT``
 or ``flow_window: 0``: no wait, no flow control.
 """
 
-import importlib.util
 from pathlib import Path
 import sys
 import time
@@ -62,8 +61,6 @@ _POSE, _TWIST, _ACCEL = Column.POSE, Column.TWIST, Column.ACCEL
 #: [s] the executor (parameter services) is polled this often from the publishing loop: a
 #: poll rebuilds the wait set of every service (~0.3 ms), 100 times a second at 10 ms.
 HOUSEKEEPING_PERIOD = 0.05
-#: The reader of bag motion files, where installed (the analysis tools).
-BAGS_MODULE = 'upspru_dynamics.analysis.bags'
 TABLE = Table((
     Parameter('rate', 1000.0, '[Hz] setpoint rate of the reference example and of the rest '
               'phase', Interval(1e-3, 1e5), read_only=True),
@@ -116,10 +113,7 @@ def load_motion(path, rate):
         return motion_file.reference_motion(rate)
     try:
         if _is_bag(path):
-            if importlib.util.find_spec(BAGS_MODULE) is None:
-                raise ValueError('a bag needs the analysis tools (upspru_dynamics.analysis.bags)'
-                                 ', not installed: give a setpoint CSV')
-            bags = importlib.import_module(BAGS_MODULE)         # analysis: only for a bag
+            from upspru_dynamics.analysis import bags       # the bag reader, only for a bag
             t, states, *_ = bags.read_setpoint_bag(path)
             t = np.asarray(t, dtype=float)
             return t - t[0], states.data[:, :motion_file.WIDTH].copy()

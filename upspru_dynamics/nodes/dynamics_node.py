@@ -55,7 +55,7 @@ from upspru_dynamics.logic.dynamics_node_parameters import TABLE
 from upspru_dynamics.logic.latency import LatenessBound
 from upspru_dynamics.logic.losses import SequenceGaps
 from upspru_dynamics.logic.measured import MeasuredState
-from upspru_dynamics.logic.serving import Server
+from upspru_dynamics.logic.serving import Server, status_values
 from upspru_dynamics.logic.status_rate import ChangeLimiter, RateGate
 from upspru_dynamics.logic.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
                                         POSE, TWIST)
@@ -397,12 +397,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
             adapt_traj.fill_twist(self._measured_twist, stamp, base, state.linear_velocity,
                                   state.angular_velocity)
             self._twist_pub.publish(self._measured_twist)
-        warn = self._watchdog.config.warn_threshold
-        problem = None if icond >= warn else (
-            f'measured pose near singular: inverse condition {icond:.4g} below '
-            f'warn_threshold {warn:g}')
-        if self._watchdog.measured(problem, icond,
-                                   measured.tracking_error(stamp_ns, q)):
+        if self._watchdog.measured_pose(icond, measured.tracking_error(stamp_ns, q)):
             self._level_changed()
 
     # ------------------------------------------------------------ the real-time path
@@ -510,37 +505,18 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         if not self._configured:
             return
         wd = self._watchdog
-        values = wd.key_values()
-        values.append(('setpoints_late', str(self._lateness.late)))     # max_latency
-        values.append(('partial_sets', str(self._sync.partial_sets)))   # bounded (capacity)
-        values.append(('joint_states_received', str(self._measured.received)))
-        publishers = [(sub.topic_name.rsplit('/', 1)[1], sub.get_publisher_count())
-                      for sub in self.realtime_subscriptions]
-        values.append(('messages_lost', str(sum(g.lost for g in self._gaps))))
-        values.append(('loss_attribution', self._loss_attribution(publishers)))
-        values.append(('dds_messages_lost', str(self._dds_lost)))
-        values.extend((f'{name}_publishers', str(count))      # wiring check
-                      for name, count in publishers)
-        values.extend((key, str(pub.get_subscription_count())) for key, pub in self._output_keys)
-        values.append(('lifecycle_state', managed.state_label(self)))
-        values.append(('setpoints_inactive', str(self._inactive)))
-        values.append(('node', self.get_fully_qualified_name()))   # the name is the plain one
+        values = status_values(
+            wd, late=self._lateness.late, partial_sets=self._sync.partial_sets,
+            joint_states_received=self._measured.received, gaps=self._gaps,
+            dds_lost=self._dds_lost, lean=self._lean,
+            publishers=[(sub.topic_name.rsplit('/', 1)[1], sub.get_publisher_count())
+                        for sub in self.realtime_subscriptions],
+            subscribers=[(key, pub.get_subscription_count()) for key, pub in self._output_keys],
+            lifecycle_state=managed.state_label(self), inactive=self._inactive,
+            node=self.get_fully_qualified_name())
         status = adapt.watchdog_status(self.get_name(), wd.level, wd.reason, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
-
-    def _loss_attribution(self, publishers):
-        """Say whether setpoints_lost can be trusted (one publisher per topic) or why not."""
-        if not self._lean:
-            return 'not counted (sequence numbers need the lean loop)'
-        several = [f'{count} on setpoint/{name}' for name, count in publishers[:len(self._gaps)]
-                   if count > 1]
-        if several:
-            return 'cannot attribute gaps: publishers ' + ', '.join(several)
-        skipped = sum(g.unattributed for g in self._gaps)
-        if skipped:
-            return f'{skipped} gap(s) not counted (several publishers were matched)'
-        return 'sequence gaps, one publisher per topic'
 
 
 def main(args=None):
