@@ -165,7 +165,9 @@ def run_loop(prefix, args, children=None):
         cpu0 = {name: cpu_seconds(pid) for name, pid in procs.items()}
         wall0, served0 = time.monotonic(), len(rec.states)
         rest = int(2.0 * args.rate)
-        harness.wait_for(lambda: len(rec.states) >= rest, 60.0)
+        if not harness.wait_for(lambda: len(rec.states) >= rest, 60.0):
+            raise RuntimeError(f'the loop answered {len(rec.states)} joint states in 60 s, '
+                               f'fewer than the rest phase ({rest}): is the plant running?')
         motion0 = (time.monotonic(), newest_state(rec))
         harness.wait_for(lambda: len(rec.states) >= want, 4 * args.seconds + 60.0)
         wall, served = time.monotonic() - wall0, len(rec.states) - served0
