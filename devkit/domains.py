@@ -52,6 +52,7 @@ REGISTRY = {
     'node_serialized': 87,
     'lean_spin': 88,
     'node_measured_bytes': 89,
+    'demo_flow': 90,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).

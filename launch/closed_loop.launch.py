@@ -5,9 +5,9 @@ ros2 launch upspru_dynamics closed_loop.launch.py [use_feedforward:=false]
     [plant_model_file:=heavy.yaml] [params_file:=...] [plant_params_file:=...]
     [namespace:=...] [rviz:=true] [log_level:=debug] [use_sim_time:=true]
 
-demo_setpoints runs with its defaults but two (``LOOP_DEMO_PARAMETERS``:
+demo_setpoints runs with its defaults but three (``LOOP_DEMO_PARAMETERS``:
 each setpoint as one message on setpoint/point, answered by the plant's
-joint_states alone): every setpoint stamped with its schedule time,
+joint_states alone, within flow_timeout 0.2 s): every setpoint stamped with its schedule time,
 nothing published before its subscribers are matched, a 2 s rest phase
 once plant_node publishes joint_states, and at most a few setpoints ahead
 of the plant's answers (a loaded machine slows the loop down instead of

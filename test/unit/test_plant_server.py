@@ -203,7 +203,9 @@ def test_flow_window_sends_another_window_before_the_first_answer():
         assert flow.may_publish(10.11)
         flow.sent(k)
     assert not flow.may_publish(10.15)                            # at most a window at a time
+    assert not flow.answered_ever
     flow.answer(0, 3, 10.2)                                        # answers come
+    assert flow.answered_ever
     assert flow.may_publish(10.2) and not flow.open
     for k in range(4, 6):
         flow.sent(k)
@@ -220,7 +222,7 @@ def test_flow_window_sends_another_window_before_the_first_answer():
                 break
             silent.sent(k)
             sent += 1
-    assert silent.open and sent <= 6
+    assert silent.open and sent <= 6 and not silent.answered_ever
     assert FlowWindow(2, 0.05).start_timeout == 0.05              # never above the timeout
     with pytest.raises(ValueError, match='start_timeout'):
         FlowWindow(2, 1.0, start_timeout=0.0)

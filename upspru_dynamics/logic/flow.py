@@ -74,7 +74,7 @@ class FlowWindow:
             self.open = False
             return True
         if (now - self._probe > self.start_timeout and now - self.since <= self.timeout
-                and all(p is None for p in self.progress)):
+                and not self.answered_ever):
             # no answer ever: those went out before the loop was matched; another window may go
             self.published.clear()
             self._probe = now
@@ -83,6 +83,11 @@ class FlowWindow:
         # nothing answered for the timeout: go on without waiting, until answers come back
         self.open = now - max(latest, self.since) > self.timeout
         return self.open
+
+    @property
+    def answered_ever(self):
+        """Tell whether any topic has answered yet (the loop was closed at least once)."""
+        return any(p is not None for p in self.progress)
 
     def sent(self, stamp):
         """Record a published setpoint (stamps increasing)."""

@@ -29,15 +29,21 @@ LOOP_MAX_SETPOINT_AGE = 5.0
 #: demo_setpoints' parameters in the closed loop (launch file, make run, the loop's tests and
 #: bench): each setpoint as one message on setpoint/point (one DDS delivery, not three), and
 #: answered by the plant alone (no subscription to actuator/command, the fallback for a loop
-#: without a plant). Together ~10 % of the loop's CPU (doc/performance.md).
-LOOP_DEMO_PARAMETERS = {'setpoint_topics': 'point', 'loop_topics': ['joint_states']}
+#: without a plant). Together ~10 % of the loop's CPU (doc/performance.md). flow_timeout
+#: 0.2 s: DDS sometimes matches the plant's joint_states writer to the demo's reader ~2 s
+#: after the demo saw the writer; with the default 2 s the demo held back that long at the
+#: start and its stamps stayed behind the clock for the whole run. The loop's queues hold
+#: LOOP_DEPTH, so going on at the schedule's pace meanwhile loses nothing.
+LOOP_FLOW_TIMEOUT = 0.2
+LOOP_DEMO_PARAMETERS = {'setpoint_topics': 'point', 'loop_topics': ['joint_states'],
+                        'flow_timeout': LOOP_FLOW_TIMEOUT}
 
 
 def loop_demo_arguments():
     """``LOOP_DEMO_PARAMETERS`` as command-line arguments: ['-p', 'name:=value', ...]."""
     return [arg for name, value in LOOP_DEMO_PARAMETERS.items()
             for arg in ('-p', f'{name}:=' + (f'[{", ".join(value)}]' if isinstance(value, list)
-                                             else value))]
+                                             else str(value)))]
 
 
 #: The reference example's start: z [m], then the quaternion (x, y, z, w).
@@ -91,4 +97,4 @@ TABLE = Table((
 DEFAULTS = TABLE.defaults
 
 __all__ = ['DEFAULTS', 'INITIAL_POSE', 'LOOP_DEMO_PARAMETERS', 'LOOP_DEPTH',
-           'LOOP_MAX_SETPOINT_AGE', 'loop_demo_arguments', 'TABLE']
+           'LOOP_FLOW_TIMEOUT', 'LOOP_MAX_SETPOINT_AGE', 'loop_demo_arguments', 'TABLE']

@@ -263,9 +263,12 @@ class DemoSetpoints(Node):
             wait.wait(2_000_000)                        # 2 ms at most, then look again
             self._take_answers()
         if flow.open and not was_open:
-            self.get_logger().warn(
-                f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
-                "publishing at the schedule's pace until answers come back")
+            text = (f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
+                    "publishing at the schedule's pace until answers come back")
+            if flow.answered_ever:
+                self.get_logger().warn(text)
+            else:                       # the loop is starting: its links are being matched
+                self.get_logger().info(text + ' (none yet: the loop is still starting)')
 
     def _matched(self):
         return all(pub.get_subscription_count() > 0 for pub in self._pubs)

@@ -1,0 +1,114 @@
+"""
+demo_setpoints' start when the loop's answers reach it late.
+
+DDS matches each side of a link on its own: the demo can see the plant's
+``joint_states`` publisher a few seconds before that publisher's samples
+reach the demo. A test-side loop here answers every setpoint on
+``setpoint/point`` with a JointState of its stamp, but only from
+``SILENT`` s after the first setpoint on (as such a link does). With the
+closed loop's demo parameters (``LOOP_DEMO_PARAMETERS``: ``flow_timeout``
+0.2 s) the demo goes on at the schedule's pace after 0.2 s of silence, so
+once the answers come its stamps are at most that far behind the clock
+(the start's slow windows), not ``SILENT`` s, and none is skipped.
+"""
+
+import threading
+import time
+
+from devkit import harness
+from msg_adapters.cdr import read_single_point
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from upspru_dynamics.logic.plant_node_parameters import loop_demo_arguments, LOOP_FLOW_TIMEOUT
+from upspru_dynamics.testing import reliable, spin_in_thread
+
+DOMAIN = 'demo_flow'
+NS = '/test_demo_flow'
+RATE = 500.0                     # [Hz] setpoints
+SILENT = 1.5                     # [s] the answers start this long after the first setpoint
+PERIOD_NS = int(1e9 / RATE)
+
+
+class LateLoop:
+    """Records setpoint/point stamps and their arrival; answers them from SILENT s on."""
+
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, args=[], domain_id=harness.domain(DOMAIN))
+        self.node = rclpy.create_node('late_loop', namespace=NS, context=self.context)
+        qos = reliable(1000)
+        self.answers = self.node.create_publisher(JointState, 'joint_states', qos)
+        self.node.create_subscription(MultiDOFJointTrajectory, 'setpoint/point', self._on_point,
+                                      qos, raw=True)
+        self.lock = threading.Lock()
+        self.stamps, self.arrivals = [], []          # [ns] the setpoint's, time.time_ns()
+        self.first = None                            # monotonic time of the first setpoint
+        self.answering_since = None                  # time.time_ns() of the first answer
+        self.msg = JointState(name=['act0', 'act1', 'act2', 'act3'], position=[0.0] * 4,
+                              velocity=[0.0] * 4, effort=[0.0] * 4)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = spin_in_thread(self.executor, self.context)
+
+    def _on_point(self, raw):
+        sec, nanosec = read_single_point(raw)[0]
+        now = time.monotonic()
+        with self.lock:
+            self.stamps.append(sec * 1_000_000_000 + nanosec)
+            self.arrivals.append(time.time_ns())
+            if self.first is None:
+                self.first = now
+            if now - self.first < SILENT:
+                return
+            if self.answering_since is None:
+                self.answering_since = self.arrivals[-1]
+        self.msg.header.stamp.sec, self.msg.header.stamp.nanosec = sec, nanosec
+        self.answers.publish(self.msg)
+
+    def close(self):
+        rclpy.try_shutdown(context=self.context)
+        self.thread.join(2.0)
+        self.executor.shutdown(0.5)
+        self.node.destroy_node()
+
+
+@pytest.fixture(scope='module')
+def prefix():
+    return harness.install_prefix()
+
+
+def test_a_late_answer_link_does_not_leave_the_stamps_behind_the_clock(prefix):
+    assert LOOP_FLOW_TIMEOUT < SILENT / 2
+    loop = LateLoop()
+    demo = None
+    try:
+        demo = harness.NodeProcess(
+            [harness.executable(prefix, 'demo_setpoints'), '--ros-args', '-r', f'__ns:={NS}',
+             '-p', f'rate:={RATE}', '-p', 'start_hold:=0.5', '-p', 'qos.depth:=1000',
+             *loop_demo_arguments()], env=harness.ros_env(DOMAIN, prefix))
+        assert harness.wait_for(lambda: loop.answering_since is not None, 30.0), demo.output()
+        assert harness.wait_for(
+            lambda: loop.arrivals[-1] > loop.answering_since + 1_000_000_000, 10.0), \
+            demo.output()
+        with loop.lock:
+            stamps, arrivals = np.array(loop.stamps), np.array(loop.arrivals)
+            since = loop.answering_since
+        output = demo.output()
+    finally:
+        if demo is not None:
+            assert demo.stop() == 0, demo.output()
+        loop.close()
+    assert 'no answer on joint_states for 0.2 s' in output, output
+    # every setpoint of the schedule came, in order: none skipped, none repeated
+    steps = np.diff(stamps)
+    assert np.all(steps == PERIOD_NS), np.unique(steps)
+    # answered for 0.5..1 s: the stamps lag the clock by what the silent start cost, at most
+    # flow_timeout (with the default 2 s: ~SILENT), and by the delivery
+    answered = arrivals > since + 500_000_000
+    lag = (arrivals - stamps)[answered] * 1e-9
+    assert answered.sum() > 0.4 * RATE
+    assert np.median(lag) < LOOP_FLOW_TIMEOUT + 0.05, (np.median(lag), lag.max())
