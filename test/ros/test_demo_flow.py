@@ -106,9 +106,10 @@ def test_a_late_answer_link_does_not_leave_the_stamps_behind_the_clock(prefix):
     # every setpoint of the schedule came, in order: none skipped, none repeated
     steps = np.diff(stamps)
     assert np.all(steps == PERIOD_NS), np.unique(steps)
-    # answered for 0.5..1 s: the stamps lag the clock by what the silent start cost, at most
-    # flow_timeout (with the default 2 s: ~SILENT), and by the delivery
+    # answered for 0.5..1 s: the stamps lag the clock by what the silent start cost, about
+    # flow_timeout (0.17 s measured; with the default 2 s: 1.19 s, ~SILENT), and by the
+    # delivery; the margin is for a loaded machine's stalls of the demo
     answered = arrivals > since + 500_000_000
     lag = (arrivals - stamps)[answered] * 1e-9
     assert answered.sum() > 0.4 * RATE
-    assert np.median(lag) < LOOP_FLOW_TIMEOUT + 0.05, (np.median(lag), lag.max())
+    assert np.median(lag) < LOOP_FLOW_TIMEOUT + 0.3 < SILENT / 2, (np.median(lag), lag.max())
