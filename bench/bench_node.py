@@ -312,11 +312,13 @@ class IntegrationDriver(Driver):
         q = iter(self.q * (int(rate * duration) // len(self.q) + 1))
 
         def send(r, stamp_ns):
-            tr.translation.z = r[2]
+            tr.translation.z = r[Column.Z]
             o = tr.rotation
-            o.x, o.y, o.z, o.w = r[3], r[4], r[5], r[6]
-            vel.linear.z, vel.angular.x, vel.angular.y, vel.angular.z = r[9], r[10], r[11], r[12]
-            acc.linear.z, acc.angular.x, acc.angular.y, acc.angular.z = r[15], r[16], r[17], r[18]
+            o.x, o.y, o.z, o.w = r[Column.ORIENTATION]
+            vel.linear.z = r[Column.VZ]
+            vel.angular.x, vel.angular.y, vel.angular.z = r[Column.ANGULAR_VELOCITY]
+            acc.linear.z = r[Column.AZ]
+            acc.angular.x, acc.angular.y, acc.angular.z = r[Column.ANGULAR_ACCELERATION]
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS_PER_S)
             self.point_pub.publish(msg)
             if joints:

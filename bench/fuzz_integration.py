@@ -38,7 +38,7 @@ from devkit import integration_topics as topics
 import numpy as np
 from rclpy.serialization import serialize_message
 from upspru_dynamics import PlatformState
-from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.state import Column, PLANAR_COLUMNS
 from upspru_dynamics.core.trajectory import euler_to_quaternion
 
 #: Topic index of the integration publishers in a Peer's pubs (after the four setpoint ones).
@@ -97,7 +97,7 @@ class Integration:
             norm = float(rng.choice((0.0, 1e-8, 0.5, 0.9989, 1.0011, 1.01, 2.0, 1e300)))
             row[Column.ORIENTATION] *= norm
         elif kind.endswith('planar'):
-            for col in rng.choice((0, 1, 7, 8, 13, 14), size=int(rng.integers(1, 3)),
+            for col in rng.choice(PLANAR_COLUMNS[:6], size=int(rng.integers(1, 3)),  # x, y
                                   replace=False):
                 row[col] = float(rng.choice((-1.0, 1.0)) * 10.0 ** rng.uniform(-7.0, -2.0))
         elif kind.endswith('singular'):

@@ -170,4 +170,5 @@ class Oracle:
             sol, error = self.server.trajectory(traj, MAX_POINTS)
         if error is not None:
             return None
-        return (tuple(traj.stamp), sol.q, sol.qd, sol.qdd, sol.tau, traj.time_from_start)
+        return (tuple(traj.stamp), sol.q, sol.qd, sol.qdd, self.server.effort_of(sol),
+                traj.time_from_start)

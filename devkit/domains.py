@@ -8,7 +8,7 @@ range. ``UPSPRU_TEST_DOMAIN_OFFSET`` shifts them all (``harness.domain``), for
 two checkouts testing on one machine at once.
 """
 
-#: name -> domain id (before the offset). Tests 10-73 and 80-99; benches 29-32, 74-79.
+#: name -> domain id (before the offset). Tests 10-73, 75 and 80-99; benches 29-32, 74 and 76-79.
 REGISTRY = {
     'node_commands': 11,
     'node_modes': 12,

@@ -24,9 +24,12 @@ import math
 
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from upspru_dynamics.core.state import Column
 
 from . import cdr
 from .setpoint import NS_PER_S, set_stamp
+
+_POSE, _TWIST, _ACCEL = Column.POSE, Column.TWIST, Column.ACCEL    # a point's 19 values
 
 ACTUATORS = 4
 
@@ -124,9 +127,9 @@ def point_parts(buffer):
     except ValueError as exc:
         raise PointError(str(exc), _Stamp(*when)) from None
     values = tuple(values)
-    return ((time_ns, when, frame_id, values[:7]),
-            (time_ns, when, frame_id, values[7:13]) if counts[1] else None,
-            (time_ns, when, frame_id, values[13:19]) if counts[2] else None)
+    return ((time_ns, when, frame_id, values[_POSE]),
+            (time_ns, when, frame_id, values[_TWIST]) if counts[1] else None,
+            (time_ns, when, frame_id, values[_ACCEL]) if counts[2] else None)
 
 
 def point_setpoint(buffer):

@@ -3,8 +3,9 @@ upspru_dynamics: feedforward dynamics of the 3UPS-PRU parallel robot.
 
 The layers are folders, and imports only run down them: ``core`` (the
 physics, numpy only), ``logic`` (what the nodes decide, without ROS),
-``nodes`` (rclpy, thin) and ``analysis`` (the command-line tools), then
-``testing`` (the public kit for integrators' tests). The public names of
+``msg_adapters`` (a package of its own), ``analysis`` (the command-line
+tools, no rclpy), ``nodes`` (rclpy, thin), then ``testing`` (the public kit
+for integrators' tests). The public names of
 the core are importable from here. Conventions: base frame {B}, z up, SI
 units, quaternions (x, y, z, w).
 """

@@ -10,11 +10,10 @@ log stays a few lines (warnings are rate-limited); the node still serves.
 from pathlib import Path
 import time
 
-from devkit import harness
+from devkit import expected, harness
 from geometry_msgs.msg import TwistStamped
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.core.units import NS_PER_S
@@ -51,9 +50,7 @@ def assert_served(peer, row):
     peer.send(row, stamp)
     cmd = peer.wait_command(stamp, 5.0)
     assert cmd is not None, peer.explain(peer.proc)
-    data = np.array(row, dtype=float)
-    sol = RobotModel.default().solve(PlatformState.from_array(data), parts=False)
-    np.testing.assert_allclose(cmd.effort, sol.tau, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cmd.effort, expected.owed(row).tau, rtol=0, atol=1e-9)
 
 
 def latest_values(peer, timeout=2.0):

@@ -125,13 +125,16 @@ def assert_recovered(peer, sent=100, attempts=3):
     take (a stall of 50 ms overflows a queue of 10 at 200 Hz; seen in CI: 16
     of 100 lost at the start of the paced run); the overload bench measures
     that on a quiet one. So up to ``attempts`` paced runs: one must lose at
-    most a tenth, and in every one what is not served is counted lost or
-    dropped. A node that did not recover fails them all.
+    most a tenth, and in every one each set the node did not publish a
+    command for is counted lost or dropped. (A command published but missing
+    here was lost on the way back: this test's own process starved, seen in
+    a loaded run as 11 of 96.) A node that did not recover fails them all.
     """
     runs = []
     for _ in range(attempts):
         missing, change = paced(peer, count=sent)
-        assert len(missing) <= change['setpoints_lost'] + change['setpoints_dropped'], change
+        unserved = sent - change['commands_published']
+        assert unserved <= change['setpoints_lost'] + change['setpoints_dropped'], change
         if len(missing) <= sent // 10:
             return
         runs.append((len(missing), missing[:5], change))

@@ -14,7 +14,7 @@ from devkit import expected, harness
 from devkit.integration_topics import joint_state_msg, node_peer
 import numpy as np
 import pytest
-from upspru_dynamics import PlatformState, RobotModel
+from upspru_dynamics import RobotModel
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 
@@ -30,10 +30,6 @@ _stamps = itertools.count(time.time_ns() // 1_000_000 * 1_000_000, 1_000_000)
 def peer():
     with node_peer(DOMAIN, NS, '-p', 'measured_state.max_rate:=0.0') as client:
         yield client
-
-
-def solve(row):
-    return MODEL.solve(PlatformState.from_array(np.array(row, dtype=float)), parts=False)
 
 
 def send_joints(peer, names, position, velocity=()):
@@ -55,7 +51,7 @@ def assert_pose(pose, row, stamp):
 
 def measure(peer, row, order=None, extra=(), velocities=True):
     """Publish the joint state of ``row``'s pose; return (pose, twist or None, stamp)."""
-    sol = solve(row)
+    sol = expected.owed(row)
     names, q, qd = list(JOINTS), list(sol.q), list(sol.qd)
     for name, value in extra:
         names.append(name)
@@ -107,7 +103,7 @@ def test_measured_inverse_condition_and_tracking_error(peer):
     peer.send(row, stamp)                           # the command of this stamp: sol.q
     cmd = peer.wait_command(stamp)
     assert cmd is not None
-    sol = solve(row)
+    sol = expected.owed(row)
     q = sol.q + np.array([0.0, 0.002, -0.001, 0.0])
     mark = peer.status_mark()
     mark_pose = peer.integration.count('pose')
@@ -144,7 +140,7 @@ def assert_measured_warns(peer, reason, names, position, velocity=()):
 
 
 def test_bad_joint_states(peer):
-    q = list(solve(ROWS[10]).q)
+    q = list(expected.owed(ROWS[10]).q)
     assert_measured_warns(peer, "lacks joint 'act2'", ['act0', 'act1', 'act3'],
                           [q[0], q[1], q[3]])
     assert_measured_warns(peer, "repeats joint 'act1'", JOINTS + ['act1'], q + [q[1]])
@@ -176,7 +172,7 @@ def test_rate_limit(peer):
     try:
         time.sleep(0.6)
         mark = peer.integration.count('pose')
-        sol = solve(ROWS[12])
+        sol = expected.owed(ROWS[12])
         for _ in range(10):
             send_joints(peer, JOINTS, sol.q)
             time.sleep(0.01)

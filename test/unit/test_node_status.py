@@ -7,8 +7,13 @@ measured pose's singularity WARN (``Watchdog.measured_pose``).
 
 import math
 
+from devkit import expected
+import numpy as np
+from upspru_dynamics import PlatformState
 from upspru_dynamics.logic.losses import SequenceGaps
-from upspru_dynamics.logic.serving import loss_attribution, status_values
+from upspru_dynamics.logic.marker_pose import MARKER_REACH, MarkerPose
+from upspru_dynamics.logic.serving import loss_attribution, Server, status_values
+from upspru_dynamics.logic.sync import configured_sync, ExactSync, LatestSync, partial_set_bound
 from upspru_dynamics.logic.watchdog import OK, WARN, Watchdog, WatchdogConfig
 
 
@@ -83,3 +88,39 @@ def test_measured_pose_at_the_threshold_is_fine():
     watchdog = Watchdog(WatchdogConfig(warn_threshold=0.05, error_threshold=0.02))
     assert not watchdog.measured_pose(0.05, 0.0)
     assert watchdog.level == OK and watchdog.measured_problem is None
+
+
+def test_marker_pose_keeps_the_last_drawable_pose():
+    markers = MarkerPose()
+    assert markers.take([0.0, 0.0, math.nan], [0.0, 0.0, 0.0, 1.0]) is None     # none yet
+    good = ([0.0, 0.0, 0.45], [0.0, 0.0, 0.0, 1.0])
+    assert markers.take(*good) == good
+    for position, orientation in (([0.0, 0.0, math.inf], [0.0, 0.0, 0.0, 1.0]),
+                                  ([0.0, 0.0, 0.45], [0.0, 0.0, 0.0, 0.49]),    # |q| < 0.5
+                                  ([0.0, 0.0, 0.45], [0.0, 0.0, 0.0, 2.01]),    # |q| > 2
+                                  ([0.0, MARKER_REACH + 1e-9, 0.45], [0.0, 0.0, 0.0, 1.0])):
+        assert markers.take(position, orientation) == good, (position, orientation)
+    edge = ([0.0, -MARKER_REACH, 0.45], [0.0, 0.0, 0.0, 2.0])      # on the bounds: drawn
+    assert markers.take(*edge) == edge
+
+
+def test_configured_sync_keeps_a_sync_of_its_policy():
+    exact = configured_sync(None, 'exact', 100_000_000)
+    assert type(exact) is ExactSync and exact.max_age == 100_000_000
+    assert exact.capacity == partial_set_bound(100_000_000) == 32
+    same = configured_sync(exact, 'exact', 1_000_000_000)       # a new max_setpoint_age
+    assert same is exact and exact.max_age == 1_000_000_000 and exact.capacity == 320
+    latest = configured_sync(exact, 'latest', 5)
+    assert type(latest) is LatestSync and latest.max_age == 5
+    assert configured_sync(latest, 'latest', 7) is latest and latest.max_age == 7
+
+
+def test_effort_follows_effort_mode():
+    model = expected.default_model()
+    server = Server(model, Watchdog(), PlatformState.zeros())
+    sol = expected.owed(expected.reference_rows(count=3)[1])
+    server.configure(model, 'base', 'hold', 'motor_torque', False)
+    assert np.array_equal(server.effort_of(sol), sol.tau) and server.effort_scale == 1.0
+    server.configure(model, 'base', 'hold', 'joint_force', False)
+    assert np.array_equal(server.effort_of(sol), sol.force) and not np.allclose(sol.force, sol.tau)
+    assert server.effort_scale == model.transmission

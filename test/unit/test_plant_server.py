@@ -138,21 +138,25 @@ def test_noise_is_on_joint_states_only_and_reproducible(model, commands):
 
 def test_status_keys_are_documented(model):
     srv = server(model)
-    level, message, values = srv.status([('node', '/x/plant_node')])
+    level, message, values = srv.status(
+        inactive=3, lifecycle_state='active', command_publishers=1,
+        subscribers=[('joint_states_subscribers', 2), ('sim_platform_pose_subscribers', 0),
+                     ('sim_robot_markers_subscribers', 1)], node='/x/plant_node')
     assert (level, message) == (OK, 'waiting for the first command')
+    assert values[-7:] == [
+        ('commands_inactive', '3'), ('lifecycle_state', 'active'), ('command_publishers', '1'),
+        ('joint_states_subscribers', '2'), ('sim_platform_pose_subscribers', '0'),
+        ('sim_robot_markers_subscribers', '1'), ('node', '/x/plant_node')]
     text = (REPO / 'doc' / 'interface.md').read_text()
     plant = text[text.index('## Node `plant_node`'):]
     plant = plant[:plant.index('\n## ', 4)]
     keys = [k for k, _ in values]
     assert len(keys) >= 15 and keys[0] == 'time' and keys[-1] == 'node'
-    for key in keys + ['commands_inactive', 'lifecycle_state', 'sim_robot_markers_subscribers']:
+    for key in keys:
         assert f'`{key}`' in plant, key
     source = (REPO / 'upspru_dynamics' / 'nodes' / 'plant_node.py').read_text()
-    node_keys = source[source.index('server.status(['):]
-    node_keys = re.findall(r"^\s+\('(\w+)', ", node_keys[:node_keys.index('])')], re.M)
-    assert 'lifecycle_state' in node_keys and 'node' in node_keys, node_keys
-    for key in node_keys:
-        assert f'`{key}`' in plant, key
+    for key in re.findall(r"\('(\w+_subscribers)', self\._\w+_pub\)", source):
+        assert key in dict(values), key             # the node's outputs, all in the test
 
 
 def test_step_times_and_seconds_text():

@@ -77,11 +77,11 @@ def test_hand_statics_vertical_force_only_moves_the_central_motor(helpers, model
     plant = Plant(model, _rest(helpers))
     plant.set_wrench(force, (0.0, 0.0, 0.0))
     plant.advance(list(tau), 0.05)
-    assert abs(plant.y[reference_loop.Z] - Z) <= 1e-10 and abs(plant.y[reference_loop.VZ]) <= 1e-9
+    assert abs(plant.y[PlantIndex.Z] - Z) <= 1e-10 and abs(plant.y[PlantIndex.VZ]) <= 1e-9
     # and without the force the same torque lifts the platform: the force is what holds it
     free = Plant(model, _rest(helpers))
     free.advance(list(tau), 0.05)
-    assert free.y[reference_loop.Z] < Z - 1e-4
+    assert free.y[PlantIndex.Z] < Z - 1e-4
 
 
 # ----------------------------------------------------------------------------- dynamics

@@ -1,5 +1,5 @@
 """
-The physics of the 3UPS-PRU robot: numpy only, no ROS, importable and testable alone.
+The physics of the 3UPS-PRU robot: numpy only (PyYAML reads the robot file), no ROS.
 
 ``parameters`` (robot YAML -> validated ``RobotParameters``, read by
 ``yaml12``), ``state`` (``PlatformState`` and the named ``Column``s),

@@ -302,9 +302,21 @@ class PlantServer:
         self.tracking = 0.0
         return values
 
-    def status(self, extra=()):
-        """Return (level, message, key values) of the status; ``extra`` pairs appended."""
-        return self.level, self.message, self.key_values() + list(extra)
+    def status(self, *, inactive, lifecycle_state, command_publishers, subscribers, node):
+        """
+        Return (level, message, key values) of plant_node's status: the server's keys first.
+
+        The node reads the rest off its entities: ``inactive`` (commands while
+        not active), ``command_publishers`` (on actuator/command), ``subscribers``
+        ((status key, subscription count) of each output); ``lifecycle_state``,
+        ``node`` (the full name): text.
+        """
+        values = self.key_values()
+        values += [('commands_inactive', str(inactive)), ('lifecycle_state', lifecycle_state),
+                   ('command_publishers', str(command_publishers))]
+        values += [(key, str(count)) for key, count in subscribers]
+        values.append(('node', node))
+        return self.level, self.message, values
 
 
 __all__ = ['CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer', 'seconds_text',

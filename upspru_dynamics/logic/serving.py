@@ -101,7 +101,13 @@ class Server:
         self.base_frame = base_frame
         self.zero_effort = on_error == 'zero_effort'
         self.joint_force = effort_mode == 'joint_force'
+        #: What an effort in the breakdown is multiplied by: G [rad/m] for joint forces.
+        self.effort_scale = model.transmission if self.joint_force else 1.0
         self.parts = bool(parts)
+
+    def effort_of(self, sol):
+        """Return the effort ``effort_mode`` says to publish of ``sol``: forces [N] or torques."""
+        return sol.force if self.joint_force else sol.tau
 
     def hold_wrench(self, frame):
         """Hold a wrench's ``frame`` (its values are in ``state``): checked from now on."""

@@ -136,3 +136,20 @@ class LatestSync:
         """Forget the held twist and accel."""
         self.held = [None, None, None]
         self.notes = ()
+
+
+def configured_sync(sync, policy, max_age_ns):
+    """
+    Return the sync of ``policy`` ('exact' or 'latest') for ``max_age_ns`` [ns].
+
+    ``sync`` (the one in use, or None) is kept, with what it holds, when it
+    is of that policy; else a new one. The exact sync's capacity follows
+    ``partial_set_bound``.
+    """
+    kind = ExactSync if policy == 'exact' else LatestSync
+    if type(sync) is not kind:
+        sync = kind(max_age_ns)
+    sync.max_age = int(max_age_ns)
+    if kind is ExactSync:
+        sync.capacity = partial_set_bound(max_age_ns)
+    return sync

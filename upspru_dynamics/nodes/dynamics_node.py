@@ -31,7 +31,6 @@ level go out at most ``status_rate.MAX_CHANGES_PER_SECOND`` a second.
 """
 
 from functools import partial
-import math
 import sys
 import time
 
@@ -54,11 +53,11 @@ from upspru_dynamics.core.state import Column
 from upspru_dynamics.logic.dynamics_node_parameters import TABLE
 from upspru_dynamics.logic.latency import LatenessBound
 from upspru_dynamics.logic.losses import SequenceGaps
+from upspru_dynamics.logic.marker_pose import MarkerPose
 from upspru_dynamics.logic.measured import MeasuredState
 from upspru_dynamics.logic.serving import Server, status_values
 from upspru_dynamics.logic.status_rate import ChangeLimiter, RateGate
-from upspru_dynamics.logic.sync import (ACCEL, ExactSync, LatestSync, partial_set_bound,
-                                        POSE, TWIST)
+from upspru_dynamics.logic.sync import ACCEL, configured_sync, POSE, TWIST
 from upspru_dynamics.logic.watchdog import LEVEL_NAMES, Watchdog, WatchdogConfig
 from upspru_dynamics.nodes import managed
 from upspru_dynamics.nodes import node_parameters as params
@@ -69,8 +68,6 @@ from upspru_dynamics.nodes.process import run_node
 from visualization_msgs.msg import MarkerArray
 
 NODE_NAME = 'dynamics_node'
-#: [m] a setpoint farther than this (a hostile value) is not drawn: the last one is.
-MARKER_REACH = 10.0
 
 
 def load_model(model_file):
@@ -173,7 +170,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         self._measured = MeasuredState(model)
         self._measured_pose, self._measured_twist = PoseStamped(), TwistStamped()
         self._markers = adapt_markers.new_robot_markers(values['base_frame'])
-        self._marker_pose = None                # (position, orientation) last judged
+        self._marker_pose = MarkerPose()        # the last drawable setpoint judged
         self._apply(values, model)
 
         depth = values['qos.depth']
@@ -274,17 +271,10 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
     def _apply(self, values, model):
         """Take a validated parameter set into the real-time state."""
         self._model = model
-        policy = values['sync_policy']
-        max_age_ns = int(values['max_setpoint_age'] * adapt.NS_PER_S)
-        if self._policy != policy:
-            self._sync = ExactSync(max_age_ns) if policy == 'exact' else LatestSync(max_age_ns)
-        self._policy = policy
-        self._sync.max_age = max_age_ns
-        if policy == 'exact':
-            self._sync.capacity = partial_set_bound(max_age_ns)
+        self._policy = values['sync_policy']
+        self._sync = configured_sync(self._sync, self._policy,
+                                     int(values['max_setpoint_age'] * adapt.NS_PER_S))
         self._parts = bool(values['publish_breakdown'])
-        self._effort_scale = (model.transmission if values['effort_mode'] == 'joint_force'
-                              else 1.0)
         self._server.configure(model, values['base_frame'], values['on_error'],
                                values['effort_mode'], self._parts)
         self._command = cdr_setpoint.JointStateWriter(values['joint_names'])
@@ -369,7 +359,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         else:
             sol, error = self._server.trajectory(traj, self._max_points)
         if error is None:
-            effort = sol.force if self._server.joint_force else sol.tau
+            effort = self._server.effort_of(sol)
             self._trajectory_pub.publish(adapt_traj.joint_trajectory_bytes(
                 traj.stamp, self._joint_names, sol, effort, traj.time_from_start))
         else:
@@ -455,7 +445,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
             if out.served and self._parts:
                 sol = out.solution
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
-                                     self._effort_scale)
+                                     self._server.effort_scale)
                 self._breakdown_pub.publish(self._breakdown)
         if out.rejected:
             self.get_logger().warn(f'setpoint rejected: {out.reason}',
@@ -479,15 +469,11 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         if self._markers_pub.get_subscription_count() == 0:
             return                              # nobody looks: not even built
         data = self._data
-        position = data[Column.POSITION].tolist()
-        orientation = data[Column.ORIENTATION].tolist()
-        norm = math.sqrt(sum(v * v for v in orientation))
-        if (all(map(math.isfinite, position + orientation)) and 0.5 <= norm <= 2.0
-                and max(map(abs, position)) <= MARKER_REACH):
-            self._marker_pose = (position, orientation)     # drawable: else the last one
-        elif self._marker_pose is None:
+        pose = self._marker_pose.take(data[Column.POSITION].tolist(),
+                                      data[Column.ORIENTATION].tolist())
+        if pose is None:
             return                              # nothing drawable judged yet
-        position, orientation = self._marker_pose
+        position, orientation = pose
         wd = self._watchdog
         b, A = joint_centres(self._model, position, orientation)
         adapt_markers.fill_robot_markers(self._markers, b, A, orientation, wd.level,

@@ -32,6 +32,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from upspru_dynamics.core.geometry import joint_centres
+from upspru_dynamics.core.simulation import PlantIndex
 from upspru_dynamics.logic.losses import SequenceGaps
 from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, TABLE
 from upspru_dynamics.logic.plant_server import PlantServer
@@ -215,7 +216,8 @@ class PlantNode(managed.ServingTransitions, LifecycleNode):
             if self._pose_pub.get_subscription_count():     # ground truth: often unheard
                 pose = out.pose
                 writer = self._pose_writer
-                self._pose_pub.publish(writer.write_platform(stamp, pose[0], pose[1:5]))
+                self._pose_pub.publish(writer.write_platform(stamp, pose[PlantIndex.Z],
+                                                             pose[PlantIndex.QUAT]))
             self._markers_gate.pending = True
         if out.log is not None:
             self._log(*out.log)
@@ -268,15 +270,14 @@ class PlantNode(managed.ServingTransitions, LifecycleNode):
         if server is None:
             return
         sub = self.realtime_subscriptions[0] if self.realtime_subscriptions else None
-        level, message, values = server.status([
-            ('commands_inactive', str(self._inactive)),
-            ('lifecycle_state', managed.state_label(self)),
-            ('command_publishers', str(sub.get_publisher_count() if sub else 0)),
-            ('joint_states_subscribers', str(self._state_pub.get_subscription_count())),
-            ('sim_platform_pose_subscribers', str(self._pose_pub.get_subscription_count())),
-            ('sim_robot_markers_subscribers', str(self._markers_pub.get_subscription_count())),
-            ('node', self.get_fully_qualified_name()),
-        ])
+        level, message, values = server.status(
+            inactive=self._inactive, lifecycle_state=managed.state_label(self),
+            command_publishers=sub.get_publisher_count() if sub else 0,
+            subscribers=[(key, pub.get_subscription_count()) for key, pub in (
+                ('joint_states_subscribers', self._state_pub),
+                ('sim_platform_pose_subscribers', self._pose_pub),
+                ('sim_robot_markers_subscribers', self._markers_pub))],
+            node=self.get_fully_qualified_name())
         status = adapt.plant_status(self.get_name(), level, message, values)
         self._diagnostics_pub.publish(
             adapt.diagnostic_array(self.get_clock().now().to_msg(), [status]))
