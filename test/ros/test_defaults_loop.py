@@ -92,11 +92,12 @@ def run_by_hand(prefix, name, order, plant_args=(), hog=False):
         if graph is not None:
             graph.close()
     out = '\n'.join(f'--- {n}\n{p.output()[-3000:]}' for n, p in procs)
+    plant_log = dict(procs)['plant_node'].output()
     assert set(codes.values()) == {0}, (codes, out)
     assert 'Traceback' not in out, out
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, out)
     print(diagnosis)
-    return errors, status, statuses, diagnosis
+    return errors, status, statuses, diagnosis, plant_log
 
 
 def report(name, errors):
@@ -109,13 +110,13 @@ def test_defaults_close_the_loop_in_any_order(prefix):
     runs = {}
     for name, order in (('plant_last', ('demo_setpoints', 'dynamics_node', 'plant_node')),
                         ('controller_last', ('plant_node', 'demo_setpoints', 'dynamics_node'))):
-        errors, status, _, diagnosis = run_by_hand(prefix, name, order)
+        errors, status, _, diagnosis, _ = run_by_hand(prefix, name, order)
         assert np.all(np.isfinite(errors)), diagnosis
         assert (status.get('gaps'), status.get('clock_restarts'), status.get('commands_lost'),
                 status.get('diverged'), status.get('commands_ignored')) == \
             ('0', '0', '0', '0', '0'), f'the plant missed commands: {diagnosis}'
         runs[name] = errors
-    errors, status, _, pd_diagnosis = run_by_hand(
+    errors, status, _, pd_diagnosis, _ = run_by_hand(
         prefix, 'pd_demo_last', ('dynamics_node', 'plant_node', 'demo_setpoints'),
         plant_args=('-p', 'use_feedforward:=false'))
     without = np.abs(errors).max(axis=0)
@@ -135,7 +136,7 @@ def test_defaults_close_the_loop_in_any_order(prefix):
 
 
 def test_with_a_cpu_hog_the_loop_does_not_run_away(prefix):
-    errors, status, statuses, diagnosis = run_by_hand(
+    errors, status, statuses, diagnosis, plant_log = run_by_hand(
         prefix, 'hog', ('plant_node', 'dynamics_node', 'demo_setpoints'), hog=True)
     print(report('with a CPU hog', errors))
     assert np.all(np.isfinite(errors)), diagnosis
@@ -144,9 +145,13 @@ def test_with_a_cpu_hog_the_loop_does_not_run_away(prefix):
         status['commands_lost'] if status['commands_lost'].isdigit() else 0)
     worst = float(np.abs(errors).max())
     if missed:          # it could not follow everything: it said so, and stayed near
+        # A WARN of the plant lasts one command, and a status may hold back a change that
+        # comes within 1 / MAX_CHANGES_PER_SECOND of the last: its log always says it.
         assert any(s.level[0] == 1 and s.message in ('command gap', 'commands lost upstream',
-                                                     'clock restarted') for s in statuses), \
-            diagnosis
+                                                     'clock restarted') for s in statuses) \
+            or any('[WARN]' in line and phrase in line for line in plant_log.splitlines()
+                   for phrase in ('command gap:', 'clock restarted:', 'lost on the way')), \
+            (diagnosis, plant_log[-3000:])
         assert worst <= 1e-3, (worst, diagnosis)
     else:
         assert worst <= 1e-5, (worst, diagnosis)
