@@ -137,14 +137,14 @@ class Driver:
     """Publishes setpoints at a fixed rate and records the commands' latencies."""
 
     def __init__(self, namespace, depth, rows, receive_depth=None, markers=False,
-                 catch_up='burst'):
+                 catch_up='burst', domain=DOMAIN):
         import rclpy
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
         self.rows = rows
         self.catch_up, self.skipped = catch_up, 0        # see paced
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=harness.domain(DOMAIN))
+        rclpy.init(context=self.context, domain_id=harness.domain(domain))
         self.node = rclpy.create_node('bench_driver', namespace=namespace,
                                       context=self.context)
         qos = reliable(depth)

@@ -90,12 +90,11 @@ def main():
     from upspru_dynamics.nodes.demo_setpoints import back_and_forth
     rows = back_and_forth(args.rate).tolist()
     prefix = harness.install_prefix()
-    bench_node.DOMAIN = DOMAIN                  # the driver's domain too
     ns = '/bench_overload'
     argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '-p',
             f'qos.depth:={args.depth}', '-r', f'__ns:={ns}']
     proc = harness.NodeProcess(argv, env=harness.ros_env(DOMAIN, prefix))
-    driver = bench_node.Driver(ns, args.depth, rows)
+    driver = bench_node.Driver(ns, args.depth, rows, domain=DOMAIN)
     status = Status(driver.node)
     results = []
     try:

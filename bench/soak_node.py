@@ -94,7 +94,7 @@ class Target:
             argv = [sys.executable, '-m', 'bench.bench_node', 'relay', '--depth', str(args.depth),
                     '--ros-args', '-r', f'__ns:={ns}']
         self.proc = harness.NodeProcess(argv, env=env)
-        self.driver = bench_node.Driver(ns, args.depth, rows)
+        self.driver = bench_node.Driver(ns, args.depth, rows, domain=DOMAIN)
         self.rows = []
 
     def slot(self, rate, duration, t0):
@@ -166,7 +166,6 @@ def main():
     from upspru_dynamics.nodes.demo_setpoints import back_and_forth
     rows = back_and_forth(args.rate).tolist()
     prefix = harness.install_prefix()
-    bench_node.DOMAIN = DOMAIN
     slots = int(round(args.duration / args.slot))
     print(f'soak: {args.rate:g} Hz, depth {args.depth}, {slots} slots of {args.slot:g} s per '
           f'target, interleaved ABBA, {os.cpu_count()} CPUs', flush=True)

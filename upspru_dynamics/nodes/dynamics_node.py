@@ -162,7 +162,6 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         self._server = Server(model, self._watchdog, self._state)
         self._lateness = LatenessBound()        # max_latency
         self._sync = None
-        self._policy = None
         self._pending_model = None
         self._command = None                # JointStateWriter: the serialized command
         self._breakdown = adapt.new_breakdown()
@@ -236,7 +235,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
             self._on_diagnostics_timer)
         self.get_logger().info(
             f"serving {self.resolve_topic_name('setpoint/pose')} -> "
-            f"{self.resolve_topic_name('actuator/command')} (sync {self._policy}, "
+            f"{self.resolve_topic_name('actuator/command')} (sync {values['sync_policy']}, "
             f"qos depth {depth} {values['qos.reliability']}, model {model.parameters.source})")
 
     # ---------------------------------------------------------------- parameters
@@ -271,8 +270,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
     def _apply(self, values, model):
         """Take a validated parameter set into the real-time state."""
         self._model = model
-        self._policy = values['sync_policy']
-        self._sync = configured_sync(self._sync, self._policy,
+        self._sync = configured_sync(self._sync, values['sync_policy'],
                                      int(values['max_setpoint_age'] * adapt.NS_PER_S))
         self._parts = bool(values['publish_breakdown'])
         self._server.configure(model, values['base_frame'], values['on_error'],
