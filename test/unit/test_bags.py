@@ -341,3 +341,32 @@ def test_the_csv_readers_share_their_row_checks(tmp_path):
             with pytest.raises(kind) as info:
                 read(path)
             assert str(info.value) == f'{path}: {where}'
+
+
+def test_a_topic_is_matched_by_whole_name_parts(tmp_path):
+    """Check ``joint_states`` finds ``/robot/joint_states`` but not ``/xjoint_states``."""
+    t = np.arange(5) / 100.0
+    q = np.arange(20.0).reshape(5, 4)
+    bag = write_bag(tmp_path / 'other', joint_messages(t, q, -q, topic='/xjoint_states'))
+    with pytest.raises(ValueError, match=r"no topic 'joint_states'"):
+        bags.read_joint_log_bag(bag)
+    bag = write_bag(tmp_path / 'ns', joint_messages(t, q, -q, topic='/robot/joint_states'))
+    assert bags.read_joint_log_bag(bag)[4] == '/robot/joint_states'
+
+
+def test_a_joint_order_that_changes_mid_bag_is_followed(tmp_path):
+    """Check every message is read by its own names, when the order changes between them."""
+    t = np.arange(6) / 100.0
+    q = np.arange(24.0).reshape(6, 4) + 1.0
+    orders = [('act0', 'act1', 'act2', 'act3'), ('act3', 'act2', 'act1', 'act0'),
+              ('act1', 'act0', 'act3', 'act2')]
+    messages = []
+    for k in range(6):
+        names = orders[k % 3]
+        index = [int(name[-1]) for name in names]
+        messages += list(joint_messages(t[k:k + 1], q[k:k + 1, index], -q[k:k + 1, index],
+                                        names=names))
+    bag = write_bag(tmp_path / 'log', messages)
+    _, qr, taur, _, _ = bags.read_joint_log_bag(bag)
+    np.testing.assert_array_equal(qr, q)
+    np.testing.assert_array_equal(taur, -q)

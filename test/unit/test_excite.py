@@ -134,3 +134,20 @@ def test_the_budget_is_spent_as_asked(monkeypatch):
                         lambda self, x, *a: calls.append(1) or real(self, x, *a))
     excite.design(RobotModel.default(), 2.0, seed=1, evaluations=40)
     assert len(calls) == 1 + 40             # the start point, then the budget
+
+
+@pytest.mark.parametrize('end', [0, 1])
+def test_the_joint_bounds_hold_the_watchdog_margin_at_both_ends(end):
+    """Check a pose inside a joint limit but within the margin of it is a violation."""
+    model = RobotModel.default()
+    margin = 0.004
+    problem = excite.Problem(model, 2.0, 2, margin, 0.01)
+    limits = np.asarray(model.joint_limits)
+    np.testing.assert_allclose(problem.lo, limits[:, 0] + margin, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(problem.hi, limits[:, 1] - margin, rtol=0, atol=1e-15)
+    # the central limb at half the margin from its limit: z = q0 (b0 = a0 = 0)
+    z = limits[0, end] + (0.5 * margin if end == 0 else -0.5 * margin)
+    from upspru_dynamics import PlatformState
+    state = PlatformState(position=np.array([[0.0, 0.0, z]]),
+                          orientation=np.array([[0.0, 0.0, 0.1564345, 0.9876883]]))
+    assert problem.violation(state) > 0.0

@@ -140,12 +140,15 @@ def bad_logs(t, q, tau):
     rows = np.column_stack([t, q, tau]).tolist()
     nan = [list(r) for r in rows]
     nan[5][3] = float('nan')                              # line 7, column q2
+    inf = [list(r) for r in rows]
+    inf[40][7] = -float('inf')                            # line 42, column tau2
     back = [list(r) for r in rows]
     back[9][0] = back[8][0]                               # line 11: t repeats
     short = rows[:150]
     brief = rows[:600]                                    # 600 samples, 0.599 s
     missing = [r[:-1] for r in rows]
     return [('non-finite', text(nan), ('line 7', "column 'q2'", 'non-finite')),
+            ('infinite', text(inf), ('line 42', "column 'tau2'", 'non-finite')),
             ('not increasing', text(back), ('line 11', "column 't'", 'increasing')),
             ('missing column', text(missing, identify.LOG_COLUMNS[:-1]),
              ('line 1', "'tau3'", 'missing')),
@@ -193,3 +196,47 @@ def test_unexcited_parameters_at_rest_stay_nominal_and_are_flagged(robots, tmp_p
     assert all(table[name]['identifiable'] == 'false' for name in
                ('platform_strut.mass', 'base_strut.mass', 'base_strut.inertia'))
     RobotModel.from_yaml(tmp_path / 'id' / 'robot_identified.yaml')
+
+
+def test_a_held_torque_is_taken_at_the_middle_of_its_interval(robots, tmp_path, capsys):
+    """
+    Check identify's default on a drive's log: torque sample k held from t_k to t_k+1.
+
+    The log's torque k is the true robot's at t_k + dt/2 (the mean over the
+    interval it is held, to O(dt^2)); the positions are sampled at t_k. Taken
+    half a sample later (``held``, the default), the torque sits with the
+    positions' derivatives: the held-out error is that of the noise-free
+    filter. Read as instantaneous (or shifted the wrong way) it lags by dt/2
+    or more and the error is tens of times larger.
+    """
+    nominal, true = robots
+    problem, x, _ = excite.design(nominal, 4.0, seed=0, evaluations=40)
+    t = np.arange(int(4.0 * RATE) + 1) / RATE
+    motion = problem.motion(x)
+    q = true.solve_batch(motion(t), parts=False).q
+    tau = true.solve_batch(motion(t + 0.5 / RATE), parts=False).tau
+    log = write_log(tmp_path / 'held.csv', t, q, tau)
+    identify.run_identify(log, tmp_path / 'id', cutoff=40.0)     # held: the default
+    base = base_parameters(nominal)
+    identified = RobotModel.from_yaml(tmp_path / 'id' / 'robot_identified.yaml')
+    # the torque along the whole motion, at the sample times, against the true robot's
+    states = motion(t[500:-500])
+    exact = true.solve_batch(states, parts=False).tau
+    error = identified.solve_batch(states, parts=False).tau - exact
+    nominal_error = nominal.solve_batch(states, parts=False).tau - exact
+    ratio = np.sqrt(np.mean(error ** 2, 0)) / np.sqrt(np.mean(nominal_error ** 2, 0))
+    assert ratio.max() < 2e-3, ratio
+    assert base.values(identified.parameter_vector())[0] == pytest.approx(
+        base.values(true.parameter_vector())[0], rel=1e-4)
+
+
+@pytest.mark.parametrize('name', [f'friction.{kind}{i}' for kind in ('coulomb', 'viscous')
+                                  for i in range(4)])
+def test_a_negative_friction_coefficient_is_inconsistent(robots, name):
+    """Check every friction coefficient is held >= 0 by the consistency margins."""
+    nominal, _ = robots
+    pi = nominal.parameter_vector()
+    assert identify.constraint_values(pi, nominal.parameters).min() >= 0.0
+    names = nominal.regressor(nominal_state())[1]
+    pi[names.index(name)] = -1e-6
+    assert identify.constraint_values(pi, nominal.parameters).min() < 0.0

@@ -299,3 +299,17 @@ def test_identifiable_on_a_static_log(model, rng, helpers):
     moving, rank = linear.identifiable(base.reduce(model.regressor(
         generic_states(rng, helpers, 200))[0]))
     assert moving.all() and rank == len(base)
+
+
+@pytest.mark.parametrize('product', ['xy', 'xz', 'yz'])
+def test_a_single_product_of_inertia_enters_the_torque(product, rng, helpers):
+    """Check Y pi == solve().tau when only one of the three products of inertia is non-zero."""
+    data = helpers.robot_dict()
+    data['platform'].pop('solid')
+    tensor = np.diag([0.021, 0.025, 0.04])
+    r, c = {'xy': (0, 1), 'xz': (0, 2), 'yz': (1, 2)}[product]
+    tensor[r, c] = tensor[c, r] = 0.003
+    data['platform']['inertia'] = tensor.tolist()
+    robot = model_of(data)
+    assert np.count_nonzero(robot.parameters.platform_products) == 1
+    assert assert_y_pi_is_tau(robot, generic_states(rng, helpers, 30)) <= 1e-10
