@@ -50,6 +50,9 @@ THIRD_PARTY = {
     'upspru_dynamics.logic': {'numpy'},
     'upspru_dynamics.analysis': {'matplotlib', 'numpy', 'rosbags', 'scipy', 'yaml'},
 }
+#: Core modules that may import scipy too (on first use): the estimation's zero-phase filter
+#: and the consistency projection. The dynamics itself stays numpy only.
+CORE_SCIPY = {'upspru_dynamics.core.signals', 'upspru_dynamics.core.consistency'}
 #: Calls that import (or look up, as a guard) the module named by their first argument.
 DYNAMIC_IMPORTS = {'import_module', '__import__', 'find_spec'}
 #: Calls that read or write the attribute named by their second argument.
@@ -319,7 +322,7 @@ def forbidden_imports(name):
 
 def foreign_imports(name):
     """Return a message for each import by ``name`` outside its layer's allowlist."""
-    allowed = THIRD_PARTY[layer(name)]
+    allowed = THIRD_PARTY[layer(name)] | ({'scipy'} if name in CORE_SCIPY else set())
     return [f'{where(name, line)}: {name} imports {target}; {layer(name)} may import only the '
             f'standard library, our own modules and {sorted(allowed)}'
             for target, line in IMPORTS[name] if target is not None

@@ -67,13 +67,13 @@ def rough(helpers):
 def test_yaml_forms(helpers):
     """Check a number applies to all four, lists per actuator, absent means zero and 1 rad/s."""
     p = model_of(with_friction(helpers.robot_dict(), coulomb=0.002, viscous=VISCOUS)).parameters
-    assert p.friction_coulomb.tolist() == [0.002] * 4
-    assert p.friction_viscous.tolist() == VISCOUS
-    assert p.friction_smoothing == 1.0 and p.has_friction
+    assert p.friction.coulomb.tolist() == [0.002] * 4
+    assert p.friction.viscous.tolist() == VISCOUS
+    assert p.friction.smoothing == 1.0 and p.friction.present
     bare = model_of(helpers.robot_dict()).parameters
-    assert bare.friction_coulomb.tolist() == [0.0] * 4 and not bare.has_friction
+    assert bare.friction.coulomb.tolist() == [0.0] * 4 and not bare.friction.present
     zeros = model_of(with_friction(helpers.robot_dict(), 0, [0.0] * 4, 2.0)).parameters
-    assert not zeros.has_friction
+    assert not zeros.friction.present
 
 
 def test_solve_adds_the_friction_law(rough, rng, helpers):
@@ -204,7 +204,7 @@ def test_coasting_plant_loses_exactly_the_friction_work(helpers):
 def test_plant_with_friction_is_stable_at_1khz(helpers):
     """Check the closed loop at 1 kHz on the example 'true' robot: bounded, and friction felt."""
     true = RobotModel.from_yaml(helpers.ROBOT_YAML.parent / 'robot.example-true.yaml')
-    assert true.parameters.has_friction
+    assert true.parameters.friction.present
     model = RobotModel.default()
     t, states = reference_example().sample(1000.0)
     matched = simulate(true, t, states, plant_model=true)

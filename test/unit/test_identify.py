@@ -18,6 +18,7 @@ from test_bags import joint_messages, write_bag
 from upspru_dynamics import RobotModel
 from upspru_dynamics.analysis import excite, identify
 from upspru_dynamics.analysis.cli import main
+from upspru_dynamics.core import identification
 from upspru_dynamics.core.parameters import packaged_robot_yaml
 from upspru_dynamics.core.regressor import base_parameters
 
@@ -76,7 +77,7 @@ def test_noise_free_log_gives_the_true_base_parameters(robots, rich_log):
     assert rel.max() <= 1e-4, dict(zip(base.names, rel))
     # the written model reproduces the base parameters, is consistent, and predicts the torque
     np.testing.assert_allclose(base.values(result.identified), want, rtol=1e-4)
-    assert identify.constraint_values(result.identified, nominal.parameters).min() >= 0.0
+    assert identification.constraint_values(result.identified, nominal.parameters).min() >= 0.0
     assert np.all(result.rms_identified < 1e-3 * result.rms_nominal)
 
 
@@ -236,7 +237,7 @@ def test_a_negative_friction_coefficient_is_inconsistent(robots, name):
     """Check every friction coefficient is held >= 0 by the consistency margins."""
     nominal, _ = robots
     pi = nominal.parameter_vector()
-    assert identify.constraint_values(pi, nominal.parameters).min() >= 0.0
+    assert identification.constraint_values(pi, nominal.parameters).min() >= 0.0
     names = nominal.regressor(nominal_state())[1]
     pi[names.index(name)] = -1e-6
-    assert identify.constraint_values(pi, nominal.parameters).min() < 0.0
+    assert identification.constraint_values(pi, nominal.parameters).min() < 0.0

@@ -353,11 +353,11 @@ def test_friction_and_tensor_are_read(helpers):
     np.testing.assert_array_equal(p.platform_inertia_tensor, TENSOR)
     np.testing.assert_array_equal(p.platform_inertia, [0.02, 0.022, 0.04])
     np.testing.assert_array_equal(p.platform_products, [0.001, 0.0, 0.0])
-    np.testing.assert_array_equal(p.friction_coulomb, [0.004, 0.003, 0.005, 0.0035])
-    np.testing.assert_array_equal(p.friction_viscous, [1e-5] * 4)
-    assert p.friction_smoothing == 0.5 and p.has_friction
+    np.testing.assert_array_equal(p.friction.coulomb, [0.004, 0.003, 0.005, 0.0035])
+    np.testing.assert_array_equal(p.friction.viscous, [1e-5] * 4)
+    assert p.friction.smoothing == 0.5 and p.friction.present
     data['actuator']['friction'] = None              # `friction:` with nothing under it
-    assert not parameters_from_dict(data).has_friction
+    assert not parameters_from_dict(data).friction.present
 
 
 def test_example_true_robot_differs_as_it_says(helpers, model):
@@ -368,9 +368,9 @@ def test_example_true_robot_differs_as_it_says(helpers, model):
     assert true.platform_mass == pytest.approx(1.2 * nominal.platform_mass, rel=1e-12)
     assert 1e-3 <= np.linalg.norm(true.platform_com) <= 1e-2
     assert true.rotor_inertia == pytest.approx(1.5 * nominal.rotor_inertia, rel=1e-12)
-    assert np.all((true.friction_coulomb >= 0.003) & (true.friction_coulomb <= 0.005))
-    assert len(set(true.friction_coulomb.tolist())) == 4
-    assert np.all((true.friction_viscous > 5e-6) & (true.friction_viscous < 2e-5))
+    assert np.all((true.friction.coulomb >= 0.003) & (true.friction.coulomb <= 0.005))
+    assert len(set(true.friction.coulomb.tolist())) == 4
+    assert np.all((true.friction.viscous > 5e-6) & (true.friction.viscous < 2e-5))
     for name in ('base_points', 'platform_points', 'joint_limits', 'platform_strut_inertia',
                  'base_strut_inertia'):
         np.testing.assert_array_equal(getattr(true, name), getattr(nominal, name))

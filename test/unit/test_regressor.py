@@ -130,7 +130,7 @@ def test_y_pi_equals_tau_on_random_robots(rng, helpers):
     worst = 0.0
     for _ in range(6):
         robot = model_of(random_robot(rng, helpers))
-        assert robot.parameters.platform_products.any() and robot.parameters.has_friction
+        assert robot.parameters.platform_products.any() and robot.parameters.friction.present
         worst = max(worst, assert_y_pi_is_tau(robot, generic_states(rng, helpers, 40)))
     skew = helpers.skew_robot_dict()
     skew['actuator']['friction'] = {'coulomb': [0.001, 0.002, 0.003, 0.004], 'viscous': 2e-5}

@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from .csv_io import write_setpoints
+from ..core.least_squares import scaled_condition
 from ..core.regressor import base_parameters
 from ..core.trajectory import euler_motion_state
 from ..logic.dynamics_node_parameters import DEFAULTS
@@ -97,14 +98,7 @@ def condition_number(model, states, base=None):
     y, _ = model.regressor(states)
     y = base.reduce(y)
     tau = y @ base.values(model.parameter_vector())
-    scale = np.sqrt(np.mean(tau ** 2, axis=0))
-    a = (y / np.maximum(scale, 1e-300)[None, :, None]).reshape(-1, y.shape[-1])
-    norms = np.linalg.norm(a, axis=0)
-    if not np.all(norms > 0):
-        return math.inf
-    scaled = a / norms
-    eig = np.linalg.eigvalsh(scaled.T @ scaled)        # singular values squared
-    return float(math.sqrt(eig[-1] / eig[0])) if eig[0] > 0 else math.inf
+    return scaled_condition(y, np.sqrt(np.mean(tau ** 2, axis=0)))
 
 
 class Problem:

@@ -13,10 +13,6 @@ inputs zeroed (None): acceleration (xd = g = f_ext = 0), velocity (xdd = g =
 f_ext = 0), gravity, external wrench.
 """
 
-import math
-
-import numpy as np
-
 from .vec3 import add, axpy, cross, mat_vec, scale, sub
 
 BODIES = ('platform', 'platform_strut', 'base_strut', 'rotor')
@@ -80,23 +76,6 @@ def _at_point(forces, limbs):
         total = gen if total is None else (total[0] + gen[0], total[1] + gen[1],
                                            total[2] + gen[2], total[3] + gen[3])
     return total
-
-
-def friction_torques(geo, qd):
-    """
-    Friction torques [N m] of the four actuators at rates ``qd`` [m/s] (floats or arrays).
-
-    tau_f,i = F_c,i tanh(w_i / w_s) + F_v,i w_i with the motor speed
-    w_i = G qd_i; ``geo.friction`` = (F_c, F_v, 1 / w_s) must not be None.
-    """
-    coulomb, viscous, inv_smoothing = geo.friction
-    g = geo.transmission
-    tanh = math.tanh if type(qd[1]) is float else np.tanh
-    out = []
-    for fc, fv, rate in zip(coulomb, viscous, qd):
-        speed = g * rate
-        out.append(fc * tanh(speed * inv_smoothing) + fv * speed)
-    return tuple(out)
 
 
 def _tensor_times(rot, tensor, v):

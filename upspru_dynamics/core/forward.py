@@ -25,8 +25,9 @@ import math
 
 import numpy as np
 
+from . import friction
 from .checks import BatchSingularCheck
-from .dynamics import friction_torques, generalized_forces
+from .dynamics import generalized_forces
 from .kinematics import inverse_condition, LimbRates, Pose
 from .state import Column, PlatformState, TASK_COLUMNS, WIDTH
 from .trajectory import euler_to_quaternion, REFERENCE_START
@@ -295,7 +296,7 @@ def task_acceleration(geo, pose, vz, omega, tau, wrench):
     g = geo.transmission
     kr = geo.rotor_inertia * g * g
     if geo.friction is not None:                 # the drives' torque less the friction's
-        tau_f = friction_torques(geo, (vz,) + tuple(rt.qd for rt in rates))
+        tau_f = friction.torques(geo.friction, g, (vz,) + tuple(rt.qd for rt in rates))
         tau = [t - f for t, f in zip(tau, tau_f)]
     b0 = g * tau[0] + q_h[0]
     b1, b2, b3 = q_h[1], q_h[2], q_h[3]

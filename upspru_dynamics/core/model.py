@@ -13,11 +13,12 @@ import os
 import numpy as np
 
 from . import forward
+from . import friction as actuator_friction
 from . import regressor as linear
 from . import solution as layout
 from .allocator import keep_freed_heap
 from .checks import BatchSingularCheck, StateChecks
-from .dynamics import friction_torques, motor_torques
+from .dynamics import motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
 from .solution import Solution
@@ -348,7 +349,7 @@ def _evaluate(geo, c, parts, singular_check):
     if geo.friction is None:
         friction = _NO_FRICTION
     else:
-        friction = friction_torques(geo, qd)
+        friction = actuator_friction.torques(geo.friction, geo.transmission, qd)
         tau = (tau[0] + friction[0], tau[1] + friction[1], tau[2] + friction[2],
                tau[3] + friction[3])
     return _PACK[parts](
@@ -400,6 +401,5 @@ def _precompute(p):
         transmission=p.transmission,
         rotor_inertia=p.rotor_inertia,
         # (F_c (4), F_v (4), 1 / w_s), or None: no friction and not a single extra operation
-        friction=((tuple(map(float, p.friction_coulomb)), tuple(map(float, p.friction_viscous)),
-                   1.0 / p.friction_smoothing) if p.has_friction else None),
+        friction=p.friction.constants(),
     )

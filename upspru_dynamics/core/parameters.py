@@ -14,12 +14,11 @@ import sys
 
 import numpy as np
 
+from .friction import DEFAULT_SMOOTHING, Friction
 from .yaml12 import read_yaml_file
 
 _LIMBS = 4
 _MIN_POINT_DISTANCE = 1e-6  # [m] two joint centres closer than this are coincident
-#: Default smoothing speed of the friction's Coulomb term [rad/s] (``actuator.friction``).
-DEFAULT_FRICTION_SMOOTHING = 1.0
 _DISC = {'shape': None, 'radius': None, 'thickness': None}
 _TUBE = {'shape': None, 'outer_radius': None, 'inner_radius': None, 'length': None}
 _STRUT = {'mass': None, 'com_offset': None, 'inertia': None, 'solid': _TUBE}
@@ -58,9 +57,8 @@ class RobotParameters:
     off-diagonal entries are ``platform_products`` (Ixy, Ixz, Iyz) (tensor
     entries, e.g. Ixy = -integral of x y dm; zero for principal axes along
     {P}); ``platform_inertia_tensor`` is the full 3 x 3 tensor. For a strut
-    (transverse, transverse, axial). Friction per actuator (doc/model.md):
-    ``friction_coulomb`` F_c [N m], ``friction_viscous`` F_v [N m s/rad],
-    ``friction_smoothing`` w_s [rad/s]; zero unless the YAML gives them.
+    (transverse, transverse, axial). ``friction``: the actuators' friction
+    (``core.friction.Friction``; zero unless the YAML gives it).
     """
 
     gravity: float
@@ -81,20 +79,13 @@ class RobotParameters:
     joint_limits: np.ndarray         # (4, 2) [m]
     source: str = '<defaults>'
     platform_products: np.ndarray = field(default_factory=lambda: _zeros(3))  # Ixy, Ixz, Iyz
-    friction_coulomb: np.ndarray = field(default_factory=lambda: _zeros(_LIMBS))   # (4,)
-    friction_viscous: np.ndarray = field(default_factory=lambda: _zeros(_LIMBS))   # (4,)
-    friction_smoothing: float = DEFAULT_FRICTION_SMOOTHING
+    friction: Friction = field(default_factory=Friction)
 
     @property
     def platform_inertia_tensor(self):
         """Return the platform's inertia tensor about its COM in {P} (3 x 3) [kg m^2]."""
         (ixx, iyy, izz), (ixy, ixz, iyz) = self.platform_inertia, self.platform_products
         return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-
-    @property
-    def has_friction(self):
-        """Whether any actuator has friction (a non-zero F_c or F_v)."""
-        return bool(np.any(self.friction_coulomb) or np.any(self.friction_viscous))
 
     @property
     def transmission(self):
@@ -230,18 +221,17 @@ class _Reader:
         return arr
 
     def friction(self):
-        """(coulomb (4,), viscous (4,), smoothing) of ``actuator.friction``; absent: zero."""
+        """Return the ``Friction`` of ``actuator.friction``; absent: none."""
         node = self.get('actuator.friction', required=False)
         if node is None:
-            return _zeros(_LIMBS), _zeros(_LIMBS), DEFAULT_FRICTION_SMOOTHING
+            return Friction()
         if not isinstance(node, dict):
             self.fail('actuator.friction', 'expected a mapping with keys coulomb, viscous, '
                       f'smoothing, got {node!r}')
         coulomb = self.per_actuator('actuator.friction.coulomb')
         viscous = self.per_actuator('actuator.friction.viscous')
-        smoothing = self.number('actuator.friction.smoothing',
-                                default=DEFAULT_FRICTION_SMOOTHING)
-        return coulomb, viscous, smoothing
+        smoothing = self.number('actuator.friction.smoothing', default=DEFAULT_SMOOTHING)
+        return Friction(coulomb, viscous, smoothing)
 
     def known_keys(self, schema=SCHEMA, node=None, prefix=''):
         """Refuse a key ``schema`` does not know, naming it and the keys known at its level."""
@@ -310,7 +300,7 @@ def parameters_from_dict(data, source='<dict>'):
     m_p, i_p, products = rd.inertia('platform', strut=False)
     m_u, i_u, _ = rd.inertia('platform_strut', strut=True)
     m_d, i_d, _ = rd.inertia('base_strut', strut=True)
-    coulomb, viscous, smoothing = rd.friction()
+    friction = rd.friction()
     limits = rd.array('actuator.joint_limits', (_LIMBS, 2))
     for i, (lo, hi) in enumerate(limits):
         if not 0.0 < lo < hi:
@@ -334,7 +324,5 @@ def parameters_from_dict(data, source='<dict>'):
         joint_limits=limits,
         source=source,
         platform_products=products,
-        friction_coulomb=coulomb,
-        friction_viscous=viscous,
-        friction_smoothing=smoothing,
+        friction=friction,
     )

@@ -30,11 +30,11 @@ on this mechanism; see its docstring and doc/model.md.
 Components are floats (one state) or (N,) arrays (a batch), as in ``vec3``.
 """
 
-import math
-
 import numpy as np
 
+from . import friction
 from .checks import BatchSingularCheck
+from .consistency import standard as rigid_body
 from .kinematics import inverse_condition, LimbRates, Pose
 from .state import Column
 
@@ -46,12 +46,17 @@ PARAMETER_NAMES = (
     'platform_strut.mass', 'platform_strut.first_moment', 'platform_strut.inertia',
     'base_strut.mass', 'base_strut.first_moment', 'base_strut.inertia',
     'rotor_inertia',
-) + tuple(f'friction.coulomb{i}' for i in range(4)) + tuple(
-    f'friction.viscous{i}' for i in range(4))
+) + friction.NAMES
 #: Index of each standard parameter in ``PARAMETER_NAMES``.
 INDEX = {name: k for k, name in enumerate(PARAMETER_NAMES)}
 P = len(PARAMETER_NAMES)
-_COULOMB, _VISCOUS = INDEX['friction.coulomb0'], INDEX['friction.viscous0']
+#: The friction's columns of Y (``core.friction.regressor``'s block).
+FRICTION = slice(INDEX[friction.NAMES[0]], INDEX[friction.NAMES[-1]] + 1)
+#: Where each body's (or coefficient set's) standard parameters sit in pi.
+PLATFORM = slice(INDEX['platform.mass'], INDEX['platform.izz'] + 1)
+PLATFORM_STRUT = slice(INDEX['platform_strut.mass'], INDEX['platform_strut.inertia'] + 1)
+BASE_STRUT = slice(INDEX['base_strut.mass'], INDEX['base_strut.inertia'] + 1)
+ROTOR = slice(INDEX['rotor_inertia'], INDEX['rotor_inertia'] + 1)
 _CHUNK = 8192  # batch rows per pass (the (N,) temporaries stay in cache)
 _WRENCH = Column.WRENCH
 
@@ -63,17 +68,13 @@ def parameter_vector(parameters):
     With them ``Y @ pi`` equals ``RobotModel.solve(state).tau`` to round-off.
     """
     p = parameters
-    m = p.platform_mass
-    rc = np.asarray(p.platform_com, dtype=float)
-    inertia = p.platform_inertia_tensor + m * ((rc @ rc) * np.eye(3) - np.outer(rc, rc))
     m_u, e_u = p.platform_strut_mass, p.platform_strut_com_offset
     m_d, e_d = p.base_strut_mass, p.base_strut_com_offset
     return np.concatenate([
-        [m], m * rc,
-        inertia[[0, 0, 0, 1, 1, 2], [0, 1, 2, 1, 2, 2]],
+        rigid_body(p.platform_mass, p.platform_com, p.platform_inertia_tensor),
         [m_u, m_u * e_u, p.platform_strut_inertia[0] + m_u * e_u * e_u],
         [m_d, m_d * e_d, p.base_strut_inertia[0] + m_d * e_d * e_d],
-        [p.rotor_inertia], p.friction_coulomb, p.friction_viscous])
+        [p.rotor_inertia], p.friction.values()])
 
 
 def regressor(model, state):
@@ -206,16 +207,14 @@ def _columns(model, c, singular_check):
     # rotors: J_m G qdd on each actuator; friction: tanh(G qd / w_s) and G qd on its own
     qdd = (az,) + tuple(rt.qdd_acc + rt.qdd_vel for rt in rates)
     speed = (gear * vz,) + tuple(gear * rt.qd for rt in rates)
-    inv_smoothing = 1.0 / model.parameters.friction_smoothing
-    tanh = math.tanh if type(az) is float else np.tanh
+    inv_smoothing = 1.0 / model.parameters.friction.smoothing
     rows = []
     for i in range(4):
         rows.extend([col[i] for col in cols[:16]])
         rows.append(gear * qdd[i])
-        friction = [zero] * 8
-        friction[i] = tanh(speed[i] * inv_smoothing)
-        friction[4 + i] = speed[i]
-        rows.extend(friction)
+        own = [zero] * len(friction.NAMES)
+        own[i], own[friction.ACTUATORS + i] = friction.columns(speed[i], inv_smoothing)
+        rows.extend(own)
     return rows
 
 
