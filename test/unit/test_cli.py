@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.analysis.cli import main
-from upspru_dynamics.analysis.columns import SETPOINT
 from upspru_dynamics.analysis.progress import Progress
 from upspru_dynamics.analysis.singularity_map import inverse_condition_grid, watchdog_thresholds
+from upspru_dynamics.core.csv_table import SETPOINT_COLUMNS as SETPOINT
 
 REPO = Path(__file__).resolve().parents[2]
 QUATERNION = slice(SETPOINT.index('qx'), SETPOINT.index('qw') + 1)   # CSV columns qx..qw

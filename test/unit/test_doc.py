@@ -14,6 +14,7 @@ import re
 
 from upspru_dynamics.analysis import columns
 from upspru_dynamics.analysis.cli import build_parser
+from upspru_dynamics.core import csv_table
 from upspru_dynamics.core.dynamics import BODIES, CAUSES
 from upspru_dynamics.core.kinematics import LimbRates
 from upspru_dynamics.core.model import Constants
@@ -145,8 +146,8 @@ def test_every_cli_subcommand_and_option_is_documented():
 def test_csv_columns_are_documented():
     """Check the setpoint columns, and the result CSV's groups, nesting and count."""
     text = ' '.join(section(INTERFACE, '### CSV columns').split())
-    assert ', '.join(columns.REQUIRED) in text
-    assert ', '.join(columns.OPTIONAL) in text
+    assert ', '.join(csv_table.SETPOINT_REQUIRED) in text
+    assert ', '.join(csv_table.SETPOINT_OPTIONAL) in text
     assert f'{len(columns.RESULT)} columns' in text
     assert ', '.join(f'{name}{{i}}' for name in columns.PER_ACTUATOR) in text
     assert ', '.join(f'`{b}`' for b in BODIES) in text

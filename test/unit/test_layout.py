@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.analysis.columns import SETPOINT, STATE_COLUMN
 from upspru_dynamics.core import solution as layout
+from upspru_dynamics.core.csv_table import SETPOINT_COLUMNS as SETPOINT, STATE_COLUMN
 from upspru_dynamics.core.state import Column, FIELDS, PLANAR_COLUMNS, TASK_COLUMNS, WIDTH
 
 

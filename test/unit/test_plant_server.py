@@ -249,7 +249,7 @@ def test_motion_files(tmp_path):
                           ('t,z,qx,qy,qz,qw,nope\n', "column 'nope'"),
                           ('t,z,qx,qy,qz,qw\n0,0.4,0,0,0,1\n0,0.4,0,0,0,1\n', 'line 3'),
                           ('t,z,qx,qy,qz,qw\n0,x,0,0,0,1\n', 'non-numeric'),
-                          ('t,z,qx,qy,qz,qw\n', 'no setpoints')):
+                          ('t,z,qx,qy,qz,qw\n', 'no data rows')):
         path.write_text(text)
         with pytest.raises(ValueError, match=re.escape(problem)):
             motion_file.read_csv_motion(path)

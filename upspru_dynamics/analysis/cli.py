@@ -214,7 +214,11 @@ def _command(name, func, summary, description, *arguments, config=True):
 def _commands():
     """Return the subcommands, in the order of the help (constants imported on demand)."""
     from . import workspace as grid
+    from .excite import MAX_EVALUATIONS
+    from .singularity_map import DEFAULT_THRESHOLDS
+    from ..core.identification import VALIDATE
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
+    from ..core.units import JOINT_NAMES
     return (
         _command('analyze', _cmd_analyze, 'solve every row of a setpoint CSV',
                  'Solve every row of SETPOINTS.csv (columns: doc/interface.md) and write the '
@@ -270,7 +274,8 @@ def _commands():
                       help='grid points per axis (default 121)'),
                  _arg('--node-config', metavar='dynamics_node.yaml',
                       help='node parameter file for the thresholds (default: the packaged '
-                      'config/dynamics_node.yaml, else 0.01 / 0.004)')),
+                      'config/dynamics_node.yaml, else {:g} / {:g})'.format(
+                          *DEFAULT_THRESHOLDS))),
         _command('simulate', _cmd_simulate,
                  'closed loop: servo drives on a simulated robot (doc/model.md §9)',
                  'Each setpoint row is a command to one servo drive per motor: tau = tau_ff '
@@ -311,7 +316,8 @@ def _commands():
                       help="seed of the optimiser's starting point (default 0)"),
                  _arg('--evaluations', type=_positive_int, default=None, metavar='N',
                       help='cost evaluations the optimiser may spend (default: its full '
-                      'budget, 2500; fewer: quicker, a less well-conditioned motion)')),
+                      f'budget, {MAX_EVALUATIONS}; fewer: quicker, a less well-conditioned '
+                      'motion)')),
         _command('identify', _cmd_identify,
                  "the robot's dynamic parameters from a log of q and tau",
                  'Identify the base parameters from a log (CSV with t, q0..q3, tau0..tau3, '
@@ -322,11 +328,13 @@ def _commands():
                  _arg('log', metavar='LOG'), _output('DIR'),
                  _arg('--topic', metavar='T',
                       help='JointState topic of a bag log (default joint_states)'),
-                 _arg('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
+                 _arg('--joint-names', nargs=4, default=list(JOINT_NAMES),
                       metavar=('A', 'B', 'C', 'D'),
-                      help='joint names of actuators 0..3 in a bag (default act0..act3)'),
-                 _arg('--validate', type=_fraction, default=0.2, metavar='FRACTION',
-                      help='last fraction of the log held out for validation (default 0.2)')),
+                      help='joint names of actuators 0..3 in a bag (default '
+                      f'{" ".join(JOINT_NAMES)})'),
+                 _arg('--validate', type=_fraction, default=VALIDATE, metavar='FRACTION',
+                      help='last fraction of the log held out for validation (default '
+                      f'{VALIDATE:g})')),
     )
 
 

@@ -1,25 +1,19 @@
 """
 CSV column names of doc/interface.md ("Command line") and their place in the core's arrays.
 
-Setpoint columns: ``t`` [s], ``z`` [m], quaternion ``qx, qy, qz, qw``,
-``vz`` [m/s], ``wx..wz`` [rad/s], ``az`` [m/s^2], ``dwx..dwz`` [rad/s^2]
-(required), then optional (default 0) ``jz`` [m/s^3], ``ddwx..ddwz``
-[rad/s^3], external wrench at the platform COM ``fx..fz`` [N], ``mx..mz``
-[N m]; all in the base frame.
+The result columns are here; the setpoint columns are the one CSV reader's
+(``core.csv_table.SETPOINT_COLUMNS``, ``STATE_COLUMN``). Setpoint columns:
+``t`` [s], ``z`` [m], quaternion ``qx, qy, qz, qw``, ``vz`` [m/s],
+``wx..wz`` [rad/s], ``az`` [m/s^2], ``dwx..dwz`` [rad/s^2] (required), then
+optional (default 0) ``jz`` [m/s^3], ``ddwx..ddwz`` [rad/s^3], external
+wrench at the platform COM ``fx..fz`` [N], ``mx..mz`` [N m]; all in the
+base frame.
 """
 
+from ..core.csv_table import STATE_COLUMN
 from ..core.dynamics import BODIES, CAUSES
-from ..core.state import Column, field_of_column
+from ..core.state import field_of_column
 
-REQUIRED = ('t', 'z', 'qx', 'qy', 'qz', 'qw', 'vz', 'wx', 'wy', 'wz',
-            'az', 'dwx', 'dwy', 'dwz')
-OPTIONAL = ('jz', 'ddwx', 'ddwy', 'ddwz', 'fx', 'fy', 'fz', 'mx', 'my', 'mz')
-SETPOINT = REQUIRED + OPTIONAL
-
-
-#: Setpoint column (all but t) -> column of ``PlatformState.data``: the CSV
-#: names are the ``Column`` names in lower case (``vz`` is ``Column.VZ``).
-STATE_COLUMN = {name: getattr(Column, name.upper()) for name in SETPOINT[1:]}
 #: Core field name as in its messages (e.g. ``'orientation[w]'``) -> setpoint column.
 FIELD_TO_CSV = {field_of_column(col): name for name, col in STATE_COLUMN.items()}
 

@@ -12,7 +12,7 @@ lines from 1, the header being line 1). The documented problems:
   axis must be strictly increasing);
 - a row with the wrong number of fields;
 
-(the first of them in the file, by line then column: ``core.csv_table.read_values``)
+(the first of them in the file, by line then column: ``core.csv_table``, the one reader)
 - ``infeasible setpoint: ...`` (raised by ``analyze`` from the core's
   message, with the core's row mapped to the file's line).
 
@@ -28,11 +28,10 @@ import tempfile
 
 import numpy as np
 
-from .columns import OPTIONAL, REQUIRED, SETPOINT, STATE_COLUMN
 from .float_text import format_lines
-from ..core.csv_table import read_table, read_values, TableError
-from ..core.state import PlatformState, WIDTH
-from ..logic.motion_file import first_not_increasing
+from ..core import csv_table
+from ..core.csv_table import SETPOINT_REQUIRED, STATE_COLUMN, TableError
+from ..core.state import PlatformState
 
 
 class CsvError(TableError):
@@ -50,42 +49,8 @@ def read_setpoints(path):
 
     Optional columns default to 0. Raises ``CsvError`` (see module docstring).
     """
-    path = Path(path)
-    header, header_line, rows, lines = read_table(path)
-    if header is None:
-        raise CsvError(path, 1, None, 'empty file: a header row is required with columns '
-                       + ', '.join(REQUIRED))
-    _check_header(path, header, header_line)
-    if not rows:
-        raise CsvError(path, header_line + 1, None, 'no data rows after the header')
-    values = read_values(path, header, rows, lines, CsvError)
-    lines = np.array(lines)
-    col = {name: k for k, name in enumerate(header)}
-    t = values[:, col['t']]
-    k = first_not_increasing(t)
-    if k is not None:
-        raise CsvError(path, int(lines[k]), 't', f't = {float(t[k])!r} is not greater than '
-                       f'the previous t = {float(t[k - 1])!r} (line {lines[k - 1]}): the time '
-                       'axis must be strictly increasing')
-    data = np.zeros((values.shape[0], WIDTH))
-    for name, k in col.items():
-        if name != 't':
-            data[:, STATE_COLUMN[name]] = values[:, k]
+    t, data, lines = csv_table.read_setpoints(path, error=CsvError)
     return t, PlatformState.from_array(data), lines
-
-
-def _check_header(path, header, line):
-    seen = set()
-    for name in header:
-        if name in seen:
-            raise CsvError(path, line, name, 'duplicated column')
-        if name not in SETPOINT:
-            raise CsvError(path, line, name, 'unknown column (required: ' + ', '.join(REQUIRED)
-                           + '; optional: ' + ', '.join(OPTIONAL) + ')')
-        seen.add(name)
-    for name in REQUIRED:
-        if name not in seen:
-            raise CsvError(path, line, name, f'missing required column {name!r}')
 
 
 def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
@@ -132,7 +97,7 @@ def _umask():
 
 def write_setpoints(path, t, states, with_jerk=True):
     """Write a setpoint CSV (required columns, plus jz, ddw* when ``with_jerk``)."""
-    names = list(REQUIRED) + (['jz', 'ddwx', 'ddwy', 'ddwz'] if with_jerk else [])
+    names = list(SETPOINT_REQUIRED) + (['jz', 'ddwx', 'ddwy', 'ddwz'] if with_jerk else [])
     data = states.data
     matrix = np.column_stack([t] + [data[:, STATE_COLUMN[name]] for name in names[1:]])
     return write_csv_atomic(path, names, [matrix])

@@ -23,19 +23,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .bags import is_bag, JOINT_NAMES, read_joint_log_bag
+from .bags import is_bag, read_joint_log_bag
 from .csv_io import CsvError
 from .figures import pyplot
 from .outdir import staged_directory
-from ..core.csv_table import read_table
+from ..core.csv_table import first_not_increasing, read_columns
 from ..core.friction import Friction
 from ..core.identification import CUTOFF, identify as core_identify, platform_of, strut_of, \
     VALIDATE
 from ..core.model import RobotModel
 from ..core.parameters import packaged_robot_yaml
 from ..core.regressor import FRICTION, ROTOR
+from ..core.units import JOINT_NAMES
 from ..core.yaml12 import read_yaml_file
-from ..logic.motion_file import first_not_increasing
 
 #: Columns a CSV log must have.
 LOG_COLUMNS = ('t',) + tuple(f'q{i}' for i in range(4)) + tuple(f'tau{i}' for i in range(4))
@@ -75,33 +75,8 @@ def read_log(path, topic=None, joint_names=JOINT_NAMES):
 
 
 def _read_log_csv(path):
-    path = Path(path)
-    header, header_line, rows, lines = read_table(path)
-    if header is None:
-        raise CsvError(path, 1, None, 'empty file: a header row is required with columns '
-                       + ', '.join(LOG_COLUMNS))
-    for name in LOG_COLUMNS:
-        if name not in header:
-            raise CsvError(path, header_line, name, f'missing required column {name!r} (a log '
-                           'has ' + ', '.join(LOG_COLUMNS) + ')')
-    index = [header.index(name) for name in LOG_COLUMNS]
-    for row, line in zip(rows, lines):
-        if len(row) != len(header):
-            raise CsvError(path, line, None, f'{len(row)} fields, expected {len(header)} (as '
-                           'the header)')
-    values = np.empty((len(rows), len(index)))
-    for r, (row, line) in enumerate(zip(rows, lines)):
-        try:
-            values[r] = [float(row[k]) for k in index]
-        except ValueError:
-            for name, k in zip(LOG_COLUMNS, index):
-                try:
-                    float(row[k])
-                except ValueError:
-                    raise CsvError(path, line, name,
-                                   f'non-numeric value {row[k]!r}') from None
-    return Log(values[:, 0], values[:, 1:5], values[:, 5:9], np.array(lines, dtype=int), 'line',
-               str(path))
+    _, values, lines = read_columns(path, LOG_COLUMNS, error=CsvError)
+    return Log(values[:, 0], values[:, 1:5], values[:, 5:9], lines, 'line', str(path))
 
 
 def check_log(log):

@@ -26,6 +26,18 @@ import math
 
 import numpy as np
 
+#: Margins of the consistency checks, relative to the nominal body's scale: a principal
+#: moment (and a strut's mass and transverse moment) must reach this fraction of it ...
+MOMENT_FLOOR = 1e-6
+#: ... and the triangle inequalities (and 2 I_t >= I_axial) must hold by this fraction.
+TRIANGLE_FLOOR = 1e-9
+#: The form keeps a strut's mass this far above zero [kg] and its transverse moment this
+#: fraction above I_axial / 2.
+STRUT_MASS_EPS = 1e-9
+STRUT_INERTIA_MARGIN = 1e-6
+#: The projection's floor of the pseudo-inertia's eigenvalues, relative to the largest.
+EIGENVALUE_FLOOR = 1e-6
+
 _TRI = np.tril_indices(4)
 _TENSOR = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
@@ -68,9 +80,10 @@ class RigidBody:
     Ten standard parameters of a rigid body (see the module docstring).
 
     ``mass_floor`` [kg] and ``inertia_scale`` [kg m^2]: the margins ask
-    m >= mass_floor, principal moments >= 1e-6 inertia_scale and the triangle
-    inequalities by 1e-9 inertia_scale. ``positive``: a strict check also
-    asks m and the moments > 0 (a robot's body; a payload may be nothing).
+    m >= mass_floor, principal moments >= ``MOMENT_FLOOR`` inertia_scale and
+    the triangle inequalities by ``TRIANGLE_FLOOR`` inertia_scale.
+    ``positive``: a strict check also asks m and the moments > 0 (a robot's
+    body; a payload may be nothing).
     """
 
     size = 10
@@ -95,9 +108,10 @@ class RigidBody:
         sigma = 0.5 * np.trace(about_origin) * np.eye(3) - about_origin
         h = np.asarray(values[1:4], dtype=float)
         j = np.zeros((4, 4))
-        j[:3, :3], j[:3, 3], j[3, :3], j[3, 3] = sigma, h, h, max(values[0], 1e-6)
+        j[:3, :3], j[:3, 3], j[3, :3] = sigma, h, h
+        j[3, 3] = max(values[0], EIGENVALUE_FLOOR)
         eig, vec = np.linalg.eigh(j)
-        floor = 1e-6 * max(float(eig.max()), 1e-12)
+        floor = EIGENVALUE_FLOOR * max(float(eig.max()), 1e-12)
         j = (vec * np.maximum(eig, floor)) @ vec.T
         return np.linalg.cholesky(j)[_TRI]
 
@@ -111,9 +125,10 @@ class RigidBody:
         moments = self.moments(values)
         scale = max(self.inertia_scale, 1e-12) * (1.0 if floors else 0.0)
         out = [values[0] - self.mass_floor]
-        out += list(moments - 1e-6 * scale)
+        out += list(moments - MOMENT_FLOOR * scale)
         a, b, c = moments
-        out += [a + b - c - 1e-9 * scale, a + c - b - 1e-9 * scale, b + c - a - 1e-9 * scale]
+        tri = TRIANGLE_FLOOR * scale
+        out += [a + b - c - tri, a + c - b - tri, b + c - a - tri]
         return out
 
     def positives(self, values):
@@ -131,7 +146,6 @@ class AxialBody:
     """
 
     size = 3
-    eps = 1e-9
 
     def __init__(self, nominal_mass, nominal_inertia):
         self.nominal_mass = nominal_mass
@@ -140,17 +154,17 @@ class AxialBody:
     def pi(self, z):
         """Return parameters of z (3): m = u^2 + eps, e = v^2, I_t = I_axial / 2 + w^2."""
         u, v, w = z
-        mass, offset = u * u + self.eps, v * v
-        transverse = 0.5 * self.nominal_inertia[2] * (1.0 + 1e-6) + w * w
+        mass, offset = u * u + STRUT_MASS_EPS, v * v
+        transverse = 0.5 * self.nominal_inertia[2] * (1.0 + STRUT_INERTIA_MARGIN) + w * w
         return np.array([mass, mass * offset, transverse + mass * offset * offset])
 
     def z(self, values):
         """Return a z near ``values`` (mass, offset and the inertia margin floored)."""
         mass, offset, transverse = self.split(values)
-        mass = max(mass, 1e-6 * self.nominal_mass)
+        mass = max(mass, MOMENT_FLOOR * self.nominal_mass)
+        least = 0.5 * self.nominal_inertia[2] * (1.0 + STRUT_INERTIA_MARGIN)
         return np.array([math.sqrt(mass), math.sqrt(max(offset, 0.0)),
-                         math.sqrt(max(transverse - 0.5 * self.nominal_inertia[2] * (1.0 + 1e-6),
-                                       0.0))])
+                         math.sqrt(max(transverse - least, 0.0))])
 
     @staticmethod
     def split(values):
@@ -164,8 +178,8 @@ class AxialBody:
         ms, offset, transverse = self.split(values)
         nominal_mass = self.nominal_mass * (1.0 if floors else 0.0)
         small = self.nominal_inertia[0] * (1.0 if floors else 0.0)
-        return [ms - 1e-6 * nominal_mass, offset, transverse - 1e-6 * small,
-                2.0 * transverse - self.nominal_inertia[2] - 1e-9 * small]
+        return [ms - MOMENT_FLOOR * nominal_mass, offset, transverse - MOMENT_FLOOR * small,
+                2.0 * transverse - self.nominal_inertia[2] - TRIANGLE_FLOOR * small]
 
     def positives(self, values):
         """Return the mass: it must be > 0."""

@@ -31,7 +31,8 @@ import numpy as np
 
 from . import friction
 from . import least_squares
-from .consistency import about_com, AxialBody, Form, nearest_consistent, NonNegative, RigidBody
+from .consistency import (about_com, AxialBody, Form, MOMENT_FLOOR, nearest_consistent,
+                          NonNegative, RigidBody)
 from .regressor import (base_parameters, BASE_STRUT, FRICTION, PLATFORM,
                         PLATFORM_STRUT, ROTOR)
 from .signals import central_differences, held_to_sampled, lowpass, uniform
@@ -165,7 +166,7 @@ def estimate(model, y_base, tau, base):
 
 def robot_form(params):
     """Return the consistency ``Form`` of the robot's standard parameters."""
-    blocks = (RigidBody(1e-6 * params.platform_mass,
+    blocks = (RigidBody(MOMENT_FLOOR * params.platform_mass,
                         float(np.abs(params.platform_inertia).max())),
               AxialBody(params.platform_strut_mass, params.platform_strut_inertia),
               AxialBody(params.base_strut_mass, params.base_strut_inertia),
