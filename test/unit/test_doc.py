@@ -32,7 +32,8 @@ INTERFACE = (REPO / 'doc' / 'interface.md').read_text()
 #: doc/model.md keeps its section numbers (code cites "doc/model.md §5").
 MODEL_SECTIONS = ('Mechanism and frames', 'Parameters', 'Kinematics', 'Singularity',
                   'Inverse rigid-body dynamics', 'Power and energy', 'Identities',
-                  'Reference example', 'Closing the loop', 'Friction', 'The user')
+                  'Reference example', 'Closing the loop', 'Friction', 'The user',
+                  'The payload', 'Designing the robot')
 #: doc/interface.md keeps its headings (code cites them).
 INTERFACE_HEADINGS = ('## Package', '## Core API (Python)',
                       '### Closing the loop (forward kinematics and dynamics)',

@@ -113,13 +113,12 @@ def test_standard_and_about_com_are_the_parallel_axes(rng):
 
 
 def pseudo_inertia(pi):
-    """Return the 4 x 4 pseudo-inertia matrix of ten standard parameters (written out)."""
-    about = consistency.tensor(pi[4:10])
-    j = np.zeros((4, 4))
-    j[:3, :3] = 0.5 * np.trace(about) * np.eye(3) - about
-    j[:3, 3] = j[3, :3] = pi[1:4]
-    j[3, 3] = pi[0]
-    return j
+    """Return the pseudo-inertia of ten standard parameters: sum of m [r; 1][r; 1]^T, by parts."""
+    m, c, inertia = consistency.about_com(pi)
+    about_com = np.zeros((4, 4))
+    about_com[:3, :3] = 0.5 * np.trace(inertia) * np.eye(3) - inertia   # the second moment
+    point = np.append(c, 1.0)
+    return about_com + m * np.outer(point, point)
 
 
 def test_every_z_gives_a_consistent_body(rng):

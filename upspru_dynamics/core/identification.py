@@ -21,6 +21,14 @@ report) becomes parameters in four steps:
    nearest the estimate (``consistency``, the robot's ``robot_form``).
 4. ``identify``: all of it, with a held-out part of the log for validation.
 
+A payload (doc/model.md §12) is the same regression on fewer unknowns: the
+residual of the measured torque against the robot's own model is the
+platform's ten columns times the payload's ten parameters
+(``payload_residual``); ``estimate_payload`` solves it with the declared
+payload as the prior and ``consistent_payload`` keeps it a rigid body. The
+online estimate (``logic.payload_estimate``) runs the same two functions on
+its forgetting normal equations.
+
 Reading the log and writing the results is ``analysis.identify``'s.
 """
 
@@ -31,6 +39,7 @@ import numpy as np
 
 from . import friction
 from . import least_squares
+from . import payload as carried
 from .consistency import (about_com, AxialBody, Form, MOMENT_FLOOR, nearest_consistent,
                           NonNegative, RigidBody)
 from .regressor import (base_parameters, BASE_STRUT, FRICTION, PLATFORM,
@@ -289,3 +298,88 @@ def identify(model, t, q, tau, source, validate=VALIDATE, cutoff=CUTOFF, held=Tr
     return Identification(tuple(names), base, nominal, pi, std, is_identified, est,
                           as_estimated, motion, fit, tau_nominal, tau_identified,
                           rms(tau_nominal), rms(tau_identified), unexcited, validate)
+
+
+# --- the payload -------------------------------------------------------------------------
+
+
+def payload_magnitudes(params):
+    """
+    Return the typical size of each payload parameter (``payload.NAMES``): the platform's.
+
+    m_p [kg], m_p L [kg m] and m_p L^2 [kg m^2] with L = |a_1| (the
+    platform's radius): a payload of the platform's size is far above the
+    excitation threshold.
+    """
+    m = params.platform_mass
+    length = float(np.linalg.norm(params.platform_points[1]))
+    return np.array([m] + [m * length] * 3 + [m * length * length] * 6)
+
+
+def payload_residual(model, motion):
+    """
+    Return (Y_platform (M, 4, 10), r (M, 4)): r = tau - the robot's own model, at the rows.
+
+    ``model`` the robot without a payload; the friction as ``motion_regressor``.
+    """
+    y, _ = motion_regressor(model, motion)
+    own = y @ model.parameter_vector()
+    return np.ascontiguousarray(y[..., PLATFORM]), motion.tau - own
+
+
+@dataclass(frozen=True)
+class PayloadEstimate:
+    """
+    A payload estimate: ``payload`` (consistent), the raw ``values`` (10,), ``std`` (10,).
+
+    ``known`` (10,) bool: estimated (the rest stayed at the prior), ``rank``,
+    ``condition``, ``as_estimated``: whether the raw values were already a
+    rigid body (else ``payload`` is the nearest one).
+    """
+
+    payload: object
+    values: np.ndarray
+    std: np.ndarray
+    known: np.ndarray
+    rank: int
+    condition: float
+    as_estimated: bool
+
+
+def consistent_payload(fit, std, prior, params):
+    """
+    Return the ``PayloadEstimate`` of a ``least_squares.Fit`` (prior where not estimated).
+
+    ``std`` (10,) its standard deviations, ``prior`` (10,) the declared
+    payload's standard parameters. Consistent as estimated: that payload;
+    else ``consistency.nearest_consistent`` (nearest the estimates by their
+    std and the prior by ``payload_magnitudes``).
+    """
+    start = np.where(fit.known, fit.values, prior)
+    if carried.is_consistent(start):
+        pi, as_estimated = start, True
+    else:
+        form = Form([carried.consistency_block()])
+        magnitude = payload_magnitudes(params)
+        target = fit.values[fit.known]
+        spread = np.where(np.isfinite(std[fit.known]), std[fit.known], np.inf)
+        spread = np.maximum(spread, STD_FLOOR * magnitude[fit.known])
+        pi = nearest_consistent(form, np.eye(len(start))[fit.known], target, spread, start,
+                                magnitude)
+        as_estimated = False
+    return PayloadEstimate(carried.Payload.from_standard(pi), fit.values, std, fit.known,
+                           fit.rank, fit.condition, as_estimated)
+
+
+def estimate_payload(model, y_platform, residual, prior):
+    """
+    Solve residual (M, 4) = y_platform (M, 4, 10) @ pi_L: (``least_squares.Estimate``, payload).
+
+    ``model`` the robot without payload, ``prior`` a ``Payload`` (what was
+    declared); each actuator weighted by its residual
+    (``least_squares.weighted_estimate``).
+    """
+    params = model.parameters
+    est = least_squares.weighted_estimate(y_platform, residual, prior.standard(),
+                                          payload_magnitudes(params))
+    return est, consistent_payload(est.fit, est.std, prior.standard(), params)

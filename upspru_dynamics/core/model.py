@@ -7,6 +7,7 @@ in cache-sized chunks. Both fill the flat result layout of ``solution``.
 """
 
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 import math
 import os
 
@@ -21,6 +22,7 @@ from .checks import BatchSingularCheck, StateChecks
 from .dynamics import motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
+from .payload import combined, NAMES as PAYLOAD_NAMES, NONE as NO_PAYLOAD, Payload
 from .solution import Solution
 from .state import Column, PlatformState, TASK_COLUMNS, WIDTH
 
@@ -79,7 +81,17 @@ class RobotModel:
 
     def __init__(self, parameters, planar_tolerance=1e-9, quaternion_tolerance=1e-6,
                  singular_tolerance=1e-9, max_magnitude=1e6):
-        self.parameters = parameters
+        #: What the platform carries (``core.payload.Payload``; false when nothing).
+        self.payload = parameters.payload
+        #: The robot's own parameters, without the payload.
+        self.robot_parameters = replace(parameters, payload=NO_PAYLOAD) if self.payload \
+            else parameters
+        #: The parameters every result uses: the platform with the payload combined.
+        self.parameters = combined(self.robot_parameters, self.payload)
+        self.tolerances = {'planar_tolerance': planar_tolerance,
+                           'quaternion_tolerance': quaternion_tolerance,
+                           'singular_tolerance': singular_tolerance,
+                           'max_magnitude': max_magnitude}
         self.checks = StateChecks(planar_tolerance, quaternion_tolerance, singular_tolerance,
                                   max_magnitude)
         self.planar_tolerance = self.checks.planar_tolerance
@@ -87,7 +99,7 @@ class RobotModel:
         self.singular_tolerance = self.checks.singular_tolerance
         self.max_magnitude = self.checks.max_magnitude
         #: Constants derived from the parameters alone (read-only; the formulas' input).
-        self.geometry = _precompute(parameters)
+        self.geometry = _precompute(self.parameters)
 
     @classmethod
     def from_yaml(cls, path, **tolerances):
@@ -98,6 +110,27 @@ class RobotModel:
     def default(cls, **tolerances):
         """Model from the packaged ``config/robot.yaml``."""
         return cls.from_yaml(packaged_robot_yaml(), **tolerances)
+
+    def with_payload(self, mass, com=(0.0, 0.0, 0.0), inertia=(0.0, 0.0, 0.0)):
+        """
+        Return this robot carrying a payload (instead of any its YAML declares).
+
+        ``mass`` [kg] (0: none), ``com`` (3,) in {P} [m], ``inertia`` about the
+        COM in {P} [kg m^2]: 3 principal moments, 9 row-major or 3 x 3; or a
+        ``Payload`` as ``mass`` alone. ``ValueError`` naming what is wrong.
+        """
+        payload = mass if isinstance(mass, Payload) else Payload.of(mass, com, inertia)
+        return RobotModel(replace(self.robot_parameters, payload=payload), **self.tolerances)
+
+    def payload_regressor(self, state):
+        """
+        (Y_platform, names): a payload's torque is Y_platform @ ``Payload.standard()``.
+
+        The platform's ten regressor columns (4, 10), or (N, 4, 10) for a
+        batch; ``names`` ``core.payload.NAMES``. Raises as ``regressor``.
+        """
+        y, _ = linear.regressor(self, state)
+        return np.ascontiguousarray(y[..., linear.PLATFORM]), PAYLOAD_NAMES
 
     @property
     def transmission(self):

@@ -15,6 +15,7 @@ import sys
 import numpy as np
 
 from .friction import DEFAULT_SMOOTHING, Friction
+from .payload import NONE as NO_PAYLOAD, Payload
 from .yaml12 import read_yaml_file
 
 _LIMBS = 4
@@ -32,6 +33,7 @@ SCHEMA = {
     'actuator': {'screw_lead': None, 'reduction_ratio': None, 'rotor_inertia': None,
                  'joint_limits': None,
                  'friction': {'coulomb': None, 'viscous': None, 'smoothing': None}},
+    'payload': {'mass': None, 'com': None, 'inertia': None},
 }
 
 
@@ -58,7 +60,10 @@ class RobotParameters:
     entries, e.g. Ixy = -integral of x y dm; zero for principal axes along
     {P}); ``platform_inertia_tensor`` is the full 3 x 3 tensor. For a strut
     (transverse, transverse, axial). ``friction``: the actuators' friction
-    (``core.friction.Friction``; zero unless the YAML gives it).
+    (``core.friction.Friction``; zero unless the YAML gives it). ``payload``:
+    what the YAML's ``payload:`` declares the platform carries
+    (``core.payload.Payload``, none by default); the platform's own values
+    exclude it (``RobotModel`` combines them, ``payload.combined``).
     """
 
     gravity: float
@@ -80,6 +85,7 @@ class RobotParameters:
     source: str = '<defaults>'
     platform_products: np.ndarray = field(default_factory=lambda: _zeros(3))  # Ixy, Ixz, Iyz
     friction: Friction = field(default_factory=Friction)
+    payload: Payload = field(default_factory=lambda: NO_PAYLOAD)
 
     @property
     def platform_inertia_tensor(self):
@@ -233,6 +239,21 @@ class _Reader:
         smoothing = self.number('actuator.friction.smoothing', default=DEFAULT_SMOOTHING)
         return Friction(coulomb, viscous, smoothing)
 
+    def payload(self):
+        """Return the ``Payload`` of the ``payload:`` section; absent: none."""
+        node = self.get('payload', required=False)
+        if node is None:
+            return NO_PAYLOAD
+        if not isinstance(node, dict):
+            self.fail('payload', f'expected a mapping with keys mass, com, inertia, got {node!r}')
+        mass = self.number('payload.mass', allow_zero=True)
+        com = self.get('payload.com', default=[0.0, 0.0, 0.0], required=False)
+        inertia = self.get('payload.inertia', default=[0.0, 0.0, 0.0], required=False)
+        try:
+            return Payload.of(mass, com, inertia)
+        except ValueError as exc:
+            raise ValueError(f'{self.source}: {exc}') from None
+
     def known_keys(self, schema=SCHEMA, node=None, prefix=''):
         """Refuse a key ``schema`` does not know, naming it and the keys known at its level."""
         node = self.data if node is None else node
@@ -301,6 +322,7 @@ def parameters_from_dict(data, source='<dict>'):
     m_u, i_u, _ = rd.inertia('platform_strut', strut=True)
     m_d, i_d, _ = rd.inertia('base_strut', strut=True)
     friction = rd.friction()
+    payload = rd.payload()
     limits = rd.array('actuator.joint_limits', (_LIMBS, 2))
     for i, (lo, hi) in enumerate(limits):
         if not 0.0 < lo < hi:
@@ -325,4 +347,5 @@ def parameters_from_dict(data, source='<dict>'):
         source=source,
         platform_products=products,
         friction=friction,
+        payload=payload,
     )

@@ -91,6 +91,11 @@ class Plant:
         self.y = y
         self.set_wrench(values[Column.FX:Column.FZ + 1], values[Column.MX:Column.MZ + 1])
 
+    def set_model(self, model):
+        """Integrate with ``model`` from the next step on (a payload put on or taken off)."""
+        self.model = model
+        self._geo = model.geometry
+
     def set_wrench(self, force, moment):
         """External force [N] and moment [N m] at the platform COM, held from now on."""
         force, moment = tuple(map(float, force)), tuple(map(float, moment))
