@@ -180,7 +180,7 @@ def test_an_inconsistent_estimate_becomes_the_nearest_rigid_body():
     known = np.ones(10, dtype=bool)
     fit = Fit(values, known, 10, np.eye(10), np.ones(10))
     assert not payload.is_consistent(values)
-    found = identification.consistent_payload(fit, np.full(10, 1e-3), np.zeros(10),
+    found = identification.consistent_payload(fit, np.eye(10) * 1e-6, np.zeros(10),
                                               RobotModel.default().parameters)
     assert not found.as_estimated and payload.is_consistent(found.payload.standard())
     assert found.payload.mass == pytest.approx(1.5, rel=1e-3)

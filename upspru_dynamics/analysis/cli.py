@@ -125,12 +125,15 @@ def _cmd_simulate(args):
 
 def _cmd_excite(args):
     import time
-    from .excite import run_excite
+    from .excite import DURATION, PAYLOAD_DURATION, run_excite
     start = time.perf_counter()
-    summary = run_excite(args.output, _model(args.config), duration=args.duration,
-                         rate=args.rate, seed=args.seed, evaluations=args.evaluations)
+    duration = args.duration if args.duration is not None else (
+        PAYLOAD_DURATION if args.payload else DURATION)
+    summary = run_excite(args.output, _model(args.config), duration=duration,
+                         rate=args.rate, seed=args.seed, evaluations=args.evaluations,
+                         payload=args.payload)
     print(f'condition number: {summary["condition"]:.6g}')
-    print(f'{args.output}: {summary["rows"]} setpoints over {args.duration:g} s at '
+    print(f'{args.output}: {summary["rows"]} setpoints over {duration:g} s at '
           f'{args.rate:g} Hz; min inverse condition {summary["min_inverse_condition"]:.4g}, '
           f'joints {summary["q_min"]:.4f}..{summary["q_max"]:.4f} m; in '
           f'{time.perf_counter() - start:.2f} s')
@@ -139,11 +142,14 @@ def _cmd_excite(args):
 
 def _cmd_identify(args):
     import time
-    from .identify import format_report, run_identify
+    from .identify import format_payload_report, format_report, run_identify, \
+        run_identify_payload
     start = time.perf_counter()
-    summary = run_identify(args.log, args.output, args.config, topic=args.topic,
-                           joint_names=args.joint_names, validate=args.validate)
-    print(format_report(summary))
+    run, report = (run_identify_payload, format_payload_report) if args.payload else (
+        run_identify, format_report)
+    summary = run(args.log, args.output, args.config, topic=args.topic,
+                  joint_names=args.joint_names, validate=args.validate)
+    print(report(summary))
     print(f'{_wrote(summary, args.output)} in {time.perf_counter() - start:.2f} s')
     return 0
 
@@ -214,7 +220,8 @@ def _command(name, func, summary, description, *arguments, config=True):
 def _commands():
     """Return the subcommands, in the order of the help (constants imported on demand)."""
     from . import workspace as grid
-    from .excite import MAX_EVALUATIONS
+    from .excite import DURATION as EXCITE_DURATION, MAX_EVALUATIONS, \
+        PAYLOAD_DURATION as EXCITE_PAYLOAD_DURATION
     from .singularity_map import DEFAULT_THRESHOLDS
     from ..core.identification import VALIDATE
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
@@ -309,8 +316,12 @@ def _commands():
                  'the watchdog margin, away from the singularity, at rest at both ends. '
                  'Prints the condition number.',
                  _output('MOTION.csv'),
-                 _arg('--duration', type=_positive, default=30.0, metavar='S',
-                      help='duration [s] (default 30)'),
+                 _arg('--duration', type=_positive, default=None, metavar='S',
+                      help=f'duration [s] (default {EXCITE_DURATION:g}; with --payload '
+                      f'{EXCITE_PAYLOAD_DURATION:g})'),
+                 _arg('--payload', action='store_true',
+                      help="conditioned for a payload's ten parameters (the platform's "
+                      "columns) instead of the robot's base parameters"),
                  _RATE,
                  _arg('--seed', type=int, default=0, metavar='N',
                       help="seed of the optimiser's starting point (default 0)"),
@@ -332,6 +343,10 @@ def _commands():
                       metavar=('A', 'B', 'C', 'D'),
                       help='joint names of actuators 0..3 in a bag (default '
                       f'{" ".join(JOINT_NAMES)})'),
+                 _arg('--payload', action='store_true',
+                      help="the payload alone, the robot's own parameters as configured "
+                      '(a payload: in --config is the prior): writes DIR/payload.yaml, '
+                      'DIR/payload.csv, DIR/residuals.png'),
                  _arg('--validate', type=_fraction, default=VALIDATE, metavar='FRACTION',
                       help='last fraction of the log held out for validation (default '
                       f'{VALIDATE:g})')),

@@ -30,7 +30,7 @@ import numpy as np
 
 from .csv_io import write_setpoints
 from ..core.least_squares import scaled_condition
-from ..core.regressor import base_parameters
+from ..core.regressor import base_parameters, PLATFORM
 from ..core.trajectory import euler_motion_state
 from ..logic.dynamics_node_parameters import DEFAULTS
 
@@ -41,6 +41,9 @@ MAX_PERIOD = 10.0
 SAMPLES = 120
 #: Cost evaluations the optimiser may spend (each is one regressor of ``SAMPLES`` states).
 MAX_EVALUATIONS = 2500
+#: Default duration of the motion [s]: for the robot's parameters, and for a payload's.
+DURATION = 30.0
+PAYLOAD_DURATION = 10.0
 #: Bounds of the centre: z between the joint limits; roll, pitch [rad]; yaw [rad] (off 0).
 CENTRE_BOUNDS = ((None, None), (-0.1, 0.1), (-0.1, 0.1), (0.15, 0.45))
 #: Safety factor on the limits used while optimising (the final check uses the exact ones).
@@ -85,26 +88,53 @@ def rest_basis(harmonics, period):
     return vt[3:].T
 
 
-def condition_number(model, states, base=None):
+class Columns:
     """
-    Return the condition number of the stacked base regressor (rows weighted, columns scaled).
+    The regressor columns a motion is conditioned for, and a torque to weight their rows.
 
-    Rows of actuator i are divided by the RMS of the nominal model's torque
-    of actuator i over the states; each column is scaled to unit norm. The
-    singular values come from the eigenvalues of the scaled Gram matrix
-    (fine for the condition numbers of interest, far below 1e7).
+    ``payload`` False: the robot's base parameters (``base_parameters``)
+    weighted by the nominal model's torque; True: the platform's ten columns
+    that carry a payload (``RobotModel.payload_regressor``), weighted by the
+    torque of a payload like the platform itself (the platform's own
+    parameters).
     """
-    base = base or base_parameters(model)
-    y, _ = model.regressor(states)
-    y = base.reduce(y)
-    tau = y @ base.values(model.parameter_vector())
+
+    def __init__(self, model, payload=False):
+        self.model = model
+        self.payload = payload
+        if payload:
+            self.nominal = model.parameter_vector()[PLATFORM]
+        else:
+            self.base = base_parameters(model)
+            self.nominal = self.base.values(model.parameter_vector())
+
+    def __call__(self, states):
+        """Return the columns (N, 4, b) at ``states``."""
+        if self.payload:
+            return self.model.payload_regressor(states)[0]
+        return self.base.reduce(self.model.regressor(states)[0])
+
+
+def condition_number(model, states, columns=None):
+    """
+    Return the condition number of the stacked regressor (rows weighted, columns scaled).
+
+    ``columns`` (``Columns``; default the robot's base parameters). Rows of
+    actuator i are divided by the RMS of the weighting torque of actuator i
+    over the states; each column is scaled to unit norm. The singular
+    values come from the eigenvalues of the scaled Gram matrix (fine for the
+    condition numbers of interest, far below 1e7).
+    """
+    columns = columns or Columns(model)
+    y = columns(states)
+    tau = y @ columns.nominal
     return scaled_condition(y, np.sqrt(np.mean(tau ** 2, axis=0)))
 
 
 class Problem:
     """The optimiser's view: a vector x (centre, free coefficients) -> motion, cost."""
 
-    def __init__(self, model, period, harmonics, margin, min_icond):
+    def __init__(self, model, period, harmonics, margin, min_icond, payload=False):
         self.model = model
         self.period = period
         self.harmonics = harmonics
@@ -114,7 +144,7 @@ class Problem:
         self.lo = limits[:, 0] + margin
         self.hi = limits[:, 1] - margin
         self.min_icond = min_icond
-        self.base = base_parameters(model)
+        self.columns = Columns(model, payload)
         self.t = np.arange(SAMPLES) * (period / SAMPLES)
 
     def motion(self, x, shrink=1.0):
@@ -139,7 +169,7 @@ class Problem:
         if penalty > 0.05:
             return 10.0 + 1e3 * penalty
         try:
-            kappa = condition_number(self.model, states, self.base)
+            kappa = condition_number(self.model, states, self.columns)
         except ValueError:                  # a singular pose on the way
             return 10.0 + 1e3 * penalty + 1e3
         return math.log(min(kappa, 1e12)) + 1e3 * penalty
@@ -149,7 +179,7 @@ class _Budget(Exception):
     """The optimiser spent ``MAX_EVALUATIONS``: stop with the best point seen."""
 
 
-def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None):
+def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None, payload=False):
     """
     Optimise the motion for ``duration`` [s]: (``Problem``, best x, its cost).
 
@@ -162,7 +192,7 @@ def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None):
     margin = float(DEFAULTS['watchdog.joint_margin'])
     min_icond = 2.0 * float(DEFAULTS['watchdog.error_threshold'])
     periods = max(1, int(math.ceil(duration / MAX_PERIOD - 1e-9)))
-    problem = Problem(model, duration / periods, harmonics, margin, min_icond)
+    problem = Problem(model, duration / periods, harmonics, margin, min_icond, payload)
     limits = np.asarray(model.joint_limits, dtype=float)
     z_mid = 0.5 * (limits[0, 0] + limits[0, 1])
     rng = np.random.default_rng(seed)
@@ -195,9 +225,13 @@ def design(model, duration, seed=0, harmonics=HARMONICS, evaluations=None):
     return problem, best[1], best[0]
 
 
-def run_excite(output, model, duration=30.0, rate=1000.0, seed=0, evaluations=None):
+def run_excite(output, model, duration=DURATION, rate=1000.0, seed=0, evaluations=None,
+               payload=False):
     """
     Write the excitation motion's setpoint CSV; return a summary dict.
+
+    ``payload``: conditioned for the payload's ten columns (``Columns``)
+    instead of the robot's base parameters.
 
     ``evaluations``: the optimiser's budget of cost evaluations (default
     ``MAX_EVALUATIONS``; fewer: a quicker, less well-conditioned motion).
@@ -214,7 +248,8 @@ def run_excite(output, model, duration=30.0, rate=1000.0, seed=0, evaluations=No
         raise ValueError(f'--evaluations must be a whole number >= 1, got {evaluations!r}')
     n = int(round(duration * rate)) + 1
     t = np.arange(n) / rate
-    problem, x, _ = design(model, float(t[-1]), seed, evaluations=evaluations)
+    problem, x, _ = design(model, float(t[-1]), seed, evaluations=evaluations,
+                           payload=payload)
     shrink = 1.0
     for _ in range(30):
         motion = problem.motion(x, shrink)
@@ -233,7 +268,7 @@ def run_excite(output, model, duration=30.0, rate=1000.0, seed=0, evaluations=No
     if rest > 1e-9:                                             # pragma: no cover
         raise RuntimeError(f'excite: the motion is not at rest at its ends ({rest:g})')
     stride = max(1, n // 3000)
-    condition = condition_number(model, states[::stride], problem.base)
+    condition = condition_number(model, states[::stride], problem.columns)
     write_setpoints(output, t, states)
     return {'condition': condition, 'rows': n, 'min_inverse_condition': float(icond.min()),
             'q_min': float(q.min()), 'q_max': float(q.max()), 'motion': motion,

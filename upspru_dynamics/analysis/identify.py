@@ -29,10 +29,11 @@ from .figures import pyplot
 from .outdir import staged_directory
 from ..core.csv_table import first_not_increasing, read_columns
 from ..core.friction import Friction
-from ..core.identification import CUTOFF, identify as core_identify, platform_of, strut_of, \
-    VALIDATE
+from ..core.identification import CUTOFF, estimate_payload, filtered_motion, \
+    identify as core_identify, payload_residual, platform_of, strut_of, VALIDATE
 from ..core.model import RobotModel
 from ..core.parameters import packaged_robot_yaml
+from ..core.payload import NAMES as PAYLOAD_NAMES
 from ..core.regressor import FRICTION, ROTOR
 from ..core.units import JOINT_NAMES
 from ..core.yaml12 import read_yaml_file
@@ -45,6 +46,8 @@ MIN_DURATION = 1.0          # [s]
 READBACK_RTOL, READBACK_ATOL = 1e-9, 1e-15
 #: Most points per curve of residuals.png.
 PLOT_POINTS = 1500
+#: Columns of payload.csv (``identify --payload``).
+PAYLOAD_CSV_COLUMNS = ('parameter', 'value', 'std', 'identifiable')
 #: Columns of identification.csv.
 CSV_COLUMNS = ('parameter', 'nominal', 'identified', 'std', 'relative_std', 'identifiable')
 
@@ -152,30 +155,32 @@ def identification_rows(ident):
     return rows
 
 
-def residual_figure(path, ident):
-    """Per actuator its own axis: measured (filtered) torque, nominal and identified model's."""
+def residual_figure(path, t, measured, models, t_split, title):
+    """
+    Per actuator its own axis: the measured (filtered) torque and each model's prediction.
+
+    ``t`` (M,) [s], ``measured`` (M, 4) [N m], ``models``: (label, prediction
+    (M, 4), held-out RMS (4,)) each; the time after ``t_split`` is shaded
+    (held out for validation).
+    """
     plt = pyplot()
-    motion = ident.motion
-    every = max(1, motion.t.shape[0] // PLOT_POINTS)
-    t = motion.t[::every]
+    every = max(1, t.shape[0] // PLOT_POINTS)
+    styles = (('tab:red', '-'), ('tab:blue', '--'), ('tab:green', ':'))
     fig, axes = plt.subplots(4, 1, figsize=(10.0, 10.0), dpi=100, sharex=True)
     try:
-        t_split = motion.t[ident.fit][-1]
         for i, ax in enumerate(axes):
-            ax.plot(t, motion.tau[::every, i], color='black', linewidth=1.4,
+            ax.plot(t[::every], measured[::every, i], color='black', linewidth=1.4,
                     label='measured (filtered)')
-            ax.plot(t, ident.tau_nominal[::every, i], color='tab:red', linewidth=0.9,
-                    label=f'nominal: held-out RMS {ident.rms_nominal[i]:.3g} N m')
-            ax.plot(t, ident.tau_identified[::every, i], color='tab:blue', linewidth=0.9,
-                    linestyle='--',
-                    label=f'identified: held-out RMS {ident.rms_identified[i]:.3g} N m')
-            ax.axvspan(t_split, motion.t[-1], color='grey', alpha=0.15)
+            for (label, prediction, rms), (color, style) in zip(models, styles):
+                ax.plot(t[::every], prediction[::every, i], color=color, linewidth=0.9,
+                        linestyle=style, label=f'{label}: held-out RMS {rms[i]:.3g} N m')
+            ax.axvspan(t_split, t[-1], color='grey', alpha=0.15)
             ax.set_ylabel(f'tau{i} [N m]')
             ax.set_title(f'actuator {i}', fontsize=10)
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8, loc='upper right')
         axes[-1].set_xlabel('t [s] (shaded: held out for validation)')
-        fig.suptitle('Motor torque: measured against the nominal and the identified model')
+        fig.suptitle(title)
         fig.subplots_adjust(left=0.09, right=0.98, bottom=0.06, top=0.94, hspace=0.3)
         fig.savefig(path)
     finally:
@@ -208,7 +213,12 @@ def run_identify(log_path, directory, config=None, topic=None, joint_names=JOINT
             writer = csv.writer(out, lineterminator='\n')
             writer.writerow(CSV_COLUMNS)
             writer.writerows(identification_rows(ident))
-        residual_figure(stage / names[2], ident)
+        motion = ident.motion
+        residual_figure(stage / names[2], motion.t, motion.tau,
+                        (('nominal', ident.tau_nominal, ident.rms_nominal),
+                         ('identified', ident.tau_identified, ident.rms_identified)),
+                        motion.t[ident.fit][-1],
+                        'Motor torque: measured against the nominal and the identified model')
     return {'result': ident, 'paths': [Path(directory) / n for n in names],
             'yaml': Path(directory) / names[0], 'samples': log.t.shape[0]}
 
@@ -231,4 +241,121 @@ def format_report(summary):
     if not ident.consistent_as_estimated:
         lines.append('the estimate was not physically consistent: the nearest consistent '
                      'model was written')
+    return '\n'.join(lines)
+
+
+# --- the payload alone (identify --payload) ------------------------------------------------
+
+
+@dataclass
+class PayloadIdentification:
+    """What ``identify --payload`` found: the estimate and its validation."""
+
+    estimate: object            # core.identification.PayloadEstimate
+    prior: object               # the declared payload (core.payload.Payload)
+    t: np.ndarray               # (M,) the fitted rows' times [s]
+    residual: np.ndarray        # (M, 4) measured torque less the robot's own model [N m]
+    predicted: np.ndarray       # (M, 4) the estimated payload's torque
+    prior_torque: np.ndarray    # (M, 4) the declared payload's torque
+    fit: np.ndarray             # bool (M,)
+    rms_prior: np.ndarray       # (4,) held-out RMS error of the declared payload [N m]
+    rms_estimate: np.ndarray    # (4,) of the estimated one
+    validate: float
+
+
+def identify_payload(model, log, validate=VALIDATE, cutoff=CUTOFF, held=True):
+    """
+    Estimate the payload of ``log``: ``PayloadIdentification``.
+
+    ``model`` the configured robot: its own parameters give the torque the
+    payload adds to; its ``payload`` (if any) is the prior.
+    """
+    if not 0.0 < validate < 1.0:
+        raise ValueError(f'--validate must be in (0, 1), got {validate}')
+    robot = model.with_payload(0.0)
+    motion = filtered_motion(robot, log.t, log.q, log.tau, log.source, cutoff, held=held)
+    y, residual = payload_residual(robot, motion)
+    t_split = motion.t[0] + (1.0 - validate) * (motion.t[-1] - motion.t[0])
+    fit = motion.t <= t_split
+    _, found = estimate_payload(robot, y[fit], residual[fit], model.payload)
+    predicted = y @ found.payload.standard()
+    prior_torque = y @ model.payload.standard()
+    out = ~fit
+
+    def rms(prediction):
+        return np.sqrt(np.mean((residual[out] - prediction[out]) ** 2, axis=0))
+
+    return PayloadIdentification(found, model.payload, motion.t, residual, predicted,
+                                 prior_torque, fit, rms(prior_torque), rms(predicted), validate)
+
+
+def payload_yaml(ident, log_path):
+    """Return the text of payload.yaml: a ``payload:`` section for a robot YAML."""
+    import yaml
+    head = (f'# Identified by `upspru_dynamics identify --payload` from {log_path}: the '
+            'payload the\n# platform carries (mass [kg], COM in {P} [m], inertia about the '
+            'COM in {P} [kg m^2]).\n# Put this section into a robot YAML, or set it on '
+            'dynamics_node as payload.*.\n')
+    return head + yaml.safe_dump({'payload': ident.estimate.payload.yaml_node()},
+                                 sort_keys=False, default_flow_style=None, width=99)
+
+
+def payload_rows(ident):
+    """Rows of payload.csv (``PAYLOAD_CSV_COLUMNS``): the consistent estimate's parameters."""
+    est = ident.estimate
+    values = est.payload.standard()
+    return [(name, repr(float(values[k])), repr(float(est.std[k])),
+             'true' if est.known[k] else 'false') for k, name in enumerate(PAYLOAD_NAMES)]
+
+
+def run_identify_payload(log_path, directory, config=None, topic=None,
+                         joint_names=JOINT_NAMES, validate=VALIDATE, cutoff=CUTOFF, held=True):
+    """
+    Estimate the payload from ``log_path``; write DIR's three files together: a summary dict.
+
+    ``config``: the robot YAML (default the packaged one), its own parameters
+    as configured; a ``payload:`` in it is the prior. Writes payload.yaml,
+    payload.csv, residuals.png. Summary: ``result``, ``paths``, ``yaml``.
+    """
+    config_path = Path(config) if config else packaged_robot_yaml()
+    model = RobotModel.from_yaml(config_path)
+    log = read_log(log_path, topic, joint_names)
+    ident = identify_payload(model, log, validate, cutoff, held)
+    names = ('payload.yaml', 'payload.csv', 'residuals.png')
+    with staged_directory(directory) as stage:
+        (stage / names[0]).write_text(payload_yaml(ident, log_path))
+        with open(stage / names[1], 'w', newline='') as out:
+            writer = csv.writer(out, lineterminator='\n')
+            writer.writerow(PAYLOAD_CSV_COLUMNS)
+            writer.writerows(payload_rows(ident))
+        residual_figure(stage / names[2], ident.t, ident.residual,
+                        (('declared payload', ident.prior_torque, ident.rms_prior),
+                         ('estimated payload', ident.predicted, ident.rms_estimate)),
+                        ident.t[ident.fit][-1],
+                        "The payload's torque: measured less the robot's own model")
+    return {'result': ident, 'paths': [Path(directory) / n for n in names],
+            'yaml': Path(directory) / names[0], 'samples': log.t.shape[0]}
+
+
+def format_payload_report(summary):
+    """Text for stdout: mass, COM and their std, what stayed at the prior, validation."""
+    ident = summary['result']
+    est = ident.estimate
+    load = est.payload
+    mass_std = est.std[0]
+    com_std = est.com_std
+    lines = [f'mass {load.mass:.6g} kg (std {mass_std:.3g} kg)',
+             'COM in {P} [m]: ' + ', '.join(f'{v:.6g}' for v in load.com)
+             + ' (std ' + ', '.join(f'{v:.3g}' for v in com_std) + ')',
+             f'rank {est.rank} of {len(PAYLOAD_NAMES)}, condition number {est.condition:.4g}',
+             f'held-out RMS torque error, last {ident.validate:g} of the log [N m]:',
+             f'{"actuator":>8}  {"declared":>12}  {"estimated":>12}']
+    for i in range(4):
+        lines.append(f'{i:>8}  {ident.rms_prior[i]:12.4e}  {ident.rms_estimate[i]:12.4e}')
+    prior = [name for name, ok in zip(PAYLOAD_NAMES, est.known) if not ok]
+    if prior:
+        lines.append('not excited by this log (kept at the declared payload): '
+                     + ', '.join(prior))
+    if not est.as_estimated:
+        lines.append('the estimate was not a rigid body: the nearest one was written')
     return '\n'.join(lines)

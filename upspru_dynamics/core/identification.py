@@ -334,7 +334,8 @@ class PayloadEstimate:
 
     ``known`` (10,) bool: estimated (the rest stayed at the prior), ``rank``,
     ``condition``, ``as_estimated``: whether the raw values were already a
-    rigid body (else ``payload`` is the nearest one).
+    rigid body (else ``payload`` is the nearest one), ``covariance`` (10, 10)
+    of the raw values (nan where not estimated).
     """
 
     payload: object
@@ -344,17 +345,41 @@ class PayloadEstimate:
     rank: int
     condition: float
     as_estimated: bool
+    covariance: np.ndarray
+
+    @property
+    def com_std(self):
+        """
+        Return the COM's standard deviations (3,) [m]: c = h / m to first order.
+
+        nan when neither the mass nor that first moment was estimated.
+        """
+        m, h = self.values[0], self.values[1:4]
+        if not m > 0.0:
+            return np.full(3, np.nan)
+        jac = np.zeros((3, 4))
+        jac[:, 0] = -h / (m * m)
+        jac[:, 1:] = np.eye(3) / m
+        cov = self.covariance[:4, :4]
+        known = self.known[:4]
+        if not known.any():
+            return np.full(3, np.nan)
+        part = jac[:, known] @ cov[np.ix_(known, known)] @ jac[:, known].T
+        out = np.sqrt(np.maximum(np.diag(part), 0.0))
+        return np.where(known[0] | known[1:], out, np.nan)
 
 
-def consistent_payload(fit, std, prior, params):
+def consistent_payload(fit, covariance, prior, params):
     """
     Return the ``PayloadEstimate`` of a ``least_squares.Fit`` (prior where not estimated).
 
-    ``std`` (10,) its standard deviations, ``prior`` (10,) the declared
-    payload's standard parameters. Consistent as estimated: that payload;
-    else ``consistency.nearest_consistent`` (nearest the estimates by their
-    std and the prior by ``payload_magnitudes``).
+    ``covariance`` (10, 10) of its values (``Fit.covariance``; nan where not
+    estimated), ``prior`` (10,) the declared payload's standard parameters.
+    Consistent as estimated: that payload; else
+    ``consistency.nearest_consistent`` (nearest the estimates by their std
+    and the prior by ``payload_magnitudes``).
     """
+    std = np.sqrt(np.diag(covariance))
     start = np.where(fit.known, fit.values, prior)
     if carried.is_consistent(start):
         pi, as_estimated = start, True
@@ -368,7 +393,7 @@ def consistent_payload(fit, std, prior, params):
                                 magnitude)
         as_estimated = False
     return PayloadEstimate(carried.Payload.from_standard(pi), fit.values, std, fit.known,
-                           fit.rank, fit.condition, as_estimated)
+                           fit.rank, fit.condition, as_estimated, covariance)
 
 
 def estimate_payload(model, y_platform, residual, prior):
@@ -382,4 +407,5 @@ def estimate_payload(model, y_platform, residual, prior):
     params = model.parameters
     est = least_squares.weighted_estimate(y_platform, residual, prior.standard(),
                                           payload_magnitudes(params))
-    return est, consistent_payload(est.fit, est.std, prior.standard(), params)
+    return est, consistent_payload(est.fit, est.fit.covariance(est.variance), prior.standard(),
+                                   params)

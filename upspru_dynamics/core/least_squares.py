@@ -92,6 +92,15 @@ class Fit:
         eig = np.linalg.eigvalsh(self.scaled_gram[np.ix_(self.known, self.known)])
         return math.sqrt(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
 
+    def covariance(self, variance=1.0):
+        """Return the values' covariance matrix for a residual ``variance``; nan: the prior."""
+        out = np.full((self.values.shape[0],) * 2, np.nan)
+        if self.known.any():
+            k = np.ix_(self.known, self.known)
+            out[k] = np.linalg.inv(self.scaled_gram[k]) * variance \
+                / np.outer(self.norms[self.known], self.norms[self.known])
+        return out
+
     def std(self, variance=1.0):
         """Return standard deviations (b,) for a residual ``variance``; nan if not estimated."""
         out = np.full(self.values.shape, np.nan)
@@ -175,7 +184,9 @@ class Estimate:
 
     ``values``, ``std`` (nan where not estimated), ``identified`` (bool),
     ``rank``, ``condition``, ``sigma`` (k,) the residual's standard deviation
-    per output (the final weights' inverse) [the targets' unit].
+    per output (the final weights' inverse) [the targets' unit],
+    ``variance`` the weighted residual's variance per degree of freedom (for
+    ``fit.covariance``).
     """
 
     fit: Fit
@@ -185,6 +196,7 @@ class Estimate:
     rank: int
     condition: float
     sigma: np.ndarray
+    variance: float
 
 
 def residual(y, targets, values):
@@ -211,8 +223,9 @@ def weighted_estimate(y, targets, nominal, magnitude, tolerance=RANK_TOLERANCE):
     fit = NormalEquations.of(y, targets, sigma).solve(nominal, magnitude, tolerance)
     weighted = residual(y, targets, fit.values) / sigma
     dof = max(weighted.size - fit.rank, 1)
-    std = fit.std(float(np.sum(weighted ** 2)) / dof)
-    return Estimate(fit, fit.values, std, fit.known, fit.rank, fit.condition, sigma)
+    variance = float(np.sum(weighted ** 2)) / dof
+    return Estimate(fit, fit.values, fit.std(variance), fit.known, fit.rank, fit.condition,
+                    sigma, variance)
 
 
 def scaled_condition(y, sigma):
