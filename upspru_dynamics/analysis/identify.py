@@ -33,7 +33,7 @@ from ..core.identification import CUTOFF, estimate_payload, filtered_motion, \
     identify as core_identify, payload_residual, platform_of, strut_of, VALIDATE
 from ..core.model import RobotModel
 from ..core.parameters import packaged_robot_yaml
-from ..core.payload import NAMES as PAYLOAD_NAMES
+from ..core.payload import NAMES as PAYLOAD_NAMES, Payload
 from ..core.regressor import FRICTION, ROTOR
 from ..core.units import JOINT_NAMES
 from ..core.yaml12 import read_yaml_file
@@ -113,6 +113,7 @@ def identified_yaml(config_path, pi, params):
     """Return the ``config_path`` robot YAML's text with the values of standard parameters pi."""
     import yaml
     data = read_yaml_file(config_path, 'robot model file')
+    carried = data.pop('payload', None)       # the identified platform holds what it carried
     m, com, inertia = platform_of(pi)
     platform = data.setdefault('platform', {})
     platform.pop('solid', None)
@@ -133,6 +134,9 @@ def identified_yaml(config_path, pi, params):
             'COMs, inertias\n# (about each COM), rotor inertia and friction are the '
             "identified model's; the rest\n# is the configuration's. Inertia tensors "
             'are full 3 x 3 in {P} [kg m^2]. SI units.\n')
+    if carried is not None:
+        head += ('# The payload of the configuration is part of the identified platform '
+                 '(no payload: section).\n')
     return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=99)
 
 
@@ -202,25 +206,40 @@ def run_identify(log_path, directory, config=None, topic=None, joint_names=JOINT
     log = read_log(log_path, topic, joint_names)
     ident = identify(model, log, validate, cutoff, held)
     text = identified_yaml(config_path, ident.identified, model.parameters)
-    names = ('robot_identified.yaml', 'identification.csv', 'residuals.png')
-    with staged_directory(directory) as stage:
-        (stage / names[0]).write_text(text)
-        check = RobotModel.from_yaml(stage / names[0])
-        if not np.allclose(check.parameter_vector(), ident.identified, rtol=READBACK_RTOL,
+
+    def check(path):
+        read = RobotModel.from_yaml(path)
+        if not np.allclose(read.parameter_vector(), ident.identified, rtol=READBACK_RTOL,
                            atol=READBACK_ATOL):
             raise RuntimeError('the identified robot YAML does not read back as identified')
-        with open(stage / names[1], 'w', newline='') as out:
-            writer = csv.writer(out, lineterminator='\n')
-            writer.writerow(CSV_COLUMNS)
-            writer.writerows(identification_rows(ident))
-        motion = ident.motion
-        residual_figure(stage / names[2], motion.t, motion.tau,
-                        (('nominal', ident.tau_nominal, ident.rms_nominal),
-                         ('identified', ident.tau_identified, ident.rms_identified)),
-                        motion.t[ident.fit][-1],
-                        'Motor torque: measured against the nominal and the identified model')
+
+    motion = ident.motion
+    figure = (motion.t, motion.tau, (('nominal', ident.tau_nominal, ident.rms_nominal),
+                                     ('identified', ident.tau_identified, ident.rms_identified)),
+              motion.t[ident.fit][-1],
+              'Motor torque: measured against the nominal and the identified model')
+    names = ('robot_identified.yaml', 'identification.csv', 'residuals.png')
+    write_outputs(directory, names, text, check, CSV_COLUMNS, identification_rows(ident), figure)
     return {'result': ident, 'paths': [Path(directory) / n for n in names],
             'yaml': Path(directory) / names[0], 'samples': log.t.shape[0]}
+
+
+def write_outputs(directory, names, text, check, columns, rows, figure):
+    """
+    Write DIR's three files together or not at all (``outdir.staged_directory``).
+
+    ``names``: the YAML, the CSV and the figure; ``text`` the YAML's, checked
+    by ``check(path)`` once written; the CSV's ``columns`` and ``rows``;
+    ``figure`` the arguments of ``residual_figure`` after the path.
+    """
+    with staged_directory(directory) as stage:
+        (stage / names[0]).write_text(text)
+        check(stage / names[0])
+        with open(stage / names[1], 'w', newline='') as out:
+            writer = csv.writer(out, lineterminator='\n')
+            writer.writerow(columns)
+            writer.writerows(rows)
+        residual_figure(stage / names[2], *figure)
 
 
 def format_report(summary):
@@ -321,18 +340,19 @@ def run_identify_payload(log_path, directory, config=None, topic=None,
     model = RobotModel.from_yaml(config_path)
     log = read_log(log_path, topic, joint_names)
     ident = identify_payload(model, log, validate, cutoff, held)
+
+    def check(path):
+        data = read_yaml_file(path, 'payload file')
+        payload = data['payload']
+        Payload.of(payload['mass'], payload['com'], payload['inertia'])
+
+    figure = (ident.t, ident.residual,
+              (('declared payload', ident.prior_torque, ident.rms_prior),
+               ('estimated payload', ident.predicted, ident.rms_estimate)),
+              ident.t[ident.fit][-1], "The payload's torque: measured less the robot's own model")
     names = ('payload.yaml', 'payload.csv', 'residuals.png')
-    with staged_directory(directory) as stage:
-        (stage / names[0]).write_text(payload_yaml(ident, log_path))
-        with open(stage / names[1], 'w', newline='') as out:
-            writer = csv.writer(out, lineterminator='\n')
-            writer.writerow(PAYLOAD_CSV_COLUMNS)
-            writer.writerows(payload_rows(ident))
-        residual_figure(stage / names[2], ident.t, ident.residual,
-                        (('declared payload', ident.prior_torque, ident.rms_prior),
-                         ('estimated payload', ident.predicted, ident.rms_estimate)),
-                        ident.t[ident.fit][-1],
-                        "The payload's torque: measured less the robot's own model")
+    write_outputs(directory, names, payload_yaml(ident, log_path), check, PAYLOAD_CSV_COLUMNS,
+                  payload_rows(ident), figure)
     return {'result': ident, 'paths': [Path(directory) / n for n in names],
             'yaml': Path(directory) / names[0], 'samples': log.t.shape[0]}
 
