@@ -30,7 +30,7 @@ def test_the_solve_is_weighted_least_squares(rng):
     """Check the values against lstsq of the rows each divided by its output's sigma."""
     y, theta, sigma = problem(rng)
     targets = y @ theta + rng.normal(size=y.shape[:2]) * sigma * 1e-3
-    fit = least_squares.NormalEquations.of(y, targets, sigma).solve(np.zeros(6), np.ones(6))
+    fit = least_squares.NormalEquations.of(y, targets).solve(np.zeros(6), np.ones(6), sigma)
     a = (y / sigma[:, None]).reshape(-1, 6)
     want = np.linalg.lstsq(a, (targets / sigma).reshape(-1), rcond=None)[0]
     np.testing.assert_allclose(fit.values, want, rtol=1e-10)
@@ -50,19 +50,19 @@ def test_rows_added_in_parts_and_forgotten_equal_weighted_rows(rng):
     """Check add + forget is least squares with each part's rows weighted by its factor."""
     y, theta, sigma = problem(rng, m=300)
     targets = y @ theta + rng.normal(size=y.shape[:2])
-    equations = least_squares.NormalEquations(6)
+    equations = least_squares.NormalEquations(6, 4)
     weights = np.empty(300)
     for start in range(0, 300, 50):
         equations.forget(0.8)
         weights[:start] *= 0.8
-        equations.add(y[start:start + 50], targets[start:start + 50], sigma)
+        equations.add(y[start:start + 50], targets[start:start + 50])
         weights[start:start + 50] = 1.0
-    fit = equations.solve(np.zeros(6), np.ones(6))
+    fit = equations.solve(np.zeros(6), np.ones(6), sigma)
     root = np.sqrt(weights)[:, None]
     a = ((y / sigma[:, None]) * root[..., None]).reshape(-1, 6)
     want = np.linalg.lstsq(a, (targets / sigma * root).reshape(-1), rcond=None)[0]
     np.testing.assert_allclose(fit.values, want, rtol=1e-9)
-    assert equations.rows == pytest.approx(4 * weights.sum())
+    assert equations.rows == pytest.approx(weights.sum())
 
 
 def test_dependent_and_unexcited_columns_keep_the_prior(rng):
@@ -72,7 +72,7 @@ def test_dependent_and_unexcited_columns_keep_the_prior(rng):
     y[..., 5] = 0.0                          # not excited
     prior = np.array([0.0, 0.0, 0.0, 0.0, 0.3, -0.7])
     targets = y @ theta
-    fit = least_squares.NormalEquations.of(y, targets, sigma).solve(prior, np.ones(6))
+    fit = least_squares.NormalEquations.of(y, targets).solve(prior, np.ones(6), sigma)
     assert fit.rank == 4 and not fit.known[5] and fit.known[:4].all() and not fit.known[4]
     assert fit.values[4] == 0.3 and fit.values[5] == -0.7
     # what is estimated absorbs the dependent column at its prior
@@ -152,11 +152,23 @@ def test_the_nearest_consistent_body_of_an_inconsistent_estimate(rng):
     target = good.copy()
     target[-1] = -1e-3                       # a coefficient estimated slightly negative
     assert form.margins(target).min() < 0
-    pi = consistency.nearest_consistent(form, np.eye(12), target, np.full(12, 1e-3), good,
-                                        np.ones(12))
+    pi, _ = consistency.nearest_consistent(form, np.eye(12), target, np.full(12, 1e-3), good,
+                                           np.ones(12))
     assert form.margins(pi, floors=False).min() >= -1e-12
     np.testing.assert_allclose(pi[:11], good[:11], rtol=1e-4, atol=1e-6)
     assert abs(pi[-1]) < 1e-3
+
+
+def test_the_forms_jacobian_is_its_derivative(rng):
+    """Check d pi / d z of every block against central differences."""
+    form = consistency.Form([consistency.RigidBody(0.0, 1.0),
+                             consistency.AxialBody(0.1, np.array([1e-3, 1e-3, 1e-5])),
+                             consistency.NonNegative(3)])
+    z = rng.normal(size=form.size)
+    step = 1e-6
+    numeric = np.column_stack([(form.pi(z + step * e) - form.pi(z - step * e)) / (2 * step)
+                               for e in np.eye(form.size)])
+    np.testing.assert_allclose(form.jacobian(z), numeric, rtol=1e-6, atol=1e-8)
 
 
 def test_central_differences_are_exact_on_polynomials():

@@ -176,12 +176,20 @@ def test_an_inconsistent_estimate_becomes_the_nearest_rigid_body():
     """Check a fit whose raw values break the pseudo-inertia is projected onto a body."""
     from upspru_dynamics.core.least_squares import Fit
     values = payload.Payload.of(**LOAD).standard()
-    values[4] = -0.5                            # ixx about A0 negative: no rigid body
+    values[0] = -0.5                            # a negative mass: no rigid body at all
     known = np.ones(10, dtype=bool)
     fit = Fit(values, known, 10, np.eye(10), np.ones(10))
     assert not payload.is_consistent(values)
     found = identification.consistent_payload(fit, np.eye(10) * 1e-6, np.zeros(10),
                                               RobotModel.default().parameters)
     assert not found.as_estimated and payload.is_consistent(found.payload.standard())
-    assert found.payload.mass == pytest.approx(1.5, rel=1e-3)
-    assert math.isfinite(found.payload.com.sum())
+    assert math.isfinite(found.payload.com.sum()) and found.payload.mass >= 0.0
+    # an inertia no rigid body has: the prior's (none) at the estimated COM instead
+    values = payload.Payload.of(**LOAD).standard()
+    values[4] = -0.5                            # ixx about A0 negative
+    fit = Fit(values, known, 10, np.eye(10), np.ones(10))
+    found = identification.consistent_payload(fit, np.eye(10) * 1e-6, np.zeros(10),
+                                              RobotModel.default().parameters)
+    assert not found.as_estimated and found.payload.mass == 1.5
+    np.testing.assert_allclose(found.payload.com, LOAD['com'], rtol=1e-12)
+    assert not found.payload.inertia.any()

@@ -102,6 +102,19 @@ class RigidBody:
         inertia = np.trace(sigma) * np.eye(3) - sigma
         return np.concatenate([[m], h, entries(inertia)])
 
+    def jacobian(self, z):
+        """Return d pi / d z (10, 10) at z."""
+        lower = np.zeros((4, 4))
+        lower[_TRI] = z
+        d = np.zeros((10, 4, 4))               # E_rc L^T: row r gets L's column c
+        d[np.arange(10), _TRI[0], :] = lower[:, _TRI[1]].T
+        dj = d + d.transpose(0, 2, 1)
+        sigma = dj[:, :3, :3]
+        inertia = np.trace(sigma, axis1=1, axis2=2)[:, None, None] * np.eye(3) - sigma
+        rows, cols = zip(*_TENSOR)
+        return np.concatenate([dj[:, 3, 3][:, None], dj[:, :3, 3], inertia[:, rows, cols]],
+                              axis=1).T
+
     def z(self, values):
         """Return a z whose parameters are near ``values`` (the eigenvalues floored)."""
         about_origin = tensor(values[4:10])
@@ -158,6 +171,14 @@ class AxialBody:
         transverse = 0.5 * self.nominal_inertia[2] * (1.0 + STRUT_INERTIA_MARGIN) + w * w
         return np.array([mass, mass * offset, transverse + mass * offset * offset])
 
+    def jacobian(self, z):
+        """Return d pi / d z (3, 3) at z."""
+        u, v, w = z
+        mass, offset = u * u + STRUT_MASS_EPS, v * v
+        return np.array([[2.0 * u, 0.0, 0.0],
+                         [2.0 * u * offset, 2.0 * mass * v, 0.0],
+                         [2.0 * u * offset * offset, 4.0 * mass * offset * v, 2.0 * w]])
+
     def z(self, values):
         """Return a z near ``values`` (mass, offset and the inertia margin floored)."""
         mass, offset, transverse = self.split(values)
@@ -196,6 +217,10 @@ class NonNegative:
         """Return z^2."""
         return np.asarray(z) ** 2
 
+    def jacobian(self, z):
+        """Return d pi / d z: diag(2 z)."""
+        return np.diag(2.0 * np.asarray(z, dtype=float))
+
     def z(self, values):
         """Return sqrt(max(values, 0))."""
         return np.sqrt(np.maximum(values, 0.0))
@@ -226,6 +251,13 @@ class Form:
         """Return consistent standard parameters (size,) of unconstrained z (size,)."""
         return np.concatenate([b.pi(z[s]) for b, s in zip(self.blocks, self.slices)])
 
+    def jacobian(self, z):
+        """Return d pi / d z (size, size): the blocks' on the diagonal."""
+        out = np.zeros((self.size, self.size))
+        for b, s in zip(self.blocks, self.slices):
+            out[s, s] = b.jacobian(z[s])
+        return out
+
     def z(self, pi):
         """Return a z whose parameters are near ``pi`` (projected onto the consistent set)."""
         return np.concatenate([b.z(pi[s]) for b, s in zip(self.blocks, self.slices)])
@@ -248,7 +280,7 @@ class Form:
             self.margins(pi, floors=False).min() >= -1e-12 * largest
 
 
-def nearest_consistent(form, rows, target, std, start, scale):
+def nearest_consistent(form, rows, target, std, start, scale, z0=None):
     """
     Return the consistent pi (``form.size``,) nearest both an estimate and a start.
 
@@ -257,14 +289,22 @@ def nearest_consistent(form, rows, target, std, start, scale):
     combinations that were estimated, ``target`` (r,) their estimates,
     ``std`` (r,) their standard deviations, ``start`` (size,) the
     parameters to stay near where the estimate leaves them free, ``scale``
-    (size,) their magnitudes. scipy's trust-region least squares.
+    (size,) their magnitudes. scipy's trust-region least squares, with the
+    form's analytic Jacobian; ``z0`` a start (default ``form.z(start)``: a
+    caller solving a sequence of close problems passes the last ``z``).
+    Returns (pi, z).
     """
     from scipy.optimize import least_squares
+    weights = np.concatenate([rows / std[:, None], np.diag(1.0 / scale)])
 
     def residual(z):
         pi = form.pi(z)
         return np.concatenate([(rows @ pi - target) / std, (pi - start) / scale])
 
-    result = least_squares(residual, form.z(start), method='trf', x_scale='jac',
-                           xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
-    return form.pi(result.x)
+    def jacobian(z):
+        return weights @ form.jacobian(z)
+
+    result = least_squares(residual, form.z(start) if z0 is None else z0, jac=jacobian,
+                           method='trf', x_scale='jac', xtol=1e-10, ftol=1e-10, gtol=1e-10,
+                           max_nfev=200)
+    return form.pi(result.x), result.x

@@ -41,7 +41,7 @@ from . import friction
 from . import least_squares
 from . import payload as carried
 from .consistency import (about_com, AxialBody, Form, MOMENT_FLOOR, nearest_consistent,
-                          NonNegative, RigidBody)
+                          NonNegative, RigidBody, standard)
 from .regressor import (base_parameters, BASE_STRUT, FRICTION, PLATFORM,
                         PLATFORM_STRUT, ROTOR)
 from .signals import central_differences, held_to_sampled, lowpass, uniform
@@ -68,6 +68,8 @@ STD_FLOOR = 1e-9
 START_SCALE = 1e-3
 #: ... and every coefficient (rotor inertia, friction) relative to at least this [SI].
 COEFFICIENT_SCALE = 1e-4
+#: A payload parameter whose std exceeds this times its typical size stays at the prior.
+UNDETERMINED = 1.0
 
 
 @dataclass
@@ -223,7 +225,7 @@ def consistent_parameters(est, base, nominal_pi, params):
     scale = np.maximum(np.abs(nominal_pi), START_SCALE * np.abs(nominal_pi).max())
     coefficients = slice(ROTOR.start, FRICTION.stop)
     scale[coefficients] = np.maximum(scale[coefficients], COEFFICIENT_SCALE)
-    pi = nearest_consistent(form, rows, target, std, start, scale)
+    pi, _ = nearest_consistent(form, rows, target, std, start, scale)
     if form.margins(pi, floors=False).min() <= 0.0 and not form.strictly_consistent(pi):
         raise ValueError('no physically consistent model near the identified base parameters '
                          'was found (positive masses, inertia positive definite)')
@@ -375,25 +377,62 @@ def consistent_payload(fit, covariance, prior, params):
 
     ``covariance`` (10, 10) of its values (``Fit.covariance``; nan where not
     estimated), ``prior`` (10,) the declared payload's standard parameters.
-    Consistent as estimated: that payload; else
-    ``consistency.nearest_consistent`` (nearest the estimates by their std
-    and the prior by ``payload_magnitudes``).
+    Consistent as estimated: that payload. Else the prior's inertia about its
+    own COM, carried to the estimated COM, stands in for the inertia not
+    estimated, then (if the estimated tensor is no rigid body's) for the
+    whole tensor; failing that, ``consistency.nearest_consistent`` (nearest
+    the estimates by their std and the prior by ``payload_magnitudes``).
     """
     std = np.sqrt(np.diag(covariance))
     start = np.where(fit.known, fit.values, prior)
+    as_estimated = carried.is_consistent(start)
+    if not as_estimated and fit.known[0] and start[0] > 0.0:
+        # the prior's inertia about its own COM, carried to the estimated COM: for what was
+        # not estimated (the prior about A0 belongs to the prior's mass and COM), then, if
+        # the estimated inertia is no rigid body's, for the whole tensor
+        _, _, own = about_com(prior)
+        carried_prior = standard(start[0], start[1:4] / start[0], own)
+        start = np.where(fit.known, fit.values, carried_prior)
+        if not carried.is_consistent(start):
+            known = fit.known.copy()
+            known[4:] = False
+            start = np.where(known, fit.values, carried_prior)
     if carried.is_consistent(start):
-        pi, as_estimated = start, True
+        pi = start
     else:
         form = Form([carried.consistency_block()])
         magnitude = payload_magnitudes(params)
         target = fit.values[fit.known]
         spread = np.where(np.isfinite(std[fit.known]), std[fit.known], np.inf)
         spread = np.maximum(spread, STD_FLOOR * magnitude[fit.known])
-        pi = nearest_consistent(form, np.eye(len(start))[fit.known], target, spread, start,
-                                magnitude)
-        as_estimated = False
+        pi, _ = nearest_consistent(form, np.eye(len(start))[fit.known], target, spread, start,
+                                   magnitude)
     return PayloadEstimate(carried.Payload.from_standard(pi), fit.values, std, fit.known,
                            fit.rank, fit.condition, as_estimated, covariance)
+
+
+def determined_payload_fit(equations, prior, magnitude, sigma, variance):
+    """
+    Solve a payload's normal equations, leaving at the prior what the rows barely determine.
+
+    A parameter the rows excite so weakly that its standard deviation
+    exceeds ``UNDETERMINED`` times its typical ``magnitude`` is not
+    estimated (it would carry noise only); the others are solved again
+    without it. The inertia tensor is estimated whole or not at all (part of
+    a tensor beside the prior's is seldom a rigid body). ``sigma`` (4,) the
+    actuators' weights' inverse [N m], ``variance`` the weighted residual
+    variance per row. Returns (``least_squares.Fit``, its covariance).
+    """
+    fit = equations.solve(prior, magnitude, sigma)
+    cov = fit.covariance(variance)
+    loose = fit.known & (np.sqrt(np.abs(np.diag(cov))) > UNDETERMINED * magnitude)
+    inertia = slice(4, 10)
+    if (loose | ~fit.known)[inertia].any():   # the tensor is estimated whole, or not at all
+        loose[inertia] = True
+    if (loose & fit.known).any():
+        fit = equations.solve(prior, magnitude, sigma, exclude=loose)
+        cov = fit.covariance(variance)
+    return fit, cov
 
 
 def estimate_payload(model, y_platform, residual, prior):
@@ -405,7 +444,9 @@ def estimate_payload(model, y_platform, residual, prior):
     (``least_squares.weighted_estimate``).
     """
     params = model.parameters
-    est = least_squares.weighted_estimate(y_platform, residual, prior.standard(),
-                                          payload_magnitudes(params))
-    return est, consistent_payload(est.fit, est.fit.covariance(est.variance), prior.standard(),
-                                   params)
+    magnitude = payload_magnitudes(params)
+    est = least_squares.weighted_estimate(y_platform, residual, prior.standard(), magnitude)
+    equations = least_squares.NormalEquations.of(y_platform, residual)
+    fit, cov = determined_payload_fit(equations, prior.standard(), magnitude, est.sigma,
+                                      est.variance)
+    return est, consistent_payload(fit, cov, prior.standard(), params)

@@ -4,11 +4,13 @@ Weighted linear least squares for parameters: targets = rows @ theta, in normal 
 One estimator serves the offline identification (a whole log at once) and the
 online payload estimate (sample by sample, old samples forgotten):
 
-- ``NormalEquations`` accumulates the weighted normal equations G = sum w y^T y,
-  c = sum w y^T t of rows y (k, b) and targets t (k,), each output weighted
-  by its own w = 1 / sigma^2; ``forget(factor)`` scales what was accumulated
-  (exponential forgetting: recursive least squares in information form).
-- ``NormalEquations.solve(nominal, magnitude)``: the columns are scaled to
+- ``NormalEquations`` accumulates the normal equations of rows y (k, b) and
+  targets t (k,) per output (G_j = sum y_j^T y_j, c_j = sum y_j^T t_j);
+  ``forget(factor)`` scales what was accumulated (exponential forgetting:
+  recursive least squares in information form).
+- ``NormalEquations.solve(nominal, magnitude, sigma)``: each output weighted
+  by 1 / sigma_j^2 (chosen at the solve: the weights can follow the
+  residual without the rows being kept), the columns scaled to
   unit norm (the scaled Gram matrix D^-1 G D^-1, D = sqrt(diag G)); a column
   is *excited* when its norm times the parameter's typical ``magnitude``
   reaches ``EXCITATION`` of the targets' norm; the columns estimated are
@@ -113,39 +115,33 @@ class Fit:
 
 class NormalEquations:
     """
-    Accumulated weighted normal equations of b parameters (see the module docstring).
+    Accumulated normal equations of b parameters, one block per output (module docstring).
 
-    ``gram`` (b, b), ``rhs`` (b,), ``targets_square`` (the weighted sum of
-    squared targets) and ``rows`` (weight of the rows accumulated: their count
-    without forgetting).
+    Per output j (k of them): ``gram`` (k, b, b) = sum y_j^T y_j, ``rhs``
+    (k, b) = sum y_j^T t_j, ``targets_square`` (k,) = sum t_j^2, unweighted,
+    so that the weights 1 / sigma_j^2 are chosen when solving; ``rows`` the
+    weight of the rows accumulated (their count without forgetting).
     """
 
-    def __init__(self, b):
-        self.gram = np.zeros((b, b))
-        self.rhs = np.zeros(b)
-        self.targets_square = 0.0
+    def __init__(self, b, outputs):
+        self.gram = np.zeros((outputs, b, b))
+        self.rhs = np.zeros((outputs, b))
+        self.targets_square = np.zeros(outputs)
         self.rows = 0.0
 
     @classmethod
-    def of(cls, y, targets, sigma):
-        """Return the normal equations of rows ``y`` (M, k, b), ``targets`` (M, k), sigmas (k,)."""
-        equations = cls(y.shape[-1])
-        equations.add(y, targets, sigma)
+    def of(cls, y, targets):
+        """Return the normal equations of rows ``y`` (M, k, b) and ``targets`` (M, k)."""
+        equations = cls(y.shape[-1], y.shape[-2])
+        equations.add(y, targets)
         return equations
 
-    def add(self, y, targets, sigma):
-        """
-        Add rows ``y`` (..., k, b) and ``targets`` (..., k); output j weighs 1 / sigma_j^2.
-
-        ``sigma`` (k,) > 0 [the targets' unit].
-        """
-        b = self.rhs.shape[0]
-        a = (y / sigma[:, None]).reshape(-1, b)
-        t = (targets / sigma).reshape(-1)
-        self.gram += a.T @ a
-        self.rhs += a.T @ t
-        self.targets_square += float(t @ t)
-        self.rows += t.shape[0]
+    def add(self, y, targets):
+        """Add rows ``y`` (M, k, b) and ``targets`` (M, k)."""
+        self.gram += np.einsum('mjb,mjc->jbc', y, y)
+        self.rhs += np.einsum('mjb,mj->jb', y, targets)
+        self.targets_square += np.einsum('mj,mj->j', targets, targets)
+        self.rows += targets.shape[0]
 
     def forget(self, factor):
         """Scale what was accumulated by ``factor`` in [0, 1] (0 forgets everything)."""
@@ -154,23 +150,34 @@ class NormalEquations:
         self.targets_square *= factor
         self.rows *= factor
 
-    def solve(self, nominal, magnitude, tolerance=RANK_TOLERANCE):
+    def weighted(self, sigma):
+        """Return (G, c, sum of squared targets), output j weighted by 1 / ``sigma`` j ^ 2."""
+        w = 1.0 / np.asarray(sigma, dtype=float) ** 2
+        return (np.einsum('j,jbc->bc', w, self.gram), w @ self.rhs,
+                float(w @ self.targets_square))
+
+    def solve(self, nominal, magnitude, sigma, tolerance=RANK_TOLERANCE, exclude=None):
         """
         Return the ``Fit``: the excited, independent columns solved, the rest at ``nominal``.
 
         ``nominal`` (b,) the prior values, ``magnitude`` (b,) > 0 each
-        parameter's typical size (for the excitation test).
+        parameter's typical size (for the excitation test), ``sigma`` (k,) > 0
+        each output's standard deviation [the targets' unit]; ``exclude``
+        (b,) bool: columns kept at ``nominal`` whatever the rows say.
         """
+        gram, rhs, targets_square = self.weighted(sigma)
         nominal = np.asarray(nominal, dtype=float)
-        norms = np.sqrt(np.maximum(np.diag(self.gram), 0.0))
-        target_norm = max(math.sqrt(max(self.targets_square, 0.0)), 1e-300)
+        norms = np.sqrt(np.maximum(np.diag(gram), 0.0))
+        target_norm = max(math.sqrt(max(targets_square, 0.0)), 1e-300)
         excited = norms * magnitude >= EXCITATION * target_norm
+        if exclude is not None:
+            excited &= ~exclude
         safe = np.where(excited, norms, 1.0)
-        scaled = np.where(np.outer(excited, excited), self.gram / np.outer(safe, safe), 0.0)
+        scaled = np.where(np.outer(excited, excited), gram / np.outer(safe, safe), 0.0)
         known = independent_columns(scaled, excited, tolerance)
         values = nominal.copy()
         if known.any():
-            rest = self.rhs - self.gram[:, ~known] @ nominal[~known]
+            rest = rhs - gram[:, ~known] @ nominal[~known]
             g = scaled[np.ix_(known, known)]
             theta = np.linalg.solve(g, rest[known] / safe[known])
             values[known] = theta / safe[known]
@@ -216,11 +223,12 @@ def weighted_estimate(y, targets, nominal, magnitude, tolerance=RANK_TOLERANCE):
     rms = np.sqrt(np.mean(targets ** 2, axis=0))
     floor = SIGMA_FLOOR * max(float(rms.max()), 1e-300)
     sigma = np.maximum(rms, floor)
+    equations = NormalEquations.of(y, targets)
     for _ in range(REWEIGHTING_PASSES):
-        fit = NormalEquations.of(y, targets, sigma).solve(nominal, magnitude, tolerance)
+        fit = equations.solve(nominal, magnitude, sigma, tolerance)
         sigma = np.maximum(np.sqrt(np.mean(residual(y, targets, fit.values) ** 2, axis=0)),
                            floor)
-    fit = NormalEquations.of(y, targets, sigma).solve(nominal, magnitude, tolerance)
+    fit = equations.solve(nominal, magnitude, sigma, tolerance)
     weighted = residual(y, targets, fit.values) / sigma
     dof = max(weighted.size - fit.rank, 1)
     variance = float(np.sum(weighted ** 2)) / dof

@@ -1,0 +1,192 @@
+"""
+The online payload estimate on synthetic joint states (no ROS).
+
+Each joint state is what a drive reports along the ordinary reference motion
+(the reference example forth and back at 1 kHz): the motor torque of the
+robot carrying a known payload, computed by the core's inverse dynamics of
+the loaded robot, with Gaussian effort noise of 2e-4 N m, stamped like the
+command that was served for its setpoint.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from upspru_dynamics import RobotModel
+from upspru_dynamics.core.payload import NONE, Payload
+from upspru_dynamics.core.state import Column, PlatformState, WIDTH
+from upspru_dynamics.logic.motion_file import back_and_forth, reference_motion
+from upspru_dynamics.logic.payload_estimate import EXCLUDED, PayloadEstimator
+
+RATE = 1000.0
+EFFORT_NOISE = 2e-4
+BATCH = 100                         # joint states per update: 10 Hz
+
+
+@pytest.fixture(scope='module')
+def motion():
+    """Return (t (N,) [s], state rows (N, WIDTH)) of one cycle forth and back, and its period."""
+    t, rows = reference_motion(RATE)
+    times, cycle = back_and_forth(t, rows)
+    data = np.zeros((times.shape[0], WIDTH))
+    data[:, :cycle.shape[1]] = cycle
+    return times, data, float(times[-1] + 1.0 / RATE)
+
+
+def torques(robot, payload, data):
+    """Return the loaded robot's motor torques at the state rows (N, 4) [N m]."""
+    return robot.with_payload(payload).solve_batch(PlatformState.from_array(data),
+                                                   parts=False).tau
+
+
+class Stream:
+    """Feed an estimator joint states along the motion; ``run(seconds)`` returns the log."""
+
+    def __init__(self, motion, estimator, seed=0):
+        self.t, self.data, self.period = motion
+        self.estimator = estimator
+        self.rng = np.random.default_rng(seed)
+        self.k = 0
+        self.extra = None              # (4,) torque added to the drives' [N m], or None
+
+    def run(self, seconds, tau):
+        """Play ``seconds`` of joint states, torques ``tau`` (N, 4): (t, state) per update."""
+        log = []
+        n = self.t.shape[0]
+        for _ in range(int(round(seconds * RATE))):
+            i = self.k % n
+            now = (self.k // n) * self.period + self.t[i]
+            stamp = int(round(now * 1e9))
+            effort = tau[i] + self.rng.normal(0.0, EFFORT_NOISE, 4)
+            if self.extra is not None:
+                effort = effort + self.extra
+            self.estimator.served(stamp, self.data[i])
+            self.estimator.measured(stamp, list(effort))
+            self.k += 1
+            if self.k % BATCH == 0:
+                self.estimator.update()
+                log.append((now, self.estimator.state, self.estimator.summary()))
+        return log
+
+
+def first_within(log, payload, mass_rel=0.02, com_mm=2.0):
+    """Return the first time [s] from which every update is trusted and within the bounds."""
+    start = None
+    for now, state, (mass, _, com) in log:
+        ok = state == 'trusted' and abs(mass - payload.mass) <= mass_rel * payload.mass and \
+            np.abs(np.array(com) - payload.com).max() <= com_mm * 1e-3
+        start = (start if start is not None else now) if ok else None
+    return start
+
+
+@pytest.mark.parametrize('mass, com', [(0.5, (0.0, 0.0, 0.02)), (1.0, (0.05, 0.0, 0.0)),
+                                       (1.5, (0.03, -0.02, 0.05)), (2.0, (-0.035, 0.035, 0.03))])
+def test_a_payload_is_found_within_five_seconds(motion, mass, com):
+    """Check mass within 2 % and COM within 2 mm, from at most 5 s on, to the end."""
+    robot = RobotModel.default()
+    load = Payload.of(mass, com, [0.01, 0.012, 0.015])
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    log = stream.run(8.0, torques(robot, load, motion[1]))
+    since = first_within(log, load)
+    assert since is not None and since <= 5.0, log[-1]
+    assert stream.estimator.used == 8000 and stream.estimator.excluded_total == 0
+
+
+def test_a_load_put_on_is_followed_within_five_seconds(motion):
+    """Check a second load put on mid-run: held at once, the new total within 5 s."""
+    robot = RobotModel.default()
+    first = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    both = first + Payload.of(0.8, (-0.04, 0.03, 0.08), [0.002, 0.002, 0.002])
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    stream.run(6.0, torques(robot, first, motion[1]))
+    assert stream.estimator.state == 'trusted'
+    log = stream.run(8.0, torques(robot, both, motion[1]))
+    assert log[0][1] == 'held'                       # the change is not learned as noise
+    since = first_within(log, both)
+    assert since is not None and since - 6.0 <= 5.0, log[-1]
+
+
+def test_a_sudden_external_torque_is_held_not_learned(motion):
+    """Check a 0.5 s push of several times the payload's torque leaves the estimate alone."""
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    tau = torques(robot, load, motion[1])
+    payload_torque = tau - torques(robot, NONE, motion[1])
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    stream.run(6.0, tau)
+    before = stream.estimator.summary()
+    stream.extra = 4.0 * np.abs(payload_torque).max(axis=0) * np.array([1.0, -1.0, 1.0, 1.0])
+    log = stream.run(0.5, tau)
+    assert all(state == 'held' for _, state, _ in log)
+    assert 'unexplained torque' in stream.estimator.reason
+    assert stream.estimator.summary()[0] == before[0]
+    assert stream.estimator.excluded['fault'] >= 400
+    stream.extra = None
+    log = stream.run(2.0, tau)
+    assert log[-1][1] == 'trusted'
+    assert abs(stream.estimator.summary()[0] - 1.5) <= 0.02 * 1.5
+
+
+def test_a_jam_on_one_actuator_stays_held(motion):
+    """Check a lasting torque no rigid payload explains is never taken as a new load."""
+    robot = RobotModel.default()
+    load = Payload.of(1.0, (0.02, 0.0, 0.03), [0.01, 0.01, 0.01])
+    tau = torques(robot, load, motion[1])
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    stream.run(6.0, tau)
+    mass = stream.estimator.summary()[0]
+    # a jam: a torque on actuator 2 alone that follows its speed
+    speed_sign = np.sign(np.gradient(robot.solve_batch(PlatformState.from_array(
+        motion[1]), parts=False).q[:, 2]))
+    jam = np.zeros_like(tau)
+    jam[:, 2] = 0.05 * speed_sign
+    log = stream.run(4.0, tau + jam)
+    assert all(state == 'held' for _, state, _ in log[2:]), [s for _, s, _ in log]
+    assert stream.estimator.summary()[0] == pytest.approx(mass, rel=0.02)
+
+
+def test_bad_joint_states_are_excluded_and_counted(motion):
+    """Check each reason of exclusion counts, and nothing NaN or inconsistent comes out."""
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    tau = torques(robot, load, motion[1])
+    estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
+    t, data, _ = motion
+    wrenched = data[5].copy()
+    wrenched[Column.FZ] = 10.0
+    cases = [(None, 'no_effort'), ([0.0, 0.0, 0.0], 'no_effort'),
+             ([math.nan, 0.0, 0.0, 0.0], 'not_finite'), ([math.inf, 0, 0, 0], 'not_finite'),
+             ([1e300, 0.0, 0.0, 0.0], 'saturated'), ([0.0, 0.99, 0.0, 0.0], 'saturated')]
+    for i in range(3000):
+        stamp = int(round(t[i] * 1e9))
+        estimator.served(stamp, wrenched if i == 5 else data[i])
+        effort, expected = cases[i % len(cases)] if i % 50 == 7 else (list(tau[i]), None)
+        if i == 5:
+            effort, expected = list(tau[i]), 'wrench'
+        if i == 9:
+            stamp, expected = stamp + 1, 'unmatched'
+        assert estimator.measured(stamp, effort) == expected, i
+        if i % BATCH == 0:
+            estimator.update()
+    stale = int(round(t[0] * 1e9))                   # 3 s older than the newest command
+    assert estimator.measured(stale, list(tau[0])) == 'stale'
+    estimator.update()
+    for reason in EXCLUDED:
+        if reason != 'fault':
+            assert estimator.excluded[reason] >= 1, reason
+    mass, mass_std, com = estimator.summary()
+    assert all(math.isfinite(v) for v in (mass, mass_std, *com))
+    assert estimator.estimate.payload.mass == pytest.approx(1.5, rel=0.05)
+
+
+def test_reset_restarts_from_the_declared_payload(motion):
+    """Check ~/payload/reset: the estimate starts again from what is declared."""
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    declared = Payload.of(1.0, (0.0, 0.0, 0.04), [0.005, 0.005, 0.005])
+    estimator = PayloadEstimator(robot, declared, 10.0, 1.0)
+    Stream(motion, estimator).run(4.0, torques(robot, load, motion[1]))
+    assert estimator.state == 'trusted'
+    estimator.reset()
+    assert estimator.state == 'estimating' and estimator.estimate is None
+    assert math.isnan(estimator.summary()[0]) and estimator.declared == declared

@@ -1,0 +1,315 @@
+"""
+The payload estimated online from the drives' torques (doc/payload.md), without ROS.
+
+dynamics_node hands over every command it serves (``served``: its stamp and
+setpoint state) and every joint state it receives (``measured``: stamp and
+efforts); ``update`` runs at the estimate's own period.
+
+- **Samples** (``measured``): a joint state is used only when it carries a
+  finite effort for every joint, no drive is near its limit, it is stamped
+  like a served command (that setpoint gives the state: the tracking error
+  is far below what changes the regressor), it is not stale, and that
+  setpoint has no external wrench. The others are counted by reason
+  (``EXCLUDED``), never used.
+- **Rows** (``update``, vectorised over the samples since the last update):
+  ``Y_platform`` at the setpoint states and the residual of the measured
+  torque against the robot's own model, r = tau - Y pi_robot (doc/model.md
+  §12).
+- **Estimate**: ``core.least_squares.NormalEquations`` with exponential
+  forgetting (time constant ``memory``), solved with the declared payload as
+  the prior (what the motion does not excite stays declared), then made a
+  rigid body by ``core.identification.consistent_payload``: the same least
+  squares and projection as ``identify --payload``.
+- **Trust**: converged (mass std below ``MASS_STD_RELATIVE`` of the mass or
+  ``MASS_STD_ABSOLUTE``) and explaining the torque. The residual after the
+  estimate is a fault signal: a batch whose RMS residual of any actuator is
+  above ``FAULT_FACTOR`` times the noise seen when the estimate was first
+  trusted is not learned; the estimate is held. If that lasts
+  ``CONFIRM_TIME`` and a rigid payload explains those batches, the load
+  changed (put on, taken off): the estimate restarts from them. If not (a
+  jam, a collision that persists), it stays held.
+
+States (``state``): ``estimating``, ``trusted``, ``held``; the node adds
+``declared`` (no estimate) and ``applied`` (trusted and fed forward).
+"""
+
+from collections import deque
+import math
+
+import numpy as np
+
+from ..core.identification import consistent_payload, determined_payload_fit, \
+    payload_magnitudes
+from ..core.least_squares import NormalEquations, residual as fit_residual
+from ..core.payload import NONE
+from ..core.regressor import PLATFORM
+from ..core.state import Column, PlatformState, WIDTH
+from ..core.units import NS_PER_S
+
+#: Why a joint state was not used, in the order the checks run.
+EXCLUDED = ('no_effort', 'not_finite', 'saturated', 'unmatched', 'stale', 'wrench', 'fault')
+#: A drive at this fraction of ``effort_limit`` or more is near it (its torque may be clipped).
+SATURATION = 0.95
+#: A joint state stamped this long [s] before the newest served command is stale.
+STALE_AGE = 0.5
+#: Served commands remembered (their setpoint states) to match joint states with [count].
+SERVED_CAPACITY = 4096
+#: Converged: the mass's std below this fraction of the mass, or below the absolute [kg].
+MASS_STD_RELATIVE = 0.02
+MASS_STD_ABSOLUTE = 0.02
+#: A batch's RMS residual above this times the noise seen at first trust: unexplained.
+FAULT_FACTOR = 2.0
+#: An unexplained torque lasting this long [s] is tested as a new payload.
+CONFIRM_TIME = 1.0
+#: Accepted samples before the estimate may first be trusted (a second at 1 kHz).
+MIN_SAMPLES = 1000
+#: Time constant [s] of the noise's estimate (the residual after the fit, per actuator).
+NOISE_TIME = 1.0
+#: The least an actuator's weight sigma may be, relative to the largest [N m / N m].
+SIGMA_FLOOR = 1e-3
+
+
+class ServedSetpoints:
+    """The setpoint states of the last ``capacity`` served commands, by stamp [ns]."""
+
+    def __init__(self, capacity=SERVED_CAPACITY):
+        self.rows = {}
+        self.order = deque()
+        self.capacity = capacity
+        self.newest = None
+
+    def add(self, stamp_ns, row):
+        """Remember the setpoint state ``row`` (``PlatformState.data``) served at ``stamp_ns``."""
+        if stamp_ns not in self.rows:
+            self.order.append(stamp_ns)
+            if len(self.order) > self.capacity:
+                del self.rows[self.order.popleft()]
+        self.rows[stamp_ns] = row
+        if self.newest is None or stamp_ns > self.newest:
+            self.newest = stamp_ns
+
+    def clear(self):
+        """Forget every command."""
+        self.rows.clear()
+        self.order.clear()
+        self.newest = None
+
+
+class PayloadEstimator:
+    """
+    The online payload estimate; see the module docstring.
+
+    ``robot``: the ``RobotModel`` without payload; ``declared``: the
+    ``Payload`` declared (the prior); ``memory`` [s]: the forgetting time;
+    ``effort_limit`` [N m]: the drives' limit.
+    """
+
+    def __init__(self, robot, declared, memory, effort_limit):
+        self.robot = robot
+        self.pi_robot = robot.parameter_vector()
+        self.magnitude = payload_magnitudes(robot.parameters)
+        self.memory = float(memory)
+        self.effort_limit = float(effort_limit)
+        self.served_setpoints = ServedSetpoints()
+        self.excluded = dict.fromkeys(EXCLUDED, 0)
+        self.used = 0
+        self.reset(declared)
+
+    def reset(self, declared=None):
+        """Restart from the declared payload (``declared``: a new one); counters kept."""
+        if declared is not None:
+            self.declared = declared
+        self.prior = self.declared.standard()
+        self.equations = NormalEquations(len(self.prior), 4)
+        self.noise = None                  # (4,) post-fit residual RMS, forgetting [N m]
+        self.reference = None              # (4,) the noise when first trusted
+        self.variance = None               # weighted post-fit residual per row, forgetting
+        self.estimate = None               # core.identification.PayloadEstimate
+        self.trusted = None                # the last trusted Payload
+        self.state = 'estimating'
+        self.reason = 'not converged yet'
+        self.residual_rms = math.nan
+        self.fault_since = None
+        self.fault_batches = deque()
+        self.pending = []
+        self.last_stamp = None
+
+    # ------------------------------------------------------------------ samples
+    def served(self, stamp_ns, row):
+        """Remember a served command's setpoint state (``PlatformState.data``, copied)."""
+        self.served_setpoints.add(stamp_ns, np.array(row[:WIDTH], dtype=float))
+
+    def measured(self, stamp_ns, effort):
+        """
+        Offer one joint state: its stamp [ns] and efforts (4 floats, or None when missing).
+
+        Returns the reason it is excluded (``EXCLUDED``), or None when taken.
+        """
+        reason = self._gate(stamp_ns, effort)
+        if reason is None:
+            self.pending.append((stamp_ns, self.served_setpoints.rows[stamp_ns],
+                                 [float(v) for v in effort]))
+        else:
+            self.excluded[reason] += 1
+        return reason
+
+    def _gate(self, stamp_ns, effort):
+        if effort is None or len(effort) != 4:
+            return 'no_effort'
+        if not all(math.isfinite(v) for v in effort):
+            return 'not_finite'
+        if max(abs(v) for v in effort) >= SATURATION * self.effort_limit:
+            return 'saturated'
+        row = self.served_setpoints.rows.get(stamp_ns)
+        if row is None:
+            return 'unmatched'
+        if (self.served_setpoints.newest - stamp_ns) > STALE_AGE * NS_PER_S:
+            return 'stale'
+        if row[Column.WRENCH].any():
+            return 'wrench'
+        return None
+
+    @property
+    def excluded_total(self):
+        """Return how many joint states were excluded, all reasons together."""
+        return sum(self.excluded.values())
+
+    # ------------------------------------------------------------------ the estimate
+    def update(self):
+        """
+        Turn the samples taken since the last update into rows and update the estimate.
+
+        Returns True when the estimate or the state changed.
+        """
+        if not self.pending:
+            return False
+        stamps = np.array([p[0] for p in self.pending], dtype=np.int64)
+        states = PlatformState.from_array(np.array([p[1] for p in self.pending]))
+        effort = np.array([p[2] for p in self.pending])
+        self.pending = []
+        full, _ = self.robot.regressor(states)
+        y = np.ascontiguousarray(full[..., PLATFORM])
+        r = effort - full @ self.pi_robot
+        span = (stamps.max() - (self.last_stamp if self.last_stamp is not None
+                                else stamps.min())) / NS_PER_S
+        self.last_stamp = int(stamps.max())
+        forget = math.exp(-max(span, 0.0) / self.memory)
+        innovation = self._innovation(y, r)
+        if self.reference is not None and np.any(innovation > FAULT_FACTOR):
+            return self._unexplained(y, r, stamps, innovation)
+        self.fault_since = None
+        self.fault_batches.clear()
+        self.equations.forget(forget)
+        self.equations.add(y, r)
+        self.used += y.shape[0]
+        self._solve(forget, y, r, innovation, span)
+        return True
+
+    def _innovation(self, y, r):
+        """
+        Return the batch's RMS innovation per actuator, in units of what is expected (4,).
+
+        The residual of the current estimate on rows it has not seen, each
+        divided by its expected deviation: the noise (the reference once
+        trusted) and the estimate's own uncertainty along that row (y P y^T,
+        P its covariance; a parameter still at the prior counts with its
+        typical magnitude). About 1 when the estimate explains the torque.
+        """
+        if self.estimate is None:
+            values, cov = self.prior, np.diag(self.magnitude ** 2)
+        else:
+            values = np.where(self.estimate.known, self.estimate.values, self.prior)
+            cov = np.where(np.isfinite(self.estimate.covariance), self.estimate.covariance, 0.0)
+            unknown = ~self.estimate.known
+            cov[unknown, unknown] = self.magnitude[unknown] ** 2
+        noise = self.reference if self.reference is not None else self.noise
+        if noise is None:
+            noise = np.sqrt(np.mean(r * r, axis=0))
+        spread = noise ** 2 + np.einsum('mib,bc,mic->mi', y, cov, y)
+        return np.sqrt(np.mean(fit_residual(y, r, values) ** 2 / spread, axis=0))
+
+    def _solve(self, forget, y, r, innovation, span):
+        """
+        Solve the normal equations and judge the estimate.
+
+        ``innovation``: this batch's (``_innovation``, before it was learned);
+        ``span`` [s] the time it covers.
+        """
+        first = self.noise is None
+        if first:                          # the first weights: the residual's own size
+            rms = np.sqrt(np.mean(r * r, axis=0))
+            self.noise = np.maximum(rms, SIGMA_FLOOR * max(float(rms.max()), 1e-12))
+        sigma = self.noise
+        fit = self.equations.solve(self.prior, self.magnitude, sigma)
+        post = fit_residual(y, r, fit.values)
+        batch = np.mean(post * post, axis=0)
+        weighted = float(np.mean(batch / (sigma * sigma)))
+        keep = 0.0 if first else math.exp(-span / NOISE_TIME)
+        noise = np.sqrt(keep * sigma ** 2 + (1.0 - keep) * batch)
+        self.noise = np.maximum(noise, SIGMA_FLOOR * float(noise.max()))
+        self.variance = weighted if self.variance is None else (
+            forget * self.variance + (1.0 - forget) * weighted)
+        self.residual_rms = float(np.sqrt(np.mean(batch)))
+        fit, cov = determined_payload_fit(self.equations, self.prior, self.magnitude, sigma,
+                                          self.variance)
+        self.estimate = consistent_payload(fit, cov, self.prior, self.robot.parameters)
+        mass = self.estimate.payload.mass
+        mass_std = self.estimate.std[0]
+        converged = bool(fit.known[0]) and mass_std < max(MASS_STD_RELATIVE * mass,
+                                                          MASS_STD_ABSOLUTE)
+        worst = int(np.argmax(innovation))
+        if not converged:
+            why = f'not converged (mass std {mass_std:.3g} kg)'
+        elif self.used < MIN_SAMPLES:
+            why = f'{self.used} samples of the {MIN_SAMPLES} needed'
+        elif innovation[worst] > FAULT_FACTOR:
+            why = (f'not explaining the torque yet (actuator {worst}: residual '
+                   f'{innovation[worst]:.1f} x what is expected)')
+        else:
+            if self.reference is None:
+                self.reference = np.maximum(self.noise, SIGMA_FLOOR * float(self.noise.max()))
+            self.trusted = self.estimate.payload
+            self._set('trusted', 'converged and explaining the torque')
+            return
+        self._set('estimating' if self.trusted is None else 'held', why)
+
+    def _unexplained(self, y, r, stamps, innovation):
+        """Hold on a batch the estimate does not explain; after ``CONFIRM_TIME``, test a load."""
+        self.excluded['fault'] += y.shape[0]
+        now = int(stamps.max())
+        if self.fault_since is None:
+            self.fault_since = int(stamps.min())
+        self.fault_batches.append((now, y, r))
+        while self.fault_batches and now - self.fault_batches[0][0] > CONFIRM_TIME * NS_PER_S:
+            self.fault_batches.popleft()
+        worst = int(np.argmax(innovation))
+        self._set('held', f'unexplained torque on actuator {worst}: residual '
+                  f'{innovation[worst]:.1f} x what is expected')
+        if now - self.fault_since < CONFIRM_TIME * NS_PER_S:
+            return True
+        window = NormalEquations(len(self.prior), 4)
+        for _, wy, wr in self.fault_batches:
+            window.add(wy, wr)
+        fit = window.solve(self.prior, self.magnitude, self.reference)
+        explained = np.sqrt(np.mean(np.concatenate(
+            [fit_residual(wy, wr, fit.values) for _, wy, wr in self.fault_batches]) ** 2,
+            axis=0)) / self.reference
+        if np.all(explained <= FAULT_FACTOR):
+            self.equations = window       # the load changed: restart from what it shows
+            self.used += sum(wy.shape[0] for _, wy, _ in self.fault_batches)
+            self.fault_since = None
+            self.fault_batches.clear()
+            self._solve(1.0, y, r, explained, 0.0)
+            if self.state != 'trusted':
+                self._set('estimating', 'the load changed: estimating it')
+        return True
+
+    def _set(self, state, reason):
+        self.state, self.reason = state, reason
+
+    def summary(self):
+        """Return the estimate's figures: mass [kg], mass std, COM (3,) [m] (nan before any)."""
+        if self.estimate is None:
+            return math.nan, math.nan, (math.nan,) * 3
+        load = self.estimate.payload or NONE
+        return load.mass, float(self.estimate.std[0]), tuple(float(v) for v in load.com)
