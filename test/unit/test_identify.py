@@ -241,3 +241,49 @@ def test_a_negative_friction_coefficient_is_inconsistent(robots, name):
     names = nominal.regressor(nominal_state())[1]
     pi[names.index(name)] = -1e-6
     assert identification.constraint_values(pi, nominal.parameters).min() < 0.0
+
+
+@pytest.fixture(scope='module')
+def short_motion(tmp_path_factory):
+    """Return a 2 s point-to-point setpoint CSV (little excitation)."""
+    path = tmp_path_factory.mktemp('short') / 'setpoints.csv'
+    assert main(['trajectory', '--start', '0.40', '-3', '3', '12', '--end', '0.48', '6', '-6',
+                 '20', '--duration', '2', '-o', str(path)]) == 0
+    return path
+
+
+def test_a_log_of_the_nominal_robot_has_nothing_to_teach(short_motion, tmp_path, capsys):
+    """Check the exact robot's own log: said to be explained, a worse model refused."""
+    log = tmp_path / 'run.csv'
+    assert run(['simulate', short_motion, '-o', log], capsys)[0] == 0
+    code, out, err = run(['identify', log, '-o', tmp_path / 'id'], capsys)
+    assert code == 1 and not (tmp_path / 'id').exists()
+    assert 'nothing to learn' in err and 'not written' in err and '--force' in err, err
+    assert 'poorly conditioned' in err and err.count('\n') == 1
+    code, out, err = run(['identify', log, '-o', tmp_path / 'forced', '--force'], capsys)
+    assert code == 0, err
+    assert 'nothing to learn' in out and 'warning: the identified model' in out
+    rows = [line.split() for line in out.splitlines() if line.split()[:1] in (['0'], ['1'])]
+    assert rows and all(row[-1] == '-' for row in rows)      # no ratio of "0.0x"
+
+
+def test_a_poorly_conditioned_log_points_to_excite(short_motion, tmp_path, capsys):
+    """Check a short motion on the true robot: numerical rank below 22 and the warning."""
+    log = tmp_path / 'run.csv'
+    assert run(['simulate', short_motion, '-o', log, '--plant', TRUE_YAML], capsys)[0] == 0
+    code, out, err = run(['identify', log, '-o', tmp_path / 'id'], capsys)
+    assert code == 0, err
+    first = out.splitlines()[0]
+    rank = int(first.split()[1])
+    assert rank < 22 and '22 excited and independent' in first, first
+    assert 'warning: the log is poorly conditioned' in out and 'excite' in out
+
+
+def test_a_rich_log_reports_no_warning(robots, rich_log, tmp_path, capsys):
+    """Check the excitation's noise-free log: full numerical rank, no warning, ratios."""
+    t, q, tau = rich_log
+    log = write_log(tmp_path / 'rich.csv', t, q, tau)
+    code, out, err = run(['identify', log, '-o', tmp_path / 'id'], capsys)
+    assert code == 0, err
+    assert out.startswith('rank 22 of 22') and 'warning' not in out
+    assert 'nothing to learn' not in out and 'x\n' in out

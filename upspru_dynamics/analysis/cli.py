@@ -147,8 +147,9 @@ def _cmd_identify(args):
     start = time.perf_counter()
     run, report = (run_identify_payload, format_payload_report) if args.payload else (
         run_identify, format_report)
+    extra = {} if args.payload else {'force': args.force}
     summary = run(args.log, args.output, args.config, topic=args.topic,
-                  joint_names=args.joint_names, validate=args.validate)
+                  joint_names=args.joint_names, validate=args.validate, **extra)
     print(report(summary))
     print(f'{_wrote(summary, args.output)} in {time.perf_counter() - start:.2f} s')
     return 0
@@ -343,6 +344,9 @@ def _commands():
                       metavar=('A', 'B', 'C', 'D'),
                       help='joint names of actuators 0..3 in a bag (default '
                       f'{" ".join(JOINT_NAMES)})'),
+                 _arg('--force', action='store_true',
+                      help='write the identified model even when it predicts the held-out '
+                      'part worse than the nominal one by more than the noise'),
                  _arg('--payload', action='store_true',
                       help="the payload alone, the robot's own parameters as configured "
                       '(a payload: in --config is the prior): writes DIR/payload.yaml, '

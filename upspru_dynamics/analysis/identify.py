@@ -29,8 +29,9 @@ from .figures import pyplot
 from .outdir import staged_directory
 from ..core.csv_table import first_not_increasing, read_columns
 from ..core.friction import Friction
-from ..core.identification import CUTOFF, estimate_payload, filtered_motion, \
-    identify as core_identify, payload_residual, platform_of, strut_of, VALIDATE
+from ..core.identification import CUTOFF, estimate_payload, EXPLAINED, filtered_motion, \
+    identify as core_identify, payload_residual, platform_of, POOR_CONDITION, RANK_RTOL, \
+    strut_of, VALIDATE
 from ..core.model import RobotModel
 from ..core.parameters import packaged_robot_yaml
 from ..core.payload import NAMES as PAYLOAD_NAMES, Payload
@@ -193,18 +194,33 @@ def residual_figure(path, t, measured, models, t_split, title):
 
 
 def run_identify(log_path, directory, config=None, topic=None, joint_names=JOINT_NAMES,
-                 validate=VALIDATE, cutoff=CUTOFF, held=True):
+                 validate=VALIDATE, cutoff=CUTOFF, held=True, force=False):
     """
     Identify from ``log_path`` and write DIR's three files together; return a summary dict.
 
     ``config``: the robot YAML of the nominal model (default: the packaged
-    one), whose other values the identified YAML keeps. Summary: ``result``
-    (``Identification``), ``paths``, ``yaml`` (the path).
+    one), whose other values the identified YAML keeps. A model that
+    predicts the held-out part worse than the nominal one by more than the
+    noise is refused (``ValueError``, nothing written) unless ``force``.
+    Summary: ``result`` (``Identification``), ``paths``, ``yaml`` (the path).
     """
     config_path = Path(config) if config else packaged_robot_yaml()
     model = RobotModel.from_yaml(config_path)
     log = read_log(log_path, topic, joint_names)
     ident = identify(model, log, validate, cutoff, held)
+    worse = ident.worse_than_nominal
+    if worse.size and not force:
+        i = int(worse[0])
+        raise ValueError(
+            f'{log_path}: ' + ('the nominal model already explains this log within its '
+                               'noise (nothing to learn from it), and ' if
+                               ident.nothing_to_learn else '')
+            + f'the identified model predicts the held-out part worse than the nominal one '
+            f'(actuator {i}: {ident.rms_identified[i]:.3g} against '
+            f'{ident.rms_nominal[i]:.3g} N m, noise {ident.noise[i]:.3g} N m): not written '
+            '(--force writes it anyway)' + (
+                '; the log is poorly conditioned: record an excitation motion (excite)'
+                if ident.poorly_conditioned else ''))
     text = identified_yaml(config_path, ident.identified, model.parameters)
 
     def check(path):
@@ -243,17 +259,42 @@ def write_outputs(directory, names, text, check, columns, rows, figure):
 
 
 def format_report(summary):
-    """Text for stdout: rank, condition number, held-out RMS per actuator, unexcited ones."""
+    """
+    Text for stdout: the rank, the condition, the held-out error per actuator, and warnings.
+
+    The rank is the numerical one (``identification.RANK_RTOL``), beside
+    the number of base parameters the log excites apart; the noise is the
+    torque noise the filter passes (``identification.inband_noise``). A poor
+    condition points to ``excite``; a nominal model that explains the log
+    within its noise is said to, with no ratio.
+    """
     ident = summary['result']
     est = ident.estimate
-    lines = [f'rank {est.rank} of {len(ident.base)} base parameters ({len(ident.names)} '
-             'standard)',
+    lines = [f'rank {ident.numerical_rank} of {len(ident.base)} base parameters '
+             f'({len(ident.names)} standard): {est.rank} excited and independent, '
+             f'{ident.numerical_rank} with singular values above {RANK_RTOL:g} of the largest',
              f'condition number {est.condition:.4g} (weighted, columns scaled to unit norm)',
-             f'held-out RMS torque error, last {ident.validate:g} of the log [N m]:',
-             f'{"actuator":>8}  {"nominal":>12}  {"identified":>12}  {"ratio":>8}']
+             f'held-out RMS torque error, last {ident.validate:g} of the log [N m] (noise: '
+             "what the filter passes of the torque's noise):",
+             f'{"actuator":>8}  {"nominal":>12}  {"identified":>12}  {"noise":>12}  '
+             f'{"ratio":>8}']
     for i in range(4):
-        n, d = ident.rms_nominal[i], ident.rms_identified[i]
-        lines.append(f'{i:>8}  {n:12.4e}  {d:12.4e}  {n / d if d > 0 else math.inf:7.1f}x')
+        n, d, e = ident.rms_nominal[i], ident.rms_identified[i], ident.noise[i]
+        ratio = '       -' if ident.nothing_to_learn else \
+            f'{n / d if d > 0 else math.inf:7.1f}x'
+        lines.append(f'{i:>8}  {n:12.4e}  {d:12.4e}  {e:12.4e}  {ratio}')
+    if ident.nothing_to_learn:
+        lines.append(f'the nominal model already explains this log within its noise (held-out '
+                     f'error within {EXPLAINED:g} x the noise on every actuator): there is '
+                     'nothing to learn from it')
+    if ident.poorly_conditioned:
+        lines.append(f'warning: the log is poorly conditioned (condition number '
+                     f'{est.condition:.3g} > {POOR_CONDITION:g}): its motion does not tell '
+                     'the parameters apart; record an excitation motion (upspru_dynamics '
+                     'excite, doc/identification.md)')
+    if ident.worse_than_nominal.size:
+        lines.append('warning: the identified model predicts the held-out part worse than '
+                     'the nominal one by more than the noise (written: --force)')
     if ident.unexcited:
         lines.append('not excited by this log (kept nominal, identifiable false): '
                      + ', '.join(ident.unexcited))

@@ -68,6 +68,16 @@ STD_FLOOR = 1e-9
 START_SCALE = 1e-3
 #: ... and every coefficient (rotor inertia, friction) relative to at least this [SI].
 COEFFICIENT_SCALE = 1e-4
+#: Numerical rank: singular values of the weighted, column-scaled regressor at least this
+#: fraction of the largest (a relative error amplified at most 1 / RANK_RTOL times).
+RANK_RTOL = 1e-4
+#: A condition number above this: the log's motion does not tell the parameters apart.
+POOR_CONDITION = 1e4
+#: The nominal model explains a log when its held-out error is within this times the noise.
+EXPLAINED = 2.0
+#: The least noise counted, relative to the torque's RMS: the filter's and the differences'
+#: own error on a noise-free log (about 1e-8 of it at 15 Hz, doc/identification.md).
+NUMERICAL_FLOOR = 1e-6
 #: A payload parameter whose std exceeds this times its typical size stays at the prior.
 UNDETERMINED = 1.0
 
@@ -81,7 +91,8 @@ class Motion:
     ``friction`` (M, 4, 8) the friction's regressor block
     (``friction.regressor``) computed at every logged sample and passed
     through the same filter as the torque; ``rows`` the log's rows,
-    ``rate`` its sampling rate [Hz].
+    ``rate`` its sampling rate [Hz]; ``noise`` (4,) [N m] the torque's noise
+    that the filter passes (``inband_noise``).
     """
 
     t: np.ndarray
@@ -90,6 +101,21 @@ class Motion:
     friction: np.ndarray
     rows: np.ndarray
     rate: float
+    noise: np.ndarray
+
+
+def inband_noise(tau, tau_filtered, rate, cutoff):
+    """
+    Return the torque noise (4,) [N m] that passes the filter, from what the filter removed.
+
+    For noise white over the band: a fraction 2 fc / fs of its variance is
+    below the cut-off fc, the rest removed; so the removed part's RMS times
+    sqrt(2 fc / (fs - 2 fc)) estimates what stays in the filtered torque. A
+    smooth noise-free log gives (nearly) zero.
+    """
+    removed = np.sqrt(np.mean((tau - tau_filtered) ** 2, axis=0))
+    share = 2.0 * cutoff / rate
+    return removed * math.sqrt(share / max(1.0 - share, 1e-12))
 
 
 def filtered_motion(model, t, q, tau, source, cutoff=CUTOFF, fit_rate=FIT_RATE, edge=EDGE,
@@ -129,8 +155,10 @@ def filtered_motion(model, t, q, tau, source, cutoff=CUTOFF, fit_rate=FIT_RATE, 
     xdd = np.linalg.solve(sol.jacobian, (qdd[rows] - qdd_vel)[..., None])[..., 0]
     data = states.data
     data[:, [Column.AZ, Column.DWX, Column.DWY, Column.DWZ]] = xdd
+    inner = slice(skip, t.shape[0] - skip)
+    noise = inband_noise(tau[inner], tauf[inner], rate, cutoff)
     return Motion(t[rows], PlatformState.from_array(data), tauf[rows], block[rows], rows,
-                  rate)
+                  rate, noise)
 
 
 def motion_regressor(model, motion):
@@ -262,6 +290,33 @@ class Identification:
     rms_identified: np.ndarray  # (4,)
     unexcited: tuple            # base parameters the log does not determine (names)
     validate: float
+    numerical_rank: int         # singular values above RANK_RTOL of the largest
+
+    @property
+    def noise(self):
+        """
+        Return the filtered torque's noise per actuator (4,) [N m] (``inband_noise``).
+
+        At least ``NUMERICAL_FLOOR`` of the torque's RMS: what filtering and
+        differentiation leave on a noise-free log.
+        """
+        rms = np.sqrt(np.mean(self.motion.tau ** 2, axis=0))
+        return np.maximum(self.motion.noise, NUMERICAL_FLOOR * rms)
+
+    @property
+    def nothing_to_learn(self):
+        """Whether the nominal model explains the held-out torque within its noise."""
+        return bool(np.all(self.rms_nominal <= EXPLAINED * np.maximum(self.noise, 1e-300)))
+
+    @property
+    def worse_than_nominal(self):
+        """Return the actuators whose held-out error is worse than nominal by more than noise."""
+        return np.flatnonzero(self.rms_identified > self.rms_nominal + self.noise)
+
+    @property
+    def poorly_conditioned(self):
+        """Whether the condition number passes ``POOR_CONDITION``."""
+        return not self.estimate.condition <= POOR_CONDITION
 
 
 def identify(model, t, q, tau, source, validate=VALIDATE, cutoff=CUTOFF, held=True):
@@ -299,7 +354,8 @@ def identify(model, t, q, tau, source, validate=VALIDATE, cutoff=CUTOFF, held=Tr
     unexcited = tuple(name for name, ok in zip(base.names, est.identified) if not ok)
     return Identification(tuple(names), base, nominal, pi, std, is_identified, est,
                           as_estimated, motion, fit, tau_nominal, tau_identified,
-                          rms(tau_nominal), rms(tau_identified), unexcited, validate)
+                          rms(tau_nominal), rms(tau_identified), unexcited, validate,
+                          est.fit.numerical_rank(RANK_RTOL))
 
 
 # --- the payload -------------------------------------------------------------------------

@@ -94,6 +94,14 @@ class Fit:
         eig = np.linalg.eigvalsh(self.scaled_gram[np.ix_(self.known, self.known)])
         return math.sqrt(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
 
+    def numerical_rank(self, rtol):
+        """Return how many singular values of the estimated columns reach rtol x the largest."""
+        if not self.known.any():
+            return 0
+        sv = np.sqrt(np.maximum(np.linalg.eigvalsh(
+            self.scaled_gram[np.ix_(self.known, self.known)]), 0.0))
+        return int((sv >= rtol * sv.max()).sum())
+
     def covariance(self, variance=1.0):
         """Return the values' covariance matrix for a residual ``variance``; nan: the prior."""
         out = np.full((self.values.shape[0],) * 2, np.nan)
