@@ -20,6 +20,9 @@ else
 	$(PY) -m pip install -q -r requirements.txt
 endif
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	# setup.cfg installs the executables where ros2 run looks (lib/upspru_dynamics);
+	# the command-line tools also go on the venv's PATH
+	ln -sf ../lib/upspru_dynamics/upspru_dynamics $(VENV)/bin/upspru_dynamics
 	touch $(STAMP)
 
 test: setup

@@ -53,6 +53,7 @@ REGISTRY = {
     'lean_spin': 88,
     'node_measured_bytes': 89,
     'demo_flow': 90,
+    'readme_colcon': 91,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).

@@ -137,3 +137,12 @@ def test_progress_bar_only_on_a_terminal():
     with Progress('x', 10, stream=short, delay=60.0) as bar:   # short run: nothing drawn
         bar.update(10)
     assert short.getvalue() == ''
+
+
+def test_the_console_script_is_on_the_venvs_path():
+    """Check ``upspru_dynamics`` sits beside the venv's python (make setup links it)."""
+    script = Path(sys.executable).parent / 'upspru_dynamics'
+    assert script.exists(), f'{script} missing: make setup links it into the venv'
+    result = subprocess.run([str(script), '--help'], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 0 and 'SUBCOMMAND' in result.stdout, result.stderr
