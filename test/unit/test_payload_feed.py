@@ -41,7 +41,7 @@ def test_a_ramp_is_the_payload_on_the_straight_line(states, parts):
     robot = RobotModel.default()
     feed = PayloadFeed(robot, NONE, 0.5)
     feed.solve(states[0], 0, parts)
-    feed.set(LOAD)
+    feed.change(LOAD)
     for k in (10, 100, 260, 509, 510, 800):
         stamp = k * MS
         sol = feed.solve(states[k], stamp, parts)
@@ -63,7 +63,7 @@ def test_no_command_jumps_more_than_the_ramp_allows(states):
     robot = RobotModel.default()
     feed = PayloadFeed(robot, NONE, 0.5)
     before = [feed.solve(states[k], k * MS, False).tau for k in range(100)]
-    feed.set(LOAD)
+    feed.change(LOAD)
     during = [feed.solve(states[k], k * MS, False).tau for k in range(100, 700)]
     bare = robot.solve_batch(states[100:700], parts=False).tau
     loaded = robot.with_payload(LOAD).solve_batch(states[100:700], parts=False).tau
@@ -74,7 +74,7 @@ def test_no_command_jumps_more_than_the_ramp_allows(states):
     # without the ramp (transition_time 0) the first command steps by the payload's torque
     feed = PayloadFeed(robot, NONE, 0.0)
     feed.solve(states[99], 99 * MS, False)
-    feed.set(LOAD)
+    feed.change(LOAD)
     jump = np.abs(feed.solve(states[100], 100 * MS, False).tau - before[-1])
     assert jump.max() > 100 * step.max()
 
@@ -84,12 +84,12 @@ def test_a_change_during_a_ramp_starts_where_it_is(states):
     robot = RobotModel.default()
     feed = PayloadFeed(robot, NONE, 0.2)
     feed.solve(states[0], 0, False)
-    feed.set(LOAD)
+    feed.change(LOAD)
     feed.solve(states[1], 1 * MS, False)
     feed.solve(states[101], 101 * MS, False)               # halfway
     middle = feed.carried(101 * MS)
     assert middle.mass == pytest.approx(0.75)
-    feed.set(OTHER)
+    feed.change(OTHER)
     sol = feed.solve(states[102], 102 * MS, False)
     want = robot.with_payload(middle).solve(states[102], parts=False)
     np.testing.assert_allclose(sol.tau, want.tau, rtol=1e-12, atol=1e-15)

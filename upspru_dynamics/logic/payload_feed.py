@@ -13,7 +13,7 @@ and the torques blended; outside it, one solve, bit for bit the model's.
 """
 
 from ..core.payload import NONE, Payload
-from ..core.solution import Solution, SLICE
+from ..core.solution import SLICE, Solution
 from ..core.units import NS_PER_S
 
 #: The parts of a solution's flat layout that depend on the payload (the rest is kinematics).
@@ -48,7 +48,7 @@ class PayloadFeed:
         """Return how many changes of the payload were started."""
         return self._changes
 
-    def set(self, payload, transition_time=None):
+    def change(self, payload, transition_time=None):
         """
         Feed ``payload`` forward from the next setpoint on, ramped over ``transition_time``.
 
