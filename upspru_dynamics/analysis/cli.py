@@ -3,9 +3,9 @@ Command line: ``python -m upspru_dynamics SUBCOMMAND`` (console script ``upspru_
 
 Subcommands (doc/interface.md "Command line"): ``analyze``, ``example``,
 ``simulate``, ``size``, ``workspace``, ``trajectory``, ``singularity-map``,
-``excite``, ``identify``. Setpoints and logs may be ROS 2 bags (doc/bags.md). This
-module only parses and delegates to ``upspru_dynamics.analysis``. Any error ends the
-run with exit code 1
+``excite``, ``identify``, ``place``, ``design`` (doc/design.md). Setpoints and logs
+may be ROS 2 bags (doc/bags.md). This module only parses and delegates to
+``upspru_dynamics.analysis``. Any error ends the run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
 usage errors exit with 2 (argparse).
 """
@@ -145,6 +145,31 @@ def _cmd_identify(args):
                            joint_names=args.joint_names, validate=args.validate)
     print(format_report(summary))
     print(f'{_wrote(summary, args.output)} in {time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _cmd_place(args):
+    import time
+    from .placement import format_report, run_place
+    start = time.perf_counter()
+    summary = run_place(args.task, args.output, _model(args.config), objective=args.objective,
+                        seed=args.seed, topic=args.topic)
+    print(format_report(summary))
+    print(f'{_wrote(summary, args.output)} in {time.perf_counter() - start:.2f} s')
+    return 0
+
+
+def _cmd_design(args):
+    from .design import format_report, run_design
+    if args.workers is not None and args.scheduler is not None:
+        raise ValueError('--workers and --scheduler exclude each other (the scheduler has '
+                         'its own workers)')
+    summary = run_design(args.tasks, args.output, args.space, config=args.config,
+                         motors=args.motors, budget=args.budget, seed=args.seed,
+                         workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                         topic=args.topic)
+    print(format_report(summary))
+    print(_wrote(summary, args.output))
     return 0
 
 
@@ -327,6 +352,42 @@ def _commands():
                       help='joint names of actuators 0..3 in a bag (default act0..act3)'),
                  _arg('--validate', type=_fraction, default=0.2, metavar='FRACTION',
                       help='last fraction of the log held out for validation (default 0.2)')),
+        _command('place', _cmd_place,
+                 'the rigid offset of a task that minimises its torques or energy',
+                 'Move the whole task by (dz, roll, pitch, yaw) about A0 to minimise the mean '
+                 "over the actuators of the placed task's peak torque, RMS torque or energy "
+                 "relative to the task's own, with every row reachable (scipy's differential "
+                 'evolution, seeded): DIR/placed.csv (a setpoint CSV), DIR/placement.csv, '
+                 'DIR/placement.png; prints the offset and the change per actuator.',
+                 _arg('task', metavar='TASK'), _output('DIR'),
+                 _arg('--objective', choices=('peak', 'rms', 'energy'), default='peak',
+                      help='what to minimise (default peak)'),
+                 _arg('--seed', type=int, default=0, metavar='N',
+                      help='seed of the optimiser (default 0)'),
+                 _TOPIC),
+        _command('design', _cmd_design,
+                 'multi-objective dimensional synthesis (NSGA-II on Dask)',
+                 'Search the variables of SPACE.yaml for the Pareto front of its objectives '
+                 'over every task, with the required workspace and every task row reachable '
+                 "(and, with --motors, a motor of the catalog fitting every actuator): pymoo's "
+                 'NSGA-II, evaluations on a Dask cluster; DIR/pareto.csv, DIR/designs/NNN.yaml, '
+                 'DIR/history.csv, DIR/pareto.png, a checkpoint after each generation.',
+                 _arg('tasks', nargs='+', metavar='TASK'), _output('DIR'),
+                 _arg('--space', required=True, metavar='SPACE.yaml',
+                      help='design space: variables, workspace, objectives (doc/design.md)'),
+                 _arg('--motors', metavar='motors.yaml',
+                      help='motor catalog (format: config/motors.example.yaml)'),
+                 _arg('--budget', type=_integer_at_least(10), default=2000, metavar='N',
+                      help='design evaluations (default 2000)'),
+                 _arg('--seed', type=int, default=0, metavar='N',
+                      help='seed of the optimiser (default 0): the same seed, the same front'),
+                 _arg('--workers', type=_positive_int, default=None, metavar='N',
+                      help='worker processes of the local Dask cluster (default: the cores)'),
+                 _arg('--scheduler', metavar='ADDRESS',
+                      help='use a running Dask cluster (e.g. tcp://HOST:8786) instead'),
+                 _arg('--resume', action='store_true',
+                      help='continue the stopped study in DIR from its checkpoint'),
+                 _TOPIC),
     )
 
 
