@@ -48,7 +48,8 @@ THIRD_PARTY = {
     'upspru_dynamics.core': {'numpy', 'yaml'},
     'upspru_dynamics': set(),
     'upspru_dynamics.logic': {'numpy'},
-    'upspru_dynamics.analysis': {'matplotlib', 'numpy', 'rosbags', 'scipy', 'yaml'},
+    'upspru_dynamics.analysis': {'dask', 'distributed', 'matplotlib', 'numpy', 'pymoo',
+                                 'rosbags', 'scipy', 'yaml'},
 }
 #: Calls that import (or look up, as a guard) the module named by their first argument.
 DYNAMIC_IMPORTS = {'import_module', '__import__', 'find_spec'}

@@ -18,6 +18,8 @@ nanny restarts); ``lost_workers`` says how many left unexpectedly.
 
 import logging
 import os
+import socket
+from urllib.parse import urlsplit
 
 #: Seconds to wait for a running scheduler and its first worker.
 CONNECT_TIMEOUT = 5.0
@@ -30,6 +32,21 @@ WORKER_ENVIRON = {'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1', 'MKL_NUM_
                   'MALLOC_TRIM_THRESHOLD_': str(64 << 20)}
 
 
+def _listening(address, timeout):
+    """Refuse at once a TCP address where nothing listens (the client would retry to timeout)."""
+    parts = urlsplit(address if '://' in address else f'tcp://{address}')
+    if parts.scheme not in ('tcp', 'tls'):
+        return                             # another transport: the client's own timeout
+    try:
+        port = parts.port or 8786
+        with socket.create_connection((parts.hostname, port), timeout=timeout):
+            pass
+    except (OSError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ValueError(f'--scheduler {address}: no Dask scheduler answers '
+                         f'({reason or type(exc).__name__})') from None
+
+
 class Cluster:
     """A Dask client on a local cluster or a running scheduler; ``close()`` when done."""
 
@@ -39,6 +56,7 @@ class Cluster:
         self.local = None
         self.address = scheduler
         if scheduler is not None:
+            _listening(scheduler, timeout)
             try:
                 self.client = Client(scheduler, timeout=timeout)
             except (OSError, TimeoutError, ValueError) as exc:
@@ -99,3 +117,32 @@ class Cluster:
         self.client.close()
         if self.local is not None:
             self.local.close()
+
+
+class InProcess:
+    """``Cluster``'s methods run in this process, one chunk after the other (tests, loops)."""
+
+    address = 'in-process'
+
+    def describe(self):
+        """Return a line for stdout."""
+        return 'this process (no cluster)'
+
+    def threads(self):
+        """Return 1: one chunk at a time."""
+        return 1
+
+    def context(self, make, *args):
+        """Return ``make(*args)`` itself."""
+        return make(*args)
+
+    def run_chunks(self, function, context, chunks, label='design'):
+        """Return ``[function(context, chunk) for chunk in chunks]``."""
+        return [function(context, chunk) for chunk in chunks]
+
+    def lost_workers(self):
+        """Return 0: nothing can be lost."""
+        return 0
+
+    def close(self):
+        """Do nothing (nothing to close)."""

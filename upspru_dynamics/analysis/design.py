@@ -214,6 +214,9 @@ def save_checkpoint(directory, state):
     directory.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f'.{CHECKPOINT}.', suffix='.tmp', dir=directory)
     try:
+        mask = os.umask(0o022)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
         with os.fdopen(fd, 'wb') as out:
             pickle.dump(state, out, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, directory / CHECKPOINT)
@@ -454,6 +457,7 @@ def pareto_figure(path, space, state, front):
                                                      else ' (infeasible)'))
             ax.set_xlabel(_label(space.objectives[i]))
             ax.set_ylabel(_label(space.objectives[j]))
+            ax.ticklabel_format(style='sci', scilimits=(-2, 3), useMathText=True)
             ax.grid(True, alpha=0.3)
         for ax in axes.flat[len(pairs):]:
             ax.set_visible(False)
@@ -527,14 +531,17 @@ def write_results(inputs, state, output):
 
 
 def run_design(tasks, output, space, config=None, motors=None, budget=DEFAULT_BUDGET, seed=0,
-               workers=None, scheduler=None, resume=False, topic=None, stream=None):
+               workers=None, scheduler=None, resume=False, topic=None, stream=None,
+               cluster=None):
     """
     Run a design study (see the module docstring); returns a summary dict.
 
     Everything is read and checked before the cluster starts (``ValueError``
-    naming what is wrong). Summary: ``inputs``, ``state``, ``front`` (rows
-    of ``state``), ``cluster`` (where it ran), ``lost_workers``,
-    ``seconds``, ``evaluated`` (by this run), ``paths``.
+    naming what is wrong). ``cluster``: one to use instead of starting one
+    from ``workers`` / ``scheduler`` (left open; ``cluster.Cluster``'s
+    methods, e.g. ``cluster.InProcess``). Summary: ``inputs``, ``state``,
+    ``front`` (rows of ``state``), ``cluster`` (where it ran),
+    ``lost_workers``, ``seconds``, ``evaluated`` (by this run), ``paths``.
     """
     from .cluster import Cluster
     start = time.perf_counter()
@@ -545,14 +552,16 @@ def run_design(tasks, output, space, config=None, motors=None, budget=DEFAULT_BU
         if state.finished:
             raise StudyError(f'{output}: the study is finished (its results are in it): '
                              'nothing to resume')
-    cluster = Cluster(workers=workers, scheduler=scheduler)
+    own = cluster is None
+    cluster = Cluster(workers=workers, scheduler=scheduler) if own else cluster
     try:
         study = Study(inputs, output, cluster, stream)
         before = state.X.shape[0] if resume else 0
         state = study.run(resume)
         where, lost = cluster.describe(), cluster.lost_workers()
     finally:
-        cluster.close()
+        if own:
+            cluster.close()
     front = write_results(inputs, state, output)
     state.finished = True
     save_checkpoint(output, state)

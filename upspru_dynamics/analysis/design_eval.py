@@ -90,7 +90,8 @@ def make_context(robot, space, tasks, motors=()):
     names = tuple(name for name, _, _ in tasks)
     stops = np.cumsum([t.shape[0] for _, t, _ in tasks])
     bounds = tuple((int(b - t.shape[0]), int(b)) for b, (_, t, _) in zip(stops, tasks))
-    states = np.concatenate([s.data for _, _, s in tasks], axis=0)
+    # column-major: solve_batch reads the state by columns (no copy per design)
+    states = np.asfortranarray(np.concatenate([s.data for _, _, s in tasks], axis=0))
     workspace = None
     if space.workspace is not None:
         z, roll, pitch, yaw = space.workspace.poses()

@@ -4,7 +4,8 @@ All-or-nothing output directory: files are written to a staging directory, then 
 ``with staged_directory(DIR) as stage: ... write files in stage ...``: the
 staging directory is hidden inside DIR when DIR exists, else a hidden
 sibling of it (same file system either way); on success each file is
-renamed into DIR (created if needed, other files in it left alone); on any
+renamed into DIR (created if needed, other files in it left alone; a directory as a
+whole); on any
 error the staging directory is removed and DIR is as it was, so no partial
 output is ever left in DIR.
 """
@@ -35,7 +36,7 @@ def staged_directory(directory):
         mask = os.umask(0o022)
         os.umask(mask)
         for item in sorted(stage.iterdir()):
-            os.chmod(item, 0o666 & ~mask)
+            os.chmod(item, (0o777 if item.is_dir() else 0o666) & ~mask)
             os.replace(item, target / item.name)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
