@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
 .PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant soak overload \
-	identify-demo clean
+	identify-demo design-demo bench-design clean
 
 setup: $(STAMP)
 
@@ -22,6 +22,7 @@ endif
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
+# Every test: test/unit, test/ros (DDS) and test/slow (Dask clusters, kills and resumes).
 test: setup
 	$(PY) -m pytest -q test
 
@@ -65,6 +66,15 @@ overload: setup
 # on the reference example: torque against the true robot, tracking with each feedforward.
 identify-demo: setup
 	$(PY) -m bench.identify_demo
+
+# design of the packaged robot against the reference example and a second motion, with the
+# packaged workspace and motor catalog, on the local Dask cluster; prints the improvements.
+design-demo: setup
+	$(PY) -m bench.design_demo $(ARGS)
+
+# design evaluations/s with 1 and 2 local workers, the plain loop, a 5,000-design study.
+bench-design: setup
+	$(PY) -m bench.bench_design $(ARGS)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -55,6 +55,9 @@ class Cluster:
         from distributed import Client, LocalCluster
         self.local = None
         self.address = scheduler
+        # the client's own logs (a local scheduler's and nannies' too): errors only; the
+        # study reports lost workers itself (LocalCluster restores this level on close)
+        logging.getLogger('distributed').setLevel(logging.ERROR)
         if scheduler is not None:
             _listening(scheduler, timeout)
             try:

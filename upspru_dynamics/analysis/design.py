@@ -32,6 +32,7 @@ import math
 import os
 from pathlib import Path
 import pickle
+import shutil
 import sys
 import tempfile
 import time
@@ -226,6 +227,16 @@ def save_checkpoint(directory, state):
         except OSError:
             pass
         raise
+
+
+def remove_leftovers(directory):
+    """Remove what a killed run may leave beside its checkpoint: a temporary file, a stage."""
+    directory = Path(directory)
+    for item in list(directory.glob(f'.{CHECKPOINT}.*.tmp')) + list(directory.glob('.*.staging')):
+        if item.is_dir():
+            shutil.rmtree(item, ignore_errors=True)
+        else:
+            item.unlink(missing_ok=True)
 
 
 def load_checkpoint(directory, inputs):
@@ -549,6 +560,7 @@ def run_design(tasks, output, space, config=None, motors=None, budget=DEFAULT_BU
     check_output(output, resume)
     if resume:
         state = load_checkpoint(output, inputs)
+        remove_leftovers(output)
         if state.finished:
             raise StudyError(f'{output}: the study is finished (its results are in it): '
                              'nothing to resume')
