@@ -60,7 +60,7 @@ def designs(inputs, count, seed=1):
 
 
 def cluster_rate(cluster, context, X):
-    """Evaluations per second of X on the cluster, in the study's chunks (2 per thread)."""
+    """Return the evaluations per second of X on the cluster, in the study's chunks."""
     chunks = np.array_split(X, cluster.threads() * 2)
     start = time.perf_counter()
     cluster.run_chunks(evaluate_chunk, context, chunks, 'bench')
@@ -68,7 +68,7 @@ def cluster_rate(cluster, context, X):
 
 
 def plain_loop(inputs, X, tasks):
-    """Evaluations per second of the tools' calls per design, in this process."""
+    """Return the evaluations per second of the tools' calls per design, in this process."""
     space = inputs.space
     z, roll, pitch, yaw = space.workspace.poses()
     loaded = [load_setpoints(path) for path in tasks]
@@ -87,7 +87,7 @@ def plain_loop(inputs, X, tasks):
 
 
 def per_pose(inputs, X, tasks):
-    """Evaluations per second solving one row at a time (``solve``), the tasks only."""
+    """Return the evaluations per second solving one row at a time (``solve``), tasks only."""
     loaded = [load_setpoints(path)[1] for path in tasks]
     start = time.perf_counter()
     for x in X:

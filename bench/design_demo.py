@@ -44,8 +44,8 @@ def improvements(summary):
     row = int(np.flatnonzero(front == pick)[0])
     out = [f'designs/{row:03d}.yaml dominates the --config robot (the largest mean '
            'improvement of the front):',
-           '  ' + ', '.join(f'{v.key} {x:.4g}' for v, x in zip(space.variables,
-                                                             state.X[pick]))]
+           '  ' + ', '.join(f'{v.key} {x:.4g}'
+                            for v, x in zip(space.variables, state.X[pick]))]
     for k, name in enumerate(space.objectives):
         before, after = config[k], state.results.objectives[pick, k]
         unit = OBJECTIVES[name][0]

@@ -59,7 +59,7 @@ def results(directory):
 
 @pytest.fixture(scope='module')
 def reference(files):
-    """The study on a local cluster of two workers."""
+    """Run the study on a local cluster of two workers: its files."""
     out = files['root'] / 'two'
     stdout = run(files, out, '--workers', '2')
     assert 'a local Dask cluster of 2 worker process(es)' in stdout
@@ -111,7 +111,7 @@ def wait_until(condition, what, timeout=60.0):
 
 @pytest.fixture
 def scheduler(files):
-    """A ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1; yields them."""
+    """Start a ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1."""
     dask = str(Path(sys.executable).with_name('dask'))
     address = f'tcp://127.0.0.1:{free_port()}'
     root = files['root']

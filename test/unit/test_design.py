@@ -1,4 +1,4 @@
-"""``design``: the evaluation against the tools, the front, the checkpoint, bad inputs (no Dask)."""
+"""``design``: the evaluation against the tools, the front, the checkpoint, bad inputs."""
 
 import contextlib
 import io
@@ -22,9 +22,9 @@ BUDGET = 40
 
 @pytest.fixture(scope='module')
 def files(tmp_path_factory):
-    """Two tasks at 100 Hz (401 rows each) and the small space."""
+    """Two tasks at 50 Hz (201 rows each) and the small space."""
     root = tmp_path_factory.mktemp('design')
-    return {'tasks': [str(p) for p in write_tasks(root, rate=100.0)],
+    return {'tasks': [str(p) for p in write_tasks(root, rate=50.0)],
             'space': str(write_space(root / 'space.yaml')), 'root': root}
 
 
@@ -218,17 +218,17 @@ def design_argv(files, output, space=None, *extra):
 
 @pytest.mark.parametrize('change, message', [
     ({'variables': [{'key': 'actuator.screw_pitch', 'low': 0.004, 'high': 0.02}]},
-     "variables[0] (actuator.screw_pitch): unknown key"),
+     'variables[0] (actuator.screw_pitch): unknown key'),
     ({'variables': [{'key': 'base_radius', 'low': 0.2, 'high': 0.2}]},
      'low 0.2 must be below high 0.2'),
     ({'variables': [{'key': 'base_radius', 'low': 0.1, 'high': 0.3, 'step': 1}]},
-     "variables[0].step: unknown key"),
+     'variables[0].step: unknown key'),
     ({'objectives': ['energy']}, 'at least two objectives'),
     ({'objectives': ['energy', 'mass']}, "unknown objective 'mass'"),
     ({'objectives': ['energy', 'energy']}, "'energy' appears twice"),
     ({'workspace': {'z': [0.5, 0.4], 'roll': [0, 0], 'pitch': [0, 0], 'yaw': [10, 10]}},
      'workspace.z: lo 0.5 is above hi 0.4'),
-    ({'budget': 3}, "unknown key (known: variables, workspace, objectives)"),
+    ({'budget': 3}, 'unknown key (known: variables, workspace, objectives)'),
 ])
 def test_bad_spaces_are_refused_before_any_evaluation(files, tmp_path, capsys, change,
                                                       message):
@@ -258,7 +258,7 @@ def test_an_unreachable_scheduler_is_refused(files, tmp_path, capsys):
 
 
 def test_a_workspace_no_design_reaches_stops_after_the_first_generation(files, tmp_path):
-    """z beyond every stroke: the first generation has nothing feasible; said, nothing left."""
+    """A z beyond every stroke: nothing feasible in the first generation; said, nothing left."""
     space = write_space(tmp_path / 'far.yaml', workspace={
         'z': [0.70, 0.75], 'roll': [0, 0], 'pitch': [0, 0], 'yaw': [10, 10], 'steps': 2})
     with pytest.raises(design.StudyError) as error:

@@ -157,14 +157,13 @@ def first_population(inputs, size):
     Return the first population (size, n_var).
 
     Row 0 is the ``--config`` robot's values (clipped into the ranges), the
-    rest a Latin hypercube seeded by ``--seed``.
+    rest pymoo's Latin hypercube (maximin), seeded by ``--seed``.
     """
-    from scipy.stats import qmc
+    from pymoo.operators.sampling.lhs import LHS
     space = inputs.space
-    low, high = space.low, space.high
-    sample = qmc.LatinHypercube(d=low.shape[0], rng=np.random.default_rng(inputs.seed))
-    X = low + sample.random(size) * (high - low)
-    X[0] = np.clip(space.values_of(inputs.robot), low, high)
+    X = LHS().do(_problem(space), size, random_state=np.random.default_rng(inputs.seed))
+    X = np.array(X.get('X'), dtype=float)
+    X[0] = np.clip(space.values_of(inputs.robot), space.low, space.high)
     return X
 
 
