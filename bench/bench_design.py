@@ -3,9 +3,10 @@
 Benchmark of ``design``: design evaluations per second on Dask, and a whole study.
 
 The setting of doc/design.md: two tasks of 4,000 rows (the reference
-example and the second motion of ``devkit.design_study``), the 1,000-pose
-workspace and the motor catalog of the packaged examples
-(``config/design_space.example.yaml``, ``config/motors.example.yaml``).
+example and the second motion of ``devkit.design_study``) and the
+1,000-pose workspace of ``config/design_space.example.yaml``; no motor
+catalog (``--motors``: with ``config/motors.example.yaml``; its four
+motors' margins are measured apart, in this process, either way).
 
 - Evaluations per second on local clusters of 1 and 2 worker processes,
   both alive at once and used in turn (rounds alternated, medians: the
@@ -41,7 +42,7 @@ import numpy as np
 from upspru_dynamics.analysis import sizing, workspace
 from upspru_dynamics.analysis.analyze import solve_rows
 from upspru_dynamics.analysis.bags import load_setpoints
-from upspru_dynamics.analysis.cluster import Cluster
+from upspru_dynamics.analysis.cluster import CHUNKS_PER_THREAD, Cluster
 from upspru_dynamics.analysis.design import load_inputs
 from upspru_dynamics.analysis.design_eval import evaluate_chunk, make_context
 from upspru_dynamics.core.model import RobotModel
@@ -59,12 +60,20 @@ def designs(inputs, count, seed=1):
     return space.low + rng.random((count, space.low.shape[0])) * (space.high - space.low)
 
 
+def timed_chunk(context, X):
+    """Evaluate a chunk on a worker: (its CPU seconds there, the ``Results``)."""
+    start = time.process_time()
+    results = evaluate_chunk(context, X)
+    return time.process_time() - start, results
+
+
 def cluster_rate(cluster, context, X):
-    """Return the evaluations per second of X on the cluster, in the study's chunks."""
-    chunks = np.array_split(X, cluster.threads() * 2)
+    """Return (evaluations per second of X on the cluster, CPU ms per design on the workers)."""
+    chunks = np.array_split(X, cluster.threads() * CHUNKS_PER_THREAD)
     start = time.perf_counter()
-    cluster.run_chunks(evaluate_chunk, context, chunks, 'bench')
-    return X.shape[0] / (time.perf_counter() - start)
+    done = cluster.run_chunks(timed_chunk, context, chunks, 'bench')
+    seconds = time.perf_counter() - start
+    return X.shape[0] / seconds, 1e3 * sum(cpu for cpu, _ in done) / X.shape[0]
 
 
 def plain_loop(inputs, X, tasks):
@@ -109,12 +118,12 @@ def profile(context, X):
     return text.getvalue()
 
 
-def study(tasks, budget, directory):
+def study(tasks, budget, directory, motors=None):
     """Seconds of a whole ``design`` command of ``budget`` evaluations (a new process)."""
     out = Path(directory) / 'study'
     argv = [sys.executable, '-m', 'upspru_dynamics', 'design', *map(str, tasks), '-o',
-            str(out), '--space', str(SPACE), '--motors', str(MOTORS), '--budget',
-            str(budget)]
+            str(out), '--space', str(SPACE), '--budget', str(budget)]
+    argv += ['--motors', str(motors)] if motors else []
     start = time.perf_counter()
     run = subprocess.run(argv, capture_output=True, text=True, cwd=REPO)
     seconds = time.perf_counter() - start
@@ -136,10 +145,14 @@ def main():
     parser.add_argument('--designs', type=int, default=200, help='designs per round')
     parser.add_argument('--budget', type=int, default=5000, help='designs of the study')
     parser.add_argument('--no-study', action='store_true', help='skip the whole study')
+    parser.add_argument('--motors', action='store_true',
+                        help='with the motor catalog (config/motors.example.yaml)')
     args = parser.parse_args()
+    catalog = MOTORS if args.motors else None
     with tempfile.TemporaryDirectory() as tmp:
         tasks = write_tasks(tmp, rows=ROWS)
-        inputs = load_inputs(tasks, SPACE, motors=MOTORS, budget=args.budget)
+        inputs = load_inputs(tasks, SPACE, motors=catalog, budget=args.budget)
+        with_motors = load_inputs(tasks, SPACE, motors=MOTORS, budget=args.budget)
         context = make_context(inputs.robot, inputs.space, inputs.tasks, inputs.motors)
         X = designs(inputs, args.designs)
         print(f'{len(tasks)} tasks of {ROWS:,} rows, {inputs.space.workspace.size:,} workspace '
@@ -151,34 +164,48 @@ def main():
                                     inputs.motors) for n, c in clusters.items()}
             for n, c in clusters.items():                        # warm up: imports, buffers
                 cluster_rate(c, futures[n], X[:8])
-            rates = {1: [], 2: []}
+            rates, cpu = {1: [], 2: []}, {1: [], 2: []}
             for _ in range(args.rounds):
                 for n in (1, 2):
-                    rates[n].append(cluster_rate(clusters[n], futures[n], X))
+                    rate, ms = cluster_rate(clusters[n], futures[n], X)
+                    rates[n].append(rate)
+                    cpu[n].append(ms)
         finally:
             for c in clusters.values():
                 c.close()
         one = _report('evaluations/s, 1 worker', rates[1], '/s')
         two = _report('evaluations/s, 2 workers', rates[2], '/s', '>= 200/s')
+        for n in (1, 2):
+            _report(f'CPU per design on the workers ({n})', cpu[n], 'ms')
+        print(f'{"2 workers at the CPU time measured":<44} {2e3 / statistics.median(cpu[2]):9.1f}'
+              ' /s (what an unshared machine would reach if the workers never wait)')
         ratios = [b / a for a, b in zip(rates[1], rates[2])]
         print(f'{"2 workers / 1 worker (per round)":<44} median {statistics.median(ratios):9.2f}'
               f' x    min {min(ratios):9.2f}   max {max(ratios):9.2f}   (target >= 1.7 x; '
               f'whole-run ratio {two / one:.2f} x)')
-        here = [args.designs / 4, 3, 1]
-        vector, loop = [], []
+        count = max(1, args.designs // 4)
+        motored = make_context(with_motors.robot, with_motors.space, with_motors.tasks,
+                               with_motors.motors)
+        vector, cpu_here, cpu_motors, loop = [], [], [], []
         for _ in range(3):
-            start = time.perf_counter()
-            evaluate_chunk(context, X[:int(here[0])])
-            vector.append(int(here[0]) / (time.perf_counter() - start))
-            loop.append(plain_loop(inputs, X[:int(here[1])], tasks))
+            start, clock = time.perf_counter(), time.process_time()
+            evaluate_chunk(context, X[:count])
+            vector.append(count / (time.perf_counter() - start))
+            cpu_here.append(1e3 * (time.process_time() - clock) / count)
+            clock = time.process_time()
+            evaluate_chunk(motored, X[:count])
+            cpu_motors.append(1e3 * (time.process_time() - clock) / count)
+            loop.append(plain_loop(with_motors, X[:3], tasks))
         _report('in this process: vectorised evaluation', vector, '/s')
-        _report('in this process: plain loop of tool calls', loop, '/s')
+        _report('  its CPU per design', cpu_here, 'ms')
+        _report('  its CPU per design with the 4 motors', cpu_motors, 'ms')
+        _report('in this process: plain loop of tool calls', loop, '/s', 'with the motors')
         print(f'{"in this process: one solve per row":<44} {per_pose(inputs, X[:1], tasks):9.3f} '
               '/s (tasks only, 1 design)')
         print('where one evaluation spends its time (cProfile, tottime):')
         print(profile(context, X[:20]))
         if not args.no_study:
-            seconds, stdout = study(tasks, args.budget, tmp)
+            seconds, stdout = study(tasks, args.budget, tmp, catalog)
             print(f'{"a " + format(args.budget, ",") + "-design study, end to end":<44} '
                   f'{seconds:9.1f} s (target <= 60 s)')
             print(stdout.splitlines()[0])

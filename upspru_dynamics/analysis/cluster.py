@@ -23,8 +23,8 @@ from urllib.parse import urlsplit
 
 #: Seconds to wait for a running scheduler and its first worker.
 CONNECT_TIMEOUT = 5.0
-#: Chunks per worker thread and generation (load balance against task overhead).
-CHUNKS_PER_THREAD = 2
+#: Chunks per worker thread and generation (load balance against Dask's per-task cost).
+CHUNKS_PER_THREAD = 4
 #: Environment of the local workers: one BLAS thread (the workers are the parallelism), and
 #: freed heap kept for the next batch (``core.allocator``'s policy; Dask's default returns
 #: it to the kernel after each task).
@@ -77,7 +77,8 @@ class Cluster:
             with dask.config.set({'distributed.nanny.pre-spawn-environ': WORKER_ENVIRON}):
                 self.local = LocalCluster(n_workers=workers, threads_per_worker=1,
                                           processes=True, host='127.0.0.1',
-                                          dashboard_address=None, silence_logs=logging.ERROR)
+                                          dashboard_address='127.0.0.1:0',
+                                          silence_logs=logging.ERROR)
             self.client = Client(self.local)
             self.address = self.local.scheduler_address
         self._removed_before = self._removals()

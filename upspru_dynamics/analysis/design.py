@@ -41,6 +41,7 @@ import numpy as np
 
 from .analyze import infeasible_row_error
 from .bags import is_bag, load_setpoints
+from .cluster import CHUNKS_PER_THREAD
 from .csv_io import CsvError, write_csv_atomic
 from .design_eval import CONSTRAINTS, evaluate_chunk, evaluate_config, FLAGS, make_context, \
     Results
@@ -338,7 +339,7 @@ class Study:
 
     def evaluate(self, function, X, label):
         """Evaluate X (k, n_var) on the cluster in chunks; ``Results`` in X's order."""
-        chunks = _chunks(X, self.cluster.threads() * 2)
+        chunks = _chunks(X, self.cluster.threads() * CHUNKS_PER_THREAD)
         return Results.concatenate(self.cluster.run_chunks(function, self.context, chunks, label))
 
     def start(self, resume):
@@ -553,7 +554,7 @@ def run_design(tasks, output, space, config=None, motors=None, budget=DEFAULT_BU
     ``front`` (rows of ``state``), ``cluster`` (where it ran),
     ``lost_workers``, ``seconds``, ``evaluated`` (by this run), ``paths``.
     """
-    from .cluster import Cluster
+    from .cluster import Cluster         # distributed, imported when a study runs
     start = time.perf_counter()
     inputs = load_inputs(tasks, space, config, motors, budget, seed, topic)
     check_output(output, resume)
