@@ -309,17 +309,16 @@ def _chunks(X, parts):
 
 
 def no_feasible_message(results, count):
-    """Why no design of the first generation is feasible, counted by reason."""
-    reasons = []
-    for bit, text in FLAGS.items():
-        hits = int(np.count_nonzero(results.flags & bit))
-        if hits:
-            reasons.append(f'{hits} with {text}')
+    """Why no design of the first generation is feasible: counts by reason, the closest design."""
+    reasons = [f'{int(np.count_nonzero(results.flags & bit))} with {text}'
+               for bit, text in FLAGS.items() if np.any(results.flags & bit)]
     c = results.constraints
-    icond = MIN_INVERSE_CONDITION * (1.0 - c[:, 2].min())
+    closest = c[int(np.argmin(np.maximum(c, 0.0).sum(axis=1)))]
     refused = next((m for m in results.messages if m), None)
-    detail = f'; the best smallest inverse condition {icond:.3g} (>= ' \
-        f'{MIN_INVERSE_CONDITION:g} needed)' if np.any(results.flags & 20) else ''
+    detail = (f'; the closest: joints {max(closest[1], 0.0):.1%} of the stroke beyond their '
+              f'limits (less the margin), smallest inverse condition '
+              f'{MIN_INVERSE_CONDITION * (1.0 - closest[2]):.3g} ({MIN_INVERSE_CONDITION:g} '
+              'needed)' if closest[0] <= 0.0 else '')
     if refused:
         detail += f'; e.g. {refused}'
     return (f'no design of the first generation ({count} evaluated) is feasible: '
