@@ -327,7 +327,7 @@ def no_feasible_message(results, count):
 
 
 class Study:
-    """A design study from its inputs; ``run()`` evaluates, ``write()`` the results."""
+    """A design study from its inputs: ``run()`` evaluates it (``write_results`` writes it)."""
 
     def __init__(self, inputs, output, cluster, stream=None):
         self.inputs = inputs
