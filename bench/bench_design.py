@@ -199,7 +199,8 @@ def main():
         _report('in this process: vectorised evaluation', vector, '/s')
         _report('  its CPU per design', cpu_here, 'ms')
         _report('  its CPU per design with the 4 motors', cpu_motors, 'ms')
-        _report('in this process: plain loop of tool calls', loop, '/s', 'with the motors')
+        _report('in this process: plain loop of tool calls', loop, '/s')
+        print('  (the loop: analyze with every part, size with the 4 motors, workspace)')
         print(f'{"in this process: one solve per row":<44} {per_pose(inputs, X[:1], tasks):9.3f} '
               '/s (tasks only, 1 design)')
         print('where one evaluation spends its time (cProfile, tottime):')
