@@ -144,13 +144,27 @@ def motor_torque(motion, motor, model_inertia):
     return motion.tau + (motor.rotor_inertia - model_inertia) * motion.rotor_acceleration
 
 
+def torque_needs(motions, torques):
+    """
+    (peak |tau|, RMS tau), each (4,) [N m], of the motions driven with ``torques`` ((N, 4) each).
+
+    The same numbers as ``combine([motion_needs(m, tau) ...])``'s, without its powers.
+    """
+    peak = np.max([np.abs(tau).max(0) for tau in torques], axis=0)
+    squared = np.sum([trapezoid_weights(m.t) @ (tau * tau) for m, tau in zip(motions, torques)],
+                     axis=0)
+    duration = float(np.sum([float(m.t[-1] - m.t[0]) for m in motions], axis=0))
+    return peak, np.sqrt(squared / duration)
+
+
 def motor_margins(motions, motor, model_inertia):
     """Return the ``MARGINS`` (each (4,)) and ``fits`` (bool (4,)) of one motor, as a dict."""
-    needs = combine([motion_needs(m, motor_torque(m, motor, model_inertia)) for m in motions])
+    peak, rms = torque_needs(motions, [motor_torque(m, motor, model_inertia) for m in motions])
+    speed = np.max([np.abs(m.speed).max(0) * RPM_PER_RAD_S for m in motions], axis=0)
     margins = {
-        'peak_torque_margin': (motor.peak_torque - needs.peak_torque) / motor.peak_torque,
-        'rms_torque_margin': (motor.rated_torque - needs.rms_torque) / motor.rated_torque,
-        'speed_margin': (motor.max_speed - needs.peak_speed) / motor.max_speed,
+        'peak_torque_margin': (motor.peak_torque - peak) / motor.peak_torque,
+        'rms_torque_margin': (motor.rated_torque - rms) / motor.rated_torque,
+        'speed_margin': (motor.max_speed - speed) / motor.max_speed,
     }
     margins['fits'] = np.all([margins[k] >= 0 for k in MARGINS], axis=0)
     return margins
