@@ -24,7 +24,8 @@ def placed(tmp_path_factory):
     assert main(['trajectory', '--start', '0.38', '-5', '5', '10', '--end', '0.53', '10',
                  '-10', '20', '--duration', '4', '--rate', '50', '-o', str(task)]) == 0
     out = io.StringIO()
-    with contextlib.redirect_stdout(out):
+    with contextlib.redirect_stdout(out), pytest.MonkeyPatch.context() as patch:
+        patch.setattr(placement, 'MAXITER', 15)           # a shorter search: a unit test
         assert main(['place', str(task), '-o', str(root / 'placed'), '--seed', '2']) == 0
         for name, path in (('before', task), ('after', root / 'placed' / 'placed.csv')):
             assert main(['analyze', str(path), '-o', str(root / f'{name}.csv')]) == 0
