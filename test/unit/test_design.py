@@ -315,3 +315,19 @@ def test_every_objective_is_documented_with_its_unit():
     assert CONSTRAINTS == ('invalid', 'joints', 'singularity', 'motors')
     assert design.population_size(5000) == 100 and design.population_size(40) == 8
     assert math.isclose(design.population_size(400), 40)
+
+
+def test_threads_of_one_worker_evaluate_alike(files):
+    """Four threads at once (a dask worker with --nthreads 4): the results of one thread."""
+    from concurrent.futures import ThreadPoolExecutor
+    from upspru_dynamics.analysis.design_eval import evaluate_chunk, make_context
+    inputs = design.load_inputs(files['tasks'], files['space'], motors=MOTORS)
+    context = make_context(inputs.robot, inputs.space, inputs.tasks, inputs.motors)
+    X = design.first_population(inputs, 16)
+    alone = evaluate_chunk(context, X)
+    with ThreadPoolExecutor(4) as pool:
+        parts = list(pool.map(lambda c: evaluate_chunk(context, c), np.array_split(X, 8)))
+    together = type(alone).concatenate(parts)
+    assert np.array_equal(alone.objectives, together.objectives, equal_nan=True)
+    assert np.array_equal(alone.constraints, together.constraints)
+    assert np.array_equal(alone.motors, together.motors)

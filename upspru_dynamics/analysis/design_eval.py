@@ -17,8 +17,8 @@ motor catalog. It is built once and sent once to each Dask worker;
    exactly as ``size`` does; otherwise the rows' kinematics alone.
 
 The results do not depend on which worker ran a design or on the other
-designs of its chunk: each design is its own batch (the worker's result
-buffer is reused, ``solve_batch(out=...)``), in one thread.
+designs of its chunk: each design is its own batch (each worker thread's
+result buffer is reused, ``solve_batch(out=...)``), in one thread.
 
 Constraints (pymoo's convention, <= 0 feasible), per design: ``invalid``
 (1000 for a robot the core refuses), ``joints`` (the worst joint excess
@@ -30,6 +30,7 @@ largest, over the actuators, of minus the best motor's worst margin).
 
 from dataclasses import dataclass
 import math
+import threading
 
 import numpy as np
 
@@ -50,7 +51,9 @@ FLAGS = {1: 'a robot the core refuses', 2: "a joint limit on the workspace's pos
 #: Objectives that need the dynamics (the others are kinematics and masses).
 DYNAMIC = ('peak_torque_central', 'peak_torque_outer', 'rms_torque_central',
            'rms_torque_outer', 'peak_speed', 'energy')
-_buffers = {}          # rows -> a Solution of this worker's last batch, refilled
+#: Per thread (a Dask worker may run several tasks at once): rows -> the Solution of its
+#: last batch, refilled by the next.
+_buffers = threading.local()
 
 
 @dataclass
@@ -136,10 +139,11 @@ class Results:
 
 
 def _solve(model, states):
-    """Solve the stacked task rows (totals only, one thread), into this worker's buffer."""
+    """Solve the stacked task rows (totals only, one thread), into this thread's buffer."""
     rows = states.data.shape[0]
-    solution = model.solve_batch(states, parts=False, workers=1, out=_buffers.get(rows))
-    _buffers[rows] = solution
+    mine = _buffers.__dict__.setdefault('solutions', {})
+    solution = model.solve_batch(states, parts=False, workers=1, out=mine.get(rows))
+    mine[rows] = solution
     return solution
 
 
