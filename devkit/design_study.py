@@ -102,7 +102,7 @@ def reevaluate(design_yaml, tasks, space_path, motors=None):
     watchdog = WatchdogConfig()
     icond, _, _ = workspace.evaluate_poses(model, z, roll, pitch, yaw,
                                            watchdog.error_threshold)
-    p = model.parameters
+    p = model.robot_parameters                 # the moving mass: without a payload
     values = {
         'peak_torque_central': needs.peak_torque[0],
         'peak_torque_outer': needs.peak_torque[1:].max(),

@@ -125,12 +125,15 @@ def _cmd_simulate(args):
 
 def _cmd_excite(args):
     import time
-    from .excite import run_excite
+    from .excite import DURATION, PAYLOAD_DURATION, run_excite
     start = time.perf_counter()
-    summary = run_excite(args.output, _model(args.config), duration=args.duration,
-                         rate=args.rate, seed=args.seed, evaluations=args.evaluations)
+    duration = args.duration if args.duration is not None else (
+        PAYLOAD_DURATION if args.payload else DURATION)
+    summary = run_excite(args.output, _model(args.config), duration=duration,
+                         rate=args.rate, seed=args.seed, evaluations=args.evaluations,
+                         payload=args.payload)
     print(f'condition number: {summary["condition"]:.6g}')
-    print(f'{args.output}: {summary["rows"]} setpoints over {args.duration:g} s at '
+    print(f'{args.output}: {summary["rows"]} setpoints over {duration:g} s at '
           f'{args.rate:g} Hz; min inverse condition {summary["min_inverse_condition"]:.4g}, '
           f'joints {summary["q_min"]:.4f}..{summary["q_max"]:.4f} m; in '
           f'{time.perf_counter() - start:.2f} s')
@@ -139,11 +142,14 @@ def _cmd_excite(args):
 
 def _cmd_identify(args):
     import time
-    from .identify import format_report, run_identify
+    from .identify import format_payload_report, format_report, run_identify, \
+        run_identify_payload
     start = time.perf_counter()
-    summary = run_identify(args.log, args.output, args.config, topic=args.topic,
-                           joint_names=args.joint_names, validate=args.validate)
-    print(format_report(summary))
+    run, report = (run_identify_payload, format_payload_report) if args.payload else (
+        run_identify, format_report)
+    summary = run(args.log, args.output, args.config, topic=args.topic,
+                  joint_names=args.joint_names, validate=args.validate)
+    print(report(summary))
     print(f'{_wrote(summary, args.output)} in {time.perf_counter() - start:.2f} s')
     return 0
 
@@ -239,7 +245,12 @@ def _command(name, func, summary, description, *arguments, config=True):
 def _commands():
     """Return the subcommands, in the order of the help (constants imported on demand)."""
     from . import workspace as grid
+    from .excite import DURATION as EXCITE_DURATION, MAX_EVALUATIONS, \
+        PAYLOAD_DURATION as EXCITE_PAYLOAD_DURATION
+    from .singularity_map import DEFAULT_THRESHOLDS
+    from ..core.identification import VALIDATE
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
+    from ..core.units import JOINT_NAMES
     return (
         _command('analyze', _cmd_analyze, 'solve every row of a setpoint CSV',
                  'Solve every row of SETPOINTS.csv (columns: doc/interface.md) and write the '
@@ -295,7 +306,8 @@ def _commands():
                       help='grid points per axis (default 121)'),
                  _arg('--node-config', metavar='dynamics_node.yaml',
                       help='node parameter file for the thresholds (default: the packaged '
-                      'config/dynamics_node.yaml, else 0.01 / 0.004)')),
+                      'config/dynamics_node.yaml, else {:g} / {:g})'.format(
+                          *DEFAULT_THRESHOLDS))),
         _command('simulate', _cmd_simulate,
                  'closed loop: servo drives on a simulated robot (doc/model.md §9)',
                  'Each setpoint row is a command to one servo drive per motor: tau = tau_ff '
@@ -329,14 +341,19 @@ def _commands():
                  'the watchdog margin, away from the singularity, at rest at both ends. '
                  'Prints the condition number.',
                  _output('MOTION.csv'),
-                 _arg('--duration', type=_positive, default=30.0, metavar='S',
-                      help='duration [s] (default 30)'),
+                 _arg('--duration', type=_positive, default=None, metavar='S',
+                      help=f'duration [s] (default {EXCITE_DURATION:g}; with --payload '
+                      f'{EXCITE_PAYLOAD_DURATION:g})'),
+                 _arg('--payload', action='store_true',
+                      help="conditioned for a payload's ten parameters (the platform's "
+                      "columns) instead of the robot's base parameters"),
                  _RATE,
                  _arg('--seed', type=int, default=0, metavar='N',
                       help="seed of the optimiser's starting point (default 0)"),
                  _arg('--evaluations', type=_positive_int, default=None, metavar='N',
                       help='cost evaluations the optimiser may spend (default: its full '
-                      'budget, 2500; fewer: quicker, a less well-conditioned motion)')),
+                      f'budget, {MAX_EVALUATIONS}; fewer: quicker, a less well-conditioned '
+                      'motion)')),
         _command('identify', _cmd_identify,
                  "the robot's dynamic parameters from a log of q and tau",
                  'Identify the base parameters from a log (CSV with t, q0..q3, tau0..tau3, '
@@ -347,11 +364,17 @@ def _commands():
                  _arg('log', metavar='LOG'), _output('DIR'),
                  _arg('--topic', metavar='T',
                       help='JointState topic of a bag log (default joint_states)'),
-                 _arg('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
+                 _arg('--joint-names', nargs=4, default=list(JOINT_NAMES),
                       metavar=('A', 'B', 'C', 'D'),
-                      help='joint names of actuators 0..3 in a bag (default act0..act3)'),
-                 _arg('--validate', type=_fraction, default=0.2, metavar='FRACTION',
-                      help='last fraction of the log held out for validation (default 0.2)')),
+                      help='joint names of actuators 0..3 in a bag (default '
+                      f'{" ".join(JOINT_NAMES)})'),
+                 _arg('--payload', action='store_true',
+                      help="the payload alone, the robot's own parameters as configured "
+                      '(a payload: in --config is the prior): writes DIR/payload.yaml, '
+                      'DIR/payload.csv, DIR/residuals.png'),
+                 _arg('--validate', type=_fraction, default=VALIDATE, metavar='FRACTION',
+                      help='last fraction of the log held out for validation (default '
+                      f'{VALIDATE:g})')),
         _command('place', _cmd_place,
                  'the rigid offset of a task that minimises its torques or energy',
                  'Move the whole task by (dz, roll, pitch, yaw) about A0 to minimise the mean '

@@ -34,12 +34,12 @@ import numpy as np
 from . import reach
 from .analyze import solve_blocks
 from .bags import is_bag, load_setpoints
-from .columns import OPTIONAL, SETPOINT, STATE_COLUMN
 from .csv_io import write_csv_atomic
 from .figures import pyplot
 from .outdir import staged_directory
 from .sizing import Motion, motion_needs
-from ..core.csv_table import read_table
+from ..core.csv_table import read_table, SETPOINT_COLUMNS as SETPOINT, \
+    SETPOINT_OPTIONAL as OPTIONAL, STATE_COLUMN
 from ..core.geometry import rotation_matrix
 from ..core.state import Column, PlatformState
 from ..core.trajectory import euler_to_quaternion
