@@ -331,3 +331,26 @@ def test_threads_of_one_worker_evaluate_alike(files):
     assert np.array_equal(alone.objectives, together.objectives, equal_nan=True)
     assert np.array_equal(alone.constraints, together.constraints)
     assert np.array_equal(alone.motors, together.motors)
+
+
+def test_a_payload_is_carried_and_may_be_a_variable(files, tmp_path):
+    """A payload in the --config robot: in the torques (as size gives), not in the moving mass."""
+    import yaml
+    from upspru_dynamics.analysis.design_eval import evaluate_config, make_context
+    robot = read_yaml_file(ROBOT, 'robot')
+    robot['payload'] = {'mass': 1.5, 'com': [0.0, 0.0, 0.05], 'inertia': [0.01, 0.01, 0.015]}
+    config = tmp_path / 'loaded.yaml'
+    config.write_text(yaml.safe_dump(robot))
+    space = write_space(tmp_path / 'space.yaml', variables=[
+        {'key': 'payload.mass', 'low': 0.5, 'high': 3.0},
+        {'key': 'actuator.screw_lead', 'low': 0.004, 'high': 0.02}])
+    inputs = design.load_inputs(files['tasks'], space, config=config)
+    context = make_context(inputs.robot, inputs.space, inputs.tasks)
+    got = dict(zip(inputs.space.objectives, evaluate_config(context).objectives[0]))
+    values, _, _ = reevaluate(config, files['tasks'], space)
+    for name in SPACE['objectives']:
+        assert got[name] == pytest.approx(values[name], rel=1e-9), name
+    unloaded, _, _ = reevaluate(ROBOT, files['tasks'], files['space'])
+    assert got['moving_mass'] == unloaded['moving_mass']
+    assert got['peak_torque_central'] > 1.2 * unloaded['peak_torque_central']
+    assert inputs.space.apply(inputs.robot, [2.0, 0.01])['payload']['mass'] == 2.0

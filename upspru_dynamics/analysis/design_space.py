@@ -50,7 +50,7 @@ OBJECTIVES = {
     'rms_torque_outer': ('N m', 1, 'the largest RMS motor torque of actuators 1-3'),
     'peak_speed': ('rpm', 1, 'the largest peak |motor speed|'),
     'energy': ('J', 1, "the sum of the actuators' required work"),
-    'moving_mass': ('kg', 1, 'platform and struts'),
+    'moving_mass': ('kg', 1, 'platform and struts (a payload is not counted)'),
     'worst_inverse_condition': ('', -1, 'the smallest inverse condition over the workspace'),
 }
 WORKSPACE_AXES = ('z', 'roll', 'pitch', 'yaw')
