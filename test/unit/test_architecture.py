@@ -48,7 +48,8 @@ THIRD_PARTY = {
     'upspru_dynamics.core': {'numpy', 'yaml'},
     'upspru_dynamics': set(),
     'upspru_dynamics.logic': {'numpy'},
-    'upspru_dynamics.analysis': {'matplotlib', 'numpy', 'rosbags', 'scipy', 'yaml'},
+    'upspru_dynamics.analysis': {'dask', 'distributed', 'matplotlib', 'numpy', 'pymoo',
+                                 'rosbags', 'scipy', 'yaml'},
 }
 #: Core modules that may import scipy too (on first use): the estimation's zero-phase filter
 #: and the consistency projection. The dynamics itself stays numpy only.
