@@ -136,6 +136,18 @@ def test_noise_is_on_joint_states_only_and_reproducible(model, commands):
     assert other[0].q != runs[0][0].q
 
 
+def test_tracking_error_is_against_the_true_state(model, commands):
+    # the noise is on joint_states only: tracking_error is the plant's true q against q_cmd
+    q_cmd = commands[0]
+    clean = feed(server(model), commands, 100)
+    true_error = max(abs(a - b) for out, cmd in zip(clean, q_cmd) for a, b in zip(out.q, cmd))
+    noisy = server(model, **{'noise.position': 1e-3, 'noise.seed': 3})
+    outs = feed(noisy, commands, 100)
+    seen = max(abs(a - b) for out, cmd in zip(outs, q_cmd) for a, b in zip(out.q, cmd))
+    assert seen > 100 * true_error                  # what was published is noisy
+    assert dict(noisy.key_values())['tracking_error'] == f'{true_error:.6e}'
+
+
 def test_status_keys_are_documented(model):
     srv = server(model)
     level, message, values = srv.status(
