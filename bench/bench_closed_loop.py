@@ -52,6 +52,7 @@ import numpy as np
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.simulation import Plant, ServoDrives, ServoLoop
 from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 
 REPO = Path(__file__).resolve().parents[1]
 #: The files a ``--baseline`` revision replaces (module name, path in the repository).
@@ -171,18 +172,19 @@ def run_loop(prefix, args, children=None):
         motion0 = (time.monotonic(), newest_state(rec))
         harness.wait_for(lambda: len(rec.states) >= want, 4 * args.seconds + 60.0)
         wall, served = time.monotonic() - wall0, len(rec.states) - served0
-        motion = time.monotonic() - motion0[0], (newest_state(rec) - motion0[1]) * 1e-9
+        motion = time.monotonic() - motion0[0], (newest_state(rec) - motion0[1]) * S_PER_NS
         cpu = {name: cpu_seconds(pid) - cpu0[name] for name, pid in procs.items()}
         time.sleep(0.5)                                 # a last plant status
         stamps, errors = rec.errors()
         status = rec.last_status()
     commands = np.array(sorted(rec.commands))
-    span = (commands[-1] - commands[0]) * 1e-9
+    span = (commands[-1] - commands[0]) * S_PER_NS
     expected = int(round(span * args.rate)) + 1
     step = np.diff(commands)
-    gaps = step > 1.5e9 / args.rate
-    moving = commands[1:] > commands[0] + 2.5e9          # after the rest phase (2 s)
-    missing = int(np.round(step[gaps & moving] * args.rate * 1e-9).sum() - (gaps & moving).sum())
+    gaps = step > 1.5 * NS_PER_S / args.rate
+    moving = commands[1:] > commands[0] + 2.5 * NS_PER_S          # after the rest phase (2 s)
+    missing = int(np.round(step[gaps & moving] * args.rate * S_PER_NS).sum()
+                  - (gaps & moving).sum())
     shares = {name: 100 * c / wall for name, c in cpu.items()}
     per_command = {name: c / max(served, 1) * 1e6 for name, c in cpu.items()}
     lines = [

@@ -395,7 +395,7 @@ def integration_suite(args, prefix, rows):
         # A 10,000-point trajectory, serialized once, published raw; repeated.
         times = np.linspace(0.0, 10.0, args.trajectory_points)
         traj = trajectory_msg(full[np.arange(args.trajectory_points) % len(full)],
-                              np.round(times * 1e9).astype(np.int64))
+                              np.round(times * NS_PER_S).astype(np.int64))
         data = serialize_message(traj)
         latencies = []
         for _ in range(args.trajectory_repeats):

@@ -40,6 +40,7 @@ from rclpy.serialization import serialize_message
 from upspru_dynamics import PlatformState
 from upspru_dynamics.core.state import Column, PLANAR_COLUMNS
 from upspru_dynamics.core.trajectory import euler_to_quaternion
+from upspru_dynamics.logic.shared_parameters import JOINT_NAMES
 
 #: Topic index of the integration publishers in a Peer's pubs (after the four setpoint ones).
 POINT, TRAJECTORY, JOINTS = 4, 5, 6
@@ -53,7 +54,6 @@ JOINT_KINDS = {'good': 30, 'shuffled': 10, 'missing': 8, 'repeated': 8, 'lengths
 #: Per chunk: probability of a point chunk instead of a set chunk; of a trajectory, of
 #: joint states before it.
 POINT_P, TRAJECTORY_P, JOINTS_P = 0.12, 0.1, 0.2
-JOINT_NAMES = ('act0', 'act1', 'act2', 'act3')
 _HOSTILE = (math.nan, -math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, 1e30, -1e30, 1e6)
 _BAD_FRAMES = ('', 'world', 'Base', 'base ', 'x' * 300)
 

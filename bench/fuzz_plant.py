@@ -37,7 +37,7 @@ import numpy as np
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop  # noqa
 from upspru_dynamics.core.trajectory import reference_example
-from upspru_dynamics.core.units import NS_PER_S
+from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -93,7 +93,7 @@ class PlantOracle:
         stamp, q_cmd, qd_cmd, effort = values
         if self.origin is None:
             self.origin = stamp
-        t = (stamp - self.origin) * 1e-9
+        t = (stamp - self.origin) * S_PER_NS
         loop = self.loop
         if loop.check(t, q_cmd, qd_cmd, effort) is not None:
             self.ignored += 1

@@ -13,8 +13,9 @@ statuses; ``Recorder.diagnosis()`` puts the counters that tell a lossy run
 import threading
 import time
 
-from upspru_dynamics.logic.plant_node_parameters import (loop_demo_arguments, LOOP_DEPTH,
-                                                         LOOP_MAX_SETPOINT_AGE)
+from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
+from upspru_dynamics.logic.loop_wiring import (loop_demo_arguments, LOOP_DEPTH,
+                                               LOOP_MAX_SETPOINT_AGE)
 
 from . import harness
 
@@ -51,7 +52,7 @@ class Recorder:
 
     @staticmethod
     def _stamp(msg):
-        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        return msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
 
     def _on_command(self, msg):
         with self.lock:
@@ -100,7 +101,7 @@ class Recorder:
         with self.lock:
             last = max(self.states, default=None)
         time_ = self.last_status().get('time', 'none')
-        return last is not None and time_ != 'none' and float(time_) >= last * 1e-9 - 1e-6
+        return last is not None and time_ != 'none' and float(time_) >= last * S_PER_NS - 1e-6
 
     def gaps(self, threshold_ns=1_500_000):
         """(count, longest [ms]) of jumps over ``threshold_ns`` between recorded commands."""

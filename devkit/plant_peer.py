@@ -10,12 +10,13 @@ started plant_node and checks that the node then exits cleanly.
 from contextlib import contextmanager
 
 from msg_adapters import stamp_ns
+from upspru_dynamics.logic.shared_parameters import JOINT_NAMES
 from upspru_dynamics.testing import reliable, set_stamp
 
 from . import harness
 
 #: plant_node's default joint names (its ``joint_names``).
-NAMES = ('act0', 'act1', 'act2', 'act3')
+NAMES = JOINT_NAMES
 
 
 class CommandPeer:

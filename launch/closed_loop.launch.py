@@ -27,9 +27,9 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from upspru_dynamics.logic.plant_node_parameters import LOOP_DEMO_PARAMETERS
-from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH as DEPTH
-from upspru_dynamics.logic.plant_node_parameters import LOOP_MAX_SETPOINT_AGE
+from upspru_dynamics.logic.loop_wiring import LOOP_DEMO_PARAMETERS
+from upspru_dynamics.logic.loop_wiring import LOOP_DEPTH as DEPTH
+from upspru_dynamics.logic.loop_wiring import LOOP_MAX_SETPOINT_AGE
 
 PACKAGE = 'upspru_dynamics'
 

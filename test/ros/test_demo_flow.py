@@ -31,14 +31,15 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
-from upspru_dynamics.logic.plant_node_parameters import loop_demo_arguments, LOOP_FLOW_TIMEOUT
+from upspru_dynamics.core.units import NS_PER_S
+from upspru_dynamics.logic.loop_wiring import loop_demo_arguments, LOOP_FLOW_TIMEOUT
 from upspru_dynamics.testing import reliable, spin_in_thread
 
 DOMAIN = 'demo_flow'
 NS = '/test_demo_flow'
 RATE = 500.0                     # [Hz] setpoints
 SILENT = 1.5                     # [s] the answers start this long after the first setpoint
-PERIOD_NS = int(1e9 / RATE)
+PERIOD_NS = int(NS_PER_S / RATE)
 DELAY = 0.3                      # [s] SplitLoop's joint state after its command
 WINDOW = 8                       # demo_setpoints' default flow_window
 
@@ -68,7 +69,7 @@ class LateLoop:
         sec, nanosec = read_single_point(raw)[0]
         now = time.monotonic()
         with self.lock:
-            self.stamps.append(sec * 1_000_000_000 + nanosec)
+            self.stamps.append(sec * NS_PER_S + nanosec)
             self.arrivals.append(time.time_ns())
             if self.first is None:
                 self.first = now
@@ -102,7 +103,7 @@ def test_a_late_answer_link_does_not_leave_the_stamps_behind_the_clock(prefix):
              *loop_demo_arguments()], env=harness.ros_env(DOMAIN, prefix))
         assert harness.wait_for(lambda: loop.answering_since is not None, 30.0), demo.output()
         assert harness.wait_for(
-            lambda: loop.arrivals[-1] > loop.answering_since + 1_000_000_000, 10.0), \
+            lambda: loop.arrivals[-1] > loop.answering_since + NS_PER_S, 10.0), \
             demo.output()
         with loop.lock:
             stamps, arrivals = np.array(loop.stamps), np.array(loop.arrivals)

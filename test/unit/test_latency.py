@@ -20,7 +20,7 @@ NOW = 1_800_000_000 * NS_PER_S + 123_456_789
 
 def test_off_by_default_serves_every_stamp():
     bound = LatenessBound()
-    assert not bound.active and bound.max_ns == 0
+    assert bound.max_ns == 0
     for stamp in (0, NOW - 3600 * NS_PER_S, NOW, NOW + NS_PER_S):
         assert bound.check(stamp, NOW) is None
     assert bound.late == 0 and bound.take_notes() == ()
@@ -28,7 +28,7 @@ def test_off_by_default_serves_every_stamp():
 
 def test_a_set_older_than_now_minus_max_latency_is_late():
     bound = LatenessBound(0.1)
-    assert bound.active and bound.max_ns == 100_000_000
+    assert bound.max_ns == 100_000_000
     assert bound.check(NOW - 100_000_000, NOW) is None          # exactly at the bound
     assert bound.check(NOW - 99_999_999, NOW) is None
     assert bound.check(NOW + NS_PER_S, NOW) is None             # from the future: not late
@@ -52,7 +52,7 @@ def test_reconfigure_keeps_the_counts_and_zero_turns_it_off():
     bound = LatenessBound(0.5)
     bound.check(NOW - NS_PER_S, NOW)
     bound.configure(0.0)
-    assert not bound.active and bound.check(NOW - 9 * NS_PER_S, NOW) is None and bound.late == 1
+    assert bound.max_ns == 0 and bound.check(NOW - 9 * NS_PER_S, NOW) is None and bound.late == 1
     bound.configure(10.0)
     assert bound.max_ns == 10 * NS_PER_S and bound.check(NOW - 9 * NS_PER_S, NOW) is None
 
@@ -68,9 +68,9 @@ def test_warn_raises_ok_only_and_the_next_served_set_carries_the_note():
     assert watchdog.level == OK
     bound = LatenessBound(0.1)
     reason = bound.check(NOW - NS_PER_S, NOW)
-    assert bound.warn(watchdog, reason) is True
+    assert watchdog.late(reason) is True
     assert (watchdog.level, watchdog.reason) == (WARN, reason)
-    assert bound.warn(watchdog, reason) is False                # already WARN
+    assert watchdog.late(reason) is False                       # already WARN
     received = watchdog.setpoints_received
     watchdog.judge(*_good_solution(), now=0.1, notes=bound.take_notes())
     assert watchdog.level == WARN and 'late' in watchdog.reason
@@ -82,7 +82,7 @@ def test_warn_raises_ok_only_and_the_next_served_set_carries_the_note():
 def test_warn_leaves_an_error_alone():
     watchdog = Watchdog()
     watchdog.reject('bad', 0.0)
-    assert LatenessBound(0.1).warn(watchdog, 'late') is False
+    assert watchdog.late('late') is False
     assert (watchdog.level, watchdog.reason) == (ERROR, 'bad')
 
 

@@ -48,6 +48,7 @@ from ..core.simulation import PlantIndex
 from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import NS_PER_S
 from ..logic.motion_file import first_not_increasing
+from ..logic.shared_parameters import JOINT_NAMES
 
 #: Storage files ``rosbags`` reads besides a rosbag2 directory.
 BAG_SUFFIXES = ('.mcap', '.db3')
@@ -55,7 +56,6 @@ SETPOINT_TOPIC = 'setpoint/point'
 SETPOINT_TOPICS = ('setpoint/pose', 'setpoint/twist', 'setpoint/accel')
 WRENCH_TOPIC = 'setpoint/wrench'
 LOG_TOPIC = 'joint_states'
-JOINT_NAMES = ('act0', 'act1', 'act2', 'act3')
 BASE_FRAME = 'base'
 POINT_TYPE = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'

@@ -14,6 +14,8 @@ import argparse
 import math
 import sys
 
+from ..logic.shared_parameters import JOINT_NAMES
+
 PROG = 'upspru_dynamics'
 
 
@@ -322,7 +324,7 @@ def _commands():
                  _arg('log', metavar='LOG'), _output('DIR'),
                  _arg('--topic', metavar='T',
                       help='JointState topic of a bag log (default joint_states)'),
-                 _arg('--joint-names', nargs=4, default=['act0', 'act1', 'act2', 'act3'],
+                 _arg('--joint-names', nargs=4, default=list(JOINT_NAMES),
                       metavar=('A', 'B', 'C', 'D'),
                       help='joint names of actuators 0..3 in a bag (default act0..act3)'),
                  _arg('--validate', type=_fraction, default=0.2, metavar='FRACTION',

@@ -7,5 +7,7 @@ trajectory judged whole), ``sync`` (exact and latest synchronisation),
 ``losses`` (sequence gaps: what DDS lost), ``measured`` (forward kinematics
 of joint states, the tracking error), ``param_table`` with
 ``dynamics_node_parameters`` and ``plant_node_parameters`` (each node's
-parameters, written once). Imports the core only; tested without DDS.
+parameters, written once; what they share: ``shared_parameters``),
+``loop_wiring`` (the closed loop's depths and demo parameters). Imports
+the core only; tested without DDS.
 """

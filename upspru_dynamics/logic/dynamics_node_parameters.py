@@ -9,28 +9,16 @@ take their defaults from ``DEFAULTS``, and a test holds
 """
 
 from .param_table import Below, Check, Interval, OneOf, Parameter, Table
-
-POSITIVE = Interval(0.0, low_open=True)
-NON_NEGATIVE = Interval(0.0)
-#: ``markers.rate`` of both nodes [Hz]: 0 publishes no markers.
-MARKERS_RATE = Interval(0.0, 100.0)
-MARKERS_RATE_DEFAULT = 20.0
-AUTOSTART_DESCRIPTION = ('true: configured and activated at start-up; false: waits unconfigured '
-                         'for lifecycle transitions (~/change_state; start-up only)')
-
-
-def _joint_names(v):
-    return len(v) == 4 and all(isinstance(n, str) and n for n in v) and len(set(v)) == 4
-
+from .shared_parameters import (AUTOSTART_DESCRIPTION, FRAME_RULE, JOINT_NAMES,
+                                JOINT_NAMES_RULE, MARKERS_RATE, MARKERS_RATE_DEFAULT,
+                                NON_NEGATIVE, POSITIVE)
 
 TABLE = Table((
     Parameter('model_file', '', "robot YAML (doc: robot parameters); '' = the packaged "
               'config/robot.yaml', Check(lambda v: True, 'a readable robot YAML file')),
-    Parameter('joint_names', ['act0', 'act1', 'act2', 'act3'],
-              'JointState names of actuators 0..3 on actuator/command',
-              Check(_joint_names, '4 distinct non-empty strings')),
-    Parameter('base_frame', 'base', 'frame_id every setpoint header must carry',
-              Check(bool, 'a non-empty string')),
+    Parameter('joint_names', list(JOINT_NAMES),
+              'JointState names of actuators 0..3 on actuator/command', JOINT_NAMES_RULE),
+    Parameter('base_frame', 'base', 'frame_id every setpoint header must carry', FRAME_RULE),
     Parameter('sync_policy', 'exact',
               'exact: pose, twist and accel with the same stamp; latest: each pose with the '
               'newest twist and accel', OneOf('exact', 'latest')),
@@ -91,5 +79,4 @@ TABLE = Table((
 ), cross=(Below('watchdog.error_threshold', 'watchdog.warn_threshold'),))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['AUTOSTART_DESCRIPTION', 'DEFAULTS', 'MARKERS_RATE', 'MARKERS_RATE_DEFAULT',
-           'NON_NEGATIVE', 'POSITIVE', 'TABLE']
+__all__ = ['DEFAULTS', 'TABLE']

@@ -5,13 +5,14 @@ A setpoint set whose stamp is older than the node clock's now minus
 ``max_latency`` when it is taken, or again once it is solved (just before
 its command would be published), is late: it is not served (no command,
 not judged, so not in ``setpoints_received``) and is counted
-(``setpoints_late``). Status: WARN at once if it was OK, and the next
-setpoint served carries the count as a WARN note, as a sync drop does.
+(``setpoints_late``). Status: WARN at once if it was OK
+(``Watchdog.late``), and the next setpoint served carries the count as a
+WARN note (``take_notes``), as a sync drop does.
 ``max_latency`` 0 is off: every set is served. Times are integer
 nanoseconds (stamps and the node clock).
 """
 
-from .watchdog import OK, WARN
+from ..core.units import NS_PER_S, S_PER_NS
 
 
 class LatenessBound:
@@ -26,12 +27,7 @@ class LatenessBound:
 
     def configure(self, max_latency):
         """Take a (new) ``max_latency`` [s], >= 0 (0: off); the counts stay."""
-        self.max_ns = int(round(float(max_latency) * 1e9))
-
-    @property
-    def active(self):
-        """Return whether sets are checked at all (``max_latency`` > 0)."""
-        return self.max_ns > 0
+        self.max_ns = int(round(float(max_latency) * NS_PER_S))
 
     def check(self, stamp_ns, now_ns):
         """
@@ -44,16 +40,8 @@ class LatenessBound:
             return None
         self.late += 1
         self.pending += 1
-        return (f'setpoint {(now_ns - stamp_ns) * 1e-9:.6f} s old, older than '
-                f'max_latency {max_ns * 1e-9:g} s: not served')
-
-    def warn(self, watchdog, reason):
-        """WARN ``watchdog`` now with ``reason`` if it is OK; True on a level change."""
-        if watchdog.level != OK:
-            return False
-        watchdog.level = WARN
-        watchdog.reason = reason
-        return True
+        return (f'setpoint {(now_ns - stamp_ns) * S_PER_NS:.6f} s old, older than '
+                f'max_latency {max_ns * S_PER_NS:g} s: not served')
 
     def take_notes(self):
         """WARN notes for the next setpoint served: () or the late count since the last call."""

@@ -35,7 +35,7 @@ import numpy as np
 from .watchdog import ERROR, OK, WARN
 from ..core.simulation import Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop
 from ..core.state import PlatformState
-from ..core.units import NS_PER_S
+from ..core.units import NS_PER_S, S_PER_NS
 
 #: The status ``message`` of each condition (stable: no numbers; those are in ``reason``).
 CONDITIONS = {
@@ -180,7 +180,7 @@ class PlantServer:
         stamp, q_cmd, qd_cmd, effort = values[:4]
         if self.origin is None:
             self.origin = stamp
-        t = (stamp - self.origin) * 1e-9
+        t = (stamp - self.origin) * S_PER_NS
         loop = self.loop
         if loop.before(t):      # said in nanoseconds, as the stamps were given
             return self.ignore(f'stamp {stamp} ns is before the plant time {self.stamp} ns')

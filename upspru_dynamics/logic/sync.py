@@ -16,6 +16,8 @@ dropped, ``partial_sets`` the sets waiting.
   pose, is None (counted as zero) with a note. Nothing is dropped.
 """
 
+from ..core.units import S_PER_NS
+
 POSE, TWIST, ACCEL = 0, 1, 2
 
 
@@ -28,7 +30,7 @@ MIN_PARTIAL_SETS = 32
 
 def partial_set_bound(max_age_ns):
     """Most partial sets ``ExactSync`` keeps for ``max_age_ns`` [ns] (bounded memory)."""
-    return max(MIN_PARTIAL_SETS, int(round(PARTIAL_SETS_PER_SECOND * max_age_ns * 1e-9)))
+    return max(MIN_PARTIAL_SETS, int(round(PARTIAL_SETS_PER_SECOND * max_age_ns * S_PER_NS)))
 
 
 class ExactSync:

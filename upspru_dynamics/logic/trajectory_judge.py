@@ -18,6 +18,7 @@ import numpy as np
 
 from .watchdog import Watchdog
 from ..core.state import Column, PlatformState
+from ..core.units import S_PER_NS
 
 _PLANAR = [Column.X, Column.Y, Column.VX, Column.VY, Column.AX, Column.AY]
 
@@ -52,8 +53,9 @@ def judge_trajectory(model, rows, times_ns, config, max_points):
     steps = np.diff(times_ns)
     if n > 1 and not (steps > 0).all():
         k = int(np.argmax(steps <= 0)) + 1
-        return TrajectoryVerdict(error=f'point {k}: time_from_start {times_ns[k] * 1e-9:.9g} s '
-                                 f"is not after point {k - 1}'s {times_ns[k - 1] * 1e-9:.9g} s")
+        now, before = times_ns[k] * S_PER_NS, times_ns[k - 1] * S_PER_NS
+        return TrajectoryVerdict(error=f'point {k}: time_from_start {now:.9g} s '
+                                 f"is not after point {k - 1}'s {before:.9g} s")
     first_bad = _first_unscreened(model, rows, config)
     solved = n if first_bad is None else first_bad
     while solved:

@@ -306,6 +306,12 @@ class Watchdog:
             return self._set(WARN, self._lost_reason())
         return False
 
+    def late(self, reason):
+        """Take a set refused as too old (``reason``: why): WARN now if OK; True on a change."""
+        if self.level == OK:
+            return self._set(WARN, reason)
+        return False
+
     def _lost_reason(self):
         return (f'{self._lost_pending} setpoint(s) lost between publisher and node '
                 '(publication sequence gaps)')

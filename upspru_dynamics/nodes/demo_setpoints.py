@@ -48,6 +48,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
@@ -133,13 +134,13 @@ class DemoSetpoints(Node):
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
         self._schedule = values['stamps'] == 'schedule'
-        self._period_ns = int(round(adapt.NS_PER_S / rate))
-        self._hold_ns = int(round(values['start_hold'] * adapt.NS_PER_S))
+        self._period_ns = int(round(NS_PER_S / rate))
+        self._hold_ns = int(round(values['start_hold'] * NS_PER_S))
         t, rows = load_motion(values['motion_file'], rate)
         times, rows = motion_file.back_and_forth(t, rows)
         self._rows = rows.tolist()
-        self._offsets = [int(round(x * adapt.NS_PER_S)) for x in times.tolist()]
-        self._cycle_ns = int(round(motion_file.cycle_duration(t) * adapt.NS_PER_S))
+        self._offsets = [int(round(x * NS_PER_S)) for x in times.tolist()]
+        self._cycle_ns = int(round(motion_file.cycle_duration(t) * NS_PER_S))
         self._loop_topics = [t for t in values['loop_topics'] if t]
         self._flow = None
         self._answers = []
@@ -230,7 +231,7 @@ class DemoSetpoints(Node):
             if now >= next_poll:
                 executor.spin_once(timeout_sec=0.0)
                 next_poll = now + HOUSEKEEPING_PERIOD
-            delay = base + (stamp - origin) * 1e-9 - time.monotonic()
+            delay = base + (stamp - origin) * S_PER_NS - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             elif delay < -0.1:
@@ -280,7 +281,7 @@ class DemoSetpoints(Node):
             stamp_ns = adapt.stamp_ns(stamp)
             stamp = (stamp.sec, stamp.nanosec)
         else:
-            stamp = divmod(stamp_ns, adapt.NS_PER_S)
+            stamp = divmod(stamp_ns, NS_PER_S)
         if self._point:
             self._pubs[0].publish(self._writer.write(stamp, row[_POSE], row[_TWIST],
                                                      row[_ACCEL]))

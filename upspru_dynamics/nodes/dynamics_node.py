@@ -50,6 +50,7 @@ from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
 from upspru_dynamics import PlatformState
 from upspru_dynamics.core.geometry import joint_centres
 from upspru_dynamics.core.state import Column
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.dynamics_node_parameters import TABLE
 from upspru_dynamics.logic.latency import LatenessBound
 from upspru_dynamics.logic.losses import SequenceGaps
@@ -231,7 +232,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
                 (JointState, 'joint_states', self._on_joint_states, True))]
         self.realtime_info += [None] * 3
         self._diagnostics_timer = self.create_timer(
-            diagnostics_period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
+            diagnostics_period_ns(values['diagnostics_rate']) / NS_PER_S,
             self._on_diagnostics_timer)
         self.get_logger().info(
             f"serving {self.resolve_topic_name('setpoint/pose')} -> "
@@ -271,7 +272,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         """Take a validated parameter set into the real-time state."""
         self._model = model
         self._sync = configured_sync(self._sync, values['sync_policy'],
-                                     int(values['max_setpoint_age'] * adapt.NS_PER_S))
+                                     int(values['max_setpoint_age'] * NS_PER_S))
         self._parts = bool(values['publish_breakdown'])
         self._server.configure(model, values['base_frame'], values['on_error'],
                                values['effort_mode'], self._parts)
@@ -423,7 +424,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         if late is None:
             return False
         self.get_logger().warn(late, throttle_duration_sec=1.0)
-        if lateness.warn(self._watchdog, late):
+        if self._watchdog.late(late):
             self._level_changed()
         return True
 

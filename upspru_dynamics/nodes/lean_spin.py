@@ -38,6 +38,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import EventHandler
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import shutting_down
 
@@ -142,7 +143,7 @@ class LeanSpinner:
         for handle, *_ in entries:
             wait_set.add_subscription(handle)
         wait_set.add_guard_condition(self._wake)
-        wait_set.wait(max(int((next_housekeeping - time.monotonic()) * 1e9), 0))
+        wait_set.wait(max(int((next_housekeeping - time.monotonic()) * NS_PER_S), 0))
         ready = wait_set.get_ready_entities('subscription')
         if not ready:
             return next_housekeeping
@@ -193,8 +194,8 @@ class LeanSpinner:
         wait = self.period
         for timer in self.node.timers:
             left = None if timer.is_canceled() else timer.time_until_next_call()
-            if left is not None and left * 1e-9 < wait:
-                wait = max(left * 1e-9, MIN_HOUSEKEEPING)
+            if left is not None and left * S_PER_NS < wait:
+                wait = max(left * S_PER_NS, MIN_HOUSEKEEPING)
         return wait
 
     def shutdown(self):

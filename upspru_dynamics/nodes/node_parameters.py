@@ -14,6 +14,7 @@ change would give, for the node's on-set-parameters callback to check.
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from upspru_dynamics.core.model import RobotModel
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.param_table import Interval
 
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
@@ -93,7 +94,7 @@ def load_model(model_file, allowed='a readable robot YAML file'):
 
 def period_ns(rate):
     """Timer period [ns] of a rate [Hz] > 0, capped to what an rcl timer takes."""
-    return int(min(1e9 / rate, _MAX_PERIOD_NS))
+    return int(min(NS_PER_S / rate, _MAX_PERIOD_NS))
 
 
 __all__ = ['ParameterError', 'declare', 'descriptor', 'load_model', 'period_ns', 'proposed',

@@ -33,8 +33,10 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from upspru_dynamics.core.geometry import joint_centres
 from upspru_dynamics.core.simulation import PlantIndex
+from upspru_dynamics.core.units import NS_PER_S
+from upspru_dynamics.logic.loop_wiring import LOOP_DEPTH
 from upspru_dynamics.logic.losses import SequenceGaps
-from upspru_dynamics.logic.plant_node_parameters import LOOP_DEPTH, TABLE
+from upspru_dynamics.logic.plant_node_parameters import TABLE
 from upspru_dynamics.logic.plant_server import PlantServer
 from upspru_dynamics.logic.status_rate import ChangeLimiter, RateGate
 from upspru_dynamics.logic.watchdog import LEVEL_NAMES
@@ -141,7 +143,7 @@ class PlantNode(managed.ServingTransitions, LifecycleNode):
                                   on_gap=self._on_commands_lost)
         self._reset_service = self.create_service(Trigger, '~/reset', self._on_reset)
         self._diagnostics_timer = self.create_timer(
-            params.period_ns(values['diagnostics_rate']) / adapt.NS_PER_S,
+            params.period_ns(values['diagnostics_rate']) / NS_PER_S,
             self._on_diagnostics_timer)
         self._markers = adapt_markers.new_robot_markers(values['base_frame'])
         self._entities = [('publisher', p) for p in (self._state_pub, self._pose_pub,

@@ -33,8 +33,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
-from upspru_dynamics.logic.plant_node_parameters import (loop_demo_arguments, LOOP_DEPTH,
-                                                         LOOP_MAX_SETPOINT_AGE)
+from upspru_dynamics.logic.loop_wiring import (loop_demo_arguments, LOOP_DEPTH,
+                                               LOOP_MAX_SETPOINT_AGE)
 from upspru_dynamics.logic.watchdog import LEVEL_NAMES
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.nodes.process import ignore_signals, note_signals, running
