@@ -1,11 +1,13 @@
 """
-JointState read from serialized CDR, and stamped setpoint messages written, with struct.
+sensor_msgs/JointState as serialized CDR, read and written with struct.
 
 rclpy builds a JointState of Python objects (a header, a list of names,
-three arrays) to take one, and converts a PoseStamped field by field to
-publish it. plant_node takes ``actuator/command`` raw (``raw=True``: bytes)
-and reads it here; demo_setpoints publishes its setpoints as bytes
-(``Publisher.publish(bytes)``) written here by one ``struct.pack`` each.
+three arrays) to take one, and converts one field by field to publish it.
+plant_node takes ``actuator/command`` raw (``raw=True``: bytes) and reads
+it here (``JointStateCommands``; demo_setpoints only the stamps of its
+answers: ``JointStateStamps``); dynamics_node's commands and plant_node's
+joint states are published as bytes (``Publisher.publish(bytes)``) written
+here by one ``struct.pack`` (``JointStateWriter``).
 
 JointState (XCDR1, little endian; alignment counted from the end of the
 4-byte encapsulation header ``00 01`` + 2 option bytes): header.stamp sec
@@ -25,14 +27,15 @@ buffer is read, and a count is checked against the bytes left before
 anything is built. Like ``cdr_setpoint``'s readers (unlike rclpy) it also
 refuses another encapsulation than CDR_LE.
 
-The writers' bytes equal ``serialize_message``'s on every byte but the
-alignment padding, which Fast CDR leaves uninitialised and is zero here.
+The writer's bytes equal ``serialize_message``'s on every byte but the
+alignment padding, which Fast CDR leaves uninitialised (it differs from one
+call to the next) and is zero here.
 """
 
 import struct
 from types import SimpleNamespace
 
-from upspru_dynamics.core.state import Column
+import numpy as np
 from upspru_dynamics.core.units import NS_PER_S
 
 from .cdr import CdrError
@@ -274,88 +277,76 @@ class JointStateCommands:
         return (*values, stamp)
 
 
-# ------------------------------------------------------------------ writers
-class StampedWriter:
+# ------------------------------------------------------------------ writing
+def _cdr_string(text, offset):
+    """(bytes, new offset) of a CDR string at ``offset``: padding to 4, length, UTF-8, NUL."""
+    data = text.encode().split(b'\x00', 1)[0] + b'\x00'     # rclpy keeps up to a NUL
+    pad = (4 - offset) % 4
+    return b'\x00' * pad + struct.pack('<I', len(data)) + data, offset + pad + 4 + len(data)
+
+
+def _four(values):
+    """Four floats of a (4,) array or sequence, or a scalar broadcast (as fill_joint_state)."""
+    if type(values) is np.ndarray:
+        return values.tolist()
+    if isinstance(values, (int, float)):
+        value = float(values)
+        return value, value, value, value
+    return values
+
+
+class JointStateWriter:
     """
-    Serialized messages of a std_msgs/Header and ``count`` doubles, for a fixed frame_id.
+    Serialized sensor_msgs/JointState commands for fixed joint names and frame_id.
 
-    That is PoseStamped (7: position x y z, orientation x y z w),
-    TwistStamped, AccelStamped, WrenchStamped (6: linear / force x y z,
-    angular / torque x y z). Everything but the stamp and the doubles is
-    built once; ``write`` packs a message with one ``struct.pack``.
+    Everything but the stamp and the 12 doubles is built once; ``write``
+    packs the message with one ``struct.pack``. Its bytes deserialize to the
+    JointState that ``command.fill_joint_state`` fills (from
+    ``new_joint_state(names)``, header.frame_id ``frame_id``).
     """
 
-    __slots__ = ('kind', 'count', 'size', '_pack', '_middle')
+    __slots__ = ('_pack', '_middle', 'size')
 
-    def __init__(self, kind, count, frame_id=''):
-        """Build the constant part of a ``kind`` message (a name for errors) for ``frame_id``."""
-        data = frame_id.encode().split(b'\x00', 1)[0] + b'\x00'     # rclpy keeps up to a NUL
-        off = _HEADER_END + len(data)
-        pad = (4 - off) % 8                     # doubles: aligned to 8 after the encapsulation
-        self._middle = _U32.pack(len(data)) + data + b'\x00' * pad
-        self.kind, self.count = kind, int(count)
-        self._pack = struct.Struct(f'<4siI{len(self._middle)}s{self.count}d').pack
+    def __init__(self, names, frame_id=''):
+        """Build the constant part for ``names`` (any number) and ``frame_id``."""
+        middle, off = _cdr_string(frame_id, 12)
+        names = list(names)
+        parts = [middle, b'\x00' * ((4 - off) % 4) + struct.pack('<I', len(names))]
+        off += (4 - off) % 4 + 4
+        for name in names:
+            data, off = _cdr_string(name, off)
+            parts.append(data)
+        # position: count (aligned to 4), then its doubles aligned to 8.
+        count_at = off + (4 - off) % 4
+        first = count_at + 4 + (4 - (count_at + 4)) % 8
+        parts.append(b'\x00' * (count_at - off) + struct.pack('<I', _ACTUATORS) +
+                     b'\x00' * (first - count_at - 4))
+        self._middle = b''.join(parts)
+        # After the 4 positions (32 bytes) each next count is at an offset = 0 mod 8 and
+        # its doubles 8 bytes later: the same 4-byte gap twice.
+        self._pack = struct.Struct(f'<4siI{len(self._middle)}s4dI4x4dI4x4d').pack
         #: Bytes of each message.
-        self.size = off + pad + 8 * self.count
+        self.size = first + 3 * 8 * _ACTUATORS + 2 * 8
 
-    def write(self, stamp, values):
+    def write(self, stamp, position, velocity, effort):
         """
-        Return the bytes of one message, for ``Publisher.publish``.
+        Return the bytes of one command, for ``Publisher.publish``.
 
         ``stamp``: (sec, nanosec), or an object with ``sec`` and ``nanosec``
-        (builtin_interfaces/Time); ``values``: ``count`` numbers. ValueError
-        if a value does not fit its field (a stamp out of int32 / uint32, not
-        ``count`` numbers).
+        (builtin_interfaces/Time); ``position``, ``velocity``, ``effort``: (4,)
+        arrays or sequences, or scalars to broadcast. ValueError if a value
+        does not fit its field (a stamp out of int32 / uint32, not 4 values).
         """
         if type(stamp) is tuple:
             sec, nanosec = stamp
         else:
             sec, nanosec = stamp.sec, stamp.nanosec
         try:
-            return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *values)
+            return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *_four(position),
+                              _ACTUATORS, *_four(velocity), _ACTUATORS, *_four(effort))
         except struct.error as exc:
-            raise ValueError(f'{self.kind}: {exc}') from None
+            raise ValueError(f'JointState command: {exc}') from None
 
 
-class PoseStampedWriter(StampedWriter):
-    """Serialized geometry_msgs/PoseStamped (values: position x y z, orientation x y z w)."""
-
-    __slots__ = ()
-
-    def __init__(self, frame_id=''):
-        """Build the constant part for ``frame_id``."""
-        super().__init__('PoseStamped', 7, frame_id)
-
-    def write_platform(self, stamp, z, quat):
-        """Return the bytes of the platform pose: position (0, 0, z) [m], orientation quat."""
-        return self.write(stamp, (0.0, 0.0, z, *quat))
-
-
-class SetpointWriter:
-    """
-    Serialized PoseStamped, TwistStamped and AccelStamped of one state row, one stamp.
-
-    ``write(stamp, row)`` returns the three messages (bytes) that
-    ``setpoint.fill_setpoint`` fills from ``row`` (its pose, twist and accel
-    columns), with header.stamp ``stamp`` and header.frame_id ``frame_id``.
-    """
-
-    __slots__ = ('pose', 'twist', 'accel')
-
-    def __init__(self, frame_id=''):
-        """Build the three writers for ``frame_id``."""
-        self.pose = PoseStampedWriter(frame_id)
-        self.twist = StampedWriter('TwistStamped', 6, frame_id)
-        self.accel = StampedWriter('AccelStamped', 6, frame_id)
-
-    def write(self, stamp, row):
-        """Return (pose, twist, accel) bytes of ``row`` (a state row, 19 columns at least)."""
-        if type(stamp) is not tuple:
-            stamp = (stamp.sec, stamp.nanosec)
-        return (self.pose.write(stamp, row[Column.POSE]),
-                self.twist.write(stamp, row[Column.TWIST]),
-                self.accel.write(stamp, row[Column.ACCEL]))
-
-
-__all__ = ['CdrError', 'JointStateCommands', 'JointStateStamps', 'PoseStampedWriter',
-           'read_joint_state', 'SetpointWriter', 'StampedWriter']
+__all__ = ['CdrError', 'JointStateCommands', 'JointStateStamps', 'JointStateWriter',
+           'read_joint_state']

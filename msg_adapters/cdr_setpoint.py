@@ -1,12 +1,13 @@
 """
-Setpoint messages and the command as serialized CDR, read and written with struct.
+The stamped setpoint messages as serialized CDR, read and written with struct.
 
-rclpy builds six nested Python objects to take a PoseStamped, TwistStamped or
-AccelStamped, and converts a JointState field by field to publish it. The
-setpoint topics can be taken raw (``raw=True`` subscriptions deliver bytes)
-and read here straight into the values of a state row; the command can be
-published as bytes (``Publisher.publish(bytes)``) written here by one
-``struct.pack``.
+That is PoseStamped, TwistStamped, AccelStamped and WrenchStamped. rclpy
+builds six nested Python objects to take one, and converts one field by
+field to publish it. dynamics_node takes the setpoint topics raw
+(``raw=True`` subscriptions deliver bytes) and reads them here; demo_setpoints
+publishes its setpoints as bytes (``Publisher.publish(bytes)``) written here
+by one ``struct.pack`` each (``SetpointWriter``), plant_node its ground-truth
+pose (``PoseStampedWriter``).
 
 Layout (XCDR1, little endian, alignment counted from the end of the
 4-byte encapsulation header): ``00 01`` + 2 option bytes; header.stamp
@@ -25,14 +26,12 @@ read. Unlike rclpy they also refuse another encapsulation (rclpy reads
 PL_CDR and XCDR2 ids as if they were CDR_LE; no ROS 2 publisher of these
 types sends them).
 
-The writer's bytes equal ``serialize_message``'s on every byte but the
-alignment padding, which Fast CDR leaves uninitialised (it differs from one
-call to the next) and is zero here.
+The writers' bytes equal ``serialize_message``'s on every byte but the
+alignment padding, which Fast CDR leaves uninitialised and is zero here.
 """
 
 import struct
 
-import numpy as np
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.units import NS_PER_S
 
@@ -41,6 +40,8 @@ from .cdr import CdrError
 #: Encapsulation id (2 bytes), options (2), header.stamp sec, nanosec, frame_id length.
 _PREFIX = struct.Struct('<BBxxiII')
 _PREFIX_SIZE = _PREFIX.size                 # 16: where frame_id's bytes start
+_ENCAPSULATION = b'\x00\x01\x00\x00'        # CDR_LE, no options
+_U32 = struct.Struct('<I')
 _POSE7 = struct.Struct('<7d')
 _PAIR6 = struct.Struct('<6d')
 _SETPOINT = slice(Column.POSE.start, Column.ACCEL.stop)
@@ -127,81 +128,89 @@ def read_wrench_into(buffer, data):
     return stamp_ns, stamp, frame_id
 
 
-# ------------------------------------------------------------------ the command
-_ENCAPSULATION = b'\x00\x01\x00\x00'
-_ACTUATORS = 4
-
-
-def _cdr_string(text, offset):
-    """(bytes, new offset) of a CDR string at ``offset``: padding to 4, length, UTF-8, NUL."""
-    data = text.encode().split(b'\x00', 1)[0] + b'\x00'     # rclpy keeps up to a NUL
-    pad = (4 - offset) % 4
-    return b'\x00' * pad + struct.pack('<I', len(data)) + data, offset + pad + 4 + len(data)
-
-
-def _four(values):
-    """Four floats of a (4,) array or sequence, or a scalar broadcast (as fill_joint_state)."""
-    if type(values) is np.ndarray:
-        return values.tolist()
-    if isinstance(values, (int, float)):
-        value = float(values)
-        return value, value, value, value
-    return values
-
-
-class JointStateWriter:
+# ------------------------------------------------------------------ writers
+class StampedWriter:
     """
-    Serialized sensor_msgs/JointState commands for fixed joint names and frame_id.
+    Serialized messages of a std_msgs/Header and ``count`` doubles, for a fixed frame_id.
 
-    Everything but the stamp and the 12 doubles is built once; ``write``
-    packs the message with one ``struct.pack``. Its bytes deserialize to the
-    JointState that ``command.fill_joint_state`` fills (from
-    ``new_joint_state(names)``, header.frame_id ``frame_id``).
+    That is PoseStamped (7: position x y z, orientation x y z w),
+    TwistStamped, AccelStamped, WrenchStamped (6: linear / force x y z,
+    angular / torque x y z). Everything but the stamp and the doubles is
+    built once; ``write`` packs a message with one ``struct.pack``.
     """
 
-    __slots__ = ('_pack', '_middle', 'size')
+    __slots__ = ('kind', 'count', 'size', '_pack', '_middle')
 
-    def __init__(self, names, frame_id=''):
-        """Build the constant part for ``names`` (any number) and ``frame_id``."""
-        middle, off = _cdr_string(frame_id, 12)
-        names = list(names)
-        parts = [middle, b'\x00' * ((4 - off) % 4) + struct.pack('<I', len(names))]
-        off += (4 - off) % 4 + 4
-        for name in names:
-            data, off = _cdr_string(name, off)
-            parts.append(data)
-        # position: count (aligned to 4), then its doubles aligned to 8.
-        count_at = off + (4 - off) % 4
-        first = count_at + 4 + (4 - (count_at + 4)) % 8
-        parts.append(b'\x00' * (count_at - off) + struct.pack('<I', _ACTUATORS) +
-                     b'\x00' * (first - count_at - 4))
-        self._middle = b''.join(parts)
-        # After the 4 positions (32 bytes) each next count is at an offset = 0 mod 8 and
-        # its doubles 8 bytes later: the same 4-byte gap twice.
-        self._pack = struct.Struct(f'<4siI{len(self._middle)}s4dI4x4dI4x4d').pack
+    def __init__(self, kind, count, frame_id=''):
+        """Build the constant part of a ``kind`` message (a name for errors) for ``frame_id``."""
+        data = frame_id.encode().split(b'\x00', 1)[0] + b'\x00'     # rclpy keeps up to a NUL
+        off = _PREFIX_SIZE + len(data)
+        pad = (4 - off) % 8                     # doubles: aligned to 8 after the encapsulation
+        self._middle = _U32.pack(len(data)) + data + b'\x00' * pad
+        self.kind, self.count = kind, int(count)
+        self._pack = struct.Struct(f'<4siI{len(self._middle)}s{self.count}d').pack
         #: Bytes of each message.
-        self.size = first + 3 * 8 * _ACTUATORS + 2 * 8
+        self.size = off + pad + 8 * self.count
 
-    def write(self, stamp, position, velocity, effort):
+    def write(self, stamp, values):
         """
-        Return the bytes of one command, for ``Publisher.publish``.
+        Return the bytes of one message, for ``Publisher.publish``.
 
         ``stamp``: (sec, nanosec), or an object with ``sec`` and ``nanosec``
-        (builtin_interfaces/Time); ``position``, ``velocity``, ``effort``: (4,)
-        arrays or sequences, or scalars to broadcast. ValueError if a value
-        does not fit its field (a stamp out of int32 / uint32, not 4 values).
+        (builtin_interfaces/Time); ``values``: ``count`` numbers. ValueError
+        if a value does not fit its field (a stamp out of int32 / uint32, not
+        ``count`` numbers).
         """
         if type(stamp) is tuple:
             sec, nanosec = stamp
         else:
             sec, nanosec = stamp.sec, stamp.nanosec
         try:
-            return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *_four(position),
-                              _ACTUATORS, *_four(velocity), _ACTUATORS, *_four(effort))
+            return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *values)
         except struct.error as exc:
-            raise ValueError(f'JointState command: {exc}') from None
+            raise ValueError(f'{self.kind}: {exc}') from None
 
 
-__all__ = ['CdrError', 'JointStateWriter', 'read_accel_stamped', 'read_pose_stamped',
-           'read_twist_stamped', 'read_wrench_into', 'read_wrench_stamped',
-           'setpoint_values_into']
+class PoseStampedWriter(StampedWriter):
+    """Serialized geometry_msgs/PoseStamped (values: position x y z, orientation x y z w)."""
+
+    __slots__ = ()
+
+    def __init__(self, frame_id=''):
+        """Build the constant part for ``frame_id``."""
+        super().__init__('PoseStamped', 7, frame_id)
+
+    def write_platform(self, stamp, z, quat):
+        """Return the bytes of the platform pose: position (0, 0, z) [m], orientation quat."""
+        return self.write(stamp, (0.0, 0.0, z, *quat))
+
+
+class SetpointWriter:
+    """
+    Serialized PoseStamped, TwistStamped and AccelStamped of one state row, one stamp.
+
+    ``write(stamp, row)`` returns the three messages (bytes) that
+    ``setpoint.fill_setpoint`` fills from ``row`` (its pose, twist and accel
+    columns), with header.stamp ``stamp`` and header.frame_id ``frame_id``.
+    """
+
+    __slots__ = ('pose', 'twist', 'accel')
+
+    def __init__(self, frame_id=''):
+        """Build the three writers for ``frame_id``."""
+        self.pose = PoseStampedWriter(frame_id)
+        self.twist = StampedWriter('TwistStamped', 6, frame_id)
+        self.accel = StampedWriter('AccelStamped', 6, frame_id)
+
+    def write(self, stamp, row):
+        """Return (pose, twist, accel) bytes of ``row`` (a state row, 19 columns at least)."""
+        if type(stamp) is not tuple:
+            stamp = (stamp.sec, stamp.nanosec)
+        return (self.pose.write(stamp, row[Column.POSE]),
+                self.twist.write(stamp, row[Column.TWIST]),
+                self.accel.write(stamp, row[Column.ACCEL]))
+
+
+__all__ = ['CdrError', 'PoseStampedWriter', 'read_accel_stamped', 'read_pose_stamped',
+           'read_twist_stamped', 'read_wrench_into', 'read_wrench_stamped', 'SetpointWriter',
+           'setpoint_values_into', 'StampedWriter']

@@ -1,10 +1,9 @@
 """
-sensor_msgs/JointState commands into actuator order, and plant outputs into messages.
+sensor_msgs/JointState commands into actuator order.
 
 ``command_values`` reads an ``actuator/command`` message by name into the
-order of ``joint_names`` (q [m], qd [m/s], effort [N m]); ``fill_pose``
-writes the platform pose (A0 = (0, 0, z) [m], quaternion (x, y, z, w)) into
-a PoseStamped. Conversions only: the plant's rules live in the core.
+order of ``joint_names`` (q [m], qd [m/s], effort [N m]). Conversions
+only: the plant's rules live in the core and ``logic.plant_server``.
 """
 
 from .setpoint import stamp_ns
@@ -46,11 +45,3 @@ def command_values(msg, joint_names):
         else:
             values.append([float(arr[k]) for k in order])
     return (stamp_ns(msg.header.stamp), *values)
-
-
-def fill_pose(msg, z, quat):
-    """Write the platform pose into a PoseStamped: position (0, 0, z) [m], orientation quat."""
-    p, o = msg.pose.position, msg.pose.orientation
-    p.x = p.y = 0.0
-    p.z = float(z)
-    o.x, o.y, o.z, o.w = (float(v) for v in quat)

@@ -11,7 +11,7 @@ The integration topics' messages <-> the core's arrays (doc/interface.md, "Integ
 - ``joint_trajectory_bytes``: the actuators' trajectory, serialized.
 - ``joint_positions``: a sensor_msgs/JointState matched by name to our joints
   (``joint_values``: the same of its fields, read serialized).
-- ``fill_pose``, ``fill_twist``: a measured PlatformState into PoseStamped /
+- ``fill_pose``, ``fill_twist``: a (measured) pose and twist into PoseStamped /
   TwistStamped; ``new_effort_command`` / ``fill_effort_command``: the efforts
   of a command as std_msgs/Float64MultiArray.
 
@@ -247,7 +247,13 @@ def joint_values(names, position, velocity, joint_names):
 
 
 def fill_pose(msg, stamp, frame_id, position, orientation):
-    """Write a measured pose into a PoseStamped (stamp: Time, or (sec, nanosec))."""
+    """
+    Write a pose into a PoseStamped: ``position`` (3) [m], ``orientation`` (x, y, z, w).
+
+    ``stamp``: a builtin_interfaces/Time, or (sec, nanosec). The one filler of
+    a PoseStamped (the measured pose; the plant's is written as bytes by
+    ``cdr_setpoint.PoseStampedWriter``, tested against this).
+    """
     set_stamp(msg.header.stamp, stamp)
     msg.header.frame_id = frame_id
     p, o = msg.pose.position, msg.pose.orientation

@@ -1,5 +1,5 @@
 """
-The serialized setpoint readers and the command writer (msg_adapters.cdr_setpoint), no DDS.
+The serialized setpoint readers and writers (msg_adapters.cdr_setpoint), no DDS.
 
 rclpy's own serializer and deserializer are the oracle both ways: values
 compared bit for bit (NaN payloads, signalling NaNs, infinities, -0.0,
@@ -9,18 +9,18 @@ refuse with ``CdrError`` exactly when rclpy refuses them (and otherwise read
 the same thing).
 """
 
-from array import array
 import struct
 
 from devkit.hostile_floats import HOSTILE
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
+import msg_adapters as adapt
 from msg_adapters import cdr_setpoint as codec
-from msg_adapters import fill_joint_state, new_joint_state, setpoint_into, stamp_ns, wrench_into
+from msg_adapters import setpoint_into, stamp_ns, wrench_into
 from msg_adapters.cdr import CdrError
+from msg_adapters.trajectory import fill_pose
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import JointState
 from upspru_dynamics.core.state import Column, WIDTH
 
 RNG = np.random.default_rng(23)
@@ -242,83 +242,83 @@ def test_corruptions_refused_exactly_when_rclpy_refuses(kind):
 
 
 # ------------------------------------------------------------------- writing
-def joint_state_fields(names, frame):
-    """(start, stop) of every byte of a serialized JointState that is not padding."""
-    fields, off = [(0, 4)], 4
-
-    def prim(size, count=1):
-        nonlocal off
-        off += (-(off - 4)) % size
-        fields.append((off, off + size * count))
-        off += size * count
-
-    def string(text):
-        nonlocal off
-        prim(4)
-        n = len(text.encode()) + 1
-        fields.append((off, off + n))
-        off += n
-
-    prim(4)
-    prim(4)
-    string(frame)
-    prim(4)
-    for name in names:
-        string(name)
-    for _ in range(3):
-        prim(4)
-        prim(8, 4)
-    return fields, off
+def assert_same_bytes(got, theirs, frame):
+    """Our bytes equal rclpy's on every byte but the padding, and our padding is zero."""
+    data = frame.encode().split(b'\x00', 1)[0] + b'\x00'
+    start = 16 + len(data)
+    first = start + (4 - start) % 8
+    assert isinstance(got, bytes) and len(got) == len(theirs)
+    assert got[:start] == theirs[:start] and got[first:] == theirs[first:]
+    assert got[start:first] == b'\x00' * (first - start)
 
 
-NAME_SETS = [['act0', 'act1', 'act2', 'act3'], ['a', 'bb', 'ccc', 'dddd'], ['', '', '', ''],
-             ['joint_number_0', 'é', '基座', 'x' * 7], ['q0', 'q1', 'q2', 'q3', 'q4'], []]
+def writer_of(kind, frame):
+    if kind == 'pose':
+        return codec.PoseStampedWriter(frame)
+    return codec.StampedWriter(KINDS[kind][0].__name__, 6, frame)
 
 
-@pytest.mark.parametrize('names', NAME_SETS)
-@pytest.mark.parametrize('frame', ['', 'b', 'ba', 'bas', 'base', 'base_li', 'bâse'])
-def test_writer_matches_serialize_message(names, frame):
-    writer = codec.JointStateWriter(names, frame)
-    msg = new_joint_state(names)
-    msg.header.frame_id = frame
-    fields, size = joint_state_fields(names, frame)
-    for k in range(40):
-        sec, nanosec = STAMPS[k % len(STAMPS)]
-        stamp = msg.header.stamp.__class__(sec=sec, nanosec=nanosec)
-        if k % 4 == 3:                      # scalars, lists and arrays, as fill_joint_state
-            args = (float(random_values(1)[0]), random_values(4), 0)
-        else:
-            args = tuple(np.array(random_values(4)) for _ in range(3))
-        fill_joint_state(msg, stamp, *args)
+@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('frame', FRAMES + ['a\x00b'])
+def test_stamped_writers_match_serialize_message(kind, frame):
+    writer = writer_of(kind, frame)
+    n = 7 if kind == 'pose' else 6
+    for k in range(30):
+        stamp = STAMPS[k % len(STAMPS)]
+        values = random_values(n)
+        msg = make(kind, values, frame, stamp)
         theirs = serialize_message(msg)
-        got = writer.write((sec, nanosec) if k % 2 else stamp, *args)
-        assert isinstance(got, bytes) and len(got) == len(theirs) == size == writer.size
-        covered = np.zeros(size, dtype=bool)
-        for lo, hi in fields:
-            covered[lo:hi] = True
-            assert got[lo:hi] == theirs[lo:hi], (lo, hi)
-        assert not np.frombuffer(got, np.uint8)[~covered].any()    # our padding is zero
-        back = deserialize_message(got, JointState)
-        assert (back.header.stamp.sec, back.header.stamp.nanosec) == (sec, nanosec)
-        assert back.header.frame_id == frame and list(back.name) == names
-        for field in ('position', 'velocity', 'effort'):
-            assert bytes(array('d', getattr(back, field))) == bytes(getattr(msg, field))
+        argument = values if k % 3 else np.array(values)
+        got = writer.write(stamp if k % 2 else msg.header.stamp, argument)
+        assert len(got) == writer.size
+        assert_same_bytes(got, theirs, frame)
+        back = deserialize_message(got, KINDS[kind][0])
+        assert back.header.frame_id == frame.split('\x00')[0]
+        assert (back.header.stamp.sec, back.header.stamp.nanosec) == stamp
+        assert bits(message_values(kind, back)) == bits(values)
 
 
-def test_writer_names_with_nul_as_rclpy():
-    names = ['a\x00b', 'c', 'd', 'e']
-    msg = new_joint_state(names)
-    fill_joint_state(msg, msg.header.stamp, 1.0, 2.0, 3.0)
-    got = codec.JointStateWriter(names).write((0, 0), 1.0, 2.0, 3.0)
-    assert list(deserialize_message(got, JointState).name) == ['a', 'c', 'd', 'e']
-    assert len(got) == len(serialize_message(msg))
+def test_setpoint_writer_matches_fill_setpoint():
+    for frame in ('', 'bas', 'base', 'base_link', '基座'):
+        writer = codec.SetpointWriter(frame)
+        messages = (PoseStamped(), TwistStamped(), AccelStamped())
+        for msg in messages:
+            msg.header.frame_id = frame
+        for k in range(40):
+            row = random_values(31 if k % 2 else 19)
+            stamp = STAMPS[k % len(STAMPS)]
+            adapt.fill_setpoint(np.array(row), *messages)
+            for msg in messages:
+                msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+            argument = np.array(row) if k % 3 == 0 else row
+            got = writer.write(stamp if k % 2 else messages[0].header.stamp, argument)
+            assert len(got) == 3
+            for ours_, msg in zip(got, messages):
+                assert_same_bytes(ours_, serialize_message(msg), frame)
+            assert bits(row[Column.POSE]) == bits(message_values(
+                'pose', deserialize_message(got[0], PoseStamped)))
 
 
-def test_writer_refuses_what_does_not_fit():
-    writer = codec.JointStateWriter(['a', 'b', 'c', 'd'])
-    four = np.zeros(4)
-    for stamp, values in (((2 ** 31, 0), (four, four, four)), ((0, -1), (four, four, four)),
-                          ((0, 0), (np.zeros(3), four, four)),
-                          ((0, 0), (four, [1.0] * 5, four)), ((0, 0), (four, four, ['x'] * 4))):
-        with pytest.raises(ValueError, match='JointState command'):
-            writer.write(stamp, *values)
+def test_platform_pose_matches_fill_pose():
+    writer = codec.PoseStampedWriter('base')
+    msg = PoseStamped()
+    msg.header.frame_id = 'base'
+    for k in range(50):
+        z, *quat = random_values(5)
+        stamp = STAMPS[k % len(STAMPS)]
+        msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
+        fill_pose(msg, stamp, 'base', (0.0, 0.0, z), quat)
+        assert_same_bytes(writer.write_platform(stamp, z, quat), serialize_message(msg), 'base')
+
+
+def test_writers_refuse_what_does_not_fit():
+    pose, twist = codec.PoseStampedWriter(), codec.StampedWriter('TwistStamped', 6)
+    for writer, stamp, values in ((pose, (2 ** 31, 0), [0.0] * 7), (pose, (0, -1), [0.0] * 7),
+                                  (pose, (0, 0), [0.0] * 6), (twist, (0, 0), [0.0] * 7),
+                                  (twist, (0, 0), ['x'] * 6), (twist, (0.5, 0), [0.0] * 6)):
+        with pytest.raises(ValueError, match=f'^{writer.kind}: '):
+            writer.write(stamp, values)
+    with pytest.raises(ValueError, match='^PoseStamped: '):
+        codec.SetpointWriter().write((0, 0), [0.0] * 5)
+    with pytest.raises(UnicodeEncodeError):     # rclpy cannot serialize it either
+        codec.PoseStampedWriter('\ud800')

@@ -1,10 +1,11 @@
-"""msg_adapters.joint_state: JointState commands by name, the plant pose into a PoseStamped."""
+"""msg_adapters.joint_state: JointState commands by name; fill_pose: a pose into a PoseStamped."""
 
 from functools import partial
 
 from devkit.integration_topics import joint_state
 from geometry_msgs.msg import PoseStamped
 import msg_adapters as adapt
+from msg_adapters.trajectory import fill_pose
 
 NAMES = ('act0', 'act1', 'act2', 'act3')
 
@@ -41,7 +42,9 @@ def test_wrong_names_or_lengths_give_a_reason():
 def test_fill_pose():
     msg = PoseStamped()
     msg.pose.position.x = 5.0
-    adapt.fill_pose(msg, 0.42, (0.1, -0.2, 0.3, 0.9))
+    fill_pose(msg, (7, 8), 'base', (0.0, 0.0, 0.42), (0.1, -0.2, 0.3, 0.9))
     p, o = msg.pose.position, msg.pose.orientation
     assert (p.x, p.y, p.z) == (0.0, 0.0, 0.42)
     assert (o.x, o.y, o.z, o.w) == (0.1, -0.2, 0.3, 0.9)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == \
+        (7, 8, 'base')

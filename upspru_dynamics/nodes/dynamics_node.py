@@ -276,7 +276,7 @@ class DynamicsNode(managed.ServingTransitions, LifecycleNode):
         self._parts = bool(values['publish_breakdown'])
         self._server.configure(model, values['base_frame'], values['on_error'],
                                values['effort_mode'], self._parts)
-        self._command = cdr_setpoint.JointStateWriter(values['joint_names'])
+        self._command = adapt.JointStateWriter(values['joint_names'])
         self._joint_names = list(values['joint_names'])
         self._markers_gate.configure(values['markers.rate'])
         for marker in self._markers.markers:
