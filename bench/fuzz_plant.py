@@ -86,11 +86,12 @@ class PlantOracle:
     def command(self, msg):
         """Return (q, qd, tau) of the joint state the node publishes for ``msg``, or None."""
         self.received += 1
-        values = adapt.command_values(msg, NAMES)
-        if isinstance(values, str):
+        try:
+            cmd = adapt.command_values(msg, NAMES)
+        except ValueError:
             self.ignored += 1
             return None
-        stamp, q_cmd, qd_cmd, effort = values
+        stamp, q_cmd, qd_cmd, effort = cmd.stamp_ns, cmd.q, cmd.qd, cmd.effort
         if self.origin is None:
             self.origin = stamp
         t = (stamp - self.origin) * S_PER_NS

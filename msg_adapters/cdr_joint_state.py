@@ -38,6 +38,8 @@ from types import SimpleNamespace
 import numpy as np
 from upspru_dynamics.core.units import NS_PER_S
 
+from upspru_dynamics.logic.plant_server import Command
+
 from .cdr import CdrError
 from .joint_state import command_values
 
@@ -186,7 +188,7 @@ class JointStateCommands:
     Serialized JointState commands by name, into the order of fixed ``joint_names``.
 
     ``read(buffer)`` gives what ``joint_state.command_values`` gives for the
-    message rclpy would deserialize, plus its stamp as (sec, nanosec); a
+    message rclpy would deserialize (a ``Command``, or ValueError); a
     command naming ``joint_names`` in order with four values in every array
     (what dynamics_node sends) is read by one ``struct.unpack``, any other
     through ``read_joint_state`` and ``command_values`` itself.
@@ -243,12 +245,12 @@ class JointStateCommands:
 
     def read(self, buffer):
         """
-        Read one command: ``(stamp_ns, q, qd, effort, (sec, nanosec))`` or a reason (str).
+        Read one command: a ``logic.plant_server.Command``, or ValueError saying why not.
 
-        ``q``, ``qd``, ``effort``: lists of floats in ``joint_names`` order
-        (empty velocity or effort arrays: zeros). A reason when the names or
-        array lengths do not fit (``command_values``' words) or the bytes
-        are no JointState (the CdrError's text).
+        Its ``q``, ``qd``, ``effort``: lists of floats in ``joint_names`` order
+        (empty velocity or effort arrays: zeros). ValueError when the names or
+        array lengths do not fit (``command_values``' words), CdrError (a
+        ValueError) when the bytes are no JointState.
         """
         if type(buffer) is not bytes:
             buffer = bytes(buffer)
@@ -262,19 +264,13 @@ class JointStateCommands:
                 v = layout[0].unpack_from(buffer)
                 if v[2:12] == layout[1] and v[12] == v[17] == v[22] == _ACTUATORS:
                     sec, nanosec = v[0], v[1]
-                    return (sec * NS_PER_S + nanosec, list(v[13:17]), list(v[18:22]),
-                            list(v[23:27]), (sec, nanosec))
-        try:
-            _, stamp, _, names, position, velocity, effort = read_joint_state(buffer)
-        except CdrError as exc:
-            return str(exc)
+                    return Command(sec * NS_PER_S + nanosec, (sec, nanosec), list(v[13:17]),
+                                   list(v[18:22]), list(v[23:27]))
+        _, stamp, _, names, position, velocity, effort = read_joint_state(buffer)
         msg = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(
             sec=stamp[0], nanosec=stamp[1])), name=names, position=position,
             velocity=velocity, effort=effort)
-        values = command_values(msg, self.joint_names)
-        if isinstance(values, str):
-            return values
-        return (*values, stamp)
+        return command_values(msg, self.joint_names)
 
 
 # ------------------------------------------------------------------ writing

@@ -2,9 +2,12 @@
 sensor_msgs/JointState commands into actuator order.
 
 ``command_values`` reads an ``actuator/command`` message by name into the
-order of ``joint_names`` (q [m], qd [m/s], effort [N m]). Conversions
+order of ``joint_names``: a ``logic.plant_server.Command`` (q [m], qd
+[m/s], effort [N m]), or ValueError saying why not. Conversions
 only: the plant's rules live in the core and ``logic.plant_server``.
 """
+
+from upspru_dynamics.logic.plant_server import Command
 
 from .setpoint import stamp_ns
 
@@ -25,15 +28,15 @@ def joint_order(msg_names, joint_names):
 
 def command_values(msg, joint_names):
     """
-    (stamp [ns], q, qd, effort) of a JointState, each a list in ``joint_names`` order.
+    Return the ``logic.plant_server.Command`` of a JointState, in ``joint_names`` order.
 
     Empty ``velocity`` or ``effort`` arrays mean zero (the JointState
-    convention for a field not given). Returns a reason (str) instead when the
-    names or the array lengths do not fit.
+    convention for a field not given). ValueError saying why when the names
+    or the array lengths do not fit.
     """
     order = joint_order(msg.name, joint_names)
     if isinstance(order, str):
-        return order
+        raise ValueError(order)
     n = len(order)
     values = []
     for field, arr in (('position', msg.position), ('velocity', msg.velocity),
@@ -41,7 +44,8 @@ def command_values(msg, joint_names):
         if len(arr) == 0 and field != 'position':
             values.append([0.0] * n)
         elif len(arr) != n:
-            return f'{field} has {len(arr)} values for {n} names'
+            raise ValueError(f'{field} has {len(arr)} values for {n} names')
         else:
             values.append([float(arr[k]) for k in order])
-    return (stamp_ns(msg.header.stamp), *values)
+    stamp = msg.header.stamp
+    return Command(stamp_ns(stamp), (stamp.sec, stamp.nanosec), *values)

@@ -283,23 +283,30 @@ def test_stamps_as_read_joint_state():
 
 
 # ------------------------------------------------------------------ commands
+def command_bits(command):
+    """(stamp_ns, q, qd, effort bits, stamp) of a Command."""
+    return (command.stamp_ns, *(bits(v) for v in (command.q, command.qd, command.effort)),
+            command.stamp)
+
+
 def expected_command(data, joint_names):
-    """Return what plant_node read before: command_values of rclpy's message (+ stamp), bits."""
+    """Return what plant_node read before: command_values of rclpy's message, or its reason."""
     msg = deserialize_message(data, JointState)
-    values = adapt.command_values(msg, joint_names)
-    if isinstance(values, str):
-        return values
-    return (values[0], *(bits(v) for v in values[1:]),
-            (msg.header.stamp.sec, msg.header.stamp.nanosec))
+    try:
+        return command_bits(adapt.command_values(msg, joint_names))
+    except ValueError as exc:
+        return str(exc)
 
 
 def read_command(reader, data):
-    got = reader.read(data)
-    if isinstance(got, str):
-        return got
+    """Return ``reader.read(data)`` as ``expected_command`` does (a ValueError: its text)."""
+    try:
+        got = reader.read(data)
+    except ValueError as exc:
+        return str(exc)
     n = len(reader.joint_names)
-    assert len(got) == 5 and all(type(v) is list and len(v) == n for v in got[1:4])
-    return (got[0], *(bits(v) for v in got[1:4]), got[4])
+    assert all(type(v) is list and len(v) == n for v in (got.q, got.qd, got.effort))
+    return command_bits(got)
 
 
 def test_commands_match_command_values():
@@ -351,23 +358,24 @@ def test_commands_in_order_are_read_in_one_unpack(monkeypatch):
     assert [read_command(reader, data) for data in cases] == expected
 
 
-def test_commands_never_raise():
+def test_commands_raise_nothing_but_value_errors():
     reader = codec.JointStateCommands(NAMES)
     data = adapt.JointStateWriter(NAMES, 'base').write((1, 2), 1.0, 2.0, 3.0)
     for cut in range(len(data)):
-        got = reader.read(data[:cut])
+        got = read_command(reader, data[:cut])
         assert isinstance(got, str) and got.startswith('JointState: '), cut
     for trial in range(3000):
         buf = bytearray(data)
         for i in RNG.integers(0, len(buf), size=int(RNG.integers(1, 4))):
             buf[i] = int(RNG.integers(256))
         buf = bytes(buf)
-        got = reader.read(buf)
+        got = read_command(reader, buf)
         if rclpy_read(buf) is None:
             assert isinstance(got, str) and got.startswith('JointState: ')
         else:
-            assert read_command(reader, buf) == expected_command(buf, NAMES), buf.hex()
-    assert reader.read(bytearray(data)) == reader.read(memoryview(data)) == reader.read(data)
+            assert got == expected_command(buf, NAMES), buf.hex()
+    assert (read_command(reader, bytearray(data)) == read_command(reader, memoryview(data))
+            == read_command(reader, data))
 
 
 @pytest.mark.parametrize('joint_names', [('a\x00b', 'c', 'd', 'e'), ('\ufffd', 'c', 'd', 'e'),

@@ -19,11 +19,12 @@ from upspru_dynamics.core.geometry import joint_centres, rotation_matrix
 from upspru_dynamics.core.simulation import Plant, PlantIndex, ServoDrives, ServoLoop
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
-from upspru_dynamics.logic.plant_server import (CONDITIONS, initial_state, PlantServer,
-                                                seconds_text, StepTimes)
+from upspru_dynamics.logic.plant_server import (Command, CONDITIONS, initial_state,
+                                                PlantServer, seconds_text, StepTimes)
 from upspru_dynamics.logic.status_rate import ChangeLimiter
 from upspru_dynamics.logic.watchdog import ERROR, OK, WARN
 
@@ -47,9 +48,14 @@ def server(model, **changes):
     return PlantServer(model, DEFAULTS['initial_pose'], dict(DEFAULTS, **changes))
 
 
+def command(stamp, q, qd, tau):
+    """Make a Command stamped ``stamp`` [ns], as the node's reader does."""
+    return Command(stamp, divmod(stamp, NS_PER_S), q, qd, tau)
+
+
 def feed(srv, commands, n=300, start=T0):
     q, qd, tau = commands
-    return [srv.command((start + k * 1_000_000, q[k], qd[k], tau[k])) for k in range(n)]
+    return [srv.command(command(start + k * 1_000_000, q[k], qd[k], tau[k])) for k in range(n)]
 
 
 def test_the_server_is_the_servo_loop(model, commands):
@@ -78,27 +84,27 @@ def test_levels_messages_and_reasons(model, commands):
     srv = server(model)
     q, qd, tau = commands
     assert srv.message == CONDITIONS['waiting']
-    assert srv.command((T0, q[0], qd[0], tau[0])).changed is False   # OK -> OK
-    out = srv.command('names [] are not the joints')
+    assert srv.command(command(T0, q[0], qd[0], tau[0])).changed is False   # OK -> OK
+    out = srv.unreadable('names [] are not the joints')
     assert out.changed and srv.level == WARN and srv.message == 'command ignored'
     assert 'are not the joints' in srv.reason and not out.published
-    out = srv.command((T0 - 5, q[0], qd[0], tau[0]))
+    out = srv.command(command(T0 - 5, q[0], qd[0], tau[0]))
     assert srv.reason == f'command ignored: stamp {T0 - 5} ns is before the plant time {T0} ns'
-    out = srv.command((T0 + 1_000_000, [math.nan] * 4, qd[0], tau[0]))
+    out = srv.command(command(T0 + 1_000_000, [math.nan] * 4, qd[0], tau[0]))
     assert 'non-finite position' in srv.reason and srv.ignored == 3
-    out = srv.command((T0 + 11_000_000, q[1], qd[1], tau[1]))        # 11 ms: a gap
+    out = srv.command(command(T0 + 11_000_000, q[1], qd[1], tau[1]))        # 11 ms: a gap
     assert out.published and srv.message == 'command gap' and '11.000 ms' in srv.reason
     assert out.log[0] == 'warn'
-    out = srv.command((T0 + 2_000_000_000, q[1], qd[1], tau[1]))     # over max_gap
+    out = srv.command(command(T0 + 2_000_000_000, q[1], qd[1], tau[1]))     # over max_gap
     assert srv.message == 'clock restarted' and srv.loop.restarts == 1
-    srv.command((T0 + 2_001_000_000, q[1], qd[1], tau[1]))
+    srv.command(command(T0 + 2_001_000_000, q[1], qd[1], tau[1]))
     assert (srv.level, srv.message) == (OK, 'ok')
     assert srv.commands_lost(3) and srv.message == 'commands lost upstream'
     assert srv.lost == 3
     # a huge command makes the plant diverge: ERROR, back at initial_pose, counted
     big = [1e6] * 4
     for k in range(200):
-        out = srv.command((T0 + 2_002_000_000 + k * 1_000_000, big, [0.0] * 4, big))
+        out = srv.command(command(T0 + 2_002_000_000 + k * 1_000_000, big, [0.0] * 4, big))
         if srv.diverged:
             break
     if srv.diverged:
@@ -117,7 +123,7 @@ def test_reset_keeps_the_counters(model, commands):
     assert np.allclose(srv.pose(), initial_state(DEFAULTS['initial_pose']).data[pose_columns])
     assert srv.loop.time is None and srv.loop.torque == [0.0] * 4
     q, qd, tau = commands
-    out = srv.command((T0 + 10 ** 9, q[0], qd[0], tau[0]))    # a new clock, no gap
+    out = srv.command(command(T0 + 10 ** 9, q[0], qd[0], tau[0]))    # a new clock, no gap
     assert out.published and srv.loop.gaps == 0 and srv.level == OK
 
 

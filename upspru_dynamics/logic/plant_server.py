@@ -2,11 +2,13 @@
 plant_node's decisions, without ROS (doc/interface.md, Node ``plant_node``): ``PlantServer``.
 
 Beside ``serving.Server`` (dynamics_node's): the node translates a message
-(``msg_adapters.JointStateCommands``: the serialized command read as
-``msg_adapters.command_values`` reads rclpy's) and hands it to ``PlantServer.command``,
-which runs ``simulation.ServoLoop`` and returns a ``PlantOutcome``: the
-joint state to publish (with the measurement noise, if any), the plant's
-pose (ground truth, never noisy), and whether the level changed. Here too:
+into a ``Command`` (``msg_adapters.JointStateCommands``: the serialized
+command read as ``msg_adapters.command_values`` reads rclpy's; a message
+that is no command raises ValueError, and the node hands its reason to
+``PlantServer.unreadable``) and hands it to ``PlantServer.command``, which
+runs ``simulation.ServoLoop`` and returns a ``PlantOutcome``: the joint
+state to publish (with the measurement noise, if any), the plant's pose
+(ground truth, never noisy), and whether the level changed. Here too:
 
 - the levels and reasons: OK, WARN (a command ignored, a gap over
   ``max_hold``, a clock restart, commands lost upstream, a saturated
@@ -16,9 +18,11 @@ pose (ground truth, never noisy), and whether the level changed. Here too:
 - ``reset()``: back to ``initial_pose`` at rest, its clock to the next
   command, the counters kept;
 - ``StepTimes``: the histogram of the command callback's duration;
-- ``status(extra)``: (level, message, key values) of the status
-  ``<node name>: plant``; ``extra`` are the node's own pairs (matched
-  publishers and subscriptions, lifecycle state, node name).
+- ``status(level=, message=, reason=, inactive=, lifecycle_state=,
+  command_publishers=, subscribers=, node=)`` (keyword-only): (level,
+  message, key values) of the status ``<node name>: plant``; the node gives
+  the level and texts to show (the worst since its last status) and the
+  numbers it reads off its entities.
 
 Noise (``noise.position`` [m], ``noise.velocity`` [m/s], ``noise.effort``
 [N m], standard deviations, and ``noise.seed``) is Gaussian, drawn from a
@@ -97,6 +101,25 @@ def initial_state(pose):
     return PlatformState(position=(0.0, 0.0, z), orientation=quat)
 
 
+class Command:
+    """
+    One actuator command as read from a message, in the order of ``joint_names``.
+
+    ``stamp_ns``: its header.stamp [ns]; ``stamp``: the same as (sec,
+    nanosec), as sent (echoed on joint_states); ``q``, ``qd``, ``effort``:
+    lists of 4 floats, q_cmd [m], qd_cmd [m/s], feedforward motor torque [N m].
+    """
+
+    __slots__ = ('stamp_ns', 'stamp', 'q', 'qd', 'effort')
+
+    def __init__(self, stamp_ns, stamp, q, qd, effort):
+        self.stamp_ns, self.stamp = stamp_ns, stamp
+        self.q, self.qd, self.effort = q, qd, effort
+
+    def __repr__(self):
+        return f'Command({self.stamp_ns} ns, q={self.q}, qd={self.qd}, effort={self.effort})'
+
+
 class PlantOutcome:
     """
     What to publish after one command.
@@ -165,19 +188,10 @@ class PlantServer:
         self.noise = noise
 
     # ------------------------------------------------------------ the real-time path
-    def command(self, values):
-        """
-        Serve one command: ``values`` as ``msg_adapters.command_values`` gives it.
-
-        That is (stamp [ns], q_cmd, qd_cmd, effort), or a reason (str) the
-        message could not be read; more items after those four (the header
-        stamp ``JointStateCommands.read`` adds) are ignored. Returns a
-        ``PlantOutcome``.
-        """
+    def command(self, command):
+        """Serve one ``Command``; return a ``PlantOutcome``."""
         self.received += 1
-        if isinstance(values, str):
-            return self.ignore(values)
-        stamp, q_cmd, qd_cmd, effort = values[:4]
+        stamp, q_cmd, qd_cmd, effort = command.stamp_ns, command.q, command.qd, command.effort
         if self.origin is None:
             self.origin = stamp
         t = (stamp - self.origin) * S_PER_NS
@@ -229,6 +243,11 @@ class PlantServer:
         return ([a + sp * e for a, e in zip(q, n[0:4])],
                 [a + sv * e for a, e in zip(qd, n[4:8])],
                 [a + se * e for a, e in zip(tau, n[8:12])])
+
+    def unreadable(self, reason):
+        """Count a message received that is no command (``reason``: why): WARN; PlantOutcome."""
+        self.received += 1
+        return self.ignore(reason)
 
     def ignore(self, reason):
         """Count a command not taken (unreadable, before the plant time): WARN."""
@@ -319,5 +338,5 @@ class PlantServer:
         return self.level, self.message, values
 
 
-__all__ = ['CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer', 'seconds_text',
-           'StepTimes']
+__all__ = ['Command', 'CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer',
+           'seconds_text', 'StepTimes']

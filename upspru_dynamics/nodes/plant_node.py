@@ -210,10 +210,14 @@ class PlantNode(managed.ServingTransitions, LifecycleNode):
             self._inactive += 1
             return
         server = self._server
-        values = self._commands.read(data)
-        out = server.command(values)
+        try:
+            command = self._commands.read(data)
+        except ValueError as exc:
+            out = server.unreadable(str(exc))
+        else:
+            out = server.command(command)
         if out.published:
-            stamp = values[4]                   # (sec, nanosec): the command's, as sent
+            stamp = command.stamp               # (sec, nanosec): the command's, as sent
             self._state_pub.publish(self._state_writer.write(stamp, out.q, out.qd, out.effort))
             if self._pose_pub.get_subscription_count():     # ground truth: often unheard
                 pose = out.pose
