@@ -5,7 +5,8 @@ Benchmark of msg_adapters.cdr_setpoint against rclpy's (de)serialization, no DDS
 Per setpoint message: rclpy's ``deserialize_message`` (the Python message a
 take builds) against ``read_*_stamped``; the three-topic set into the state
 row (``setpoint_into`` of three deserialized messages against
-``setpoint_values_into`` of three reads); the wrench into the row; the
+``logic.serving.write_setpoint`` of three reads, as the node does); the
+wrench into the row (read, then ``Server.hold_wrench``); the
 command: ``serialize_message`` of the JointState ``fill_joint_state``
 filled (and fill + serialize) against ``JointStateWriter.write``. Both sides
 of a case run alternately (ABBA) in each of ``--runs`` rounds; printed are
@@ -20,10 +21,13 @@ import time
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from msg_adapters import (fill_joint_state, JointStateWriter, new_joint_state,
                           read_accel_stamped, read_pose_stamped, read_twist_stamped,
-                          read_wrench_into, setpoint_into, setpoint_values_into, wrench_into)
+                          read_wrench_stamped, setpoint_into, wrench_into)
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
+from upspru_dynamics import RobotModel
 from upspru_dynamics.core.state import WIDTH
+from upspru_dynamics.logic.serving import Server, write_setpoint
+from upspru_dynamics.logic.watchdog import Watchdog
 
 JOINTS = ['act0', 'act1', 'act2', 'act3']
 
@@ -66,8 +70,14 @@ def _cases():
                       deserialize_message(accel, AccelStamped), row)
 
     def our_set():
-        setpoint_values_into(read_pose_stamped(pose)[3], read_twist_stamped(twist)[3],
-                             read_accel_stamped(accel)[3], row)
+        write_setpoint(row, read_pose_stamped(pose), read_twist_stamped(twist),
+                       read_accel_stamped(accel))
+
+    server = Server(RobotModel.default(), Watchdog())
+
+    def our_wrench():
+        _, _, frame_id, values = read_wrench_stamped(wrench)
+        server.hold_wrench(frame_id, values)
 
     def rclpy_fill_serialize():
         fill_joint_state(command, stamp, position, velocity, effort)
@@ -83,7 +93,7 @@ def _cases():
         ('set of 3 into the row', rclpy_set, our_set),
         ('WrenchStamped into the row',
          lambda: wrench_into(deserialize_message(wrench, WrenchStamped), row),
-         lambda: read_wrench_into(wrench, row)),
+         our_wrench),
         ('JointState serialize', lambda: serialize_message(command),
          lambda: writer.write(pair, position, velocity, effort)),
         ('JointState fill + serialize', rclpy_fill_serialize,

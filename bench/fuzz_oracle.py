@@ -3,10 +3,12 @@ The fuzzer's oracle: what dynamics_node must do with each setpoint (bench/fuzz_n
 
 ``Oracle`` judges with the node's own ``serving.Server`` (frames,
 screening, the core, singularity, judgement) and its ``LatestSync``, on a
-model, watchdog and state of its own, so what the node must publish is
+model, watchdog and server of its own, so what the node must publish is
 decided by the same function and only the transport, the synchronisation
-and the held inputs are the fuzzer's to model: a held wrench enters the
-state as it arrives and its frame is checked with every later setpoint;
+and the held inputs are the fuzzer's to model. The messages are read with
+rclpy's deserialized messages (``setpoint_into``, ``wrench_into``), not the
+node's CDR readers, so the fuzzer checks those too: a held wrench is held
+as it arrives and its frame is checked with every later setpoint;
 in ``latest`` each pose is judged with the held twist and accel (missing
 or older than ``max_setpoint_age``: zero, with a note). ``fork()`` judges
 under a candidate input without committing.
@@ -18,8 +20,8 @@ import msg_adapters as adapt
 from msg_adapters import stamp_ns
 from msg_adapters import trajectory as adapt_traj
 import numpy as np
-from upspru_dynamics import PlatformState, RobotModel
-from upspru_dynamics.core.state import Column
+from upspru_dynamics import RobotModel
+from upspru_dynamics.core.state import Column, WIDTH
 from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.dynamics_node_parameters import DEFAULTS
 from upspru_dynamics.logic.serving import Server
@@ -37,6 +39,12 @@ TOPIC_NAMES = ('pose', 'twist', 'accel', 'wrench')
 TOLERANCE = 1e-9
 DISTINCT = 1e-7
 _WRENCH = slice(Column.EXTERNAL_FORCE.start, Column.EXTERNAL_MOMENT.stop)
+
+
+def _part(msg, values):
+    """Return the part ``Server.serve`` takes of a deserialized message and its ``values``."""
+    stamp = msg.header.stamp
+    return stamp_ns(stamp), (stamp.sec, stamp.nanosec), msg.header.frame_id, tuple(values)
 
 
 def distinct(a, b):
@@ -62,10 +70,9 @@ class Oracle:
 
     def __init__(self, model=None, latest=False, max_age_ns=MAX_AGE_NS):
         self.model = model or RobotModel.default()
-        self.state = PlatformState.zeros()
-        self.data = self.state.data
+        self.row = np.zeros(WIDTH)          # where the rclpy messages are read into
         self.watchdog = Watchdog(WatchdogConfig(joint_limits=self.model.joint_limits))
-        self.server = Server(self.model, self.watchdog, self.state, base_frame=BASE)
+        self.server = Server(self.model, self.watchdog, base_frame=BASE)
         self.latest = bool(latest)
         self.max_age = int(max_age_ns)
         self.sync = LatestSync(self.max_age)
@@ -75,11 +82,10 @@ class Oracle:
     def fork(self):
         """Make an independent copy (to judge under a candidate input without committing)."""
         other = copy.copy(self)
-        other.state = self.state.copy()
-        other.data = other.state.data
+        other.row = self.row.copy()
         other.watchdog = copy.deepcopy(self.watchdog)
         other.server = copy.copy(self.server)
-        other.server.watchdog, other.server.state = other.watchdog, other.state
+        other.server.watchdog, other.server.state = other.watchdog, self.server.state.copy()
         other.sync = copy.copy(self.sync)
         other.sync.held = list(self.sync.held)
         other.held = list(self.held)
@@ -95,18 +101,17 @@ class Oracle:
         """
         Take a held input as the node does when it arrives (``msg`` None: none yet).
 
-        The wrench's values go into the state at once and its frame is
-        checked with every later setpoint; a latest twist / accel is held by
-        the sync, judged with each pose.
+        The wrench is held by the server at once and its frame is checked
+        with every later setpoint; a latest twist / accel is held by the
+        sync, judged with each pose.
         """
         self.held[topic] = msg
         if topic == WRENCH:
             if msg is None:
-                self.data[_WRENCH] = 0.0
                 self.server.hold_wrench(None)
             else:
-                adapt.wrench_into(msg, self.data)
-                self.server.hold_wrench(msg.header.frame_id)
+                adapt.wrench_into(msg, self.row)
+                self.server.hold_wrench(msg.header.frame_id, self.row[_WRENCH].tolist())
         elif msg is None:
             self.sync.held[topic] = None
         else:
@@ -116,15 +121,15 @@ class Oracle:
         """
         (q, qd, effort) as one (12,) array if the node must serve the setpoint, else None.
 
-        ``twist`` / ``accel`` None count as zero (latest). The node's order:
-        the messages into the state, then ``Server.serve``.
+        ``twist`` / ``accel`` None count as zero (latest), as the node's.
         """
         self.notes = notes
-        adapt.setpoint_into(pose, twist, accel, self.data)
-        out = self.server.serve(pose.header.frame_id,
-                                None if twist is None else twist.header.frame_id,
-                                None if accel is None else accel.header.frame_id,
-                                notes=notes)
+        row = self.row
+        adapt.setpoint_into(pose, twist, accel, row)
+        out = self.server.serve(
+            _part(pose, row[Column.POSE].tolist()),
+            None if twist is None else _part(twist, row[Column.TWIST].tolist()),
+            None if accel is None else _part(accel, row[Column.ACCEL].tolist()), notes=notes)
         if not out.served:
             return None
         return np.concatenate([out.position, out.velocity, out.effort]).astype(float)

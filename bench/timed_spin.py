@@ -2,13 +2,15 @@
 The lean loop with its stages timed, for the profile modes of the benches.
 
 ``TimedSpinner`` is ``LeanSpinner`` itself (one wait set, the round robin,
-the housekeeping poll), given timed stand-ins in its entries: the poll is
-timed as 'housekeeping', every take as ``take_stage(subscription)`` (one
-that found nothing as 'take empty'), every info callback as 'sequence
-gaps'; ``callback(subscription, callback)`` (optional) returns what serves
-each subscription in place of its callback. The first message taken clears
-the times and starts the count (``StageTimer.start``). The untimed
-``LeanSpinner`` pays nothing for it.
+the housekeeping poll), given timed stand-ins through its public
+``instrument`` hook: the poll is timed as 'housekeeping', every take as
+``take_stage(subscription)`` (one that found nothing as 'take empty'),
+every info callback as 'sequence gaps'; ``callback(subscription,
+callback)`` (optional) returns what serves each subscription in place of
+its callback. The first message taken clears the times and starts the
+count (``StageTimer.start``). The untimed ``LeanSpinner`` pays nothing
+for it. Both profile benches (``bench_node profile``, ``bench_closed_loop
+--profile``) spin their node with it.
 
 ``StageTimer`` holds the times [ns] per stage (``wrap`` times a callable,
 ``rest`` times it less the stages timed inside it) and the count: from
@@ -78,23 +80,19 @@ class StageTimer:
 
 
 class TimedSpinner(LeanSpinner):
-    """A ``LeanSpinner`` whose housekeeping, takes and info callbacks ``timer`` times."""
+    """A ``LeanSpinner`` of ``realtime`` whose housekeeping, takes and info callbacks are timed."""
 
-    def __init__(self, node, timer, take_stage=lambda subscription: 'take', callback=None,
-                 **options):
-        super().__init__(node, **options)
-        self.timer, self._take_stage, self._callback = timer, take_stage, callback
+    def __init__(self, node, timer, realtime, take_stage=lambda subscription: 'take',
+                 callback=None, **options):
+        self.timer, self.take_stage, self.callback = timer, take_stage, callback
+        super().__init__(node, realtime, instrument=self._timed, **options)
         self.executor.spin_once = timer.wrap('housekeeping', self.executor.spin_once)
 
-    def _entries(self):
-        wait_set, entries = super()._entries()
-        wrap, serve = self.timer.wrap, self._callback
-        return wait_set, [
-            (handle, self._timed_take(take, self._take_stage(sub)), raw, msg_type,
-             callback if serve is None else serve(sub, callback),
-             None if on_info is None else wrap('sequence gaps', on_info))
-            for sub, (handle, take, raw, msg_type, callback, on_info)
-            in zip(self.subscriptions, entries)]
+    def _timed(self, subscription, take, callback, info):
+        """Time the take, callback and info callback (the lean loop's ``instrument``)."""
+        return (self._timed_take(take, self.take_stage(subscription)),
+                callback if self.callback is None else self.callback(subscription, callback),
+                None if info is None else self.timer.wrap('sequence gaps', info))
 
     def _timed_take(self, take, stage):
         """Return ``take`` timed as ``stage`` ('take empty' when it finds nothing)."""

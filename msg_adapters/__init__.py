@@ -24,8 +24,8 @@ Conversions between ROS 2 messages and the dynamics core's types (no node logic)
 from .cdr_joint_state import (JointStateCommands, JointStateStamps, JointStateWriter,
                               read_joint_state)
 from .cdr_setpoint import (PoseStampedWriter, read_accel_stamped, read_pose_stamped,
-                           read_twist_stamped, read_wrench_into, read_wrench_stamped,
-                           setpoint_values_into, SetpointWriter, StampedWriter)
+                           read_twist_stamped, read_wrench_stamped, SetpointWriter,
+                           StampedWriter)
 from .command import (BREAKDOWN_ROWS, fill_breakdown, fill_joint_state, new_breakdown,
                       new_joint_state)
 from .diagnostics import diagnostic_array, plant_status, watchdog_status
@@ -35,10 +35,9 @@ from .setpoint import (accel_into, fill_setpoint, NS_PER_S, pose_into, setpoint_
 
 __all__ = ['accel_into', 'BREAKDOWN_ROWS', 'command_values', 'diagnostic_array',
            'fill_breakdown', 'fill_joint_state', 'fill_setpoint', 'joint_order',
-           'JointStateWriter', 'new_breakdown', 'new_joint_state', 'NS_PER_S', 'plant_status',
-           'pose_into', 'read_accel_stamped', 'read_pose_stamped', 'read_twist_stamped',
-           'read_wrench_into', 'read_wrench_stamped', 'setpoint_into', 'setpoint_values_into',
-           'stamp_ns', 'twist_into', 'watchdog_status', 'wrench_into', 'zero_accel',
+           'JointStateCommands', 'JointStateStamps', 'JointStateWriter', 'new_breakdown',
+           'new_joint_state', 'NS_PER_S', 'plant_status', 'pose_into', 'PoseStampedWriter',
+           'read_accel_stamped', 'read_joint_state', 'read_pose_stamped', 'read_twist_stamped',
+           'read_wrench_stamped', 'setpoint_into', 'SetpointWriter', 'stamp_ns',
+           'StampedWriter', 'twist_into', 'watchdog_status', 'wrench_into', 'zero_accel',
            'zero_twist']
-__all__ += ['JointStateCommands', 'JointStateStamps', 'PoseStampedWriter', 'read_joint_state',
-            'SetpointWriter', 'StampedWriter']

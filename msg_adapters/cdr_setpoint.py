@@ -44,10 +44,6 @@ _ENCAPSULATION = b'\x00\x01\x00\x00'        # CDR_LE, no options
 _U32 = struct.Struct('<I')
 _POSE7 = struct.Struct('<7d')
 _PAIR6 = struct.Struct('<6d')
-_SETPOINT = slice(Column.POSE.start, Column.ACCEL.stop)
-_POSE, _TWIST, _ACCEL, _WRENCH = Column.POSE, Column.TWIST, Column.ACCEL, Column.WRENCH
-if not (_POSE.stop == _TWIST.start and _TWIST.stop == _ACCEL.start):
-    raise ImportError('setpoint_values_into needs pose, twist and accel in adjacent columns')
 
 
 def _read(buffer, codec, kind):
@@ -100,32 +96,6 @@ def read_accel_stamped(buffer):
 def read_wrench_stamped(buffer):
     """Read a serialized WrenchStamped: as ``read_pose_stamped``, values of Column.WRENCH (6)."""
     return _read(buffer, _PAIR6, 'WrenchStamped')
-
-
-def setpoint_values_into(pose, twist, accel, data):
-    """
-    Write the values of a pose, twist and accel (from the readers) into ``data``; None: 0.
-
-    Writes what ``setpoint.setpoint_into`` writes from the deserialized messages.
-    """
-    if twist is None or accel is None:
-        data[_POSE] = pose
-        data[_TWIST] = 0.0 if twist is None else twist
-        data[_ACCEL] = 0.0 if accel is None else accel
-        return
-    data[_SETPOINT] = pose + twist + accel
-
-
-def read_wrench_into(buffer, data):
-    """
-    Read a serialized WrenchStamped into ``data`` (as ``setpoint.wrench_into``).
-
-    Returns ``(stamp_ns, (sec, nanosec), frame_id)``; CdrError (``data``
-    untouched) if the bytes are no WrenchStamped.
-    """
-    stamp_ns, stamp, frame_id, values = _read(buffer, _PAIR6, 'WrenchStamped')
-    data[_WRENCH] = values
-    return stamp_ns, stamp, frame_id
 
 
 # ------------------------------------------------------------------ writers
@@ -212,5 +182,4 @@ class SetpointWriter:
 
 
 __all__ = ['CdrError', 'PoseStampedWriter', 'read_accel_stamped', 'read_pose_stamped',
-           'read_twist_stamped', 'read_wrench_into', 'read_wrench_stamped', 'SetpointWriter',
-           'setpoint_values_into', 'StampedWriter']
+           'read_twist_stamped', 'read_wrench_stamped', 'SetpointWriter', 'StampedWriter']

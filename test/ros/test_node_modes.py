@@ -1,4 +1,9 @@
-"""dynamics_node in joint_force mode with the breakdown and on_error: zero_effort."""
+"""
+dynamics_node in joint_force mode with the breakdown and on_error: zero_effort.
+
+And the status of a one-setpoint WARN inside the change limiter's window: it
+reaches /diagnostics (every status carries the worst level since the last).
+"""
 
 import itertools
 import time
@@ -90,3 +95,30 @@ def test_never_a_non_finite_command(peer):
     assert peer.command_log
     for cmd in peer.command_log:
         assert np.isfinite(np.concatenate([cmd.position, cmd.velocity, cmd.effort])).all()
+
+
+def test_a_one_setpoint_warn_inside_the_limiters_window_reaches_diagnostics(tmp_path):
+    near = ROWS[10].copy()                  # raised: a joint within joint_margin of its limit
+    near[Column.Z] += 0.578 - MODEL.solve(ROWS[10]).q.max()
+    q = MODEL.solve(near).q
+    assert 0.58 - 0.005 < q.max() < 0.58 and q.min() > 0.32 + 0.005
+    ns = NS + '_latched'
+    with harness.serving(tmp_path, DOMAIN, ns, {'diagnostics_rate': 2.0,
+                                                'stale_timeout': 10.0}) as peer:
+        mark = peer.status_mark()
+        # an ERROR (a wrong frame: a change, published at once), then within a few ms, inside
+        # the change limiter's window: OK, the WARN of one setpoint, OK again
+        stamp = next(_stamps)
+        peer.send(ROWS[10], stamp, frames=('world', 'base', 'base'))
+        for row in (ROWS[10], near, ROWS[10]):
+            stamp = next(_stamps)
+            peer.send(row, stamp)
+        assert peer.wait_command(stamp, 5.0) is not None, peer.explain(peer.proc)
+        time.sleep(1.2)                     # two periodic statuses at 2 Hz
+        with peer.lock:
+            statuses = list(peer.statuses[mark:])
+    levels = [(s.level, s.message) for s in statuses]
+    warned = [s for s in statuses if s.level == b'\x01']
+    assert warned and 'within joint_margin' in warned[0].message, levels
+    assert harness.key_values(warned[0])['reason'] == warned[0].message
+    assert statuses[-1].level == b'\x00' and statuses[-1].message == 'OK', levels

@@ -5,7 +5,9 @@ plant_node's ~/reset, measurement noise and status hygiene over DDS.
 with its counters kept; noise is on ``joint_states`` only and the same for
 the same seed; the status ``message`` is a stable phrase (the numbers are
 in ``reason``) and a level flipping with every command does not flood
-``/diagnostics``.
+``/diagnostics``, while a WARN of one command held back by the change
+limiter still reaches it (the status carries the worst level since the last
+one published).
 """
 
 import time
@@ -56,11 +58,14 @@ class Plant:
                                     ('command_publishers', 'joint_states_subscribers')),
                                 15.0), self.proc.output()
 
-    def step(self, stamp, q, qd, tau, names=NAMES):
+    def send(self, stamp, q, qd, tau, names=NAMES):
         msg = JointState(name=list(names), position=[float(v) for v in q],
                          velocity=[float(v) for v in qd], effort=[float(v) for v in tau])
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), 10 ** 9)
         self.pub.publish(msg)
+
+    def step(self, stamp, q, qd, tau, names=NAMES):
+        self.send(stamp, q, qd, tau, names)
         return self.peer.wait_command(int(stamp), timeout=5.0)
 
     def run(self, commands, n, start=T0):
@@ -153,5 +158,29 @@ def test_status_message_is_stable_and_changes_are_rate_limited(prefix, commands)
         assert len(statuses) <= 2.0 * elapsed + 4.0 * elapsed + 3, (len(statuses), elapsed)
         ignored = [s for s in statuses if s.message == 'command ignored']
         assert ignored and 'are not the joints' in harness.key_values(ignored[-1])['reason']
+    finally:
+        plant.close()
+
+
+def test_a_one_command_warn_inside_the_limiters_window_reaches_diagnostics(prefix, commands):
+    plant = Plant(prefix, 'latched', '-p', 'diagnostics_rate:=2.0')
+    try:
+        q, qd, tau = commands
+        mark = plant.peer.status_mark()
+        # sent at once: an ignored command (a WARN: a change, published at once), then within
+        # a few ms, inside the change limiter's window, ok, a WARN (command gap) and ok again
+        plant.send(T0 - 1_000_000, q[0], qd[0], tau[0], names=['a', 'b', 'c', 'd'])
+        stamps = [T0 + k * 1_000_000 for k in range(5)] + [T0 + 14_000_000, T0 + 15_000_000]
+        for k, stamp in enumerate(stamps):
+            plant.send(stamp, q[k], qd[k], tau[k])
+        assert plant.peer.wait_command(stamps[-1], timeout=5.0) is not None
+        time.sleep(1.2)                         # two periodic statuses at 2 Hz
+        with plant.peer.lock:
+            statuses = [s for s in plant.peer.statuses[mark:] if s.name == STATUS]
+        warned = [s for s in statuses if s.message == 'command gap']
+        assert warned, [(s.level, s.message) for s in statuses]
+        assert warned[0].level == b'\x01'
+        assert harness.key_values(warned[0])['reason'].startswith('command gap: 10.000 ms')
+        assert statuses[-1].message == 'ok'     # and after it, the level now
     finally:
         plant.close()

@@ -21,7 +21,10 @@ from msg_adapters.trajectory import fill_pose
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from upspru_dynamics import RobotModel
 from upspru_dynamics.core.state import Column, WIDTH
+from upspru_dynamics.logic.serving import Server, write_setpoint
+from upspru_dynamics.logic.watchdog import Watchdog
 
 RNG = np.random.default_rng(23)
 FRAMES = ['', 'b', 'ba', 'bas', 'base', 'base_', 'base_l', 'base_li', 'base_link',
@@ -130,7 +133,8 @@ def test_hostile_values_each_field():
 
 @pytest.mark.parametrize('twist_none, accel_none', [(False, False), (True, False),
                                                     (False, True), (True, True)])
-def test_setpoint_values_into_matches_setpoint_into(twist_none, accel_none):
+def test_the_reads_into_the_row_match_setpoint_into(twist_none, accel_none):
+    # the node's path: the readers' parts, written by serving.write_setpoint
     for _ in range(200):
         frame = FRAMES[int(RNG.integers(len(FRAMES)))]
         msgs = [make(kind, random_values(width(kind)), frame)
@@ -146,25 +150,24 @@ def test_setpoint_values_into_matches_setpoint_into(twist_none, accel_none):
                                                                    type(m)) for m in msgs),
                       expected)
         readers = (codec.read_pose_stamped, codec.read_twist_stamped, codec.read_accel_stamped)
-        values = [None if r is None else read(r)[3] for read, r in zip(readers, raw)]
-        codec.setpoint_values_into(*values, got)
+        write_setpoint(got, *(None if r is None else read(r) for read, r in zip(readers, raw)))
         assert bits(got) == bits(expected)
 
 
-def test_read_wrench_into_matches_wrench_into():
+def test_a_wrench_read_and_held_matches_wrench_into():
+    server = Server(RobotModel.default(), Watchdog())
     for frame in FRAMES:
         msg = make('wrench', random_values(6), frame, (5, 6))
         data = serialize_message(msg)
-        garbage = RNG.normal(size=WIDTH)
-        expected, got = garbage.copy(), garbage.copy()
+        expected = RNG.normal(size=WIDTH)
         wrench_into(deserialize_message(data, WrenchStamped), expected)
-        assert codec.read_wrench_into(data, got) == (5_000_000_006, (5, 6), frame)
-        assert bits(got) == bits(expected)
-        untouched = garbage.copy()
+        stamp_ns, stamp, frame_id, values = codec.read_wrench_stamped(data)
+        assert (stamp_ns, stamp, frame_id) == (5_000_000_006, (5, 6), frame)
+        server.hold_wrench(frame_id, values)
+        assert bits(server.state.data[Column.WRENCH]) == bits(expected[Column.WRENCH])
+        assert bits(values) == bits(message_values('wrench', msg))
         with pytest.raises(CdrError):
-            codec.read_wrench_into(data[:-1], untouched)
-        assert bits(untouched) == bits(garbage)
-        assert bits(got[Column.WRENCH]) == bits(message_values('wrench', msg))
+            codec.read_wrench_stamped(data[:-1])
 
 
 @pytest.mark.parametrize('kind', KINDS)

@@ -22,6 +22,7 @@ from upspru_dynamics.logic.param_table import dotted
 from upspru_dynamics.logic.plant_node_parameters import TABLE as PLANT_TABLE
 from upspru_dynamics.logic.serving import status_values
 from upspru_dynamics.logic.watchdog import Watchdog
+from upspru_dynamics.nodes.dynamics_node import OUTPUTS
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
@@ -192,7 +193,8 @@ def test_no_check_markers_left():
 
 def test_every_dynamics_node_topic_is_documented():
     """Check each topic the node creates (publisher or subscription) is in its section."""
-    source = (REPO / 'upspru_dynamics' / 'nodes' / 'dynamics_node.py').read_text()
+    source = ''.join((REPO / 'upspru_dynamics' / 'nodes' / name).read_text()
+                     for name in ('dynamics_node.py', 'managed.py'))
     topics = set(re.findall(r"\(\w+,\s+'((?:setpoint|actuator|trajectory|platform)/\w+|"
                             r"joint_states|/diagnostics)'", source))
     assert len(topics) >= 14, sorted(topics)
@@ -213,10 +215,9 @@ def test_every_dynamics_node_status_key_is_documented():
     topics = re.findall(r"\(\w+, '(?:setpoint|trajectory)/(\w+)', [\w.(]", source)
     topics += ['joint_states']
     node = section(INTERFACE, '## Node `dynamics_node`')
-    outputs = re.findall(r"\('([\w/]+)', self\._\w+_pub\)", source)
-    assert 'actuator/command' in outputs and len(outputs) >= 6, outputs
-    for key in keys + [f'{name}_publishers' for name in topics] + \
-            [f"{topic.replace('/', '_')}_subscribers" for topic in outputs]:
+    outputs = [key for key, _ in OUTPUTS]
+    assert 'actuator_command_subscribers' in outputs and len(outputs) >= 6, outputs
+    for key in keys + [f'{name}_publishers' for name in topics] + outputs:
         assert f'`{key}`' in node, key
 
 

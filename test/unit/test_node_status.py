@@ -9,7 +9,6 @@ import math
 
 from devkit import expected
 import numpy as np
-from upspru_dynamics import PlatformState
 from upspru_dynamics.logic.losses import SequenceGaps
 from upspru_dynamics.logic.marker_pose import MARKER_REACH, MarkerPose
 from upspru_dynamics.logic.serving import loss_attribution, Server, status_values
@@ -117,7 +116,7 @@ def test_configured_sync_keeps_a_sync_of_its_policy():
 
 def test_effort_follows_effort_mode():
     model = expected.default_model()
-    server = Server(model, Watchdog(), PlatformState.zeros())
+    server = Server(model, Watchdog())
     sol = expected.owed(expected.reference_rows(count=3)[1])
     server.configure(model, 'base', 'hold', 'motor_torque', False)
     assert np.array_equal(server.effort_of(sol), sol.tau) and server.effort_scale == 1.0

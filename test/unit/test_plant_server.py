@@ -4,7 +4,7 @@ plant_node's decisions without ROS: ``logic.plant_server.PlantServer`` (and its 
 The server against ``simulation.ServoLoop`` run by hand on the same
 commands; levels, stable messages and reasons; reset; noise (same seed,
 same joint states; never on the plant); the status keys, documented in
-doc/interface.md. Also ``status_rate.ChangeLimiter``, ``flow.FlowWindow``,
+doc/interface.md. Also ``status_rate.ChangeLimiter`` and ``StatusGate``, ``flow.FlowWindow``,
 ``motion_file`` and ``core.geometry.joint_centres``.
 """
 
@@ -25,7 +25,7 @@ from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 from upspru_dynamics.logic.plant_server import (Command, CONDITIONS, initial_state,
                                                 PlantServer, seconds_text, StepTimes)
-from upspru_dynamics.logic.status_rate import ChangeLimiter
+from upspru_dynamics.logic.status_rate import ChangeLimiter, StatusGate
 from upspru_dynamics.logic.watchdog import ERROR, OK, WARN
 
 REPO = Path(__file__).resolve().parents[2]
@@ -193,6 +193,49 @@ def test_change_limiter():
     assert limiter.held == 1
     with pytest.raises(ValueError):
         ChangeLimiter(0.0)
+
+
+def published(gate, events, period=0.1):
+    """
+    Run a node's status rule: (level, message) of each status published.
+
+    ``events``: (time [s], level, message) of the changes of level, in order;
+    besides them a periodic status every ``period`` s, showing the level then.
+    """
+    out, level, message, tick = [], OK, 'ok', 0.0
+    for now, new_level, new_message in events + [(1.0, None, None)]:
+        while tick <= now:
+            out.append(gate.shown(level, (message,)))
+            tick += period
+        if new_level is None:
+            break
+        level, message = new_level, new_message
+        if gate.changed(now, level, (message,)):
+            out.append(gate.shown(level, (message,)))
+    return [(lvl, texts[0]) for lvl, texts in out]
+
+
+def test_every_status_carries_the_worst_level_since_the_last():
+    # ignored (WARN, out at once), ok, a one-command gap (WARN), ok: all inside the limiter's
+    # 0.25 s window, between two periodic statuses
+    events = [(0.101, WARN, 'command ignored'), (0.102, OK, 'ok'), (0.103, WARN, 'command gap'),
+              (0.104, OK, 'ok')]
+    statuses = published(StatusGate(), events)
+    assert statuses[:4] == [(OK, 'ok'), (OK, 'ok'), (WARN, 'command ignored'),
+                            (WARN, 'command gap')]
+    assert set(statuses[4:]) == {(OK, 'ok')}                  # then the level now
+    limiter = ChangeLimiter()                               # the rule before: the level now
+    before = [(OK, 'ok')] + [(lvl, msg) for now, lvl, msg in events if limiter.allow(now)]
+    assert before == [(OK, 'ok'), (WARN, 'command ignored')]   # the gap was never shown
+    gate = StatusGate()
+    assert gate.changed(0.0, ERROR, ('singular',)) and gate.shown(ERROR, ('singular',)) == \
+        (ERROR, ('singular',))
+    assert not gate.changed(0.1, WARN, ('near',)) and not gate.changed(0.2, ERROR, ('joint',))
+    assert not gate.changed(0.21, OK, ('OK',))
+    assert gate.shown(OK, ('OK',)) == (ERROR, ('joint',))       # the worst, with its reason
+    assert gate.shown(OK, ('OK',)) == (OK, ('OK',))
+    assert not gate.changed(0.22, WARN, ('first',)) and not gate.changed(0.23, WARN, ('second',))
+    assert gate.shown(WARN, ('now',)) == (WARN, ('now',))       # as bad now: the current reason
 
 
 def test_flow_window():

@@ -295,7 +295,7 @@ class PlantServer:
         """Return the plant's pose now: (z, qx, qy, qz, qw)."""
         return self.loop.plant.y[PlantIndex.POSE]
 
-    def key_values(self):
+    def key_values(self, reason=None):
         """(key, value string) pairs of the plant's own status; resets ``tracking_error``."""
         loop = self.loop
         stamp = self.stamp
@@ -306,7 +306,7 @@ class PlantServer:
             ('steps', str(loop.steps)),
             ('tracking_error', f'{self.tracking:.6e}'),
             ('saturated', str(self.saturated)),
-            ('reason', self.reason),
+            ('reason', self.reason if reason is None else reason),
             ('clock_restarts', str(loop.restarts)),
             ('gaps', str(loop.gaps)),
             ('longest_hold_ms', f'{loop.longest_hold * 1e3:.3f}'),
@@ -321,21 +321,25 @@ class PlantServer:
         self.tracking = 0.0
         return values
 
-    def status(self, *, inactive, lifecycle_state, command_publishers, subscribers, node):
+    def status(self, *, inactive, lifecycle_state, command_publishers, subscribers, node,
+               level=None, message=None, reason=None):
         """
         Return (level, message, key values) of plant_node's status: the server's keys first.
 
-        The node reads the rest off its entities: ``inactive`` (commands while
-        not active), ``command_publishers`` (on actuator/command), ``subscribers``
-        ((status key, subscription count) of each output); ``lifecycle_state``,
-        ``node`` (the full name): text.
+        ``level``, ``message``, ``reason``: what the status shows (the worst
+        level since the node's last status, ``status_rate.StatusGate``; None:
+        the server's now). The node reads the rest off its entities:
+        ``inactive`` (commands while not active), ``command_publishers`` (on
+        actuator/command), ``subscribers`` ((status key, subscription count) of
+        each output); ``lifecycle_state``, ``node`` (the full name): text.
         """
-        values = self.key_values()
+        values = self.key_values(reason)
         values += [('commands_inactive', str(inactive)), ('lifecycle_state', lifecycle_state),
                    ('command_publishers', str(command_publishers))]
         values += [(key, str(count)) for key, count in subscribers]
         values.append(('node', node))
-        return self.level, self.message, values
+        return (self.level if level is None else level,
+                self.message if message is None else message, values)
 
 
 __all__ = ['Command', 'CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer',

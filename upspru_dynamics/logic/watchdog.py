@@ -331,14 +331,14 @@ class Watchdog:
         return False
 
     # ------------------------------------------------------------------ status
-    def key_values(self):
+    def key_values(self, reason=None):
         """(key, value string) pairs of the status, the keys of doc/interface.md first."""
         return [
             ('inverse_condition', f'{self.inverse_condition:.6g}'),
             ('det_jacobian', f'{self.det_jacobian:.6g}'),
             ('q_min', f'{self.q_min:.6g}'),
             ('q_max', f'{self.q_max:.6g}'),
-            ('reason', self.reason),
+            ('reason', self.reason if reason is None else reason),
             ('setpoints_received', str(self.setpoints_received)),
             ('commands_published', str(self.commands_published)),
             ('setpoints_rejected', str(self.setpoints_rejected)),

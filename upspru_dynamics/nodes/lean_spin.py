@@ -15,20 +15,24 @@ set of every service, timer and event handler): polled every 10 ms, it was
 about 50 us of CPU per setpoint at 1 kHz. All in one thread, so callbacks
 never run concurrently.
 
-Subscriptions served here must be created with ``callback_group=LEAN`` (a
-group the standard executor never takes). ``info_callbacks`` (optional, one
-per subscription, None for none) receive each message's info (a dict with
-``publication_sequence_number``, ...) just before its callback.
-A subscription created with
-``raw=True`` gets the serialized message (bytes), as from an executor.
+Subscriptions served here must be created with ``callback_group=lean_group()``
+(a group the standard executor never takes). They are given as a
+``Realtime``: the subscriptions in serving order, each with an optional
+info callback that receives each message's info (a dict with
+``publication_sequence_number``, ...) just before its callback. A managed
+node keeps one (``nodes.managed.ManagedNode.realtime``), fills it when it
+creates its topics and clears it when it destroys them; every change bumps
+its ``generation``, and the spinner takes the subscriptions afresh at its
+next turn. A plain list of subscriptions is a ``Realtime`` that never
+changes. A subscription created with ``raw=True`` gets the serialized
+message (bytes), as from an executor. ``instrument`` (optional, for the
+profile benches) replaces the take, callback and info callback of each
+subscription served: ``instrument(subscription, take, callback, info)``
+returns the three to use.
 
-``subscriptions=None``: the node's own ``realtime_subscriptions`` (and
-``realtime_info``), taken afresh whenever its ``realtime_generation``
-changes (a managed node creates and destroys them in its transitions).
-
-``make_spinner(node, kind)`` makes what spins a node: ``LeanSpinner`` or
-rclpy's SingleThreadedExecutor, as ``spinner_kind()`` (``UPSPRU_EXECUTOR``)
-says.
+``make_spinner(node, kind)`` makes what spins a node: ``LeanSpinner`` (of
+the node's ``realtime``) or rclpy's SingleThreadedExecutor, as
+``spinner_kind()`` (``UPSPRU_EXECUTOR``, one of ``SPINNERS``) says.
 """
 
 import os
@@ -69,18 +73,45 @@ def lean_group():
     return _LeanGroup()
 
 
-class LeanSpinner:
-    """Serves ``subscriptions`` (in this order) from a lean loop; the rest of ``node`` as usual."""
+class Realtime:
+    """
+    The subscriptions a ``LeanSpinner`` serves, in serving order, with their info callbacks.
 
-    def __init__(self, node, subscriptions=None, housekeeping_period=0.05, info_callbacks=None):
+    ``add`` one (its info callback: None for none), ``clear`` them all; each
+    change bumps ``generation``.
+    """
+
+    __slots__ = ('subscriptions', 'infos', 'generation')
+
+    def __init__(self, subscriptions=()):
+        """Hold ``subscriptions`` (none by default), without info callbacks."""
+        self.subscriptions, self.infos, self.generation = [], [], 0
+        for subscription in subscriptions:
+            self.add(subscription)
+
+    def add(self, subscription, info=None):
+        """Serve ``subscription`` after those added before (``info``: its info callback)."""
+        self.subscriptions.append(subscription)
+        self.infos.append(info)
+        self.generation += 1
+        return subscription
+
+    def clear(self):
+        """Serve none (the subscriptions were destroyed)."""
+        self.subscriptions, self.infos = [], []
+        self.generation += 1
+
+
+class LeanSpinner:
+    """Serves ``realtime``'s subscriptions from a lean loop; the rest of ``node`` as usual."""
+
+    def __init__(self, node, realtime, housekeeping_period=0.05, instrument=None):
         self.node = node
         self.context = node.context
-        self._dynamic = subscriptions is None
+        self.realtime = realtime if isinstance(realtime, Realtime) else Realtime(realtime)
+        self.instrument = instrument
         self._generation = None
         self.subscriptions, self.info_callbacks = [], []
-        if not self._dynamic:
-            self.subscriptions = list(subscriptions)
-            self.info_callbacks = list(info_callbacks or [None] * len(self.subscriptions))
         self.period = float(housekeeping_period)
         self._heard, self._unheard, self._heard_of = [], set(), None     # see _sort_heard
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -99,9 +130,10 @@ class LeanSpinner:
         context = self.context
         wait_set, entries = self._entries()
         next_housekeeping = 0.0
+        realtime = self.realtime
         while running():
             try:
-                if self._dynamic and self.node.realtime_generation != self._generation:
+                if realtime.generation != self._generation:
                     wait_set, entries = self._entries()
                 next_housekeeping = self._spin_once(wait_set, entries, next_housekeeping)
             except Exception:
@@ -111,19 +143,23 @@ class LeanSpinner:
 
     def _entries(self):
         """
-        Return the wait set and the entries of the subscriptions served (the node's, when dynamic).
+        Return the wait set and the entries of the subscriptions ``realtime`` holds now.
 
         An entry: (handle, take, raw, msg_type, callback, info callback), ``take``
-        the handle's bound ``take_message`` (a subclass may put a timed one there).
+        the handle's bound ``take_message``; ``instrument`` may replace the take,
+        the callback and the info callback.
         """
-        if self._dynamic:
-            node = self.node
-            self._generation = node.realtime_generation
-            self.subscriptions = list(node.realtime_subscriptions)
-            infos = getattr(node, 'realtime_info', None)
-            self.info_callbacks = list(infos or [None] * len(self.subscriptions))
-        entries = [(s.handle, s.handle.take_message, s.raw, s.msg_type, s.callback, info)
-                   for s, info in zip(self.subscriptions, self.info_callbacks)]
+        realtime = self.realtime
+        self._generation = realtime.generation
+        self.subscriptions = list(realtime.subscriptions)
+        self.info_callbacks = list(realtime.infos)
+        instrument = self.instrument
+        entries = []
+        for s, info in zip(self.subscriptions, self.info_callbacks):
+            take, callback = s.handle.take_message, s.callback
+            if instrument is not None:
+                take, callback, info = instrument(s, take, callback, info)
+            entries.append((s.handle, take, s.raw, s.msg_type, callback, info))
         with self.context.handle:
             wait_set = _rclpy.WaitSet(len(entries), 1, 0, 0, 0, 0, self.context.handle)
         return wait_set, entries
@@ -134,7 +170,7 @@ class LeanSpinner:
         if now >= next_housekeeping:
             self.executor.spin_once(timeout_sec=0.0)
             next_housekeeping = now + self._until_housekeeping()
-            if self._dynamic and self.node.realtime_generation != self._generation:
+            if self.realtime.generation != self._generation:
                 return next_housekeeping        # a transition changed the subscriptions
             self._sort_heard(entries)
         elif self._heard_of is not entries:     # entries rebuilt since (a transition)
@@ -163,10 +199,10 @@ class LeanSpinner:
         # takes part only when this wait found it ready: an empty take costs ~1 us, and
         # 7 subscriptions made ~19 of them per set.
         taking = True
-        generation = getattr(self.node, 'realtime_generation', None)
+        realtime, generation = self.realtime, self._generation
         while taking and context_ok():
             taking = False
-            if self._dynamic and self.node.realtime_generation != generation:
+            if realtime.generation != generation:
                 break           # a transition destroyed or made the subscriptions
             for _, take, raw, msg_type, callback, on_info in turn:
                 taken = take(msg_type, raw)
@@ -222,12 +258,15 @@ def make_spinner(node, kind):
     """
     Make what spins the node: 'lean' (LeanSpinner) or 'single' (SingleThreadedExecutor).
 
-    The lean spinner serves the node's ``realtime_subscriptions`` (with its
-    ``realtime_info`` callbacks: message infos), as they are after each
-    lifecycle transition (``realtime_generation``).
+    The lean spinner serves the node's ``realtime`` (a ``Realtime``), as it is
+    after each lifecycle transition.
     """
     if kind == 'lean':
-        return LeanSpinner(node)
+        return LeanSpinner(node, node.realtime)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     return executor
+
+
+__all__ = ['lean_group', 'LeanSpinner', 'make_spinner', 'MIN_HOUSEKEEPING', 'Realtime',
+           'spinner_kind', 'SPINNERS']
