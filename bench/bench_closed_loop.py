@@ -15,10 +15,9 @@ served, which a loaded machine's slower loop does not dilute; their sum
 times the rate: the cores the loop needs at full speed); the tracking
 error. Not a test: numbers to read.
 
-``--baseline REV`` also runs the loop with plant_node, demo_setpoints and
-``logic.plant_server`` as of git revision REV (the rest of the package as
-checked out: a second colcon build), alternating with this checkout (ABBA,
-``--rounds`` runs each), and prints the medians of both.
+``--baseline REV`` also runs the loop of git revision REV (a worktree and a
+second colcon build), alternating with this checkout (ABBA, ``--rounds``
+runs each), and prints the medians of both.
 
 ``--profile``: plant_node and demo_setpoints run in processes of this bench
 (``profile-plant``, ``profile-demo``) where each stage of their work per
@@ -26,26 +25,24 @@ message is timed (the lean loop itself, ``bench.timed_spin.TimedSpinner``,
 times every take and callback; the callees are wrapped with timers, ~0.5 us
 each); prints per stage the median time per call times the calls per
 command [us per command], and each process's CPU time per command, for
-this checkout and ``--baseline`` (the three files of REV loaded in their
-place). ``--clock thread`` (default)
+this checkout and ``--baseline`` (REV's own profile of its own nodes, run
+from its worktree). The stages are timed from outside by public names
+(``timed_spin.time_attributes``, ``time_publishes``). ``--clock thread`` (default)
 times the stages in the main thread's CPU time, which a loaded machine's
 preemptions do not inflate; ``wall`` in wall time.
 """
 
 import argparse
-import importlib.util
 import json
 import os
 from pathlib import Path
-import shutil
 import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 
-from bench.timed_spin import StageTimer, TimedSpinner
+from bench.timed_spin import StageTimer, time_attributes, time_publishes, TimedSpinner
 from devkit import harness
 from devkit.loop_harness import ClosedLoop
 import numpy as np
@@ -55,33 +52,27 @@ from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 
 REPO = Path(__file__).resolve().parents[1]
-#: The files a ``--baseline`` revision replaces (module name, path in the repository).
-BASELINE_FILES = (
-    ('upspru_dynamics.logic.plant_server', 'upspru_dynamics/logic/plant_server.py'),
-    ('upspru_dynamics.nodes.plant_node', 'upspru_dynamics/nodes/plant_node.py'),
-    ('upspru_dynamics.nodes.demo_setpoints', 'upspru_dynamics/nodes/demo_setpoints.py'),
-)
 #: plant_node's work per command, as the profile times it (time per call).
 PLANT_STAGES = (
     ('take', 'rclpy take of actuator/command: a JointState (or its bytes, raw)'),
     ('take empty', 'takes that found nothing'),
     ('sequence gaps', 'losses.SequenceGaps.take_info'),
-    ('read command', 'msg_adapters.command_values, or the bytes reader'),
+    ('read command', 'JointStateCommands.read: the bytes reader'),
     ('server.command', 'PlantServer.command: checks, ServoLoop, levels, PlantOutcome'),
     ('  core', 'ServoLoop.command (inside server.command): RK4 + drives'),
-    ('fill joint state', 'fill_joint_state, or JointStateWriter.write'),
+    ('fill joint state', 'JointStateWriter.write'),
     ('publish joint_states', 'rclpy publish: JointState (or bytes) -> DDS'),
-    ('fill pose', 'fill_pose (+ header), or the PoseStamped writer'),
-    ('publish pose', 'rclpy publish of sim/platform_pose'),
+    ('fill pose', 'PoseStampedWriter.write_platform'),
+    ('publish platform_pose', 'rclpy publish of sim/platform_pose'),
     ('step time', 'PlantServer.step_time: the step-time histogram'),
     ('callback rest', 'the command callback minus the stages above it'),
-    ('status', '_publish_diagnostics (10 Hz, and on level changes)'),
+    ('status', 'ManagedNode.publish_status (10 Hz, and on level changes)'),
     ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
 )
 #: demo_setpoints' work per setpoint set (three messages, or one point).
 DEMO_STAGES = (
-    ('take answers', '_take_answers: rclpy takes of the loop_topics and their stamps'),
-    ('fill', 'fill_setpoint + stamps, or the writers (three, or the point)'),
+    ('take answers', 'take_answers: rclpy takes of the loop_topics and their stamps'),
+    ('fill', 'the writers (SetpointWriter: three, or SinglePointWriter)'),
     ('publish pose', 'rclpy publish of setpoint/pose'),
     ('publish twist', 'rclpy publish of setpoint/twist'),
     ('publish accel', 'rclpy publish of setpoint/accel'),
@@ -113,42 +104,6 @@ def core_step_us(count=3000):
     return statistics.median(times) * 1e6
 
 
-def git_show(rev, path):
-    """Return the text of ``path`` at git revision ``rev``."""
-    return subprocess.run(['git', '-C', str(REPO), 'show', f'{rev}:{path}'],
-                          capture_output=True, text=True, check=True).stdout
-
-
-def baseline_prefix(rev):
-    """Build a copy of this checkout with BASELINE_FILES as of ``rev``; its install prefix."""
-    ws = Path(tempfile.mkdtemp(prefix='upspru_baseline_'))
-    src = ws / 'src' / harness.PACKAGE
-    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
-        '.venv', '.git', 'build', 'install', 'log', '__pycache__', '*.egg-info',
-        '.pytest_cache'))
-    for _, path in BASELINE_FILES:
-        (src / path).write_text(git_show(rev, path))
-    return harness.colcon_build(ws)
-
-
-class _Loop(ClosedLoop):
-    """``ClosedLoop`` whose named processes are replaced (argv before ``--ros-args``)."""
-
-    def __init__(self, *args, children=None, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.children = children or {}
-
-    def _start(self, name, *args):
-        if name not in self.children:
-            return super()._start(name, *args)
-        env = harness.ros_env(self.domain_id, self.prefix)
-        env['PYTHONPATH'] = os.pathsep.join([str(REPO), env.get('PYTHONPATH', '')])
-        proc = harness.NodeProcess([*self.children[name], '--ros-args', '-r',
-                                    f'__ns:={self.namespace}', *args], env=env)
-        self.procs.append((name, proc))
-        return proc
-
-
 def newest_state(rec):
     """Return the stamp [ns] of the joint state ``rec`` received last."""
     with rec.lock:
@@ -158,8 +113,8 @@ def newest_state(rec):
 def run_loop(prefix, args, children=None):
     """One closed-loop run; a dict of its numbers (and the lines to print)."""
     want = int((2.0 + args.seconds) * args.rate)
-    with _Loop(prefix, args.domain, '/bench_closed_loop', rate=args.rate,
-               children=children, demo_params=args.demo_param) as loop:
+    with ClosedLoop(prefix, args.domain, '/bench_closed_loop', rate=args.rate,
+                    children=children, demo_params=args.demo_param) as loop:
         rec = loop.recorder
         procs = {name: proc.proc.pid for name, proc in loop.procs}
         harness.wait_for(lambda: len(rec.commands) >= 1, 60.0)
@@ -245,7 +200,7 @@ def bench(args):
     """Run the loop's real executables: this checkout, alternating with --baseline (ABBA)."""
     prefixes = {'current': harness.install_prefix()}
     if args.baseline:
-        prefixes['baseline'] = baseline_prefix(args.baseline)
+        prefixes['baseline'] = harness.prefix_of(harness.worktree(args.baseline))
     variants = list(prefixes)
     want = int((2.0 + args.seconds) * args.rate)
     print(f'closed loop at {args.rate:g} Hz for 2 s rest + {args.seconds:g} s '
@@ -267,49 +222,6 @@ def bench(args):
 
 
 # ------------------------------------------------------------------------- profile
-def _load_baseline(rev):
-    """Put BASELINE_FILES of ``rev`` in sys.modules in place of this checkout's."""
-    tmp = Path(tempfile.mkdtemp(prefix='upspru_profile_'))
-    for name, path in BASELINE_FILES:
-        file = tmp / Path(path).name
-        file.write_text(git_show(rev, path))
-        spec = importlib.util.spec_from_file_location(name, file)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-
-
-class _Proxy:
-    """An object whose ``methods`` (name -> stage) are timed; the rest passes through."""
-
-    def __init__(self, target, timer, methods):
-        object.__setattr__(self, '_target', target)
-        for method, stage in methods.items():
-            object.__setattr__(self, method, timer.wrap(stage, getattr(target, method)))
-
-    def __getattr__(self, name):
-        return getattr(self._target, name)
-
-    def __setattr__(self, name, value):
-        setattr(self._target, name, value)
-
-
-def _wrap_attrs(timer, owner, attrs):
-    """Time ``owner``'s attributes (name -> stage) that exist (functions or methods)."""
-    for attr, stage in attrs.items():
-        value = getattr(owner, attr, None)
-        if value is not None and callable(value):
-            setattr(owner, attr, timer.wrap(stage, value))
-
-
-def _wrap_objects(timer, owner, objects):
-    """Replace ``owner``'s objects (attribute -> {method: stage}) that exist by proxies."""
-    for attr, methods in objects.items():
-        value = getattr(owner, attr, None)
-        if value is not None:
-            setattr(owner, attr, _Proxy(value, timer, methods))
-
-
 def _run_until_sigint(run, context):
     """Call ``run()``; an end by SIGINT (or an error while the context shuts down) returns."""
     from rclpy.executors import ExternalShutdownException
@@ -336,36 +248,27 @@ def _write_result(path, timer):
 
 def profile_plant(args, ros_args):
     """plant_node in this process, served by the lean loop with its stages timed, until SIGINT."""
-    if args.baseline:
-        _load_baseline(args.baseline)
-    import msg_adapters
+    from msg_adapters import cdr_joint_state, cdr_setpoint
     import rclpy
-    from upspru_dynamics.nodes import plant_node
+    from upspru_dynamics.core.simulation import ServoLoop
+    from upspru_dynamics.logic.plant_server import PlantServer
+    from upspru_dynamics.nodes import managed, plant_node
     timer = StageTimer(args.clock)
+    time_attributes(timer, cdr_joint_state.JointStateCommands, {'read': 'read command'})
+    time_attributes(timer, PlantServer, {'command': 'server.command', 'step_time': 'step time'})
+    time_attributes(timer, ServoLoop, {'command': '  core'})
+    time_attributes(timer, cdr_joint_state.JointStateWriter, {'write': 'fill joint state'})
+    time_attributes(timer, cdr_setpoint.PoseStampedWriter, {'write_platform': 'fill pose'})
+    time_attributes(timer, managed.ManagedNode, {'publish_status': 'status'})
+    time_publishes(timer)
     rclpy.init(args=ros_args)
     node = plant_node.PlantNode(lean=True)
-    server = node._server
-    _wrap_attrs(timer, msg_adapters, {'command_values': 'read command',
-                                      'fill_joint_state': 'fill joint state',
-                                      'fill_pose': 'fill pose'})
-    server.command = timer.wrap('server.command', server.command)
-    loop_class = type(server.loop)                 # __slots__: timed on the class
-    loop_class.command = timer.wrap('  core', loop_class.command)
-    server.step_time = timer.wrap('step time', server.step_time)
-    node._state_pub.publish = timer.wrap('publish joint_states', node._state_pub.publish)
-    node._pose_pub.publish = timer.wrap('publish pose', node._pose_pub.publish)
-    node._publish_diagnostics = timer.wrap('status', node._publish_diagnostics)
-    _wrap_objects(timer, node, {'_commands': {'read': 'read command'},
-                                '_state_writer': {'write': 'fill joint state'},
-                                '_pose_writer': {'write_platform': 'fill pose'}})
     inside = ('read command', 'server.command', 'fill joint state', 'publish joint_states',
-              'fill pose', 'publish pose', 'step time', 'status')
+              'fill pose', 'publish platform_pose', 'step time', 'status')
 
     def served(subscription, callback):
         return timer.counted(timer.rest('callback rest', callback, inside))
-    spinner = TimedSpinner(node, timer, callback=served,
-                           subscriptions=node.realtime_subscriptions,
-                           info_callbacks=node.realtime_info)
+    spinner = TimedSpinner(node, timer, node.realtime, callback=served)
     _run_until_sigint(spinner.spin, node.context)
     _write_result(args.out, timer)
     return 0
@@ -373,31 +276,24 @@ def profile_plant(args, ros_args):
 
 def profile_demo(args, ros_args):
     """demo_setpoints in this process with its per-set stages timed, until SIGINT."""
-    if args.baseline:
-        _load_baseline(args.baseline)
-    import msg_adapters
+    from msg_adapters import cdr, cdr_setpoint
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from upspru_dynamics.nodes import demo_setpoints
     timer = StageTimer(args.clock)
+    time_attributes(timer, cdr_setpoint.SetpointWriter, {'write': 'fill'})
+    time_attributes(timer, cdr.SinglePointWriter, {'write': 'fill'})
+    time_attributes(timer, demo_setpoints.DemoSetpoints, {'take_answers': 'take answers'})
+    time_publishes(timer)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(rclpy.try_shutdown()))
     node = demo_setpoints.DemoSetpoints()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    _wrap_attrs(timer, msg_adapters, {'fill_setpoint': 'fill'})
-    pubs = getattr(node, '_pubs', None) or [getattr(node, f'_{topic}_pub')   # older: by name
-                                            for topic in ('pose', 'twist', 'accel')]
-    published = []
-    for pub in pubs:
-        published.append(f'publish {pub.topic_name.rsplit("/", 1)[-1]}')
-        pub.publish = timer.wrap(published[-1], pub.publish)
-    _wrap_objects(timer, node, {'_writer': {'write': 'fill'}})
-    node._take_answers = timer.wrap('take answers', node._take_answers)
     executor.spin_once = timer.wrap('housekeeping', executor.spin_once)
-    inside = ('fill', *published)
+    inside = ('fill', 'publish pose', 'publish twist', 'publish accel', 'publish point')
     tick = timer.counted(timer.rest('tick rest', node.tick, inside))
 
     def timed_tick(*a):
@@ -412,23 +308,28 @@ def profile_demo(args, ros_args):
 
 def profile(args):
     """Profile runs of this checkout and --baseline, alternating (ABBA); the median table."""
-    prefix = harness.install_prefix()
-    variants = ['current'] + (['baseline'] if args.baseline else [])
+    trees = {'current': REPO}
+    if args.baseline:
+        trees['baseline'] = harness.worktree(args.baseline)
+    prefixes = {v: harness.install_prefix() if tree == REPO else harness.prefix_of(tree)
+                for v, tree in trees.items()}
+    variants = list(trees)
     tmp = Path(tempfile.mkdtemp(prefix='upspru_profile_out_'))
     results = {v: {'plant': [], 'demo': [], 'loop': []} for v in variants}
     print(f'profile: the closed loop at {args.rate:g} Hz, 2 s rest + {args.seconds:g} s a run, '
           f'{args.rounds} round(s), plant_node and demo_setpoints timed in process'
-          + (f'; baseline {args.baseline} ({", ".join(p for _, p in BASELINE_FILES)})'
+          + (f'; baseline {args.baseline} (its whole loop and profile, from a worktree)'
              if args.baseline else ''), flush=True)
     for r in range(args.rounds):
         for variant in variants if r % 2 == 0 else variants[::-1]:
-            extra = ['--clock', args.clock]
-            extra += ['--baseline', args.baseline] if variant == 'baseline' else []
+            tree = trees[variant]
             outs = {k: tmp / f'{k}-{variant}-{r}.json' for k in ('plant', 'demo')}
-            children = {name: [sys.executable, '-m', 'bench.bench_closed_loop',
-                               f'profile-{k}', '--out', str(outs[k]), *extra]
+            # each revision's own profile of its own nodes (its bench, from its tree)
+            children = {name: ([sys.executable, str(tree / 'bench' / 'bench_closed_loop.py'),
+                                f'profile-{k}', '--out', str(outs[k]), '--clock', args.clock],
+                               tree)
                         for k, name in (('plant', 'plant_node'), ('demo', 'demo_setpoints'))}
-            res = run_loop(prefix, args, children)
+            res = run_loop(prefixes[variant], args, children)
             results[variant]['loop'].append(res)
             print(f'--- {variant}, round {r + 1}: RTF {res["rtf"]:.3f}, lost {res["lost"]}, '
                   + ', '.join(f'{n} {s:.0f} %' for n, s in res['cpu'].items())

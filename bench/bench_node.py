@@ -562,8 +562,8 @@ def measure(target, depth, args, prefix, rows):
 
 # ------------------------------------------------------------------------- profile
 #: The per-set path of dynamics_node, as the profile mode times it (wall time per call).
-#: A baseline revision older than the serialized path has the rclpy-message stages instead
-#: (no read, ``setpoint_into``, ``fill_joint_state``): the table shows both.
+#: Each revision is profiled by its own bench (a baseline runs from its worktree), so a
+#: baseline older than these stages shows its own names (e.g. ``setpoint_values_into``).
 PROFILE_STAGES = (
     ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped'),
     ('take twist', 'rclpy take: TwistStamped'),
@@ -572,38 +572,18 @@ PROFILE_STAGES = (
     ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set'),
     ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set'),
     ('sync.add', 'ExactSync.add, 3 per set'),
-    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row'),
-    ('setpoint_into', 'msg_adapters.setpoint_into: messages -> state row (before)'),
-    ('serve', 'Server.serve: frames, screen, solve, judge, Outcome'),
+    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row (before)'),
+    ('serve', 'Server.serve: lateness, the row, frames, screen, solve, judge, Outcome'),
+    ('  write_setpoint', 'serving.write_setpoint: values -> state row (inside serve)'),
     ('  solve', 'RobotModel.solve(parts=False) (inside serve)'),
     ('  screen', 'Watchdog.screen (inside serve)'),
     ('  judge', 'Watchdog.judge (inside serve)'),
     ('write command', 'JointStateWriter.write: the command as bytes'),
-    ('fill_joint_state', 'msg_adapters.fill_joint_state (before)'),
     ('publish command', 'rclpy publish: bytes (or JointState) -> DDS'),
     ('command history', 'measured.CommandHistory.add'),
-    ('status', '_publish_diagnostics (10 Hz, and on each level change)'),
+    ('status', 'the status (10 Hz, and on each level change)'),
     ('housekeeping', 'the executor poll of the lean loop (50 ms, and timers due)'),
 )
-
-
-class _TimedWriter:
-    """A JointStateWriter whose ``write`` is timed (the writer has slots: no patching)."""
-
-    def __init__(self, writer, timed):
-        self.write = timed('write command', writer.write)
-
-
-def _baseline_tree(rev):
-    """Make a git worktree of ``rev`` in a temporary folder (removed at exit): the old node."""
-    import atexit
-    import tempfile
-    tree = Path(tempfile.mkdtemp()) / 'baseline'
-    subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '-q', '--detach', str(tree),
-                    rev], check=True)
-    atexit.register(subprocess.run, ['git', '-C', str(REPO), 'worktree', 'remove', '--force',
-                                     str(tree)], check=False)
-    return tree
 
 
 def profile_node(args):
@@ -616,41 +596,34 @@ def profile_node(args):
     stage the calls and the median wall time per call [ns]; the sets; the
     process CPU time per set.
     """
-    from functools import partial
     import json
     os.environ.update(harness.ros_env(DOMAIN))
-    from bench.timed_spin import StageTimer, TimedSpinner
-    from msg_adapters import cdr_setpoint
+    from bench.timed_spin import StageTimer, time_attributes, time_publishes, TimedSpinner
+    from msg_adapters import cdr_joint_state, cdr_setpoint
     import rclpy
-    from upspru_dynamics.nodes import dynamics_node
+    from upspru_dynamics import RobotModel
+    from upspru_dynamics.logic import measured, serving, sync, watchdog
+    from upspru_dynamics.nodes import dynamics_node, managed
     timer = StageTimer('wall')
-    timed, times = timer.wrap, timer.times
+    times = timer.times
+    # public names, timed before the node is built (it captures its readers when configured)
+    time_attributes(timer, cdr_setpoint, dict.fromkeys(
+        ('read_pose_stamped', 'read_twist_stamped', 'read_accel_stamped'), 'read setpoints'))
+    time_attributes(timer, sync.ExactSync, {'add': 'sync.add'})
+    time_attributes(timer, serving, {'write_setpoint': '  write_setpoint'})
+    time_attributes(timer, serving.Server, {'serve': 'serve'})
+    time_attributes(timer, RobotModel, {'solve': '  solve'})
+    time_attributes(timer, watchdog.Watchdog, {'screen': '  screen', 'judge': '  judge'})
+    time_attributes(timer, cdr_joint_state.JointStateWriter, {'write': 'write command'})
+    time_attributes(timer, measured.CommandHistory, {'add': 'command history'})
+    time_attributes(timer, managed.ManagedNode, {'publish_status': 'status'})
+    time_publishes(timer)
 
     rclpy.init(args=['--ros-args', '-r', '__ns:=/bench_profile', '-p',
                      f'qos.depth:={args.depths[-1]}'])
     node = dynamics_node.DynamicsNode(lean=True)
-    server, watchdog = node._server, node._watchdog
-    node._sync.add = timed('sync.add', node._sync.add)
-    cdr_setpoint.setpoint_values_into = timed('setpoint_values_into',
-                                              cdr_setpoint.setpoint_values_into)
-    node._command = _TimedWriter(node._command, timed)
-    server.serve = timed('serve', server.serve)
-    server.model.solve = timed('  solve', server.model.solve)
-    watchdog.screen = timed('  screen', watchdog.screen)
-    watchdog.judge = timed('  judge', watchdog.judge)
-    node._command_pub.publish = timed('publish command', node._command_pub.publish)
-    node._measured.history.add = timed('command history', node._measured.history.add)
-    node._publish_diagnostics = timed('status', node._publish_diagnostics)
-
-    def timed_read(subscription, callback):
-        if isinstance(callback, partial) and callback.func == node._on_setpoint:
-            slot, read = callback.args
-            return partial(node._on_setpoint, slot, timed('read setpoints', read))
-        return callback
-    spinner = TimedSpinner(node, timer, callback=timed_read,
-                           take_stage=lambda sub: 'take ' + sub.topic_name.rsplit('/', 1)[1],
-                           subscriptions=node.realtime_subscriptions,
-                           info_callbacks=node.realtime_info)
+    spinner = TimedSpinner(node, timer, node.realtime,
+                           take_stage=lambda sub: 'take ' + sub.topic_name.rsplit('/', 1)[1])
     print('ready', flush=True)
     spinner.spin_while(lambda: timer.started is None
                        or time.monotonic() < timer.started + args.duration)
@@ -681,7 +654,7 @@ def profile(args):
     variants = ['current'] + (['baseline'] if args.baseline else [])
     trees = {'current': REPO}
     if args.baseline:
-        trees['baseline'] = _baseline_tree(args.baseline)
+        trees['baseline'] = harness.worktree(args.baseline)
     runs = {v: [] for v in variants}
     for r in range(args.rounds):
         for variant in variants if r % 2 == 0 else variants[::-1]:

@@ -16,10 +16,18 @@ for it. Both profile benches (``bench_node profile``, ``bench_closed_loop
 ``rest`` times it less the stages timed inside it) and the count: from
 ``start`` (``started``: the monotonic time, ``cpu0``: the process CPU time)
 to the last call ``counted`` wraps (``count`` calls, ``cpu1``).
+
+The stages of a node are timed from outside, by public names only:
+``time_attributes(timer, owner, {name: stage})`` replaces functions of a
+module or methods of a class (every instance's calls, from then on; done
+before the node is built, it also times what the node captures when it
+configures, e.g. its readers), ``time_publishes(timer)`` every rclpy
+publish as 'publish <topic's last name>'.
 """
 
 import time
 
+from rclpy.publisher import Publisher
 from upspru_dynamics.nodes.lean_spin import LeanSpinner
 
 
@@ -111,3 +119,31 @@ class TimedSpinner(LeanSpinner):
             times.setdefault(stage, []).append(dt)
             return taken
         return timed
+
+
+def time_attributes(timer, owner, stages):
+    """Time ``owner``'s functions or methods (name -> stage) that it has; the names timed."""
+    timed = []
+    for name, stage in stages.items():
+        value = getattr(owner, name, None)
+        if value is not None and callable(value):
+            setattr(owner, name, timer.wrap(stage, value))
+            timed.append(name)
+    return timed
+
+
+def time_publishes(timer):
+    """Time every rclpy publish of this process as stage 'publish <last part of its topic>'."""
+    publish, stages = Publisher.publish, {}
+    clock, times = timer.clock, timer.times
+
+    def timed(pub, msg):
+        stage = stages.get(pub)
+        if stage is None:
+            stage = stages[pub] = 'publish ' + pub.topic_name.rsplit('/', 1)[-1]
+        t0 = clock()
+        try:
+            return publish(pub, msg)
+        finally:
+            times.setdefault(stage, []).append(clock() - t0)
+    Publisher.publish = timed

@@ -3,6 +3,8 @@ Process and topic harness of our node tests and benchmarks (needs this checkout)
 
 - ``install_prefix()``: ``colcon build`` of this repository into a temporary
   workspace (once per process), the install prefix of upspru_dynamics;
+  ``prefix_of(tree)``: the same of another source tree, e.g. ``worktree(rev)``
+  (a git worktree of an older revision, for a bench's baseline);
   ``colcon_build(ws)``: the same build of a workspace already laid out.
 - ``executable(prefix, name)``: the path ``ros2 run upspru_dynamics <name>``
   would run (ament index prefix + ``lib/upspru_dynamics/<name>``).
@@ -65,10 +67,25 @@ def install_prefix():
     """Build the package with colcon into a temporary workspace; return its install prefix."""
     if not (REPO / 'package.xml').is_file():
         raise RuntimeError(f'{REPO} is not the package source (no package.xml)')
+    return prefix_of(REPO)
+
+
+def worktree(rev):
+    """Make a git worktree of revision ``rev`` of this checkout (removed at exit); its path."""
+    tree = Path(tempfile.mkdtemp(prefix='upspru_rev_')) / 'tree'
+    subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '-q', '--detach', str(tree), rev],
+                   check=True)
+    atexit.register(subprocess.run, ['git', '-C', str(REPO), 'worktree', 'remove', '--force',
+                                     str(tree)], check=False)
+    return tree
+
+
+def prefix_of(tree):
+    """Build the package of the source tree ``tree`` with colcon (a temporary workspace)."""
     ws = Path(tempfile.mkdtemp(prefix='upspru_ws_'))
     atexit.register(shutil.rmtree, ws, True)
     (ws / 'src').mkdir()
-    (ws / 'src' / PACKAGE).symlink_to(REPO)
+    (ws / 'src' / PACKAGE).symlink_to(tree)
     return colcon_build(ws)
 
 

@@ -10,6 +10,7 @@ statuses; ``Recorder.diagnosis()`` puts the counters that tell a lossy run
 (a backlog beyond the history depth) from a bad controller in one line.
 """
 
+import os
 import threading
 import time
 
@@ -144,21 +145,28 @@ class ClosedLoop:
     ``plant_params``: ``-p`` overrides of plant_node (e.g. ``use_feedforward:=false``);
     ``demo_params``: those of demo_setpoints, after the loop's own
     (``loop_demo_arguments``; e.g. ``setpoint_topics:=pose_twist_accel``);
-    ``hold`` [s]: demo_setpoints' rest phase. Every process is stopped on exit
-    (their exit codes in ``codes``).
+    ``hold`` [s]: demo_setpoints' rest phase; ``children``: name -> (argv, root)
+    of a program run in place of that executable (argv before ``--ros-args``,
+    with ``root`` first on PYTHONPATH; the profile benches). Every process is
+    stopped on exit (their exit codes in ``codes``).
     """
 
     def __init__(self, prefix, domain_id, namespace, plant_params=(), hold=2.0, rate=1000.0,
-                 demo_params=()):
+                 demo_params=(), children=None):
         self.prefix, self.domain_id, self.namespace = prefix, domain_id, namespace
         self.plant_params, self.hold, self.rate = list(plant_params), hold, rate
         self.demo_params = list(demo_params)
+        self.children = dict(children or {})
         self.procs, self.codes, self.recorder = [], {}, None
 
     def _start(self, name, *args):
-        proc = harness.NodeProcess(
-            [harness.executable(self.prefix, name), '--ros-args', '-r',
-             f'__ns:={self.namespace}', *args], env=harness.ros_env(self.domain_id, self.prefix))
+        env = harness.ros_env(self.domain_id, self.prefix)
+        argv = [harness.executable(self.prefix, name)]
+        if name in self.children:
+            argv, root = self.children[name]
+            env['PYTHONPATH'] = os.pathsep.join([str(root), env.get('PYTHONPATH', '')])
+        proc = harness.NodeProcess([*argv, '--ros-args', '-r', f'__ns:={self.namespace}', *args],
+                                   env=env)
         self.procs.append((name, proc))
         return proc
 

@@ -238,7 +238,7 @@ class DemoSetpoints(Node):
                 base -= delay                          # a stall: restart the pacing
         raise ExternalShutdownException()
 
-    def _take_answers(self):
+    def take_answers(self):
         """Take every answer waiting on the loop topics into the flow window."""
         flow = self._flow
         for k, sub in enumerate(self._answers):
@@ -255,14 +255,14 @@ class DemoSetpoints(Node):
     def _wait_for_answers(self):
         """Before publishing: wait until fewer than flow_window setpoints are unanswered."""
         flow, wait = self._flow, self._answer_wait
-        self._take_answers()
+        self.take_answers()
         was_open = flow.open
         while not flow.may_publish(time.monotonic()) and running(self.context):
             wait.clear_entities()
             for sub in self._answers:
                 wait.add_subscription(sub.handle)
             wait.wait(2_000_000)                        # 2 ms at most, then look again
-            self._take_answers()
+            self.take_answers()
         if flow.open and not was_open:
             text = (f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
                     "publishing at the schedule's pace until answers come back")
