@@ -167,6 +167,11 @@ class JointStateStamps:
         """Start with no structure known."""
         self._layouts = {}                      # size -> (byte ranges, their bytes)
 
+    @property
+    def remembered(self):
+        """Count the message structures known now (``MAX_LAYOUTS`` at most)."""
+        return len(self._layouts)
+
     def read(self, buffer):
         """Return the stamp [ns] of a serialized JointState; CdrError if it is none."""
         if type(buffer) is not bytes:

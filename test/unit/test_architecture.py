@@ -8,7 +8,12 @@ of a module-level string constant). The test needs neither ROS nor the
 modules' own imports to work.
 
 Besides the two packages, the checkout's folders devkit/, bench/ and test/
-are read: for the outer rules (who may import whom) and for private names.
+are read: for the outer rules (who may import whom) and for private names:
+no module reads another module's private names, and no module reads an
+object's private attribute (``obj._x``, ``getattr(obj, '_x')``) unless
+``obj`` is ``self``, ``cls``, ``super()`` or a class of the module itself
+(``FOREIGN_PRIVATES``: the few library internals we must read, each with
+its reason).
 """
 
 import ast
@@ -56,6 +61,18 @@ DYNAMIC_IMPORTS = {'import_module', '__import__', 'find_spec'}
 ATTRIBUTE_CALLS = {'getattr', 'setattr', 'delattr', 'hasattr'}
 #: Nodes that open a scope of their own names.
 SCOPES = (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)
+#: The receivers whose private attributes a module may read: its own instance and class.
+OWN = ('self', 'cls')
+#: (module, 'receiver._attribute') -> why: library internals read for want of a public API.
+FOREIGN_PRIVATES = {
+    ('upspru_dynamics.nodes.node_parameters', 'node._parameter_overrides'):
+        'rclpy 7.1.6 offers no public view of the overrides given but not declared (warned)',
+    ('test.unit.test_doc', 'build_parser()._actions'):
+        "argparse has no public list of a parser's actions (the CLI options to document)",
+    ('test.unit.test_doc', 'parser._actions'): 'the same, for each sub-command',
+    ('test.unit.test_doc', 'argparse._SubParsersAction'): 'the type of those actions',
+    ('test.unit.test_doc', 'argparse._HelpAction'): 'the type of those actions',
+}
 
 
 def module_name(path, repo=REPO):
@@ -276,6 +293,40 @@ def private_reads(node, env, importer):
         yield from private_reads(child, inner, importer)
 
 
+def owned(receiver, classes):
+    """Tell whether ``receiver`` (an expression) is self, cls, super() or one of ``classes``."""
+    if isinstance(receiver, ast.Name):
+        return receiver.id in OWN or receiver.id in classes
+    return (isinstance(receiver, ast.Call) and isinstance(receiver.func, ast.Name)
+            and receiver.func.id == 'super' and not receiver.args)
+
+
+def attribute_reads(node, env, classes, importer):
+    """Yield (line, 'receiver._name') of each private attribute read on another's object."""
+    for child in ast.iter_child_nodes(node):
+        inner = {**env, **bindings(child, importer)} if isinstance(child, SCOPES) else env
+        receiver, name = None, None
+        if isinstance(child, ast.Attribute) and is_private(child.attr):
+            receiver, name = child.value, child.attr
+        elif (isinstance(child, ast.Call) and called_name(child) in ATTRIBUTE_CALLS
+              and len(child.args) >= 2 and isinstance(child.args[1], ast.Constant)
+              and isinstance(child.args[1].value, str) and is_private(child.args[1].value)):
+            receiver, name = child.args[0], child.args[1].value
+        if (receiver is not None and module_of(receiver, env) is None
+                and not owned(receiver, classes)):
+            yield child.lineno, f'{ast.unparse(receiver)}.{name}'
+        yield from attribute_reads(child, inner, classes, importer)
+
+
+def private_attribute_uses(name):
+    """Return (line, 'receiver._name') of each private attribute read of an object not ours."""
+    tree = parse(MODULES[name][0])
+    classes = {node.name for node in ast.walk(tree) if isinstance(node, ast.ClassDef)}
+    return sorted({(line, what) for line, what in
+                   attribute_reads(tree, bindings(tree, name), classes, name)
+                   if (name, what) not in FOREIGN_PRIVATES})
+
+
 def may_read_privates(reader, module):
     """Return whether ``reader`` may use ``module``'s privates: itself, or its package's top."""
     return reader == module or (MODULES[reader][1] and module.startswith(reader + '.'))
@@ -363,6 +414,24 @@ def test_no_module_reads_another_modules_private_names(name):
     assert not problems, '\n'.join(problems)
 
 
+@pytest.mark.parametrize('name', sorted(MODULES))
+def test_no_module_reads_another_objects_private_attributes(name):
+    """No ``obj._x`` (or ``getattr(obj, '_x')``) unless obj is self, cls, super() or our class."""
+    problems = [f'{where(name, line)}: {name} reads {what} (a private attribute of an object '
+                'not its own: give it a public name)'
+                for line, what in private_attribute_uses(name)]
+    assert not problems, '\n'.join(problems)
+
+
+def test_the_foreign_privates_allowed_are_all_still_read():
+    """Each FOREIGN_PRIVATES entry is read where it says (no stale allowance)."""
+    for module, what in FOREIGN_PRIVATES:
+        tree = parse(MODULES[module][0])
+        reads = attribute_reads(tree, bindings(tree, module), set(), module)
+        assert what in {w for _, w in reads}, \
+            (module, what)
+
+
 def test_there_is_no_circle():
     """The import graph of every module read has no circle."""
     state = {}
@@ -420,6 +489,14 @@ def guarded(name, obj):
 
 def shadowed(model):
     return model._chunk_rows
+
+
+class Own:
+    _cache = {}
+
+    def method(self, other, node):
+        self._x, Own._cache, super()._y, node.server.state
+        return other._x, node._server.serve, getattr(node, '_sync'), (lambda: self._z)()
 """
 PLANTED_DEVKIT = """
 import bench.bench_node
@@ -486,6 +563,14 @@ def test_planted_private_reads_are_seen(plant):
         (16, 'upspru_dynamics.core.state', '_parse')]
     assert private_uses(devkit) == [(9, 'bench.bench_node', '_Driver'),
                                     (9, 'test.unit.test_bags', '_helper')]
+
+
+def test_planted_private_attribute_reads_are_seen(plant):
+    """Another object's (or class's) private attribute is seen, also by getattr; our own not."""
+    core = plant('upspru_dynamics.core.planted', PLANTED_CORE)
+    assert private_attribute_uses(core) == [
+        (17, 'RobotModel._y'), (17, 'obj._x'), (23, 'model._chunk_rows'), (31, 'node._server'),
+        (31, 'node._sync'), (31, 'other._x')]
 
 
 def test_a_module_and_its_package_top_may_use_its_privates():

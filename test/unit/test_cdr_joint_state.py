@@ -249,7 +249,7 @@ def test_stamps_as_read_joint_state():
              serialize_message(joint_state([], [], [], []))]
     for data in valid:                      # learnt, and then read at once
         assert stamps.read(data) == stamps.read(bytearray(data)) == ours(data)[0]
-    assert len(stamps._layouts) == len(valid)
+    assert stamps.remembered == len(valid)
 
     def general(data, payloads=None):
         raise AssertionError('the general path')
@@ -277,7 +277,7 @@ def test_stamps_as_read_joint_state():
     for n in range(120):                    # more sizes than remembered: all still read
         data = serialize_message(joint_state(['x' * n], [1.0]))
         assert stamps.read(data) == ours(data)[0]
-    assert len(stamps._layouts) == codec.JointStateStamps.MAX_LAYOUTS
+    assert stamps.remembered == codec.JointStateStamps.MAX_LAYOUTS
     with pytest.raises(CdrError, match='JointState: header'):
         stamps.read(b'\x00\x01')
 
