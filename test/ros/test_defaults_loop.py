@@ -4,7 +4,9 @@ The three nodes started by hand with their defaults close the loop.
 ``demo_setpoints``, ``dynamics_node`` and ``plant_node`` are started one
 after the other in one namespace, with no parameter at all, as ``ros2 run``
 starts them, in several orders. The motion must start at rest and lose
-nothing: the plant tracks the reference example to 1e-5 m (max over the
+nothing (but for the demo's one jump of its schedule at rest when the loop's
+answers come late: the plant counts it, a gap or a clock restart): the
+plant tracks the reference example to 1e-5 m (max over the
 run of |q - q_cmd| per actuator, the plant's joint state against the
 command of the same stamp), at least 100 times better than the drives
 alone (``use_feedforward: false``, the one parameter given). With a CPU hog
@@ -93,11 +95,12 @@ def run_by_hand(prefix, name, order, plant_args=(), hog=False):
             graph.close()
     out = '\n'.join(f'--- {n}\n{p.output()[-3000:]}' for n, p in procs)
     plant_log = dict(procs)['plant_node'].output()
+    moved = 'the schedule moved to the clock' in dict(procs)['demo_setpoints'].output()
     assert set(codes.values()) == {0}, (codes, out)
     assert 'Traceback' not in out, out
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, out)
-    print(diagnosis)
-    return errors, status, statuses, diagnosis, plant_log
+    print(diagnosis + ('; the demo moved its schedule at rest (late answers)' if moved else ''))
+    return errors, status, statuses, diagnosis, plant_log, moved
 
 
 def report(name, errors):
@@ -110,13 +113,16 @@ def test_defaults_close_the_loop_in_any_order(prefix):
     runs = {}
     for name, order in (('plant_last', ('demo_setpoints', 'dynamics_node', 'plant_node')),
                         ('controller_last', ('plant_node', 'demo_setpoints', 'dynamics_node'))):
-        errors, status, _, diagnosis, _ = run_by_hand(prefix, name, order)
+        errors, status, _, diagnosis, _, moved = run_by_hand(prefix, name, order)
         assert np.all(np.isfinite(errors)), diagnosis
-        assert (status.get('gaps'), status.get('clock_restarts'), status.get('commands_lost'),
-                status.get('diverged'), status.get('commands_ignored')) == \
-            ('0', '0', '0', '0', '0'), f'the plant missed commands: {diagnosis}'
+        # the demo's one jump at rest when the answers came late: a gap or a clock restart
+        jumps = int(status.get('gaps', -1)) + int(status.get('clock_restarts', -1))
+        assert jumps <= (1 if moved else 0) and (
+            status.get('commands_lost'), status.get('diverged'),
+            status.get('commands_ignored')) == ('0', '0', '0'), \
+            f'the plant missed commands: {diagnosis}'
         runs[name] = errors
-    errors, status, _, pd_diagnosis, _ = run_by_hand(
+    errors, status, _, pd_diagnosis, _, _ = run_by_hand(
         prefix, 'pd_demo_last', ('dynamics_node', 'plant_node', 'demo_setpoints'),
         plant_args=('-p', 'use_feedforward:=false'))
     without = np.abs(errors).max(axis=0)
@@ -136,7 +142,7 @@ def test_defaults_close_the_loop_in_any_order(prefix):
 
 
 def test_with_a_cpu_hog_the_loop_does_not_run_away(prefix):
-    errors, status, statuses, diagnosis, plant_log = run_by_hand(
+    errors, status, statuses, diagnosis, plant_log, _ = run_by_hand(
         prefix, 'hog', ('plant_node', 'dynamics_node', 'demo_setpoints'), hog=True)
     print(report('with a CPU hog', errors))
     assert np.all(np.isfinite(errors)), diagnosis
@@ -145,8 +151,9 @@ def test_with_a_cpu_hog_the_loop_does_not_run_away(prefix):
         status['commands_lost'] if status['commands_lost'].isdigit() else 0)
     worst = float(np.abs(errors).max())
     if missed:          # it could not follow everything: it said so, and stayed near
-        # A WARN of the plant lasts one command, and a status may hold back a change that
-        # comes within 1 / MAX_CHANGES_PER_SECOND of the last: its log always says it.
+        # A WARN of the plant lasts one command; the status after it carries it (the worst
+        # level since the last status), under the reason of the first WARN since: its log
+        # always names each one.
         assert any(s.level[0] == 1 and s.message in ('command gap', 'commands lost upstream',
                                                      'clock restarted') for s in statuses) \
             or any('[WARN]' in line and phrase in line for line in plant_log.splitlines()

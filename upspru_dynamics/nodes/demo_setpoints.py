@@ -29,8 +29,24 @@ queues (``qos.depth`` 10); the stamps stay on the schedule. No answer for
 ``flow_timeout`` s (nothing listens, or nothing is served): the demo goes
 on at the schedule's pace until answers come back. Before the first answer
 ever, another ``flow_window`` goes out every ``logic.flow.START_TIMEOUT``
-(0.1 s): the answers of a start before the loop was matched are lost. ``loop_topics: ['']``
-or ``flow_window: 0``: no wait, no flow control.
+(0.1 s): the answers of a start before the loop was matched are lost.
+``loop_topics: ['']`` or ``flow_window: 0``: no wait, no flow control.
+
+A start whose answers' link DDS matches late (started by hand, with the
+default ``flow_timeout`` 2 s) spends the silence sending one window every
+0.1 s, so its stamps fall behind the clock by about as long as it lasts.
+At the first answer, if the schedule is still at rest (no row of the
+motion published yet; the rest hold, 2 s by default, covers a silence that
+long) and more than ``logic.schedule.START_LAG`` (0.3 s) behind the clock,
+it moves forward to the clock: the rows skipped are the rest pose repeated, so
+nothing of the motion jumps or is lost, the rest hold left is kept, and the
+stamps are on the clock from then on (else they would stay behind for the
+whole run, and a controller with ``max_latency`` would refuse every
+setpoint). The loop sees one jump of its clock, at rest (plant_node counts
+a command gap, or a clock restart over its ``max_gap``), and the demo logs
+it. A smaller lag stays, as a stall's (the usual start, the closed loop's
+``flow_timeout`` 0.2 s). The queues see at most a window at a time all
+along: nothing overflows. A motion already started is never moved.
 """
 
 from pathlib import Path
@@ -52,6 +68,7 @@ from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
+from upspru_dynamics.logic.schedule import Schedule, STALL
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.node_parameters import ParameterError
@@ -133,7 +150,7 @@ class DemoSetpoints(Node):
         rate, self._frame, depth = values['rate'], values['frame_id'], values['qos.depth']
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
-        self._schedule = values['stamps'] == 'schedule'
+        self._schedule_stamps = values['stamps'] == 'schedule'
         self._period_ns = int(round(NS_PER_S / rate))
         self._hold_ns = int(round(values['start_hold'] * NS_PER_S))
         t, rows = load_motion(values['motion_file'], rate)
@@ -185,56 +202,44 @@ class DemoSetpoints(Node):
 
         Waits (publishing nothing) until the setpoint topics are matched, then
         holds the first row at ``rate`` until the motion may start, then
-        plays the rows at their times. A sleep-paced loop holds 1 kHz with
-        far less CPU than an rclpy timer; the executor (parameter services)
-        is polled every ``HOUSEKEEPING_PERIOD`` s. After a stall of more than 0.1 s the pacing
-        restarts instead of bursting (the stamps stay on their axis).
+        plays the rows at their times (``logic.schedule.Schedule``). A
+        sleep-paced loop holds 1 kHz with far less CPU than an rclpy timer;
+        the executor (parameter services) is polled every
+        ``HOUSEKEEPING_PERIOD`` s. After a stall of more than ``STALL`` s the
+        pacing restarts instead of bursting (the stamps stay on their axis),
+        but for the start's: see the module docstring.
         """
         context = self.context
         while running(context) and not self._matched():
             executor.spin_once(timeout_sec=0.01)
         origin = self.get_clock().now().nanoseconds
-        stamp = origin                   # schedule time [ns] of the next setpoint
-        start = None                     # schedule time the motion starts at
+        plan = Schedule(self._offsets, self._cycle_ns, self._period_ns, self._hold_ns, origin)
         base = time.monotonic()          # monotonic time of the schedule's origin
         next_poll = 0.0
-        index, cycle = 0, 0
         while running(context):
-            if start is None:
-                row = self._rows[0]
-                if not self._loop_topics or self.count_publishers(self._loop_topics[0]) > 0:
-                    start = stamp + self._hold_ns
-            elif stamp >= start:
-                row = self._rows[index]
-            else:
-                row = self._rows[0]
+            if plan.start is None and (not self._loop_topics
+                                       or self.count_publishers(self._loop_topics[0]) > 0):
+                plan.loop_closed()
             try:
-                if self._flow is not None:
-                    self._wait_for_answers()
-                sent = self.tick(row, stamp if self._schedule else None)
+                if self._flow is not None and self._wait_for_answers(plan):
+                    base, origin = time.monotonic(), plan.stamp     # moved: paced from now
+                sent = self.tick(self._rows[plan.row],
+                                 plan.stamp if self._schedule_stamps else None)
                 if self._flow is not None:
                     self._flow.sent(sent)
             except Exception:
                 if not shutting_down(context):
                     raise
                 break           # the context was shut down (externally) mid-publish
-            if start is None or stamp < start:
-                stamp += self._period_ns
-                if start is not None and stamp > start:
-                    stamp = start
-            else:
-                index += 1
-                if index == len(self._rows):
-                    index, cycle = 0, cycle + 1
-                stamp = start + cycle * self._cycle_ns + self._offsets[index]
+            plan.advance()
             now = time.monotonic()
             if now >= next_poll:
                 executor.spin_once(timeout_sec=0.0)
                 next_poll = now + HOUSEKEEPING_PERIOD
-            delay = base + (stamp - origin) * S_PER_NS - time.monotonic()
+            delay = base + (plan.stamp - origin) * S_PER_NS - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -0.1:
+            elif delay < -STALL:
                 base -= delay                          # a stall: restart the pacing
         raise ExternalShutdownException()
 
@@ -252,9 +257,15 @@ class DemoSetpoints(Node):
                     continue
                 flow.answer(k, stamp, time.monotonic())
 
-    def _wait_for_answers(self):
-        """Before publishing: wait until fewer than flow_window setpoints are unanswered."""
+    def _wait_for_answers(self, plan):
+        """
+        Before publishing: wait until fewer than flow_window setpoints are unanswered.
+
+        At the first answer, a ``plan`` at rest far behind the clock is moved to
+        it (``Schedule.retime``); returns the shift [ns] (0: none).
+        """
         flow, wait = self._flow, self._answer_wait
+        answered = flow.answered_ever
         self.take_answers()
         was_open = flow.open
         while not flow.may_publish(time.monotonic()) and running(self.context):
@@ -270,6 +281,15 @@ class DemoSetpoints(Node):
                 self.get_logger().warn(text)
             else:                       # the loop is starting: its links are being matched
                 self.get_logger().info(text + ' (none yet: the loop is still starting)')
+        if answered or not flow.answered_ever or not self._schedule_stamps:
+            return 0
+        shift = plan.retime(self.get_clock().now().nanoseconds)
+        if shift:
+            self.get_logger().info(
+                f'first answer with the schedule {shift * S_PER_NS:.3f} s behind the clock, '
+                'still at rest: the schedule moved to the clock (one jump of the stamps, at '
+                'rest; the motion is whole)')
+        return shift
 
     def _matched(self):
         return all(pub.get_subscription_count() > 0 for pub in self._pubs)

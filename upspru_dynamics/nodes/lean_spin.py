@@ -234,9 +234,9 @@ class LeanSpinner:
                 wait = max(left * S_PER_NS, MIN_HOUSEKEEPING)
         return wait
 
-    def shutdown(self):
-        """Release the executor."""
-        self.executor.shutdown(0.5)
+    def shutdown(self, timeout_sec=0.5):
+        """Release the executor (as ``Executor.shutdown``)."""
+        self.executor.shutdown(timeout_sec)
 
 
 # rclpy's experimental EventsExecutor is not offered: in rclpy 7.1.6 its spin() never

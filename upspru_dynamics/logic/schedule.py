@@ -1,0 +1,90 @@
+"""
+demo_setpoints' schedule: the stamp and the row of each setpoint, without ROS.
+
+Stamps are integers [ns] on the node's clock, from ``origin`` (its now when
+publishing starts). At rest first: the first row, one ``period_ns`` apart,
+until ``loop_closed()`` (the end of the loop has a publisher), and
+``hold_ns`` more; then the rows at their ``offsets`` after ``start``, forth
+and back, ``cycle_ns`` a cycle (``motion_file.back_and_forth``).
+
+``retime(now_ns)`` is for the first answer of the loop. Before it, the demo
+sends at most one flow window every ``flow.START_TIMEOUT`` (the loop may be
+still starting: a queue of a node that does not take yet must not overflow),
+so if the answers' link is matched late the stamps fall behind the clock as
+long as the silence lasts (up to ``flow_timeout``), and a stall over
+``STALL`` s is never caught up (the pacing restarts): the run would stay
+that far behind (and with ``max_latency`` every setpoint would be
+refused). So at the first answer a schedule more than ``START_LAG`` behind
+``now_ns`` moves forward to it, but only while it is still at rest: the
+rows it skips are the first row repeated, nothing of the motion is lost or
+jumps, and the rest hold left is kept (the loop sees one jump of its clock,
+at rest: plant_node counts a gap, or a clock restart over its ``max_gap``).
+A smaller lag stays (as a stall's): the usual start, whose first windows'
+answers were lost while the links were matched, is not moved, nor the
+closed loop's (``flow_timeout`` 0.2 s bounds its silence's lag). Once the
+motion has started nothing moves (the stamps stay on their axis, behind).
+"""
+
+from ..core.units import NS_PER_S
+
+#: [s] the pacing's stall: a schedule behind the clock by less than this is caught up by
+#: publishing at once; more restarts the pacing (the stamps stay behind).
+STALL = 0.1
+#: [s] the most a start may leave the stamps behind the clock (``Schedule.retime``).
+START_LAG = 0.3
+START_LAG_NS = int(START_LAG * NS_PER_S)
+
+
+class Schedule:
+    """The stamp [ns] and row index of the next setpoint; ``advance()`` goes to the one after."""
+
+    def __init__(self, offsets, cycle_ns, period_ns, hold_ns, origin):
+        """``offsets`` [ns]: of each row in a cycle (the first 0); the rest: see the module."""
+        if not offsets or offsets[0] != 0 or period_ns <= 0 or hold_ns < 0:
+            raise ValueError('a schedule needs offsets from 0, period_ns > 0 and hold_ns >= 0, '
+                             f'got {len(offsets)} offsets, {period_ns!r}, {hold_ns!r}')
+        self.offsets, self.cycle_ns = offsets, int(cycle_ns)
+        self.period_ns, self.hold_ns = int(period_ns), int(hold_ns)
+        self.stamp = int(origin)                # of the next setpoint
+        self.start = None                       # when the motion starts (None: not yet known)
+        self.index = self.cycle = 0             # the next row in the motion, its cycle
+
+    @property
+    def at_rest(self):
+        """Tell whether the next setpoint is the first row held (before the motion)."""
+        return self.start is None or self.stamp < self.start
+
+    @property
+    def row(self):
+        """Return the index of the next setpoint's row."""
+        return 0 if self.at_rest else self.index
+
+    def loop_closed(self):
+        """Start the rest hold now (once): the motion starts ``hold_ns`` after this stamp."""
+        if self.start is None:
+            self.start = self.stamp + self.hold_ns
+
+    def advance(self):
+        """Go to the next setpoint: one period at rest, else the next row at its offset."""
+        if self.at_rest:
+            self.stamp += self.period_ns
+            if self.start is not None and self.stamp > self.start:
+                self.stamp = self.start
+            return
+        self.index += 1
+        if self.index == len(self.offsets):
+            self.index, self.cycle = 0, self.cycle + 1
+        self.stamp = self.start + self.cycle * self.cycle_ns + self.offsets[self.index]
+
+    def retime(self, now_ns, behind_ns=START_LAG_NS):
+        """Move a schedule at rest more than ``behind_ns`` behind ``now_ns`` to it; the shift."""
+        shift = int(now_ns) - self.stamp
+        if not self.at_rest or shift <= behind_ns:
+            return 0
+        self.stamp += shift
+        if self.start is not None:
+            self.start += shift
+        return shift
+
+
+__all__ = ['Schedule', 'STALL', 'START_LAG', 'START_LAG_NS']
