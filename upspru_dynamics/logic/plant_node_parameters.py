@@ -21,9 +21,13 @@ from ..core.trajectory import euler_to_quaternion, REFERENCE_START
 INITIAL_POSE = [REFERENCE_START[0]] + [float(v) for v in euler_to_quaternion(*REFERENCE_START[1:])]
 
 
+#: Most | |quaternion| - 1 | of ``initial_pose``.
+INITIAL_POSE_TOLERANCE = 1e-3
+
+
 def _pose(v):
     return (len(v) == 5 and all(isinstance(x, float) and math.isfinite(x) for x in v)
-            and abs(math.sqrt(sum(x * x for x in v[1:])) - 1.0) <= 1e-3)
+            and abs(math.sqrt(sum(x * x for x in v[1:])) - 1.0) <= INITIAL_POSE_TOLERANCE)
 
 
 TABLE = Table((
@@ -33,7 +37,8 @@ TABLE = Table((
     Parameter('initial_pose', INITIAL_POSE,
               '[z, qx, qy, qz, qw] [m, -] pose of the plant at rest before the first command '
               "(default the reference example's start; start-up only)",
-              Check(_pose, '5 finite numbers, |quaternion| within 1e-3 of 1'), read_only=True),
+              Check(_pose, '5 finite numbers, |quaternion| within '
+                    f'{INITIAL_POSE_TOLERANCE:g} of 1'), read_only=True),
     Parameter('drive.kp', KP, '[N m/rad] drive position gain on the motor angle', NON_NEGATIVE),
     Parameter('drive.kd', KD, '[N m s/rad] drive velocity gain on the motor angle',
               NON_NEGATIVE),
@@ -66,4 +71,4 @@ TABLE = Table((
 ))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['DEFAULTS', 'INITIAL_POSE', 'TABLE']
+__all__ = ['DEFAULTS', 'INITIAL_POSE', 'INITIAL_POSE_TOLERANCE', 'TABLE']
