@@ -21,7 +21,7 @@ from ..core.trajectory import euler_to_quaternion, REFERENCE_START
 INITIAL_POSE = [REFERENCE_START[0]] + [float(v) for v in euler_to_quaternion(*REFERENCE_START[1:])]
 
 
-#: Most | |quaternion| - 1 | of ``initial_pose``.
+#: Most | |quaternion| - 1 | of ``initial_pose`` (its allowed text says 1e-3).
 INITIAL_POSE_TOLERANCE = 1e-3
 
 
@@ -37,8 +37,7 @@ TABLE = Table((
     Parameter('initial_pose', INITIAL_POSE,
               '[z, qx, qy, qz, qw] [m, -] pose of the plant at rest before the first command '
               "(default the reference example's start; start-up only)",
-              Check(_pose, '5 finite numbers, |quaternion| within '
-                    f'{INITIAL_POSE_TOLERANCE:g} of 1'), read_only=True),
+              Check(_pose, '5 finite numbers, |quaternion| within 1e-3 of 1'), read_only=True),
     Parameter('drive.kp', KP, '[N m/rad] drive position gain on the motor angle', NON_NEGATIVE),
     Parameter('drive.kd', KD, '[N m s/rad] drive velocity gain on the motor angle',
               NON_NEGATIVE),
