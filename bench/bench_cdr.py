@@ -27,9 +27,10 @@ from rclpy.serialization import deserialize_message, serialize_message
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.state import WIDTH
 from upspru_dynamics.logic.serving import Server, write_setpoint
+from upspru_dynamics.logic.shared_parameters import JOINT_NAMES
 from upspru_dynamics.logic.watchdog import Watchdog
 
-JOINTS = ['act0', 'act1', 'act2', 'act3']
+JOINTS = list(JOINT_NAMES)
 
 
 def _messages():

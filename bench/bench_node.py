@@ -58,6 +58,7 @@ from devkit import harness
 import numpy as np
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.units import NS_PER_S
+from upspru_dynamics.logic.shared_parameters import JOINT_NAMES
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.testing import reliable, spin_in_thread
 
@@ -91,7 +92,7 @@ def relay_main(depth, executor_kind):
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                      reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, 'actuator/command', qos)
-    out = JointState(name=['act0', 'act1', 'act2', 'act3'], position=[0.0] * 4,
+    out = JointState(name=list(JOINT_NAMES), position=[0.0] * 4,
                      velocity=[0.0] * 4, effort=[0.0] * 4)
     pending = {}
 
@@ -264,7 +265,7 @@ class IntegrationDriver(Driver):
         self.point.joint_names = ['platform']
         self.point.points = [MultiDOFJointTrajectoryPoint(
             transforms=[Transform()], velocities=[Twist()], accelerations=[Twist()])]
-        self.joints = JointState(name=['act0', 'act1', 'act2', 'act3'],
+        self.joints = JointState(name=list(JOINT_NAMES),
                                  position=[0.0] * 4, velocity=[0.0] * 4)
         self.point_pub = self.node.create_publisher(MultiDOFJointTrajectory, 'setpoint/point',
                                                     qos)

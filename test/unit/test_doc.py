@@ -215,7 +215,7 @@ def test_every_dynamics_node_status_key_is_documented():
     topics = re.findall(r"\(\w+, '(?:setpoint|trajectory)/(\w+)', [\w.(]", source)
     topics += ['joint_states']
     node = section(INTERFACE, '## Node `dynamics_node`')
-    outputs = [key for key, _ in OUTPUTS]
+    outputs = [f"{topic.replace('/', '_')}_subscribers" for _, topic in OUTPUTS]
     assert 'actuator_command_subscribers' in outputs and len(outputs) >= 6, outputs
     for key in keys + [f'{name}_publishers' for name in topics] + outputs:
         assert f'`{key}`' in node, key

@@ -58,10 +58,12 @@ from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node
 
 NODE_NAME = 'dynamics_node'
-#: The outputs whose matched subscriptions the status counts, as (status key, topic).
-OUTPUTS = tuple((f"{topic.replace('/', '_')}_subscribers", topic) for topic in (
-    'actuator/command', 'actuator/effort_breakdown', 'actuator/effort_command',
-    'trajectory/actuators', 'platform/pose', 'platform/twist'))
+#: The outputs (message type, topic); the status counts the subscriptions matched on each
+#: (``<topic>_subscribers``, '/' as '_'): a wiring check, and what a peer waits for.
+OUTPUTS = ((JointState, 'actuator/command'), (Float64MultiArray, 'actuator/effort_breakdown'),
+           (Float64MultiArray, 'actuator/effort_command'),
+           (JointTrajectory, 'trajectory/actuators'), (PoseStamped, 'platform/pose'),
+           (TwistStamped, 'platform/twist'))
 
 
 class DynamicsNode(ManagedNode):
@@ -98,19 +100,11 @@ class DynamicsNode(ManagedNode):
                          reliability=ReliabilityPolicy.RELIABLE
                          if values['qos.reliability'] == 'reliable'
                          else ReliabilityPolicy.BEST_EFFORT)
-        pubs = {topic: self.create_publisher(kind, topic, qos) for kind, topic in (
-            (JointState, 'actuator/command'), (Float64MultiArray, 'actuator/effort_breakdown'),
-            (Float64MultiArray, 'actuator/effort_command'),
-            (JointTrajectory, 'trajectory/actuators'), (PoseStamped, 'platform/pose'),
-            (TwistStamped, 'platform/twist'))}
-        self._command_pub, self._breakdown_pub = pubs['actuator/command'], \
-            pubs['actuator/effort_breakdown']
-        self._effort_pub, self._trajectory_pub = pubs['actuator/effort_command'], \
-            pubs['trajectory/actuators']
-        self._pose_pub, self._twist_pub = pubs['platform/pose'], pubs['platform/twist']
-        # Subscriptions matched on each output, in the status: a wiring check, and what a
-        # peer waits for before its first setpoint (matching is discovered on each side).
-        self._outputs = [(key, pubs[topic]) for key, topic in OUTPUTS]
+        pubs = [self.create_publisher(kind, topic, qos) for kind, topic in OUTPUTS]
+        (self._command_pub, self._breakdown_pub, self._effort_pub, self._trajectory_pub,
+         self._pose_pub, self._twist_pub) = pubs
+        self._outputs = [(f"{topic.replace('/', '_')}_subscribers", pub)
+                         for (_, topic), pub in zip(OUTPUTS, pubs)]
         group = self.realtime_group()
         # Served in this order each round: what a pose is computed with (wrench, and in
         # `latest` the twist and accel) before the pose, so that a set published together
