@@ -142,7 +142,7 @@ class Generator:
         self.judged.append([stamp, outcome])
         self.expected[stamp] = outcome
         if outcome is not None:
-            if np.any(self.oracle.data[Column.EXTERNAL_FORCE.start:] != 0.0):
+            if np.any(self.oracle.server.state.data[Column.EXTERNAL_FORCE.start:] != 0.0):
                 self.served_with_wrench += 1
             if self.oracle.notes:
                 self.served_with_zeroed += 1
