@@ -27,7 +27,7 @@ each); prints per stage the median time per call times the calls per
 command [us per command], and each process's CPU time per command, for
 this checkout and ``--baseline`` (REV's own profile of its own nodes, run
 from its worktree). The stages are timed from outside by public names
-(``timed_spin.time_attributes``, ``time_publishes``). ``--clock thread`` (default)
+(``timed_spin.time_stages`` of the tables here, ``time_publishes``). ``--clock thread`` (default)
 times the stages in the main thread's CPU time, which a loaded machine's
 preemptions do not inflate; ``wall`` in wall time.
 """
@@ -42,7 +42,7 @@ import sys
 import tempfile
 import time
 
-from bench.timed_spin import StageTimer, time_attributes, time_publishes, TimedSpinner
+from bench.timed_spin import StageTimer, time_publishes, time_stages, TimedSpinner
 from devkit import harness
 from devkit.loop_harness import ClosedLoop
 import numpy as np
@@ -52,33 +52,39 @@ from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 
 REPO = Path(__file__).resolve().parents[1]
-#: plant_node's work per command, as the profile times it (time per call).
+_JS, _SP = 'msg_adapters.cdr_joint_state:', 'msg_adapters.cdr_setpoint:'
+_PLANT, _NODES = 'upspru_dynamics.logic.plant_server:PlantServer.', 'upspru_dynamics.nodes.'
+#: plant_node's work per command, as the profile times it (time per call): stage, what it
+#: is, what is timed ('module:name', ``timed_spin.time_stages``; None: timed otherwise).
 PLANT_STAGES = (
-    ('take', 'rclpy take of actuator/command: a JointState (or its bytes, raw)'),
-    ('take empty', 'takes that found nothing'),
-    ('sequence gaps', 'losses.SequenceGaps.take_info'),
-    ('read command', 'JointStateCommands.read: the bytes reader'),
-    ('server.command', 'PlantServer.command: checks, ServoLoop, levels, PlantOutcome'),
-    ('  core', 'ServoLoop.command (inside server.command): RK4 + drives'),
-    ('fill joint state', 'JointStateWriter.write'),
-    ('publish joint_states', 'rclpy publish: JointState (or bytes) -> DDS'),
-    ('fill pose', 'PoseStampedWriter.write_platform'),
-    ('publish platform_pose', 'rclpy publish of sim/platform_pose'),
-    ('step time', 'PlantServer.step_time: the step-time histogram'),
-    ('callback rest', 'the command callback minus the stages above it'),
-    ('status', 'ManagedNode.publish_status (10 Hz, and on level changes)'),
-    ('housekeeping', 'the executor poll of the lean loop (every 50 ms)'),
+    ('take', 'rclpy take of actuator/command: a JointState (or its bytes, raw)', None),
+    ('take empty', 'takes that found nothing', None),
+    ('sequence gaps', 'losses.SequenceGaps.take_info', None),
+    ('read command', 'the bytes reader', _JS + 'JointStateCommands.read'),
+    ('server.command', 'checks, ServoLoop, levels, PlantOutcome', _PLANT + 'command'),
+    ('  core', 'RK4 + drives (inside server.command)',
+     'upspru_dynamics.core.simulation:ServoLoop.command'),
+    ('fill joint state', 'the joint state as bytes', _JS + 'JointStateWriter.write'),
+    ('publish joint_states', 'rclpy publish: JointState (or bytes) -> DDS', None),
+    ('fill pose', 'the ground truth as bytes', _SP + 'PoseStampedWriter.write_platform'),
+    ('publish platform_pose', 'rclpy publish of sim/platform_pose', None),
+    ('step time', 'the step-time histogram', _PLANT + 'step_time'),
+    ('callback rest', 'the command callback minus the stages above it', None),
+    ('status', '10 Hz, and on level changes', _NODES + 'managed:ManagedNode.publish_status'),
+    ('housekeeping', 'the executor poll of the lean loop (every 50 ms)', None),
 )
 #: demo_setpoints' work per setpoint set (three messages, or one point).
 DEMO_STAGES = (
-    ('take answers', 'take_answers: rclpy takes of the loop_topics and their stamps'),
-    ('fill', 'the writers (SetpointWriter: three, or SinglePointWriter)'),
-    ('publish pose', 'rclpy publish of setpoint/pose'),
-    ('publish twist', 'rclpy publish of setpoint/twist'),
-    ('publish accel', 'rclpy publish of setpoint/accel'),
-    ('publish point', 'rclpy publish of setpoint/point (setpoint_topics: point, the loop)'),
-    ('tick rest', 'tick minus the stages above it'),
-    ('housekeeping', 'the executor poll (every 50 ms)'),
+    ('take answers', 'rclpy takes of the loop_topics and their stamps',
+     _NODES + 'demo_setpoints:DemoSetpoints.take_answers'),
+    ('fill', 'the writers: three, or the point',
+     (_SP + 'SetpointWriter.write', 'msg_adapters.cdr:SinglePointWriter.write')),
+    ('publish pose', 'rclpy publish of setpoint/pose', None),
+    ('publish twist', 'rclpy publish of setpoint/twist', None),
+    ('publish accel', 'rclpy publish of setpoint/accel', None),
+    ('publish point', 'rclpy publish of setpoint/point (setpoint_topics: point, the loop)', None),
+    ('tick rest', 'tick minus the stages above it', None),
+    ('housekeeping', 'the executor poll (every 50 ms)', None),
 )
 
 
@@ -248,18 +254,10 @@ def _write_result(path, timer):
 
 def profile_plant(args, ros_args):
     """plant_node in this process, served by the lean loop with its stages timed, until SIGINT."""
-    from msg_adapters import cdr_joint_state, cdr_setpoint
     import rclpy
-    from upspru_dynamics.core.simulation import ServoLoop
-    from upspru_dynamics.logic.plant_server import PlantServer
-    from upspru_dynamics.nodes import managed, plant_node
+    from upspru_dynamics.nodes import plant_node
     timer = StageTimer(args.clock)
-    time_attributes(timer, cdr_joint_state.JointStateCommands, {'read': 'read command'})
-    time_attributes(timer, PlantServer, {'command': 'server.command', 'step_time': 'step time'})
-    time_attributes(timer, ServoLoop, {'command': '  core'})
-    time_attributes(timer, cdr_joint_state.JointStateWriter, {'write': 'fill joint state'})
-    time_attributes(timer, cdr_setpoint.PoseStampedWriter, {'write_platform': 'fill pose'})
-    time_attributes(timer, managed.ManagedNode, {'publish_status': 'status'})
+    time_stages(timer, PLANT_STAGES)
     time_publishes(timer)
     rclpy.init(args=ros_args)
     node = plant_node.PlantNode(lean=True)
@@ -276,15 +274,12 @@ def profile_plant(args, ros_args):
 
 def profile_demo(args, ros_args):
     """demo_setpoints in this process with its per-set stages timed, until SIGINT."""
-    from msg_adapters import cdr, cdr_setpoint
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from upspru_dynamics.nodes import demo_setpoints
     timer = StageTimer(args.clock)
-    time_attributes(timer, cdr_setpoint.SetpointWriter, {'write': 'fill'})
-    time_attributes(timer, cdr.SinglePointWriter, {'write': 'fill'})
-    time_attributes(timer, demo_setpoints.DemoSetpoints, {'take_answers': 'take answers'})
+    time_stages(timer, DEMO_STAGES)
     time_publishes(timer)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
@@ -344,7 +339,7 @@ def profile(args):
         print(f"{'stage':>22} " + ' '.join(f'{v:>10} {"calls":>6}' for v in variants),
               flush=True)
         total = dict.fromkeys(variants, 0.0)
-        for stage, what in stages:
+        for stage, what, _ in stages:
             cells = []
             for v in variants:
                 runs = [res for res in results[v][kind] if stage in res['stages']]

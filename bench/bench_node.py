@@ -566,24 +566,35 @@ def measure(target, depth, args, prefix, rows):
 #: Each revision is profiled by its own bench (a baseline runs from its worktree), so a
 #: baseline older than these stages shows its own names (e.g. ``setpoint_values_into``).
 PROFILE_STAGES = (
-    ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped'),
-    ('take twist', 'rclpy take: TwistStamped'),
-    ('take accel', 'rclpy take: AccelStamped'),
-    ('take empty', 'takes that found nothing (round robin: subscriptions with a publisher)'),
-    ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set'),
-    ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set'),
-    ('sync.add', 'ExactSync.add, 3 per set'),
-    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row (before)'),
-    ('serve', 'Server.serve: lateness, the row, frames, screen, solve, judge, Outcome'),
-    ('  write_setpoint', 'serving.write_setpoint: values -> state row (inside serve)'),
-    ('  solve', 'RobotModel.solve(parts=False) (inside serve)'),
-    ('  screen', 'Watchdog.screen (inside serve)'),
-    ('  judge', 'Watchdog.judge (inside serve)'),
-    ('write command', 'JointStateWriter.write: the command as bytes'),
-    ('publish command', 'rclpy publish: bytes (or JointState) -> DDS'),
-    ('command history', 'measured.CommandHistory.add'),
-    ('status', 'the status (10 Hz, and on each level change)'),
-    ('housekeeping', 'the executor poll of the lean loop (50 ms, and timers due)'),
+    ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped', None),
+    ('take twist', 'rclpy take: TwistStamped', None),
+    ('take accel', 'rclpy take: AccelStamped', None),
+    ('take empty', 'takes that found nothing (round robin: subscriptions with a publisher)',
+     None),
+    ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set', None),
+    ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set',
+     tuple(f'msg_adapters.cdr_setpoint:read_{kind}_stamped'
+           for kind in ('pose', 'twist', 'accel'))),
+    ('sync.add', 'ExactSync.add, 3 per set', 'upspru_dynamics.logic.sync:ExactSync.add'),
+    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row (before)',
+     None),
+    ('serve', 'Server.serve: lateness, the row, frames, screen, solve, judge, Outcome',
+     'upspru_dynamics.logic.serving:Server.serve'),
+    ('  write_setpoint', 'serving.write_setpoint: values -> state row (inside serve)',
+     'upspru_dynamics.logic.serving:write_setpoint'),
+    ('  solve', 'RobotModel.solve(parts=False) (inside serve)',
+     'upspru_dynamics.core.model:RobotModel.solve'),
+    ('  screen', 'Watchdog.screen (inside serve)',
+     'upspru_dynamics.logic.watchdog:Watchdog.screen'),
+    ('  judge', 'Watchdog.judge (inside serve)', 'upspru_dynamics.logic.watchdog:Watchdog.judge'),
+    ('write command', 'JointStateWriter.write: the command as bytes',
+     'msg_adapters.cdr_joint_state:JointStateWriter.write'),
+    ('publish command', 'rclpy publish: bytes (or JointState) -> DDS', None),
+    ('command history', 'measured.CommandHistory.add',
+     'upspru_dynamics.logic.measured:CommandHistory.add'),
+    ('status', 'the status (10 Hz, and on each level change)',
+     'upspru_dynamics.nodes.managed:ManagedNode.publish_status'),
+    ('housekeeping', 'the executor poll of the lean loop (50 ms, and timers due)', None),
 )
 
 
@@ -599,25 +610,13 @@ def profile_node(args):
     """
     import json
     os.environ.update(harness.ros_env(DOMAIN))
-    from bench.timed_spin import StageTimer, time_attributes, time_publishes, TimedSpinner
-    from msg_adapters import cdr_joint_state, cdr_setpoint
+    from bench.timed_spin import StageTimer, time_publishes, time_stages, TimedSpinner
     import rclpy
-    from upspru_dynamics import RobotModel
-    from upspru_dynamics.logic import measured, serving, sync, watchdog
-    from upspru_dynamics.nodes import dynamics_node, managed
+    from upspru_dynamics.nodes import dynamics_node
     timer = StageTimer('wall')
     times = timer.times
     # public names, timed before the node is built (it captures its readers when configured)
-    time_attributes(timer, cdr_setpoint, dict.fromkeys(
-        ('read_pose_stamped', 'read_twist_stamped', 'read_accel_stamped'), 'read setpoints'))
-    time_attributes(timer, sync.ExactSync, {'add': 'sync.add'})
-    time_attributes(timer, serving, {'write_setpoint': '  write_setpoint'})
-    time_attributes(timer, serving.Server, {'serve': 'serve'})
-    time_attributes(timer, RobotModel, {'solve': '  solve'})
-    time_attributes(timer, watchdog.Watchdog, {'screen': '  screen', 'judge': '  judge'})
-    time_attributes(timer, cdr_joint_state.JointStateWriter, {'write': 'write command'})
-    time_attributes(timer, measured.CommandHistory, {'add': 'command history'})
-    time_attributes(timer, managed.ManagedNode, {'publish_status': 'status'})
+    time_stages(timer, PROFILE_STAGES)
     time_publishes(timer)
 
     rclpy.init(args=['--ros-args', '-r', '__ns:=/bench_profile', '-p',
@@ -678,7 +677,7 @@ def profile(args):
           'median wall time per call x calls per set [us per set]', flush=True)
     print(f"{'stage':>18} " + ' '.join(f'{v:>10}' for v in variants), flush=True)
     total = dict.fromkeys(variants, 0.0)
-    for stage, what in PROFILE_STAGES:
+    for stage, what, _ in PROFILE_STAGES:
         cells = []
         for v in variants:
             per_set = [res['stages'][stage][0] / res['sets'] * res['stages'][stage][1] * 1e-3

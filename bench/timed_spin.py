@@ -18,13 +18,14 @@ for it. Both profile benches (``bench_node profile``, ``bench_closed_loop
 to the last call ``counted`` wraps (``count`` calls, ``cpu1``).
 
 The stages of a node are timed from outside, by public names only:
-``time_attributes(timer, owner, {name: stage})`` replaces functions of a
-module or methods of a class (every instance's calls, from then on; done
-before the node is built, it also times what the node captures when it
-configures, e.g. its readers), ``time_publishes(timer)`` every rclpy
-publish as 'publish <topic's last name>'.
+``time_stages(timer, stages)`` replaces the functions of a module or the
+methods of a class that a bench's table of stages names (every instance's
+calls, from then on; done before the node is built, it also times what the
+node captures when it configures, e.g. its readers), ``time_publishes(timer)``
+every rclpy publish as 'publish <topic's last name>'.
 """
 
+import importlib
 import time
 
 from rclpy.publisher import Publisher
@@ -121,15 +122,23 @@ class TimedSpinner(LeanSpinner):
         return timed
 
 
-def time_attributes(timer, owner, stages):
-    """Time ``owner``'s functions or methods (name -> stage) that it has; the names timed."""
-    timed = []
-    for name, stage in stages.items():
-        value = getattr(owner, name, None)
-        if value is not None and callable(value):
-            setattr(owner, name, timer.wrap(stage, value))
-            timed.append(name)
-    return timed
+def time_stages(timer, stages):
+    """
+    Time each stage of ``stages``, (stage, description, timed), that names what it times.
+
+    ``timed``: 'module:function' or 'module:Class.method' (a tuple: several, one
+    stage), replaced by its timed self (every instance's calls, from then on);
+    None: timed otherwise (the lean loop, ``time_publishes``, a rest). A name
+    that does not exist is an error: each revision is profiled by its own bench.
+    """
+    for stage, _, timed in stages:
+        for path in (timed,) if isinstance(timed, str) else timed or ():
+            module, _, name = path.partition(':')
+            owner = importlib.import_module(module)
+            *outer, attribute = name.split('.')
+            for part in outer:
+                owner = getattr(owner, part)
+            setattr(owner, attribute, timer.wrap(stage, getattr(owner, attribute)))
 
 
 def time_publishes(timer):

@@ -338,10 +338,7 @@ class JointStateWriter:
         arrays or sequences, or scalars to broadcast. ValueError if a value
         does not fit its field (a stamp out of int32 / uint32, not 4 values).
         """
-        if type(stamp) is tuple:
-            sec, nanosec = stamp
-        else:
-            sec, nanosec = stamp.sec, stamp.nanosec
+        sec, nanosec = stamp if type(stamp) is tuple else (stamp.sec, stamp.nanosec)
         try:
             return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *_four(position),
                               _ACTUATORS, *_four(velocity), _ACTUATORS, *_four(effort))

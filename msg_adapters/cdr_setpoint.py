@@ -131,10 +131,7 @@ class StampedWriter:
         if a value does not fit its field (a stamp out of int32 / uint32, not
         ``count`` numbers).
         """
-        if type(stamp) is tuple:
-            sec, nanosec = stamp
-        else:
-            sec, nanosec = stamp.sec, stamp.nanosec
+        sec, nanosec = stamp if type(stamp) is tuple else (stamp.sec, stamp.nanosec)
         try:
             return self._pack(_ENCAPSULATION, sec, nanosec, self._middle, *values)
         except struct.error as exc:

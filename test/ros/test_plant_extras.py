@@ -78,15 +78,30 @@ class Plant:
                                      and predicate(harness.key_values(s)),
                                      timeout=timeout, start=mark)
 
+    def statuses_since(self, mark):
+        """Return the plant's statuses from the peer's status index ``mark`` on."""
+        with self.peer.lock:
+            return [s for s in self.peer.statuses[mark:] if s.name == STATUS]
+
     def close(self):
         self.peer.close()
         code = self.proc.stop()
         assert code == 0 and 'Traceback' not in self.proc.output(), self.proc.output()
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, *_):
+        if kind is None:
+            self.close()
+        else:                   # the body's error first; stopped all the same
+            self.peer.close()
+            self.proc.stop()
+        return False
+
 
 def test_reset_puts_the_plant_back_at_rest_counters_kept(prefix, commands):
-    plant = Plant(prefix, 'reset')
-    try:
+    with Plant(prefix, 'reset') as plant:
         first = plant.run(commands, 100)
         assert all(m is not None for m in first), plant.proc.output()
         client = harness.ParameterClient(plant.peer, plant.ns, node_name='plant_node')
@@ -105,8 +120,6 @@ def test_reset_puts_the_plant_back_at_rest_counters_kept(prefix, commands):
         status = plant.status(lambda v: v['steps'] == '200')
         values = harness.key_values(status)
         assert values['gaps'] == '0' and values['clock_restarts'] == '0', values
-    finally:
-        plant.close()
 
 
 def test_noise_on_joint_states_only_same_for_the_same_seed(prefix, commands):
@@ -114,8 +127,7 @@ def test_noise_on_joint_states_only_same_for_the_same_seed(prefix, commands):
              'noise.effort:=1e-3', '-p', 'noise.seed:=11']
     runs, poses = [], []
     for name, args in (('noise_a', noise), ('noise_b', noise), ('clean', [])):
-        plant = Plant(prefix, name, *args)
-        try:
+        with Plant(prefix, name, *args) as plant:
             from geometry_msgs.msg import PoseStamped
             got = []
             plant.peer.node.create_subscription(PoseStamped, 'sim/platform_pose', got.append,
@@ -125,8 +137,6 @@ def test_noise_on_joint_states_only_same_for_the_same_seed(prefix, commands):
                                   for m in plant.run(commands, 60)]))
             harness.wait_for(lambda: len(got) >= 60, 5.0)
             poses.append(np.array([[m.pose.position.z, m.pose.orientation.w] for m in got]))
-        finally:
-            plant.close()
     assert np.array_equal(runs[0], runs[1])                      # same seed, same states
     diff = runs[0] - runs[2]
     assert 3e-6 < diff[:, :4].std() < 3e-5 and 3e-4 < diff[:, 8:].std() < 3e-3
@@ -135,8 +145,7 @@ def test_noise_on_joint_states_only_same_for_the_same_seed(prefix, commands):
 
 
 def test_status_message_is_stable_and_changes_are_rate_limited(prefix, commands):
-    plant = Plant(prefix, 'hygiene', '-p', 'diagnostics_rate:=2.0')
-    try:
+    with Plant(prefix, 'hygiene', '-p', 'diagnostics_rate:=2.0') as plant:
         q, qd, tau = commands
         mark = plant.peer.status_mark()
         start = time.monotonic()
@@ -151,36 +160,29 @@ def test_status_message_is_stable_and_changes_are_rate_limited(prefix, commands)
             time.sleep(0.01)
         time.sleep(0.6)
         elapsed = time.monotonic() - start
-        with plant.peer.lock:
-            statuses = [s for s in plant.peer.statuses[mark:] if s.name == STATUS]
+        statuses = plant.statuses_since(mark)
         messages = {s.message for s in statuses}
         assert messages <= {'ok', 'command ignored', 'waiting for the first command'}, messages
         assert len(statuses) <= 2.0 * elapsed + 4.0 * elapsed + 3, (len(statuses), elapsed)
         ignored = [s for s in statuses if s.message == 'command ignored']
         assert ignored and 'are not the joints' in harness.key_values(ignored[-1])['reason']
-    finally:
-        plant.close()
 
 
 def test_a_one_command_warn_inside_the_limiters_window_reaches_diagnostics(prefix, commands):
-    plant = Plant(prefix, 'latched', '-p', 'diagnostics_rate:=2.0')
-    try:
-        q, qd, tau = commands
+    q, qd, tau = commands
+    # sent at once: an ignored command (a WARN: a change, published at once), then within a
+    # few ms, inside the change limiter's window, ok, a WARN (command gap) and ok again
+    stamps = [T0 + k * 1_000_000 for k in range(5)] + [T0 + 14_000_000, T0 + 15_000_000]
+    with Plant(prefix, 'latched', '-p', 'diagnostics_rate:=2.0') as plant:
         mark = plant.peer.status_mark()
-        # sent at once: an ignored command (a WARN: a change, published at once), then within
-        # a few ms, inside the change limiter's window, ok, a WARN (command gap) and ok again
         plant.send(T0 - 1_000_000, q[0], qd[0], tau[0], names=['a', 'b', 'c', 'd'])
-        stamps = [T0 + k * 1_000_000 for k in range(5)] + [T0 + 14_000_000, T0 + 15_000_000]
         for k, stamp in enumerate(stamps):
             plant.send(stamp, q[k], qd[k], tau[k])
         assert plant.peer.wait_command(stamps[-1], timeout=5.0) is not None
         time.sleep(1.2)                         # two periodic statuses at 2 Hz
-        with plant.peer.lock:
-            statuses = [s for s in plant.peer.statuses[mark:] if s.name == STATUS]
+        statuses = plant.statuses_since(mark)
         warned = [s for s in statuses if s.message == 'command gap']
         assert warned, [(s.level, s.message) for s in statuses]
         assert warned[0].level == b'\x01'
         assert harness.key_values(warned[0])['reason'].startswith('command gap: 10.000 ms')
         assert statuses[-1].message == 'ok'     # and after it, the level now
-    finally:
-        plant.close()

@@ -71,7 +71,6 @@ from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter,
 from upspru_dynamics.logic.schedule import Schedule, STALL
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group
-from upspru_dynamics.nodes.node_parameters import ParameterError
 from upspru_dynamics.nodes.process import run_node, running, shutting_down
 
 NODE_NAME = 'demo_setpoints'
@@ -137,8 +136,7 @@ def load_motion(path, rate):
             return t - t[0], states.data[:, :motion_file.WIDTH].copy()
         return motion_file.read_csv_motion(path)
     except ValueError as exc:
-        raise ParameterError(f"parameter 'motion_file' = {path!r} is invalid ({exc}); allowed: "
-                             f"{TABLE['motion_file'].allowed}") from None
+        raise params.invalid(TABLE['motion_file'], path, exc) from None
 
 
 class DemoSetpoints(Node):

@@ -79,7 +79,7 @@ class DynamicsNode(ManagedNode):
     # ------------------------------------------------------------------ configure
     def _build(self, values):
         """Load the model; the serving state (ParameterError naming a bad ``model_file``)."""
-        model = params.load_model(values['model_file'], TABLE['model_file'].allowed)
+        model = params.load_model(TABLE['model_file'], values['model_file'])
         clock = self.get_clock()
         self._model = model
         self._watchdog = Watchdog()
@@ -146,8 +146,8 @@ class DynamicsNode(ManagedNode):
         self._pending_model = None
         if any(c.name == 'model_file' for c in changes):
             try:
-                self._pending_model = params.load_model(values['model_file'],
-                                                        TABLE['model_file'].allowed)
+                self._pending_model = params.load_model(TABLE['model_file'],
+                                                        values['model_file'])
             except ParameterError as exc:
                 return str(exc)
         return None

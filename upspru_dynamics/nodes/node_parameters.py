@@ -8,8 +8,10 @@ declares every parameter once and validates the set (``ParameterError``
 naming the parameter and its range); ``values(node, table)`` reads the
 current set; ``proposed(node, table, changes)`` is the set a run-time
 change would give, for the node's on-set-parameters callback to check.
-``load_model(model_file)``: the RobotModel, or ParameterError naming
-``model_file``; ``period_ns(rate)``: a timer period for a rate [Hz].
+``invalid(param, value, problem)``: the ParameterError of a value that
+the table allowed but that cannot be used (naming the parameter, why, and
+what is allowed); ``load_model(param, model_file)``: the RobotModel, or
+that error; ``period_ns(rate)``: a timer period for a rate [Hz].
 """
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -82,14 +84,19 @@ def proposed(node, table, changes):
     return result
 
 
-def load_model(model_file, allowed='a readable robot YAML file'):
-    """Load the RobotModel of ``model_file`` ('' = packaged); ParameterError naming model_file."""
+def invalid(param, value, problem):
+    """Return the ParameterError of ``value`` of table entry ``param``: why, what is allowed."""
+    return ParameterError(f"parameter '{param.name}' = {value!r} is invalid ({problem}); "
+                          f'allowed: {param.allowed}')
+
+
+def load_model(param, model_file):
+    """Load the RobotModel of ``model_file`` ('' = packaged); ParameterError naming ``param``."""
     try:
         return RobotModel.from_yaml(model_file) if model_file else RobotModel.default()
     except (ValueError, OSError) as exc:
         problem = ' '.join(str(exc).split())        # one line (YAML errors span several)
-        raise ParameterError(f"parameter 'model_file' = {model_file!r} is invalid ({problem}); "
-                             f'allowed: {allowed}') from None
+        raise invalid(param, model_file, problem) from None
 
 
 def period_ns(rate):
@@ -97,5 +104,5 @@ def period_ns(rate):
     return int(min(NS_PER_S / rate, _MAX_PERIOD_NS))
 
 
-__all__ = ['ParameterError', 'declare', 'descriptor', 'load_model', 'period_ns', 'proposed',
-           'values']
+__all__ = ['ParameterError', 'declare', 'descriptor', 'invalid', 'load_model', 'period_ns',
+           'proposed', 'values']

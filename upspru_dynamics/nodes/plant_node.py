@@ -61,13 +61,11 @@ class PlantNode(ManagedNode):
     # ------------------------------------------------------------------ configure
     def _build(self, values):
         """Load the model and build the plant (ParameterError naming what is wrong)."""
-        model = params.load_model(values['model_file'], TABLE['model_file'].allowed)
+        model = params.load_model(TABLE['model_file'], values['model_file'])
         try:
             server = PlantServer(model, values['initial_pose'], values)
         except ValueError as exc:
-            raise ParameterError(f"parameter 'initial_pose' = {values['initial_pose']!r} "
-                                 f'is invalid ({exc}); allowed: '
-                                 f"{TABLE['initial_pose'].allowed}") from None
+            raise params.invalid(TABLE['initial_pose'], values['initial_pose'], exc) from None
         server.losses_counted = self.lean
         self._server = server
 
