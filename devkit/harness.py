@@ -73,6 +73,7 @@ def install_prefix():
 def worktree(rev):
     """Make a git worktree of revision ``rev`` of this checkout (removed at exit); its path."""
     tree = Path(tempfile.mkdtemp(prefix='upspru_rev_')) / 'tree'
+    atexit.register(shutil.rmtree, tree.parent, True)          # last (atexit: in reverse)
     subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '-q', '--detach', str(tree), rev],
                    check=True)
     atexit.register(subprocess.run, ['git', '-C', str(REPO), 'worktree', 'remove', '--force',
