@@ -58,6 +58,7 @@ from devkit import harness
 import numpy as np
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.units import NS_PER_S
+from upspru_dynamics.logic.shared_parameters import JOINT_NAMES
 from upspru_dynamics.nodes.lean_spin import lean_group, LeanSpinner
 from upspru_dynamics.testing import reliable, spin_in_thread
 
@@ -91,7 +92,7 @@ def relay_main(depth, executor_kind):
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                      reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, 'actuator/command', qos)
-    out = JointState(name=['act0', 'act1', 'act2', 'act3'], position=[0.0] * 4,
+    out = JointState(name=list(JOINT_NAMES), position=[0.0] * 4,
                      velocity=[0.0] * 4, effort=[0.0] * 4)
     pending = {}
 
@@ -264,7 +265,7 @@ class IntegrationDriver(Driver):
         self.point.joint_names = ['platform']
         self.point.points = [MultiDOFJointTrajectoryPoint(
             transforms=[Transform()], velocities=[Twist()], accelerations=[Twist()])]
-        self.joints = JointState(name=['act0', 'act1', 'act2', 'act3'],
+        self.joints = JointState(name=list(JOINT_NAMES),
                                  position=[0.0] * 4, velocity=[0.0] * 4)
         self.point_pub = self.node.create_publisher(MultiDOFJointTrajectory, 'setpoint/point',
                                                     qos)
@@ -395,7 +396,7 @@ def integration_suite(args, prefix, rows):
         # A 10,000-point trajectory, serialized once, published raw; repeated.
         times = np.linspace(0.0, 10.0, args.trajectory_points)
         traj = trajectory_msg(full[np.arange(args.trajectory_points) % len(full)],
-                              np.round(times * 1e9).astype(np.int64))
+                              np.round(times * NS_PER_S).astype(np.int64))
         data = serialize_message(traj)
         latencies = []
         for _ in range(args.trajectory_repeats):
@@ -562,48 +563,39 @@ def measure(target, depth, args, prefix, rows):
 
 # ------------------------------------------------------------------------- profile
 #: The per-set path of dynamics_node, as the profile mode times it (wall time per call).
-#: A baseline revision older than the serialized path has the rclpy-message stages instead
-#: (no read, ``setpoint_into``, ``fill_joint_state``): the table shows both.
+#: Each revision is profiled by its own bench (a baseline runs from its worktree), so a
+#: baseline older than these stages shows its own names (e.g. ``setpoint_values_into``).
 PROFILE_STAGES = (
-    ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped'),
-    ('take twist', 'rclpy take: TwistStamped'),
-    ('take accel', 'rclpy take: AccelStamped'),
-    ('take empty', 'takes that found nothing (round robin: subscriptions with a publisher)'),
-    ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set'),
-    ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set'),
-    ('sync.add', 'ExactSync.add, 3 per set'),
-    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row'),
-    ('setpoint_into', 'msg_adapters.setpoint_into: messages -> state row (before)'),
-    ('serve', 'Server.serve: frames, screen, solve, judge, Outcome'),
-    ('  solve', 'RobotModel.solve(parts=False) (inside serve)'),
-    ('  screen', 'Watchdog.screen (inside serve)'),
-    ('  judge', 'Watchdog.judge (inside serve)'),
-    ('write command', 'JointStateWriter.write: the command as bytes'),
-    ('fill_joint_state', 'msg_adapters.fill_joint_state (before)'),
-    ('publish command', 'rclpy publish: bytes (or JointState) -> DDS'),
-    ('command history', 'measured.CommandHistory.add'),
-    ('status', '_publish_diagnostics (10 Hz, and on each level change)'),
-    ('housekeeping', 'the executor poll of the lean loop (50 ms, and timers due)'),
+    ('take pose', 'rclpy take: DDS sample -> bytes (serialized) or PoseStamped', None),
+    ('take twist', 'rclpy take: TwistStamped', None),
+    ('take accel', 'rclpy take: AccelStamped', None),
+    ('take empty', 'takes that found nothing (round robin: subscriptions with a publisher)',
+     None),
+    ('sequence gaps', 'losses.SequenceGaps.take_info, 3 per set', None),
+    ('read setpoints', 'cdr_setpoint readers: bytes -> (stamp, frame, values), 3 per set',
+     tuple(f'msg_adapters.cdr_setpoint:read_{kind}_stamped'
+           for kind in ('pose', 'twist', 'accel'))),
+    ('sync.add', 'ExactSync.add, 3 per set', 'upspru_dynamics.logic.sync:ExactSync.add'),
+    ('setpoint_values_into', 'cdr_setpoint.setpoint_values_into: values -> state row (before)',
+     None),
+    ('serve', 'Server.serve: lateness, the row, frames, screen, solve, judge, Outcome',
+     'upspru_dynamics.logic.serving:Server.serve'),
+    ('  write_setpoint', 'serving.write_setpoint: values -> state row (inside serve)',
+     'upspru_dynamics.logic.serving:write_setpoint'),
+    ('  solve', 'RobotModel.solve(parts=False) (inside serve)',
+     'upspru_dynamics.core.model:RobotModel.solve'),
+    ('  screen', 'Watchdog.screen (inside serve)',
+     'upspru_dynamics.logic.watchdog:Watchdog.screen'),
+    ('  judge', 'Watchdog.judge (inside serve)', 'upspru_dynamics.logic.watchdog:Watchdog.judge'),
+    ('write command', 'JointStateWriter.write: the command as bytes',
+     'msg_adapters.cdr_joint_state:JointStateWriter.write'),
+    ('publish command', 'rclpy publish: bytes (or JointState) -> DDS', None),
+    ('command history', 'measured.CommandHistory.add',
+     'upspru_dynamics.logic.measured:CommandHistory.add'),
+    ('status', 'the status (10 Hz, and on each level change)',
+     'upspru_dynamics.nodes.managed:ManagedNode.publish_status'),
+    ('housekeeping', 'the executor poll of the lean loop (50 ms, and timers due)', None),
 )
-
-
-class _TimedWriter:
-    """A JointStateWriter whose ``write`` is timed (the writer has slots: no patching)."""
-
-    def __init__(self, writer, timed):
-        self.write = timed('write command', writer.write)
-
-
-def _baseline_tree(rev):
-    """Make a git worktree of ``rev`` in a temporary folder (removed at exit): the old node."""
-    import atexit
-    import tempfile
-    tree = Path(tempfile.mkdtemp()) / 'baseline'
-    subprocess.run(['git', '-C', str(REPO), 'worktree', 'add', '-q', '--detach', str(tree),
-                    rev], check=True)
-    atexit.register(subprocess.run, ['git', '-C', str(REPO), 'worktree', 'remove', '--force',
-                                     str(tree)], check=False)
-    return tree
 
 
 def profile_node(args):
@@ -616,41 +608,22 @@ def profile_node(args):
     stage the calls and the median wall time per call [ns]; the sets; the
     process CPU time per set.
     """
-    from functools import partial
     import json
     os.environ.update(harness.ros_env(DOMAIN))
-    from bench.timed_spin import StageTimer, TimedSpinner
-    from msg_adapters import cdr_setpoint
+    from bench.timed_spin import StageTimer, time_publishes, time_stages, TimedSpinner
     import rclpy
     from upspru_dynamics.nodes import dynamics_node
     timer = StageTimer('wall')
-    timed, times = timer.wrap, timer.times
+    times = timer.times
+    # public names, timed before the node is built (it captures its readers when configured)
+    time_stages(timer, PROFILE_STAGES)
+    time_publishes(timer)
 
     rclpy.init(args=['--ros-args', '-r', '__ns:=/bench_profile', '-p',
                      f'qos.depth:={args.depths[-1]}'])
     node = dynamics_node.DynamicsNode(lean=True)
-    server, watchdog = node._server, node._watchdog
-    node._sync.add = timed('sync.add', node._sync.add)
-    cdr_setpoint.setpoint_values_into = timed('setpoint_values_into',
-                                              cdr_setpoint.setpoint_values_into)
-    node._command = _TimedWriter(node._command, timed)
-    server.serve = timed('serve', server.serve)
-    server.model.solve = timed('  solve', server.model.solve)
-    watchdog.screen = timed('  screen', watchdog.screen)
-    watchdog.judge = timed('  judge', watchdog.judge)
-    node._command_pub.publish = timed('publish command', node._command_pub.publish)
-    node._measured.history.add = timed('command history', node._measured.history.add)
-    node._publish_diagnostics = timed('status', node._publish_diagnostics)
-
-    def timed_read(subscription, callback):
-        if isinstance(callback, partial) and callback.func == node._on_setpoint:
-            slot, read = callback.args
-            return partial(node._on_setpoint, slot, timed('read setpoints', read))
-        return callback
-    spinner = TimedSpinner(node, timer, callback=timed_read,
-                           take_stage=lambda sub: 'take ' + sub.topic_name.rsplit('/', 1)[1],
-                           subscriptions=node.realtime_subscriptions,
-                           info_callbacks=node.realtime_info)
+    spinner = TimedSpinner(node, timer, node.realtime,
+                           take_stage=lambda sub: 'take ' + sub.topic_name.rsplit('/', 1)[1])
     print('ready', flush=True)
     spinner.spin_while(lambda: timer.started is None
                        or time.monotonic() < timer.started + args.duration)
@@ -681,7 +654,7 @@ def profile(args):
     variants = ['current'] + (['baseline'] if args.baseline else [])
     trees = {'current': REPO}
     if args.baseline:
-        trees['baseline'] = _baseline_tree(args.baseline)
+        trees['baseline'] = harness.worktree(args.baseline)
     runs = {v: [] for v in variants}
     for r in range(args.rounds):
         for variant in variants if r % 2 == 0 else variants[::-1]:
@@ -704,7 +677,7 @@ def profile(args):
           'median wall time per call x calls per set [us per set]', flush=True)
     print(f"{'stage':>18} " + ' '.join(f'{v:>10}' for v in variants), flush=True)
     total = dict.fromkeys(variants, 0.0)
-    for stage, what in PROFILE_STAGES:
+    for stage, what, _ in PROFILE_STAGES:
         cells = []
         for v in variants:
             per_set = [res['stages'][stage][0] / res['sets'] * res['stages'][stage][1] * 1e-3

@@ -37,7 +37,7 @@ import numpy as np
 from upspru_dynamics import PlatformState, RobotModel
 from upspru_dynamics.core.simulation import Plant, PlantDiverged, ServoDrives, ServoLoop  # noqa
 from upspru_dynamics.core.trajectory import reference_example
-from upspru_dynamics.core.units import NS_PER_S
+from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -86,14 +86,15 @@ class PlantOracle:
     def command(self, msg):
         """Return (q, qd, tau) of the joint state the node publishes for ``msg``, or None."""
         self.received += 1
-        values = adapt.command_values(msg, NAMES)
-        if isinstance(values, str):
+        try:
+            cmd = adapt.command_values(msg, NAMES)
+        except ValueError:
             self.ignored += 1
             return None
-        stamp, q_cmd, qd_cmd, effort = values
+        stamp, q_cmd, qd_cmd, effort = cmd.stamp_ns, cmd.q, cmd.qd, cmd.effort
         if self.origin is None:
             self.origin = stamp
-        t = (stamp - self.origin) * 1e-9
+        t = (stamp - self.origin) * S_PER_NS
         loop = self.loop
         if loop.check(t, q_cmd, qd_cmd, effort) is not None:
             self.ignored += 1

@@ -2,22 +2,33 @@
 The lean loop with its stages timed, for the profile modes of the benches.
 
 ``TimedSpinner`` is ``LeanSpinner`` itself (one wait set, the round robin,
-the housekeeping poll), given timed stand-ins in its entries: the poll is
-timed as 'housekeeping', every take as ``take_stage(subscription)`` (one
-that found nothing as 'take empty'), every info callback as 'sequence
-gaps'; ``callback(subscription, callback)`` (optional) returns what serves
-each subscription in place of its callback. The first message taken clears
-the times and starts the count (``StageTimer.start``). The untimed
-``LeanSpinner`` pays nothing for it.
+the housekeeping poll), given timed stand-ins through its public
+``instrument`` hook: the poll is timed as 'housekeeping', every take as
+``take_stage(subscription)`` (one that found nothing as 'take empty'),
+every info callback as 'sequence gaps'; ``callback(subscription,
+callback)`` (optional) returns what serves each subscription in place of
+its callback. The first message taken clears the times and starts the
+count (``StageTimer.start``). The untimed ``LeanSpinner`` pays nothing
+for it. Both profile benches (``bench_node profile``, ``bench_closed_loop
+--profile``) spin their node with it.
 
 ``StageTimer`` holds the times [ns] per stage (``wrap`` times a callable,
 ``rest`` times it less the stages timed inside it) and the count: from
 ``start`` (``started``: the monotonic time, ``cpu0``: the process CPU time)
 to the last call ``counted`` wraps (``count`` calls, ``cpu1``).
+
+The stages of a node are timed from outside, by public names only:
+``time_stages(timer, stages)`` replaces the functions of a module or the
+methods of a class that a bench's table of stages names (every instance's
+calls, from then on; done before the node is built, it also times what the
+node captures when it configures, e.g. its readers), ``time_publishes(timer)``
+every rclpy publish as 'publish <topic's last name>'.
 """
 
+import importlib
 import time
 
+from rclpy.publisher import Publisher
 from upspru_dynamics.nodes.lean_spin import LeanSpinner
 
 
@@ -78,23 +89,19 @@ class StageTimer:
 
 
 class TimedSpinner(LeanSpinner):
-    """A ``LeanSpinner`` whose housekeeping, takes and info callbacks ``timer`` times."""
+    """A ``LeanSpinner`` of ``realtime`` whose housekeeping, takes and info callbacks are timed."""
 
-    def __init__(self, node, timer, take_stage=lambda subscription: 'take', callback=None,
-                 **options):
-        super().__init__(node, **options)
-        self.timer, self._take_stage, self._callback = timer, take_stage, callback
+    def __init__(self, node, timer, realtime, take_stage=lambda subscription: 'take',
+                 callback=None, **options):
+        self.timer, self.take_stage, self.callback = timer, take_stage, callback
+        super().__init__(node, realtime, instrument=self._timed, **options)
         self.executor.spin_once = timer.wrap('housekeeping', self.executor.spin_once)
 
-    def _entries(self):
-        wait_set, entries = super()._entries()
-        wrap, serve = self.timer.wrap, self._callback
-        return wait_set, [
-            (handle, self._timed_take(take, self._take_stage(sub)), raw, msg_type,
-             callback if serve is None else serve(sub, callback),
-             None if on_info is None else wrap('sequence gaps', on_info))
-            for sub, (handle, take, raw, msg_type, callback, on_info)
-            in zip(self.subscriptions, entries)]
+    def _timed(self, subscription, take, callback, info):
+        """Time the take, callback and info callback (the lean loop's ``instrument``)."""
+        return (self._timed_take(take, self.take_stage(subscription)),
+                callback if self.callback is None else self.callback(subscription, callback),
+                None if info is None else self.timer.wrap('sequence gaps', info))
 
     def _timed_take(self, take, stage):
         """Return ``take`` timed as ``stage`` ('take empty' when it finds nothing)."""
@@ -113,3 +120,39 @@ class TimedSpinner(LeanSpinner):
             times.setdefault(stage, []).append(dt)
             return taken
         return timed
+
+
+def time_stages(timer, stages):
+    """
+    Time each stage of ``stages``, (stage, description, timed), that names what it times.
+
+    ``timed``: 'module:function' or 'module:Class.method' (a tuple: several, one
+    stage), replaced by its timed self (every instance's calls, from then on);
+    None: timed otherwise (the lean loop, ``time_publishes``, a rest). A name
+    that does not exist is an error: each revision is profiled by its own bench.
+    """
+    for stage, _, timed in stages:
+        for path in (timed,) if isinstance(timed, str) else timed or ():
+            module, _, name = path.partition(':')
+            owner = importlib.import_module(module)
+            *outer, attribute = name.split('.')
+            for part in outer:
+                owner = getattr(owner, part)
+            setattr(owner, attribute, timer.wrap(stage, getattr(owner, attribute)))
+
+
+def time_publishes(timer):
+    """Time every rclpy publish of this process as stage 'publish <last part of its topic>'."""
+    publish, stages = Publisher.publish, {}
+    clock, times = timer.clock, timer.times
+
+    def timed(pub, msg):
+        stage = stages.get(pub)
+        if stage is None:
+            stage = stages[pub] = 'publish ' + pub.topic_name.rsplit('/', 1)[-1]
+        t0 = clock()
+        try:
+            return publish(pub, msg)
+        finally:
+            times.setdefault(stage, []).append(clock() - t0)
+    Publisher.publish = timed

@@ -4,7 +4,7 @@ plant_node's decisions without ROS: ``logic.plant_server.PlantServer`` (and its 
 The server against ``simulation.ServoLoop`` run by hand on the same
 commands; levels, stable messages and reasons; reset; noise (same seed,
 same joint states; never on the plant); the status keys, documented in
-doc/interface.md. Also ``status_rate.ChangeLimiter``, ``flow.FlowWindow``,
+doc/interface.md. Also ``status_rate.ChangeLimiter`` and ``StatusGate``, ``flow.FlowWindow``,
 ``motion_file`` and ``core.geometry.joint_centres``.
 """
 
@@ -19,12 +19,13 @@ from upspru_dynamics.core.geometry import joint_centres, rotation_matrix
 from upspru_dynamics.core.simulation import Plant, PlantIndex, ServoDrives, ServoLoop
 from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
+from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
-from upspru_dynamics.logic.plant_server import (CONDITIONS, initial_state, PlantServer,
-                                                seconds_text, StepTimes)
-from upspru_dynamics.logic.status_rate import ChangeLimiter
+from upspru_dynamics.logic.plant_server import (Command, CONDITIONS, initial_state,
+                                                PlantServer, seconds_text, StepTimes)
+from upspru_dynamics.logic.status_rate import ChangeLimiter, StatusGate
 from upspru_dynamics.logic.watchdog import ERROR, OK, WARN
 
 REPO = Path(__file__).resolve().parents[2]
@@ -47,9 +48,14 @@ def server(model, **changes):
     return PlantServer(model, DEFAULTS['initial_pose'], dict(DEFAULTS, **changes))
 
 
+def command(stamp, q, qd, tau):
+    """Make a Command stamped ``stamp`` [ns], as the node's reader does."""
+    return Command(stamp, divmod(stamp, NS_PER_S), q, qd, tau)
+
+
 def feed(srv, commands, n=300, start=T0):
     q, qd, tau = commands
-    return [srv.command((start + k * 1_000_000, q[k], qd[k], tau[k])) for k in range(n)]
+    return [srv.command(command(start + k * 1_000_000, q[k], qd[k], tau[k])) for k in range(n)]
 
 
 def test_the_server_is_the_servo_loop(model, commands):
@@ -78,27 +84,27 @@ def test_levels_messages_and_reasons(model, commands):
     srv = server(model)
     q, qd, tau = commands
     assert srv.message == CONDITIONS['waiting']
-    assert srv.command((T0, q[0], qd[0], tau[0])).changed is False   # OK -> OK
-    out = srv.command('names [] are not the joints')
+    assert srv.command(command(T0, q[0], qd[0], tau[0])).changed is False   # OK -> OK
+    out = srv.unreadable('names [] are not the joints')
     assert out.changed and srv.level == WARN and srv.message == 'command ignored'
     assert 'are not the joints' in srv.reason and not out.published
-    out = srv.command((T0 - 5, q[0], qd[0], tau[0]))
+    out = srv.command(command(T0 - 5, q[0], qd[0], tau[0]))
     assert srv.reason == f'command ignored: stamp {T0 - 5} ns is before the plant time {T0} ns'
-    out = srv.command((T0 + 1_000_000, [math.nan] * 4, qd[0], tau[0]))
+    out = srv.command(command(T0 + 1_000_000, [math.nan] * 4, qd[0], tau[0]))
     assert 'non-finite position' in srv.reason and srv.ignored == 3
-    out = srv.command((T0 + 11_000_000, q[1], qd[1], tau[1]))        # 11 ms: a gap
+    out = srv.command(command(T0 + 11_000_000, q[1], qd[1], tau[1]))        # 11 ms: a gap
     assert out.published and srv.message == 'command gap' and '11.000 ms' in srv.reason
     assert out.log[0] == 'warn'
-    out = srv.command((T0 + 2_000_000_000, q[1], qd[1], tau[1]))     # over max_gap
+    out = srv.command(command(T0 + 2_000_000_000, q[1], qd[1], tau[1]))     # over max_gap
     assert srv.message == 'clock restarted' and srv.loop.restarts == 1
-    srv.command((T0 + 2_001_000_000, q[1], qd[1], tau[1]))
+    srv.command(command(T0 + 2_001_000_000, q[1], qd[1], tau[1]))
     assert (srv.level, srv.message) == (OK, 'ok')
     assert srv.commands_lost(3) and srv.message == 'commands lost upstream'
     assert srv.lost == 3
     # a huge command makes the plant diverge: ERROR, back at initial_pose, counted
     big = [1e6] * 4
     for k in range(200):
-        out = srv.command((T0 + 2_002_000_000 + k * 1_000_000, big, [0.0] * 4, big))
+        out = srv.command(command(T0 + 2_002_000_000 + k * 1_000_000, big, [0.0] * 4, big))
         if srv.diverged:
             break
     if srv.diverged:
@@ -117,7 +123,7 @@ def test_reset_keeps_the_counters(model, commands):
     assert np.allclose(srv.pose(), initial_state(DEFAULTS['initial_pose']).data[pose_columns])
     assert srv.loop.time is None and srv.loop.torque == [0.0] * 4
     q, qd, tau = commands
-    out = srv.command((T0 + 10 ** 9, q[0], qd[0], tau[0]))    # a new clock, no gap
+    out = srv.command(command(T0 + 10 ** 9, q[0], qd[0], tau[0]))    # a new clock, no gap
     assert out.published and srv.loop.gaps == 0 and srv.level == OK
 
 
@@ -134,6 +140,18 @@ def test_noise_is_on_joint_states_only_and_reproducible(model, commands):
     assert 0.5e-4 < dq.std() < 2e-4
     other = feed(server(model, **{'noise.position': 1e-4, 'noise.seed': 8}), commands, 5)
     assert other[0].q != runs[0][0].q
+
+
+def test_tracking_error_is_against_the_true_state(model, commands):
+    # the noise is on joint_states only: tracking_error is the plant's true q against q_cmd
+    q_cmd = commands[0]
+    clean = feed(server(model), commands, 100)
+    true_error = max(abs(a - b) for out, cmd in zip(clean, q_cmd) for a, b in zip(out.q, cmd))
+    noisy = server(model, **{'noise.position': 1e-3, 'noise.seed': 3})
+    outs = feed(noisy, commands, 100)
+    seen = max(abs(a - b) for out, cmd in zip(outs, q_cmd) for a, b in zip(out.q, cmd))
+    assert seen > 100 * true_error                  # what was published is noisy
+    assert dict(noisy.key_values())['tracking_error'] == f'{true_error:.6e}'
 
 
 def test_status_keys_are_documented(model):
@@ -175,6 +193,49 @@ def test_change_limiter():
     assert limiter.held == 1
     with pytest.raises(ValueError):
         ChangeLimiter(0.0)
+
+
+def published(gate, events, period=0.1):
+    """
+    Run a node's status rule: (level, message) of each status published.
+
+    ``events``: (time [s], level, message) of the changes of level, in order;
+    besides them a periodic status every ``period`` s, showing the level then.
+    """
+    out, level, message, tick = [], OK, 'ok', 0.0
+    for now, new_level, new_message in events + [(1.0, None, None)]:
+        while tick <= now:
+            out.append(gate.shown(level, (message,)))
+            tick += period
+        if new_level is None:
+            break
+        level, message = new_level, new_message
+        if gate.changed(now, level, (message,)):
+            out.append(gate.shown(level, (message,)))
+    return [(lvl, texts[0]) for lvl, texts in out]
+
+
+def test_every_status_carries_the_worst_level_since_the_last():
+    # ignored (WARN, out at once), ok, a one-command gap (WARN), ok: all inside the limiter's
+    # 0.25 s window, between two periodic statuses
+    events = [(0.101, WARN, 'command ignored'), (0.102, OK, 'ok'), (0.103, WARN, 'command gap'),
+              (0.104, OK, 'ok')]
+    statuses = published(StatusGate(), events)
+    assert statuses[:4] == [(OK, 'ok'), (OK, 'ok'), (WARN, 'command ignored'),
+                            (WARN, 'command gap')]
+    assert set(statuses[4:]) == {(OK, 'ok')}                  # then the level now
+    limiter = ChangeLimiter()                               # the rule before: the level now
+    before = [(OK, 'ok')] + [(lvl, msg) for now, lvl, msg in events if limiter.allow(now)]
+    assert before == [(OK, 'ok'), (WARN, 'command ignored')]   # the gap was never shown
+    gate = StatusGate()
+    assert gate.changed(0.0, ERROR, ('singular',)) and gate.shown(ERROR, ('singular',)) == \
+        (ERROR, ('singular',))
+    assert not gate.changed(0.1, WARN, ('near',)) and not gate.changed(0.2, ERROR, ('joint',))
+    assert not gate.changed(0.21, OK, ('OK',))
+    assert gate.shown(OK, ('OK',)) == (ERROR, ('joint',))       # the worst, with its reason
+    assert gate.shown(OK, ('OK',)) == (OK, ('OK',))
+    assert not gate.changed(0.22, WARN, ('first',)) and not gate.changed(0.23, WARN, ('second',))
+    assert gate.shown(WARN, ('now',)) == (WARN, ('now',))       # as bad now: the current reason
 
 
 def test_flow_window():

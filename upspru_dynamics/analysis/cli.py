@@ -14,6 +14,8 @@ import argparse
 import math
 import sys
 
+from ..core.units import JOINT_NAMES
+
 PROG = 'upspru_dynamics'
 
 
@@ -251,7 +253,6 @@ def _commands():
     from .singularity_map import DEFAULT_THRESHOLDS
     from ..core.identification import VALIDATE
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
-    from ..core.units import JOINT_NAMES
     return (
         _command('analyze', _cmd_analyze, 'solve every row of a setpoint CSV',
                  'Solve every row of SETPOINTS.csv (columns: doc/interface.md) and write the '

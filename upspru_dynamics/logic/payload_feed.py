@@ -53,11 +53,12 @@ class PayloadFeed:
         Feed ``payload`` forward from the next setpoint on, ramped over ``transition_time``.
 
         A change while a ramp runs starts from where that ramp is (the payload
-        then carried). Setting the payload already fed forward does nothing.
+        then carried). Setting the payload already fed forward (or ramped to)
+        does nothing.
         """
         if transition_time is not None:
             self.transition_time = float(transition_time)
-        if payload == self.payload and not self.ramping:
+        if payload == self.payload:
             return
         start = self.carried(self._last_ns) if self.ramping else self.payload
         self._from = self.robot.with_payload(start) if start else self.robot

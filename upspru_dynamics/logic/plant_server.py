@@ -2,11 +2,13 @@
 plant_node's decisions, without ROS (doc/interface.md, Node ``plant_node``): ``PlantServer``.
 
 Beside ``serving.Server`` (dynamics_node's): the node translates a message
-(``msg_adapters.JointStateCommands``: the serialized command read as
-``msg_adapters.command_values`` reads rclpy's) and hands it to ``PlantServer.command``,
-which runs ``simulation.ServoLoop`` and returns a ``PlantOutcome``: the
-joint state to publish (with the measurement noise, if any), the plant's
-pose (ground truth, never noisy), and whether the level changed. Here too:
+into a ``Command`` (``msg_adapters.JointStateCommands``: the serialized
+command read as ``msg_adapters.command_values`` reads rclpy's; a message
+that is no command raises ValueError, and the node hands its reason to
+``PlantServer.unreadable``) and hands it to ``PlantServer.command``, which
+runs ``simulation.ServoLoop`` and returns a ``PlantOutcome``: the joint
+state to publish (with the measurement noise, if any), the plant's pose
+(ground truth, never noisy), and whether the level changed. Here too:
 
 - the levels and reasons: OK, WARN (a command ignored, a gap over
   ``max_hold``, a clock restart, commands lost upstream, a saturated
@@ -16,9 +18,11 @@ pose (ground truth, never noisy), and whether the level changed. Here too:
 - ``reset()``: back to ``initial_pose`` at rest, its clock to the next
   command, the counters kept;
 - ``StepTimes``: the histogram of the command callback's duration;
-- ``status(extra)``: (level, message, key values) of the status
-  ``<node name>: plant``; ``extra`` are the node's own pairs (matched
-  publishers and subscriptions, lifecycle state, node name).
+- ``status(level=, message=, reason=, inactive=, lifecycle_state=,
+  command_publishers=, subscribers=, node=)`` (keyword-only): (level,
+  message, key values) of the status ``<node name>: plant``; the node gives
+  the level and texts to show (the worst since its last status) and the
+  numbers it reads off its entities.
 
 Noise (``noise.position`` [m], ``noise.velocity`` [m/s], ``noise.effort``
 [N m], standard deviations, and ``noise.seed``) is Gaussian, drawn from a
@@ -35,7 +39,7 @@ import numpy as np
 from .watchdog import ERROR, OK, WARN
 from ..core.simulation import Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop
 from ..core.state import PlatformState
-from ..core.units import NS_PER_S
+from ..core.units import NS_PER_S, S_PER_NS
 
 #: The status ``message`` of each condition (stable: no numbers; those are in ``reason``).
 CONDITIONS = {
@@ -95,6 +99,25 @@ def initial_state(pose):
     """Return the PlatformState at rest of ``initial_pose`` [z, qx, qy, qz, qw]."""
     z, *quat = pose
     return PlatformState(position=(0.0, 0.0, z), orientation=quat)
+
+
+class Command:
+    """
+    One actuator command as read from a message, in the order of ``joint_names``.
+
+    ``stamp_ns``: its header.stamp [ns]; ``stamp``: the same as (sec,
+    nanosec), as sent (echoed on joint_states); ``q``, ``qd``, ``effort``:
+    lists of 4 floats, q_cmd [m], qd_cmd [m/s], feedforward motor torque [N m].
+    """
+
+    __slots__ = ('stamp_ns', 'stamp', 'q', 'qd', 'effort')
+
+    def __init__(self, stamp_ns, stamp, q, qd, effort):
+        self.stamp_ns, self.stamp = stamp_ns, stamp
+        self.q, self.qd, self.effort = q, qd, effort
+
+    def __repr__(self):
+        return f'Command({self.stamp_ns} ns, q={self.q}, qd={self.qd}, effort={self.effort})'
 
 
 class PlantOutcome:
@@ -165,22 +188,13 @@ class PlantServer:
         self.noise = noise
 
     # ------------------------------------------------------------ the real-time path
-    def command(self, values):
-        """
-        Serve one command: ``values`` as ``msg_adapters.command_values`` gives it.
-
-        That is (stamp [ns], q_cmd, qd_cmd, effort), or a reason (str) the
-        message could not be read; more items after those four (the header
-        stamp ``JointStateCommands.read`` adds) are ignored. Returns a
-        ``PlantOutcome``.
-        """
+    def command(self, command):
+        """Serve one ``Command``; return a ``PlantOutcome``."""
         self.received += 1
-        if isinstance(values, str):
-            return self.ignore(values)
-        stamp, q_cmd, qd_cmd, effort = values[:4]
+        stamp, q_cmd, qd_cmd, effort = command.stamp_ns, command.q, command.qd, command.effort
         if self.origin is None:
             self.origin = stamp
-        t = (stamp - self.origin) * 1e-9
+        t = (stamp - self.origin) * S_PER_NS
         loop = self.loop
         if loop.before(t):      # said in nanoseconds, as the stamps were given
             return self.ignore(f'stamp {stamp} ns is before the plant time {self.stamp} ns')
@@ -230,6 +244,11 @@ class PlantServer:
                 [a + sv * e for a, e in zip(qd, n[4:8])],
                 [a + se * e for a, e in zip(tau, n[8:12])])
 
+    def unreadable(self, reason):
+        """Count a message received that is no command (``reason``: why): WARN; PlantOutcome."""
+        self.received += 1
+        return self.ignore(reason)
+
     def ignore(self, reason):
         """Count a command not taken (unreadable, before the plant time): WARN."""
         self.ignored += 1
@@ -276,7 +295,7 @@ class PlantServer:
         """Return the plant's pose now: (z, qx, qy, qz, qw)."""
         return self.loop.plant.y[PlantIndex.POSE]
 
-    def key_values(self):
+    def key_values(self, reason=None):
         """(key, value string) pairs of the plant's own status; resets ``tracking_error``."""
         loop = self.loop
         stamp = self.stamp
@@ -287,7 +306,7 @@ class PlantServer:
             ('steps', str(loop.steps)),
             ('tracking_error', f'{self.tracking:.6e}'),
             ('saturated', str(self.saturated)),
-            ('reason', self.reason),
+            ('reason', self.reason if reason is None else reason),
             ('clock_restarts', str(loop.restarts)),
             ('gaps', str(loop.gaps)),
             ('longest_hold_ms', f'{loop.longest_hold * 1e3:.3f}'),
@@ -302,22 +321,26 @@ class PlantServer:
         self.tracking = 0.0
         return values
 
-    def status(self, *, inactive, lifecycle_state, command_publishers, subscribers, node):
+    def status(self, *, inactive, lifecycle_state, command_publishers, subscribers, node,
+               level=None, message=None, reason=None):
         """
         Return (level, message, key values) of plant_node's status: the server's keys first.
 
-        The node reads the rest off its entities: ``inactive`` (commands while
-        not active), ``command_publishers`` (on actuator/command), ``subscribers``
-        ((status key, subscription count) of each output); ``lifecycle_state``,
-        ``node`` (the full name): text.
+        ``level``, ``message``, ``reason``: what the status shows (the worst
+        level since the node's last status, ``status_rate.StatusGate``; None:
+        the server's now). The node reads the rest off its entities:
+        ``inactive`` (commands while not active), ``command_publishers`` (on
+        actuator/command), ``subscribers`` ((status key, subscription count) of
+        each output); ``lifecycle_state``, ``node`` (the full name): text.
         """
-        values = self.key_values()
+        values = self.key_values(reason)
         values += [('commands_inactive', str(inactive)), ('lifecycle_state', lifecycle_state),
                    ('command_publishers', str(command_publishers))]
         values += [(key, str(count)) for key, count in subscribers]
         values.append(('node', node))
-        return self.level, self.message, values
+        return (self.level if level is None else level,
+                self.message if message is None else message, values)
 
 
-__all__ = ['CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer', 'seconds_text',
-           'StepTimes']
+__all__ = ['Command', 'CONDITIONS', 'initial_state', 'PlantOutcome', 'PlantServer',
+           'seconds_text', 'StepTimes']
