@@ -4,8 +4,8 @@ What the two nodes' parameter tables share, each written once (no ROS).
 ``dynamics_node_parameters`` and ``plant_node_parameters`` both take from
 here: ``JOINT_NAMES`` (the actuators' JointState names by default, defined
 in ``core.units`` for every layer), the rules of ``joint_names`` and of a
-frame id, ``markers.rate`` and ``autostart``, and the positive / non-negative intervals. Neither table
-imports the other.
+frame id, ``markers.rate`` and ``autostart``, and the positive and
+non-negative intervals. Neither table imports the other.
 """
 
 from .param_table import Check, Interval
