@@ -44,7 +44,7 @@ import tempfile
 
 import numpy as np
 
-from ..core.csv_table import first_not_increasing
+from ..core.csv_table import time_axis_problem
 from ..core.simulation import PlantIndex
 from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import JOINT_NAMES, NS_PER_S
@@ -187,11 +187,9 @@ class _Bag:
 
 
 def _check_times(label, topic, t, numbers):
-    k = first_not_increasing(t)
-    if k is not None:
-        raise BagError(f'{label}: topic {topic!r}, message {numbers[k]}: t = {t[k]!r} is not '
-                       f'greater than the previous t = {t[k - 1]!r} (message {numbers[k - 1]}): '
-                       'the time axis must be strictly increasing')
+    problem = time_axis_problem(t, lambda k: f' (message {numbers[k]})')
+    if problem is not None:
+        raise BagError(f'{label}: topic {topic!r}, message {numbers[problem[0]]}: {problem[1]}')
 
 
 def _vector_pair(twist):

@@ -16,10 +16,12 @@ reads the log, writes the results and reports (doc/identification.md):
    (``outdir.staged_directory``); ``format_report`` for stdout.
 """
 
+from contextlib import contextmanager
 import csv
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import re
 
 import numpy as np
 
@@ -27,10 +29,12 @@ from .bags import is_bag, read_joint_log_bag
 from .csv_io import CsvError
 from .figures import pyplot
 from .outdir import staged_directory
-from ..core.csv_table import first_not_increasing, read_columns
+from ..core.checks import MAX_MAGNITUDE
+from ..core.csv_table import read_columns, time_axis_problem
 from ..core.friction import Friction
 from ..core.identification import CUTOFF, estimate_payload, filtered_motion, \
-    identify as core_identify, payload_residual, platform_of, strut_of, VALIDATE
+    identify as core_identify, LogSampleError, payload_residual, platform_of, strut_of, \
+    VALIDATE
 from ..core.model import RobotModel
 from ..core.parameters import packaged_robot_yaml
 from ..core.payload import NAMES as PAYLOAD_NAMES, Payload
@@ -82,27 +86,41 @@ def _read_log_csv(path):
     return Log(values[:, 0], values[:, 1:5], values[:, 5:9], lines, 'line', str(path))
 
 
-def check_log(log):
-    """Refuse (``CsvError``) a non-finite value, a t not increasing, too few samples or seconds."""
+def check_log(log, max_magnitude=MAX_MAGNITUDE):
+    """
+    Refuse (``CsvError``) a bad value, time axis or length of log, naming where it is.
+
+    A non-finite value or one beyond ``max_magnitude`` (the core's bound); a
+    time axis the readers refuse (``time_axis_problem``: not increasing, an
+    absurd t or gap) or too uneven to resample (more than twice its samples
+    on its median step); too few samples or seconds.
+    """
     names = LOG_COLUMNS
     block = np.column_stack([log.t, log.q, log.tau])
     n = block.shape[0]
     where = log.lines if len(log.lines) else np.array([1])
     bad = ~np.isfinite(block)
+    bad[:, 1:] |= ~(np.abs(block[:, 1:]) <= max_magnitude)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise CsvError(log.source, int(where[row]), names[col],
-                       f'non-finite value {block[row, col]!r}', unit=log.unit)
-    k = first_not_increasing(log.t)
-    if k is not None:
-        raise CsvError(log.source, int(where[k]), 't', f't = {log.t[k]!r} is not greater than '
-                       f'the previous t = {log.t[k - 1]!r}: the time axis must be strictly '
-                       'increasing', unit=log.unit)
+        value = float(block[row, col])
+        what = f'non-finite value {value!r}' if not math.isfinite(value) else \
+            f'value {value!r} is too large (|value| > {max_magnitude:g})'
+        raise CsvError(log.source, int(where[row]), names[col], what, unit=log.unit)
+    problem = time_axis_problem(log.t, lambda k: f' ({log.unit} {where[k]})')
+    if problem is not None:
+        raise CsvError(log.source, int(where[problem[0]]), 't', problem[1], unit=log.unit)
     duration = float(log.t[-1] - log.t[0]) if n else 0.0
     if n < MIN_SAMPLES or duration < MIN_DURATION:
         last = int(where[-1]) if n else 1
         raise CsvError(log.source, last, None, f'{n} samples over {duration:g} s: a log '
                        f'needs at least {MIN_SAMPLES} samples and {MIN_DURATION:g} s',
+                       unit=log.unit)
+    step = float(np.median(np.diff(log.t)))
+    if duration / step + 1 > 2 * n:
+        raise CsvError(log.source, int(where[-1]), 't', f'{n} samples over {duration:g} s '
+                       f'are too uneven: on the median step {step:g} s the log would have '
+                       f'{duration / step + 1:,.0f} samples, more than twice as many',
                        unit=log.unit)
 
 
@@ -143,9 +161,24 @@ def identified_yaml(config_path, pi, params):
 # --- the whole command ---------------------------------------------------------------------
 
 
+@contextmanager
+def located(log):
+    """Turn the core's failure at a sample of the filtered ``log`` into a CsvError at its line."""
+    try:
+        yield
+    except LogSampleError as exc:
+        if exc.sample is None:
+            raise
+        column = re.search(r'\b(q[0-3])\b', exc.problem)
+        near = '' if exc.near is None else f' (at t = {exc.near:.6g} s, after filtering)'
+        raise CsvError(log.source, int(log.lines[exc.sample]), column and column.group(1),
+                       exc.problem + near, unit=log.unit) from None
+
+
 def identify(model, log, validate=VALIDATE, cutoff=CUTOFF, held=True):
     """Identify ``model``'s parameters from ``log`` (a checked ``Log``): ``Identification``."""
-    return core_identify(model, log.t, log.q, log.tau, log.source, validate, cutoff, held)
+    with located(log):
+        return core_identify(model, log.t, log.q, log.tau, log.source, validate, cutoff, held)
 
 
 def identification_rows(ident):
@@ -292,7 +325,8 @@ def identify_payload(model, log, validate=VALIDATE, cutoff=CUTOFF, held=True):
     if not 0.0 < validate < 1.0:
         raise ValueError(f'--validate must be in (0, 1), got {validate}')
     robot = model.with_payload(0.0)
-    motion = filtered_motion(robot, log.t, log.q, log.tau, log.source, cutoff, held=held)
+    with located(log):
+        motion = filtered_motion(robot, log.t, log.q, log.tau, log.source, cutoff, held=held)
     y, residual = payload_residual(robot, motion)
     t_split = motion.t[0] + (1.0 - validate) * (motion.t[-1] - motion.t[0])
     fit = motion.t <= t_split

@@ -12,6 +12,9 @@ import numpy as np
 
 from .state import Column, field_of_column, PLANAR_COLUMNS
 
+#: Default bound on |every input value| (SI units; beyond it results could overflow).
+MAX_MAGNITUDE = 1e6
+
 _QUAT = Column.ORIENTATION
 _planar = operator.itemgetter(*PLANAR_COLUMNS)
 

@@ -77,6 +77,30 @@ def _reach_check(geo, z, q, where):
                              f'gives at z = q0 = {z!r} m{where}')
 
 
+def first_unreachable(model, q):
+    """
+    Return (k, problem) for the first row of ``q`` (N, 4) [m] no orientation reaches, or None.
+
+    The batch form of the check ``forward_kinematics`` makes on each row
+    (an outer length outside |b_i - A0| -+ |a_i| at z = q0).
+    """
+    q = np.asarray(q, dtype=float)
+    z = q[:, 0]
+    bad = np.zeros(q.shape[0], dtype=bool)
+    for i, (a, b) in enumerate(model.geometry.outer_points, start=1):
+        d = np.hypot(np.hypot(b[0], b[1]), z - b[2])
+        r = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        bad |= ~((np.abs(d - r) <= q[:, i]) & (q[:, i] <= d + r))
+    if not bad.any():
+        return None
+    k = int(np.argmax(bad))
+    try:
+        _reach_check(model.geometry, float(z[k]), q[k, 1:].tolist(), '')
+    except ValueError as exc:
+        return k, str(exc)
+    return k, 'unreachable lengths'                             # pragma: no cover
+
+
 def fk_one(model, q, qd, guess, where=''):
     """
     Forward kinematics of one row: (quaternion w >= 0, (vz, w) or None) [-, m/s, rad/s].

@@ -34,6 +34,7 @@ Reading the log and writing the results is ``analysis.identify``'s.
 
 from dataclasses import dataclass
 import math
+import re
 
 import numpy as np
 
@@ -42,6 +43,7 @@ from . import least_squares
 from . import payload as carried
 from .consistency import (about_com, AxialBody, Form, MOMENT_FLOOR, nearest_consistent,
                           NonNegative, RigidBody, standard)
+from .forward import first_unreachable
 from .regressor import (base_parameters, BASE_STRUT, FRICTION, PLATFORM,
                         PLATFORM_STRUT, ROTOR)
 from .signals import central_differences, held_to_sampled, lowpass, uniform
@@ -70,6 +72,37 @@ START_SCALE = 1e-3
 COEFFICIENT_SCALE = 1e-4
 #: A payload parameter whose std exceeds this times its typical size stays at the prior.
 UNDETERMINED = 1.0
+
+
+class LogSampleError(ValueError):
+    """
+    A log the core cannot use, located at one of its samples.
+
+    ``problem``: what is wrong; ``sample``: the index in the log as given
+    (None: not located); ``near``: the time [s] of the filtered row where
+    it showed, when it showed only after filtering.
+    """
+
+    def __init__(self, source, problem, sample=None, near=None):
+        self.problem, self.sample, self.near = problem, sample, near
+        where = f' (filtered, near t = {near:.6g} s)' if near is not None else \
+            f' (log row {sample})' if sample is not None else ''
+        super().__init__(f'{source}: {problem}{where}')
+
+
+_ROW = re.compile(r'\s*\(row (\d+)\)')
+
+
+def _fitted_row_error(source, stage, exc, logged, fitted_t):
+    """Make the ``LogSampleError`` of the core's error ``(row k)`` at a fitted row."""
+    text = str(exc)
+    match = _ROW.search(text)
+    if not match:
+        return LogSampleError(source, f'{stage}: {text}')
+    near = float(fitted_t[int(match.group(1))])
+    k = int(np.clip(np.searchsorted(logged, near), 1, len(logged) - 1))
+    sample = k if logged[k] - near < near - logged[k - 1] else k - 1
+    return LogSampleError(source, f'{stage}: {_ROW.sub("", text)}', sample, near)
 
 
 @dataclass
@@ -104,6 +137,10 @@ def filtered_motion(model, t, q, tau, source, cutoff=CUTOFF, fit_rate=FIT_RATE, 
     it). ``ValueError`` when the log is too short for the filter or forward
     kinematics fails on a row.
     """
+    logged = np.asarray(t, dtype=float)
+    unreachable = first_unreachable(model, q)
+    if unreachable is not None:
+        raise LogSampleError(source, unreachable[1], unreachable[0])
     t, q, tau, dt = uniform(t, q, tau)
     rate = 1.0 / dt
     qf = lowpass(q, rate, cutoff, ORDER)
@@ -122,8 +159,8 @@ def filtered_motion(model, t, q, tau, source, cutoff=CUTOFF, fit_rate=FIT_RATE, 
     try:
         states = model.forward_kinematics(qf[rows], qd=qd[rows])
     except ValueError as exc:
-        raise ValueError(f'{source}: forward kinematics of the logged positions: {exc}') \
-            from None
+        raise _fitted_row_error(source, 'forward kinematics of the filtered positions', exc,
+                                logged, t[rows]) from None
     sol = model.solve_batch(states, parts=True)
     qdd_vel = sol.qdd_parts['velocity']
     xdd = np.linalg.solve(sol.jacobian, (qdd[rows] - qdd_vel)[..., None])[..., 0]

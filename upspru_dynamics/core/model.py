@@ -18,7 +18,7 @@ from . import friction as actuator_friction
 from . import regressor as linear
 from . import solution as layout
 from .allocator import keep_freed_heap
-from .checks import BatchSingularCheck, StateChecks
+from .checks import BatchSingularCheck, MAX_MAGNITUDE, StateChecks
 from .dynamics import motor_torques
 from .kinematics import inverse_condition, LimbRates, Pose
 from .parameters import load_parameters, packaged_robot_yaml
@@ -80,7 +80,7 @@ class RobotModel:
     """
 
     def __init__(self, parameters, planar_tolerance=1e-9, quaternion_tolerance=1e-6,
-                 singular_tolerance=1e-9, max_magnitude=1e6):
+                 singular_tolerance=1e-9, max_magnitude=MAX_MAGNITUDE):
         #: What the platform carries (``core.payload.Payload``; false when nothing).
         self.payload = parameters.payload
         #: The robot's own parameters, without the payload.
