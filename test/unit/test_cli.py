@@ -115,8 +115,15 @@ def test_thresholds_from_file_or_defaults(tmp_path):
     node.write_text('dynamics_node:\n  ros__parameters:\n    watchdog:\n'
                     '      warn_threshold: 0.02\n      error_threshold: 0.005\n')
     assert watchdog_thresholds(node)[:2] == (0.02, 0.005)
-    warn, error, source = watchdog_thresholds(tmp_path / 'missing.yaml')
-    assert (warn, error) == (0.01, 0.004) and 'default' in source
+    assert watchdog_thresholds()[2].endswith('dynamics_node.yaml')    # the packaged one
+    with pytest.raises(ValueError, match='missing.yaml: cannot read'):
+        watchdog_thresholds(tmp_path / 'missing.yaml')        # asked for: never a default
+    node.write_text('dynamics_node:\n  ros__parameters:\n    watchdog.warn_treshold: 0.02\n')
+    with pytest.raises(ValueError, match="did you mean 'watchdog.warn_threshold'"):
+        watchdog_thresholds(node)
+    node.write_text('/**:\n  ros__parameters:\n    watchdog: {warn_threshold: 0.003}\n')
+    with pytest.raises(ValueError, match="'watchdog.error_threshold' = 0.004 must be below"):
+        watchdog_thresholds(node)                             # the table's rule, as the node
 
 
 class FakeTerminal(io.StringIO):

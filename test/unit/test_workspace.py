@@ -101,6 +101,7 @@ def test_batch_grid_equals_csv(model, result):
     (['--z-steps', '1'], 'integer >= 2'),
     (['--angle-steps', 'x'], 'integer >= 2'),
     (['--max-angle', '0'], 'positive'),
+    (['--max-angle', '200'], '(0, 180]'),
 ])
 def test_usage_errors(tmp_path, capsys, args, problem):
     with pytest.raises(SystemExit) as info:
@@ -111,7 +112,6 @@ def test_usage_errors(tmp_path, capsys, args, problem):
 
 @pytest.mark.parametrize('args, problem', [
     (['--z-steps', '1000', '--angle-steps', '200'], 'exceeds'),
-    (['--max-angle', '200'], 'max angle'),
 ])
 def test_bad_grid_is_an_error(tmp_path, capsys, args, problem):
     assert main(['workspace', '-o', str(tmp_path / 'o'), *args]) == 1

@@ -73,12 +73,13 @@ def _cmd_workspace(args):
 
 def _cmd_trajectory(args):
     from .csv_io import write_setpoints
-    from ..core.trajectory import PointToPoint
+    from ..core.trajectory import PointToPoint, sample_count
 
     def pose(values):
         z, roll, pitch, yaw = values
         return (z, math.radians(roll), math.radians(pitch), math.radians(yaw))
 
+    sample_count(args.duration, args.rate, ('--duration', '--rate'))
     motion = PointToPoint(pose(args.start), pose(args.end), args.duration)
     t, states = motion.sample(args.rate)
     write_setpoints(args.output, t, states)
@@ -154,42 +155,57 @@ def _cmd_identify(args):
     return 0
 
 
-def _fraction(text):
-    value = float(text)
-    if not (math.isfinite(value) and 0 < value < 1):
-        raise argparse.ArgumentTypeError(f'must be a number in (0, 1), got {text!r}')
-    return value
+def _interval(low=None, high=None, open_low=False, open_high=False):
+    """
+    Make an argparse type: a finite number in the interval, |x| <= the core's max magnitude.
+
+    ``low``/``high`` None: -/+ ``checks.MAX_MAGNITUDE`` (1e6: beyond it the
+    core refuses any value, as results could overflow).
+    """
+    def parse(text):
+        from ..core.checks import MAX_MAGNITUDE
+        lo = -MAX_MAGNITUDE if low is None else low
+        hi = MAX_MAGNITUDE if high is None else high
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        inside = (lo < value if open_low else lo <= value) and \
+            (value < hi if open_high else value <= hi)
+        if not inside:
+            kind = ('a positive number' if open_low else 'a number >= 0') if lo == 0 else \
+                'a number'
+            raise argparse.ArgumentTypeError(
+                f'must be {kind} in {"(" if open_low else "["}{lo:g}, {hi:g}'
+                f'{")" if open_high else "]"}, got {text!r}')
+        return value
+    return parse
 
 
-def _non_negative(text):
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
-    return value
+_fraction = _interval(0.0, 1.0, open_low=True, open_high=True)
+_non_negative = _interval(0.0)
+_positive = _interval(0.0, open_low=True)
+_finite = _interval()
 
 
-def _positive(text):
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
-    return value
-
-
-def _integer_at_least(minimum):
-    """Make an argparse type: an integer >= ``minimum``."""
+def _integer_at_least(minimum, maximum=None):
+    """Make an argparse type: an integer >= ``minimum`` (and <= ``maximum``)."""
     def parse(text):
         try:
             value = int(text)
         except ValueError:
             value = None
-        if value is None or value < minimum:
-            raise argparse.ArgumentTypeError(f'must be an integer >= {minimum}, got {text!r}')
+        if value is None or value < minimum or (maximum is not None and value > maximum):
+            most = '' if maximum is None else f' and <= {maximum}'
+            raise argparse.ArgumentTypeError(f'must be an integer >= {minimum}{most}, got '
+                                             f'{text!r}')
         return value
     return parse
 
 
 _at_least_two = _integer_at_least(2)
 _positive_int = _integer_at_least(1)
+_non_negative_int = _integer_at_least(0)
 
 
 def _arg(*flags, **keywords):
@@ -222,7 +238,7 @@ def _commands():
     from . import workspace as grid
     from .excite import DURATION as EXCITE_DURATION, MAX_EVALUATIONS, \
         PAYLOAD_DURATION as EXCITE_PAYLOAD_DURATION
-    from .singularity_map import DEFAULT_THRESHOLDS
+    from .singularity_map import DEFAULT_THRESHOLDS, MAX_RESOLUTION
     from ..core.identification import VALIDATE
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
     from ..core.units import JOINT_NAMES
@@ -258,13 +274,14 @@ def _commands():
                  _arg('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
                       metavar='N', help='grid points over each of roll, pitch, yaw '
                       f'(default {grid.ANGLE_STEPS})'),
-                 _arg('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
+                 _arg('--max-angle', type=_interval(0.0, 180.0, open_low=True),
+                      default=grid.MAX_ANGLE, metavar='DEG',
                       help=f'roll, pitch and yaw from -DEG to DEG (default {grid.MAX_ANGLE:g})')),
         _command('trajectory', _cmd_trajectory,
                  'write a setpoint CSV for a point-to-point motion',
                  '7th-order rest-to-rest motion between two poses (z [m], roll, pitch, yaw '
                  '[deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).',
-                 *(_arg(pose, nargs=4, type=float, required=True,
+                 *(_arg(pose, nargs=4, type=_finite, required=True,
                         metavar=('Z', 'ROLL', 'PITCH', 'YAW')) for pose in ('--start', '--end')),
                  _arg('--duration', type=_positive, required=True, metavar='SECONDS'),
                  _RATE, _output('SETPOINTS.csv'), config=False),
@@ -274,11 +291,12 @@ def _commands():
                  'the watchdog thresholds as contours.',
                  _output('FILE.png'),
                  _arg('--z', type=_positive, required=True, metavar='Z', help='height [m]'),
-                 _arg('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]'),
-                 _arg('--extent', type=_positive, default=30.0, metavar='DEG',
-                      help='roll and pitch from -DEG to DEG (default 30)'),
-                 _arg('--resolution', type=int, default=121, metavar='N',
-                      help='grid points per axis (default 121)'),
+                 _arg('--yaw', type=_finite, required=True, metavar='DEG', help='yaw [deg]'),
+                 _arg('--extent', type=_interval(0.0, 90.0, True, True), default=30.0,
+                      metavar='DEG', help='roll and pitch from -DEG to DEG (default 30)'),
+                 _arg('--resolution', type=_integer_at_least(3, MAX_RESOLUTION), default=121,
+                      metavar='N', help=f'grid points per axis (default 121, at most '
+                      f'{MAX_RESOLUTION})'),
                  _arg('--node-config', metavar='dynamics_node.yaml',
                       help='node parameter file for the thresholds (default: the packaged '
                       'config/dynamics_node.yaml, else {:g} / {:g})'.format(
@@ -323,7 +341,7 @@ def _commands():
                       help="conditioned for a payload's ten parameters (the platform's "
                       "columns) instead of the robot's base parameters"),
                  _RATE,
-                 _arg('--seed', type=int, default=0, metavar='N',
+                 _arg('--seed', type=_non_negative_int, default=0, metavar='N',
                       help="seed of the optimiser's starting point (default 0)"),
                  _arg('--evaluations', type=_positive_int, default=None, metavar='N',
                       help='cost evaluations the optimiser may spend (default: its full '
@@ -386,6 +404,14 @@ def main(argv=None):
     except (ValueError, RuntimeError) as exc:
         text = ' '.join(str(exc).split())
         print(f'{PROG}: error: {text}', file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f'{PROG}: error: out of memory', file=sys.stderr)
+        return 1
+    except Exception as exc:          # a bug: still one line (the input checks missed it)
+        text = ' '.join(str(exc).split())
+        print(f'{PROG}: error: internal error ({type(exc).__name__}: {text}); please report '
+              'it with the command line', file=sys.stderr)
         return 1
 
 

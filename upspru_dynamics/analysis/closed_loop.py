@@ -16,10 +16,11 @@ import numpy as np
 
 from .analyze import infeasible_row_error
 from .bags import check_new_bag, load_setpoints, write_simulation_bag
-from .csv_io import write_csv_atomic
+from .csv_io import CsvError, write_csv_atomic
 from .figures import pyplot
 from .progress import Progress
-from ..core.simulation import PlantDiverged, RESULT_COLUMNS, simulate
+from ..core.simulation import integration_steps, MAX_STEP, MAX_STEPS, PlantDiverged, \
+    RESULT_COLUMNS, simulate
 
 
 def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=None,
@@ -38,6 +39,12 @@ def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=
         check_new_bag(bag)
     t, states, lines, unit = load_setpoints(setpoints, topic)
     n = t.shape[0]
+    max_step = loop.get('max_step', MAX_STEP)
+    steps = integration_steps(t, max_step)
+    if steps > MAX_STEPS:
+        raise CsvError(setpoints, int(lines[-1]), 't', f't from {float(t[0]):g} to '
+                       f'{float(t[-1]):g} s takes {steps:.3g} integration steps of at most '
+                       f'{max_step:g} s: more than {MAX_STEPS:,}', unit=unit)
     runs = [loop.get('feedforward', True)]
     if plot:
         runs.append(not runs[0])

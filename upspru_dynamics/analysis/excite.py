@@ -31,7 +31,7 @@ import numpy as np
 from .csv_io import write_setpoints
 from ..core.least_squares import scaled_condition
 from ..core.regressor import base_parameters, PLATFORM
-from ..core.trajectory import euler_motion_state
+from ..core.trajectory import euler_motion_state, sample_count
 from ..logic.dynamics_node_parameters import DEFAULTS
 
 HARMONICS = 5
@@ -242,11 +242,9 @@ def run_excite(output, model, duration=DURATION, rate=1000.0, seed=0, evaluation
     """
     if not (math.isfinite(duration) and duration >= 1.0):
         raise ValueError(f'--duration must be at least 1 s, got {duration:g}')
-    if not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f'--rate must be positive, got {rate:g}')
     if evaluations is not None and not (isinstance(evaluations, int) and evaluations >= 1):
         raise ValueError(f'--evaluations must be a whole number >= 1, got {evaluations!r}')
-    n = int(round(duration * rate)) + 1
+    n = sample_count(duration, rate, ('--duration', '--rate'))
     t = np.arange(n) / rate
     problem, x, _ = design(model, float(t[-1]), seed, evaluations=evaluations,
                            payload=payload)

@@ -23,6 +23,7 @@ one, duplicated names.
 from dataclasses import dataclass
 import math
 
+from ..core.checks import MAX_MAGNITUDE
 from ..core.yaml12 import read_yaml_file
 
 #: Catalog key -> its quantity (plain numbers and units in ``_QUANTITY_UNITS``).
@@ -100,6 +101,8 @@ class _Entry:
             value = float(raw)
         if not math.isfinite(value):
             self.fail(key, f'must be finite, got {raw!r}')
+        if value > MAX_MAGNITUDE:
+            self.fail(key, f'must be at most {MAX_MAGNITUDE:g} {base}, got {raw!r}')
         if value < 0 or (value == 0 and key != 'rotor_inertia'):
             self.fail(key, f'must be {"non-negative" if key == "rotor_inertia" else "positive"}'
                       f', got {raw!r}')

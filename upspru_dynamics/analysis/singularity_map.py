@@ -3,11 +3,13 @@ Singularity map: inverse condition number of J_n over roll x pitch at a fixed z 
 
 Angles in degrees (R = Rz(yaw) Ry(pitch) Rx(roll)), z [m]. The watchdog's
 thresholds (``watchdog.warn_threshold`` / ``error_threshold``) are drawn as
-contours; they are read from the node's parameter file
-``config/dynamics_node.yaml`` when it exists, else the node's defaults
-(its parameter table) are used and the source says so.
+contours; they are read from a node parameter file (``--node-config``,
+checked against the node's parameter table as the node would) or the
+packaged ``config/dynamics_node.yaml``; without that, the node's defaults
+(its table) are used and the source says so.
 """
 
+import difflib
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +17,9 @@ import numpy as np
 from .figures import pyplot
 from ..core.parameters import packaged_robot_yaml
 from ..core.trajectory import euler_to_quaternion
-from ..core.yaml12 import load_yaml
-from ..logic.dynamics_node_parameters import DEFAULTS
+from ..core.yaml12 import read_yaml_file
+from ..logic.dynamics_node_parameters import DEFAULTS, TABLE
+from ..logic.param_table import dotted
 
 DEFAULT_THRESHOLDS = (DEFAULTS['watchdog.warn_threshold'],      # warn, error
                       DEFAULTS['watchdog.error_threshold'])
@@ -24,49 +27,66 @@ _DEFAULTS_TEXT = f'defaults {DEFAULT_THRESHOLDS[0]:g} / {DEFAULT_THRESHOLDS[1]:g
 FIGSIZE = (8.0, 6.5)
 DPI = 100
 PIXELS = (800, 650)
+#: Most grid points per axis: about the map's width in pixels (more would not show).
+MAX_RESOLUTION = 1000
 
 
-def _find(node, key):
-    """Value of a dotted ``key`` anywhere in nested dicts (nested or flat dotted keys)."""
-    if isinstance(node, dict):
-        if key in node:
-            return node[key]
-        head, _, rest = key.partition('.')
-        if rest and isinstance(node.get(head), dict):
-            found = _find(node[head], rest)
-            if found is not None:
-                return found
-        for value in node.values():
-            found = _find(value, key)
-            if found is not None:
-                return found
-    return None
+def node_parameters(path):
+    """
+    Return dynamics_node's parameters (every name, defaults filled in) from a params file.
+
+    The file is a ``--params-file``: node name (``dynamics_node``, a
+    namespaced one or ``/**``) -> ``ros__parameters`` -> values, nested or
+    dotted. ``ValueError`` naming the file and the parameter: no such
+    section, an unknown name (with the nearest known one), a value the
+    node would refuse (its table, ``logic.dynamics_node_parameters``).
+    """
+    data = read_yaml_file(path, 'the node parameters')
+    sections = {name: node['ros__parameters'] for name, node in data.items()
+                if isinstance(node, dict) and 'ros__parameters' in node} \
+        if isinstance(data, dict) else {}
+    ours = [params for name, params in sections.items()
+            if name == '/**' or str(name).rstrip('/').endswith('dynamics_node')]
+    if not ours and len(sections) == 1:
+        ours = list(sections.values())
+    if not ours:
+        raise ValueError(f"{path}: no dynamics_node 'ros__parameters' section (a --params-file "
+                         'of dynamics_node, as config/dynamics_node.yaml)')
+    values = dict(DEFAULTS)
+    for params in ours:
+        if not isinstance(params, dict):
+            raise ValueError(f'{path}: ros__parameters: expected a mapping, got '
+                             f'{type(params).__name__}')
+        for name, value in dotted(params).items():
+            if name not in DEFAULTS:
+                close = difflib.get_close_matches(str(name), list(DEFAULTS), n=1)
+                hint = f"; did you mean '{close[0]}'?" if close else ''
+                raise ValueError(f"{path}: unknown parameter '{name}' of dynamics_node{hint}")
+            values[name] = value
+    problem = TABLE.check_all(values)
+    if problem:
+        raise ValueError(f'{path}: {problem}')
+    return values
 
 
 def watchdog_thresholds(path=None):
     """
-    (warn, error, source): thresholds from the node's YAML, or the defaults.
+    (warn, error, source): the watchdog's thresholds from a node params file, or the defaults.
 
-    ``path``: a parameter file; default the packaged ``config/dynamics_node.yaml``.
+    ``path``: a params file (``node_parameters``: it must exist and be
+    right); None: the packaged ``config/dynamics_node.yaml``, else the
+    node's defaults (the source says which).
     """
-    import yaml
     if path is None:
         try:
             path = packaged_robot_yaml().parent / 'dynamics_node.yaml'
         except ValueError:
             path = None
-    if path is not None and Path(path).is_file():
-        try:
-            data = load_yaml(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f'{path}: cannot read the node parameters: {exc}') from None
-        warn = _find(data, 'watchdog.warn_threshold')
-        error = _find(data, 'watchdog.error_threshold')
-        if warn is not None and error is not None:
-            return float(warn), float(error), str(path)
-        missing = 'watchdog.warn_threshold/error_threshold not found in'
-        return DEFAULT_THRESHOLDS + (f'{_DEFAULTS_TEXT} ({missing} {path})',)
-    return DEFAULT_THRESHOLDS + (f'{_DEFAULTS_TEXT} (config/dynamics_node.yaml not found)',)
+        if path is None or not Path(path).is_file():
+            return DEFAULT_THRESHOLDS + (f'{_DEFAULTS_TEXT} (config/dynamics_node.yaml not '
+                                         'found)',)
+    values = node_parameters(path)
+    return values['watchdog.warn_threshold'], values['watchdog.error_threshold'], str(path)
 
 
 def inverse_condition_grid(model, z, yaw_deg, roll_deg, pitch_deg):
@@ -87,8 +107,8 @@ def plot_singularity_map(path, model, z, yaw_deg, extent_deg=30.0, resolution=12
         raise ValueError(f'z must be a positive height [m], got {z}')
     if not (np.isfinite(extent_deg) and 0 < extent_deg < 90):
         raise ValueError(f'extent must be in (0, 90) degrees, got {extent_deg}')
-    if int(resolution) < 3:
-        raise ValueError(f'resolution must be at least 3, got {resolution}')
+    if not 3 <= int(resolution) <= MAX_RESOLUTION:
+        raise ValueError(f'resolution must be in 3..{MAX_RESOLUTION}, got {resolution}')
     warn, error, source = watchdog_thresholds() if thresholds is None else thresholds
     angles = np.linspace(-extent_deg, extent_deg, int(resolution))
     icond = inverse_condition_grid(model, z, yaw_deg, angles, angles)

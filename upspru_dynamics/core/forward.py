@@ -185,7 +185,7 @@ def forward_kinematics(model, q, qd=None, guess=None):
         norm = float(np.sqrt(g @ g)) if g.shape == (4,) else 0.0
         if not (math.isfinite(norm) and norm > 0.0):
             raise ValueError(f'guess must be a finite non-zero quaternion (x, y, z, w), '
-                             f'got {guess!r}')
+                             f'got {g.tolist()!r}')
         guess = tuple((g / norm).tolist())
     batch = q.ndim == 2
     rows = q.tolist() if batch else [q.tolist()]

@@ -19,7 +19,7 @@ def rotation_matrix(quat):
     x, y, z, w = (float(v) for v in quat)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if not (n > 0.0 and math.isfinite(n)):
-        raise ValueError(f'orientation {list(quat)!r} is not a usable quaternion')
+        raise ValueError(f'orientation {[x, y, z, w]!r} is not a usable quaternion')
     x, y, z, w = x / n, y / n, z / n, w / n
     return np.array([
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],

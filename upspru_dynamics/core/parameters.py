@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 
+from .checks import MAX_MAGNITUDE
 from .friction import DEFAULT_SMOOTHING, Friction
 from .payload import NONE as NO_PAYLOAD, Payload
 from .yaml12 import read_yaml_file
@@ -142,6 +143,8 @@ class _Reader:
         value = float(value)
         if not math.isfinite(value):
             self.fail(key, f'must be finite, got {value}')
+        if abs(value) > MAX_MAGNITUDE:
+            self.fail(key, f'|value| must be at most {MAX_MAGNITUDE:g}, got {value:g}')
         if positive and (value < 0 or (value == 0 and not allow_zero)):
             self.fail(key, f'must be {"non-negative" if allow_zero else "positive"}, got {value}')
         return value
@@ -156,6 +159,8 @@ class _Reader:
             self.fail(key, f'expected shape {shape}, got {arr.shape}')
         if not np.all(np.isfinite(arr)):
             self.fail(key, 'must be finite')
+        if np.any(np.abs(arr) > MAX_MAGNITUDE):
+            self.fail(key, f'|values| must be at most {MAX_MAGNITUDE:g}, got {arr.tolist()}')
         arr.setflags(write=False)
         return arr
 
@@ -221,6 +226,8 @@ class _Reader:
         arr = np.array(values * (_LIMBS // len(values)), dtype=float)
         if not np.all(np.isfinite(arr)):
             self.fail(key, f'must be finite, got {value!r}')
+        if np.any(arr > MAX_MAGNITUDE):
+            self.fail(key, f'must be at most {MAX_MAGNITUDE:g}, got {value!r}')
         if np.any(arr < 0):
             self.fail(key, f'must be non-negative, got {value!r}')
         arr.setflags(write=False)

@@ -16,10 +16,10 @@ does not matter).
 """
 
 from dataclasses import dataclass, replace
-import math
 
 import numpy as np
 
+from .checks import MAX_MAGNITUDE
 from .consistency import about_com, entries, RigidBody, standard, tensor
 
 #: The payload's standard parameters (doc/interface.md "Payload"): mass, first moments and
@@ -50,8 +50,9 @@ def inertia_tensor(value, name='inertia'):
     elif arr.shape != (3, 3):
         raise ValueError(f'{name}: expected 3 principal moments, 9 values (row-major) or a '
                          f'3 x 3 tensor, got shape {arr.shape}')
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f'{name}: must be finite, got {arr.tolist()}')
+    if not np.all(np.abs(arr) <= MAX_MAGNITUDE):
+        raise ValueError(f'{name}: must be finite, at most {MAX_MAGNITUDE:g} in magnitude, got '
+                         f'{arr.tolist()}')
     scale = float(np.abs(arr).max())
     if not np.all(np.abs(arr - arr.T) <= TOLERANCE * scale):
         raise ValueError(f'{name}: an inertia tensor must be symmetric, got {arr.tolist()}')
@@ -82,14 +83,18 @@ class Payload:
         inequalities), an inertia without mass.
         """
         if isinstance(mass, bool) or not isinstance(mass, (int, float)) or \
-                not math.isfinite(mass) or mass < 0.0:
-            raise ValueError(f'{name}.mass: must be a finite number >= 0 [kg], got {mass!r}')
+                not 0.0 <= mass <= MAX_MAGNITUDE:
+            shown = float(mass) if isinstance(mass, (int, float)) else mass
+            raise ValueError(f'{name}.mass: must be a number in [0, {MAX_MAGNITUDE:g}] [kg], '
+                             f'got {shown!r}')
         try:
             c = np.array(com, dtype=float)
         except (TypeError, ValueError):
             c = None
-        if c is None or c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise ValueError(f'{name}.com: expected 3 finite values [m], got {com!r}')
+        if c is None or c.shape != (3,) or not np.all(np.abs(c) <= MAX_MAGNITUDE):
+            shown = com if c is None else c.tolist()
+            raise ValueError(f'{name}.com: expected 3 finite values [m], |each| <= '
+                             f'{MAX_MAGNITUDE:g}, got {shown!r}')
         tensor = inertia_tensor(inertia, f'{name}.inertia')
         moments = np.linalg.eigvalsh(tensor)
         slack = TOLERANCE * max(float(np.abs(moments).max()), 0.0)

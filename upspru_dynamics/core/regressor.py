@@ -123,7 +123,7 @@ def _refuse_wrench(wrench, where):
     if any(wrench):
         raise ValueError('regressor: external_force and external_moment must be zero (the '
                          "force's moment arm is the COM, not linear in the parameters), got "
-                         f'{list(wrench)}{where}')
+                         f'{[float(v) for v in wrench]}{where}')
 
 
 def _columns(model, c, singular_check):

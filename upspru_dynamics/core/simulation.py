@@ -39,6 +39,8 @@ MAX_STEP = 1e-3
 MAX_HOLD = 1.5e-3
 #: |q - q_ref| [m] beyond which ``simulate`` reports the loop as diverged.
 DIVERGENCE_ERROR = 0.05
+#: Most RK4 steps ``simulate`` takes over a motion (``integration_steps``): about 40 minutes.
+MAX_STEPS = 10_000_000
 #: Columns of the plant state y: z, quaternion (x, y, z, w), v_z, angular velocity.
 PLANT_COLUMNS = (Column.Z, Column.QX, Column.QY, Column.QZ, Column.QW, Column.VZ,
                  Column.WX, Column.WY, Column.WZ)
@@ -243,14 +245,14 @@ class ServoLoop:
     def check(self, t, q_cmd, qd_cmd, tau_ff):
         """Reason (str) the command would be refused, or None: time backwards, non-finite."""
         if not math.isfinite(t):
-            return f'non-finite stamp {t!r}'
+            return f'non-finite stamp {float(t)!r}'
         if self.before(t):
-            return f'stamp {t!r} s is before the plant time {self.time!r} s'
+            return f'stamp {float(t)!r} s is before the plant time {float(self.time)!r} s'
         for name, values in (('position', q_cmd), ('velocity', qd_cmd), ('effort', tau_ff)):
             if len(values) != 4:
                 return f'{name} has {len(values)} values, expected 4'
             if not all(map(math.isfinite, values)):
-                return f'non-finite {name} {list(values)!r}'
+                return f'non-finite {name} {[float(v) for v in values]!r}'
         return None
 
     def command(self, t, q_cmd, qd_cmd, tau_ff):
@@ -373,6 +375,12 @@ def simulate(model, t, states, plant_model=None, kp=KP, kd=KD, feedforward=True,
     if progress is not None:
         progress(n)
     return out
+
+
+def integration_steps(t, max_step=MAX_STEP):
+    """Return the RK4 steps ``simulate`` takes over times ``t`` (N,) [s]: a float (may be huge)."""
+    step = np.diff(np.asarray(t, dtype=float))
+    return float(np.ceil(step / max_step - 1e-9).clip(min=1.0).sum())
 
 
 def _diverged(t, why, kp, kd):

@@ -17,6 +17,27 @@ from .state import PlatformState
 REFERENCE_START = (0.38, math.radians(-5.0), math.radians(5.0), math.radians(10.0))
 REFERENCE_END = (0.53, math.radians(10.0), math.radians(-10.0), math.radians(20.0))
 REFERENCE_DURATION = 4.0
+#: Most samples of a sampled motion (``sample_count``): 1000 s at 1 kHz, about 1 GB to write.
+MAX_SAMPLES = 1_000_000
+
+
+def sample_count(duration, rate, names=('duration', 'rate')):
+    """
+    Return the samples from 0 to ``duration`` [s] inclusive at ``rate`` [Hz]: round(d r) + 1.
+
+    ``ValueError`` naming ``names`` unless both are positive and finite and
+    the count is 2..``MAX_SAMPLES``.
+    """
+    duration, rate = float(duration), float(rate)
+    if not (math.isfinite(duration) and duration > 0 and math.isfinite(rate) and rate > 0):
+        raise ValueError(f'{names[0]} and {names[1]} must be positive and finite, got '
+                         f'{duration:g} and {rate:g}')
+    product = duration * rate
+    if not 1.0 <= product < MAX_SAMPLES - 0.5:
+        count = f'{round(product) + 1:,}' if math.isfinite(product) else 'too many'
+        raise ValueError(f'{names[0]} x {names[1]} = {duration:g} s x {rate:g} Hz gives '
+                         f'{count} samples: at least 2 and at most {MAX_SAMPLES:,}')
+    return int(round(product)) + 1
 
 
 def seventh_order_profile(u):
@@ -120,10 +141,7 @@ class PointToPoint:
 
     def sample(self, rate):
         """Sample at ``rate`` [Hz] from 0 to duration inclusive: (times [s], states)."""
-        if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f'rate must be positive, got {rate}')
-        count = int(round(self.duration * rate)) + 1
-        times = np.linspace(0.0, self.duration, count)
+        times = np.linspace(0.0, self.duration, sample_count(self.duration, rate))
         return times, self(times)
 
 

@@ -128,8 +128,8 @@ def _check_times(times):
     step = np.diff(t)
     if np.any(step <= 0):
         k = int(np.argmax(step <= 0)) + 1
-        raise ValueError(f'time axis not increasing: t[{k}] = {t[k]!r} <= t[{k - 1}] = '
-                         f'{t[k - 1]!r}')
+        raise ValueError(f'time axis not increasing: t[{k}] = {float(t[k])!r} <= t[{k - 1}] = '
+                         f'{float(t[k - 1])!r}')
     return t
 
 

@@ -7,7 +7,8 @@ YAML file of the package (robot model, motor catalog, node thresholds) is
 read through ``load_yaml``, whose loader replaces that float resolver with
 YAML 1.2's (core schema: ``1e-6``, ``1.5E3``, ``.5``, ``5.``, ``.inf``,
 ``.nan``). Everything else is PyYAML's safe loader (integers, booleans,
-null, timestamps unchanged).
+null, timestamps unchanged), except that a key repeated in a mapping is an
+error (PyYAML keeps the last one silently).
 """
 
 from pathlib import Path
@@ -25,7 +26,25 @@ FLOAT_12 = re.compile(r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
 
 
 class Yaml12SafeLoader(yaml.SafeLoader):
-    """PyYAML's safe loader with the YAML 1.2 float resolver (``FLOAT_12``)."""
+    """PyYAML's safe loader with the YAML 1.2 float resolver (``FLOAT_12``), no repeated key."""
+
+    def construct_mapping(self, node, deep=False):
+        """Build a mapping; a key written twice is an error (PyYAML keeps the last silently)."""
+        seen = set()
+        for key_node, _ in node.value:
+            if key_node.tag == 'tag:yaml.org,2002:merge':
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                repeated = key in seen
+                seen.add(key)
+            except TypeError:           # an unhashable key: PyYAML's own error follows
+                continue
+            if repeated:
+                raise yaml.constructor.ConstructorError(
+                    'while reading a mapping', node.start_mark, f'key {key!r} is repeated',
+                    key_node.start_mark)
+        return super().construct_mapping(node, deep)
 
 
 Yaml12SafeLoader.yaml_implicit_resolvers = {
@@ -58,5 +77,10 @@ def read_yaml_file(path, what):
         raise ValueError(f'{path}: cannot read {what}: {reason}') from None
     try:
         return load_yaml(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        what = ': '.join(' '.join(text.split()) for text in (exc.context, exc.problem) if text)
+        raise ValueError(f'{path}: not valid YAML{where}: {what}') from None
     except yaml.YAMLError as exc:
         raise ValueError(f'{path}: not valid YAML: {" ".join(str(exc).split())}') from None
