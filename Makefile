@@ -6,8 +6,8 @@ STAMP := $(VENV)/.installed
 # A sourced ROS 2 Jazzy install is used instead of the PyPI wheels.
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
-.PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant soak overload \
-	identify-demo clean
+.PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant fuzz-cli soak \
+	overload identify-demo clean
 
 setup: $(STAMP)
 
@@ -52,6 +52,12 @@ fuzz: setup
 # Hostile actuator/command JointStates to plant_node, checked against its loop (SEED=n replays).
 fuzz-plant: setup
 	$(PY) -m bench.fuzz_plant --count $${COUNT:-20000} $${SEED:+--seed $$SEED}
+
+# Broken files and option values for every subcommand, EXAMPLES random ones per kind (in-process;
+# make test-unit runs the same test with a few fixed examples).
+fuzz-cli: setup
+	UPSPRU_CLI_FUZZ_EXAMPLES=$${EXAMPLES:-2000} $(PY) -m pytest -q -n auto \
+		test/unit/test_cli_bad_input.py
 
 # 10 minutes at 1 kHz: memory, loss against a bare relay, latency per minute (not in CI).
 soak: setup

@@ -179,6 +179,7 @@ def _interval(low=None, high=None, open_low=False, open_high=False):
                 f'must be {kind} in {"(" if open_low else "["}{lo:g}, {hi:g}'
                 f'{")" if open_high else "]"}, got {text!r}')
         return value
+    parse.bounds = (low, high, open_low, open_high)     # for the tests' bad values
     return parse
 
 
@@ -200,6 +201,7 @@ def _integer_at_least(minimum, maximum=None):
             raise argparse.ArgumentTypeError(f'must be an integer >= {minimum}{most}, got '
                                              f'{text!r}')
         return value
+    parse.integers = (minimum, maximum)
     return parse
 
 

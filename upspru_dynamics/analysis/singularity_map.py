@@ -42,16 +42,19 @@ def node_parameters(path):
     node would refuse (its table, ``logic.dynamics_node_parameters``).
     """
     data = read_yaml_file(path, 'the node parameters')
-    sections = {name: node['ros__parameters'] for name, node in data.items()
-                if isinstance(node, dict) and 'ros__parameters' in node} \
-        if isinstance(data, dict) else {}
-    ours = [params for name, params in sections.items()
+    form = "(a --params-file: node name -> 'ros__parameters' -> values)"
+    if not isinstance(data, dict) or not data:
+        raise ValueError(f'{path}: expected a mapping of node names {form}')
+    for name, node in data.items():
+        if not (isinstance(node, dict) and set(node) == {'ros__parameters'}):
+            raise ValueError(f"{path}: {name}: expected one key 'ros__parameters' {form}")
+    ours = [node['ros__parameters'] for name, node in data.items()
             if name == '/**' or str(name).rstrip('/').endswith('dynamics_node')]
-    if not ours and len(sections) == 1:
-        ours = list(sections.values())
+    if not ours and len(data) == 1:
+        ours = [node['ros__parameters'] for node in data.values()]
     if not ours:
-        raise ValueError(f"{path}: no dynamics_node 'ros__parameters' section (a --params-file "
-                         'of dynamics_node, as config/dynamics_node.yaml)')
+        raise ValueError(f'{path}: no section for dynamics_node (or /**) among '
+                         f'{", ".join(map(str, data))}')
     values = dict(DEFAULTS)
     for params in ours:
         if not isinstance(params, dict):

@@ -286,6 +286,8 @@ def run_size(setpoints, directory, model, motors=None, stream=None, topic=None):
     ``CsvError`` naming it and its line). Returns a summary dict: ``needs``,
     ``motions``, ``motors``, ``margins``, ``recommendation``, ``paths``.
     """
+    if topic is not None and not any(map(is_bag, setpoints)):
+        raise ValueError(f'--topic {topic} applies to a bag, and none of the files is one')
     motions = [read_motion(model, path, stream, topic if is_bag(path) else None)
                for path in setpoints]
     needs = combine([motion_needs(m) for m in motions])

@@ -50,12 +50,12 @@ class StateChecks:
 
     def columns_valid(self, columns):
         """Whether state columns (31, n) pass ``rows``, by reductions only."""
+        if not (columns.max() <= self.max_magnitude and columns.min() >= -self.max_magnitude):
+            return False                        # first: a huge value would overflow the norm
         lo, hi = (1.0 - self.quaternion_tolerance) ** 2, (1.0 + self.quaternion_tolerance) ** 2
         quat = columns[_QUAT]
         norm2 = (quat * quat).sum(0)
-        return bool(columns.max() <= self.max_magnitude
-                    and columns.min() >= -self.max_magnitude
-                    and np.abs(columns[PLANAR_COLUMNS]).max() <= self.planar_tolerance
+        return bool(np.abs(columns[PLANAR_COLUMNS]).max() <= self.planar_tolerance
                     and norm2.min() >= lo and norm2.max() <= hi)
 
     def rows(self, data, offset=0):
