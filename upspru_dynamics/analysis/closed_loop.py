@@ -96,7 +96,8 @@ def error_figure(path, with_ff, without):
             for run, name, color in ((without, 'PD alone', 'tab:red'),
                                      (with_ff, 'feedforward + PD', 'tab:blue')):
                 ax.semilogy(run.t, np.maximum(np.abs(run.error[:, i]), tiny), color=color,
-                            linewidth=1.0, label=f'{name}: RMS {_metres(run.rms_error[i])}')
+                            linewidth=1.0,
+                            label=f'{name}: RMS {length_text(run.rms_error[i])}')
             times = f'{ratio[i]:,.0f}' if ratio[i] >= 10 else f'{ratio[i]:.1f}'
             ax.set_title(f'actuator {i}: feedforward {times}x smaller RMS', fontsize=10)
             ax.grid(True, which='major', alpha=0.3)
@@ -115,9 +116,9 @@ def error_figure(path, with_ff, without):
     return path
 
 
-def _metres(value):
-    """Engineering text of a length [m]: nm, um or mm."""
-    for scale, unit in ((1e-6, 'nm'), (1e-3, 'um'), (1.0, 'mm')):
+def length_text(value):
+    """Engineering text of a length [m]: nm, µm or mm."""
+    for scale, unit in ((1e-6, 'nm'), (1e-3, '\u00b5m'), (1.0, 'mm')):
         if abs(value) < scale:
             return f'{value / scale * 1e3:.3g} {unit}'
     return f'{value:.3g} m'

@@ -5,7 +5,14 @@ Each figure is a grid over time t [s]: one column per quantity (e.g. the
 total torque and its parts by cause), one row per actuator 0..3, every
 axis with its own scale (the central actuator's torque is about 100 times
 the outer ones': on a shared axis those would lie flat on zero).
-``FIGSIZE`` [in] at ``DPI`` gives ``PIXELS`` (width, height).
+
+Every y axis includes zero (``zero_based``), so a curve's height above or
+below the zero line is its size: a nearly constant signal reads as one. An
+axis fitted to the data alone (matplotlib's autoscale, with an offset)
+spreads any change over the whole panel: actuator 0's torque, 0.04877 to
+0.04901 N m over the reference example, looked like a swing of the panel's
+full height, for 0.5 %. ``FIGSIZE`` [in] at ``DPI`` gives ``PIXELS``
+(width, height).
 """
 
 from pathlib import Path
@@ -28,11 +35,22 @@ def pyplot():
     return plt
 
 
+def zero_based(ax, values):
+    """Set ``ax``'s y range to span 0 and ``values`` (5 % margin; +-1 if all are zero)."""
+    low, high = min(float(values.min()), 0.0), max(float(values.max()), 0.0)
+    if high == low:
+        low, high = -1.0, 1.0
+    margin = 0.05 * (high - low)
+    ax.set_ylim(low - margin if low < 0.0 else 0.0, high + margin if high > 0.0 else 0.0)
+    ax.axhline(0.0, color='black', linewidth=0.6, alpha=0.5)
+
+
 def plot_panels(path, t, panels, title):
     """
     Write a figure: ``panels`` = [(column title, y label with unit, (N, 4) array)].
 
-    One column per panel, one row per actuator (its own y axis), x shared.
+    One column per panel, one row per actuator (its own y axis, from zero:
+    ``zero_based``), x shared.
     """
     plt = pyplot()
     columns = len(panels)
@@ -43,6 +61,7 @@ def plot_panels(path, t, panels, title):
             for i in range(values.shape[1]):
                 ax = axes[i, c]
                 ax.plot(t, values[:, i], color=_COLOURS[i % 4], linewidth=1.1)
+                zero_based(ax, values[:, i])
                 ax.grid(True, alpha=0.3)
                 ax.tick_params(labelsize=7)
                 ax.yaxis.get_offset_text().set_fontsize(7)

@@ -203,7 +203,7 @@ def residual_figure(path, t, measured, models, t_split, title):
     plt = pyplot()
     every = max(1, t.shape[0] // PLOT_POINTS)
     styles = (('tab:red', '-'), ('tab:blue', '--'), ('tab:green', ':'))
-    fig, axes = plt.subplots(4, 1, figsize=(10.0, 10.0), dpi=100, sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(12.5, 10.0), dpi=100, sharex=True)  # + legends
     try:
         for i, ax in enumerate(axes):
             ax.plot(t[::every], measured[::every, i], color='black', linewidth=1.4,
@@ -215,10 +215,10 @@ def residual_figure(path, t, measured, models, t_split, title):
             ax.set_ylabel(f'tau{i} [N m]')
             ax.set_title(f'actuator {i}', fontsize=10)
             ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8, loc='upper right')
+            ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.01, 1.0))  # off the data
         axes[-1].set_xlabel('t [s] (shaded: held out for validation)')
         fig.suptitle(title)
-        fig.subplots_adjust(left=0.09, right=0.98, bottom=0.06, top=0.94, hspace=0.3)
+        fig.subplots_adjust(left=0.09, right=0.70, bottom=0.06, top=0.94, hspace=0.3)
         fig.savefig(path)
     finally:
         plt.close(fig)

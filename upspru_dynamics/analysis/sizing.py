@@ -40,6 +40,8 @@ MOTOR_COLUMNS = ('actuator', 'motor', 'fits', 'peak_torque_margin', 'rms_torque_
 MARGINS = ('peak_torque_margin', 'rms_torque_margin', 'speed_margin')
 FIGSIZE = (13.0, 10.0)
 DPI = 100
+#: Most decades of the torque axis of torque_speed.png below its top.
+LOG_DECADES = 6
 
 
 @dataclass
@@ -217,6 +219,9 @@ def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
     dotted; per motor (one colour) the rated torque (solid) and the peak
     torque and max speed (dashed); the recommended motor thick. Log torque
     axis: the outer actuators need orders of magnitude less than the central one.
+    Its bottom is below the path's smallest |torque| (at most ``LOG_DECADES``
+    under the top); a torque that passes through zero below it is drawn on
+    the bottom edge, never cut off.
     """
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=FIGSIZE, dpi=DPI)
@@ -224,12 +229,14 @@ def torque_speed_figure(path, motions, needs, motors=(), margins=(), choice=()):
     try:
         for i, ax in enumerate(axes.flat):
             top = max([needs.peak_torque[i]] + [m.peak_torque for m in motors])
-            floor = max(top * 1e-5, min([needs.rms_torque[i] / 5.0]
-                                        + [m.rated_torque / 20.0 for m in motors]))
+            least = min(float(np.abs(motion.tau[:, i]).min()) for motion in motions)
+            floor = max(top * 10.0 ** -LOG_DECADES, min([needs.rms_torque[i] / 5.0, least / 1.5]
+                                                        + [m.rated_torque / 20.0 for m in motors]))
             right = max([needs.peak_speed[i], 1.0] + [m.max_speed for m in motors]) * 1.08
             for motion in motions:
-                ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S, np.abs(motion.tau[:, i]),
-                        color='black', linewidth=1.0)      # runs off the bottom near 0
+                ax.plot(np.abs(motion.speed[:, i]) * RPM_PER_RAD_S,
+                        np.maximum(np.abs(motion.tau[:, i]), floor), color='black',
+                        linewidth=1.0)                     # near zero: on the bottom edge
             ax.axhline(needs.rms_torque[i], color='black', linestyle=':', linewidth=1.5)
             ax.text(right * 0.55, needs.rms_torque[i] * 1.08, 'RMS need', ha='center',
                     va='bottom', fontsize=8)
