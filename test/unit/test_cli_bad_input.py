@@ -189,7 +189,7 @@ def broken_csv(draw, table, required, breaks, known=None):
     """Bytes of a CSV file broken in one to three ways (and maybe with a byte order mark)."""
     header, rows = list(table[0]), [list(r) for r in table[1]]
     kinds = draw(st.lists(st.sampled_from(breaks), min_size=1, max_size=3))
-    whole = None
+    whole = shorter = None
     for kind in kinds:
         needed = [k for k, name in enumerate(header) if name in required]
         if not needed and kind not in ('junk', 'empty', 'not_utf8'):
@@ -221,8 +221,9 @@ def broken_csv(draw, table, required, breaks, known=None):
                 shift = draw(st.floats(1.1e3, 1e8)) * (t[1] - t[0])
                 for x in rows[r:]:
                     x[k] = repr(float(x[k]) + shift)
-        elif kind == 'ragged' and rows:
-            rows[row] = rows[row][:-1] if draw(st.booleans()) else rows[row] + ['0']
+        elif kind == 'ragged' and rows:         # one way only: two would cancel
+            shorter = draw(st.booleans()) if shorter is None else shorter
+            rows[row] = rows[row][:-1] if shorter else rows[row] + ['0']
         elif kind == 'no_rows':
             rows = []
         elif kind == 'too_short':

@@ -7,7 +7,10 @@ Subcommands (doc/interface.md "Command line"): ``analyze``, ``example``,
 module only parses and delegates to ``upspru_dynamics.analysis``. Any error ends the
 run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
-usage errors exit with 2 (argparse).
+usage errors exit with 2 (argparse). Every number an option takes is read
+by a type that checks it (``_interval``, ``_integer_at_least``: finite,
+within the core's max magnitude and the option's range); their ranges are
+attributes the tests read (test/unit/test_cli_bad_input.py).
 """
 
 import argparse

@@ -67,7 +67,10 @@ def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
     directory = path.parent if str(path.parent) else Path('.')
     formatter = format_lines if formatter is None else formatter
     encoding = locale.getpreferredencoding(False)
-    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
+    except OSError as exc:                      # name the file asked for, not the temporary
+        raise OSError(exc.errno, f'cannot write: {exc.strerror}', str(path)) from None
     try:
         os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, 'wb') as out:

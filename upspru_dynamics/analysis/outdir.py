@@ -22,13 +22,16 @@ def staged_directory(directory):
     target = Path(directory)
     if target.exists() and not target.is_dir():
         raise ValueError(f'{target}: exists and is not a directory')
-    if target.is_dir():
-        stage = Path(tempfile.mkdtemp(prefix='.', suffix='.staging', dir=target))
-    else:
-        parent = target.resolve().parent
-        parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f'.{target.resolve().name}.', suffix='.staging',
-                                      dir=parent))
+    try:
+        if target.is_dir():
+            stage = Path(tempfile.mkdtemp(prefix='.', suffix='.staging', dir=target))
+        else:
+            parent = target.resolve().parent
+            parent.mkdir(parents=True, exist_ok=True)
+            stage = Path(tempfile.mkdtemp(prefix=f'.{target.resolve().name}.',
+                                          suffix='.staging', dir=parent))
+    except OSError as exc:                      # name the directory asked for
+        raise OSError(exc.errno, f'cannot write: {exc.strerror}', str(target)) from None
     try:
         yield stage
         target.mkdir(exist_ok=True)
