@@ -10,8 +10,9 @@ the legends of residuals.png lie beside the axes, not on the data.
 import numpy as np
 import pytest
 from upspru_dynamics import RobotModel
-from upspru_dynamics.analysis import figures, identify, sizing
+from upspru_dynamics.analysis import closed_loop, figures, identify, sizing
 from upspru_dynamics.analysis.closed_loop import length_text
+from upspru_dynamics.core.simulation import simulate
 from upspru_dynamics.core.trajectory import PointToPoint, reference_example
 
 
@@ -34,7 +35,7 @@ def kept(monkeypatch):
         def close(self, fig):
             pass
 
-    for module in (figures, sizing, identify):
+    for module in (figures, sizing, identify, closed_loop):
         monkeypatch.setattr(module, 'pyplot', Keeping)
     yield drawn
     for fig in drawn:
@@ -118,6 +119,19 @@ def test_the_residual_legends_are_beside_the_axes(tmp_path, kept):
         legend = ax.get_legend().get_window_extent(renderer)
         assert legend.x0 > ax.get_window_extent(renderer).x1, 'the legend is on the data'
         assert legend.x1 <= width, 'the legend is cut off'
+
+
+def test_the_tracking_error_stays_inside_its_log_axis(tmp_path, kept):
+    """An error through zero (at the start, each sign change) is drawn on the bottom edge."""
+    model = RobotModel.default()
+    t, states = PointToPoint((0.42, 0.0, 0.0, 0.1), (0.44, 0.05, -0.03, 0.15), 0.3).sample(1000)
+    runs = [simulate(model, t, states, feedforward=ff) for ff in (True, False)]
+    closed_loop.error_figure(tmp_path / 'e.png', *runs)
+    (fig,) = kept
+    for ax in fig.axes:
+        bottom = ax.get_ylim()[0]
+        assert all(line.get_ydata().min() >= bottom for line in ax.get_lines())
+        assert any(line.get_ydata().min() == bottom for line in ax.get_lines())   # t = 0
 
 
 def test_lengths_are_written_in_si_prefixes():

@@ -85,24 +85,26 @@ def error_figure(path, with_ff, without):
     """
     One PNG: per actuator (2 x 2 panels) |q - q_ref| [m] over t on a log scale, both runs.
 
-    The legend gives each run's RMS; the title the improvement (RMS ratio).
+    The legend gives each run's RMS; the title the improvement (RMS ratio). The
+    axis goes two decades under the least RMS; an error passing through zero
+    below that is drawn on the bottom edge (not cut off).
     """
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0), dpi=100, sharex=True, sharey=True)
     tiny = 1e-15
     ratio = without.rms_error / np.maximum(with_ff.rms_error, tiny)
+    floor = 10.0 ** (np.floor(np.log10(max(with_ff.rms_error.min(), tiny))) - 2)
     try:
         for i, ax in enumerate(axes.flat):
             for run, name, color in ((without, 'PD alone', 'tab:red'),
                                      (with_ff, 'feedforward + PD', 'tab:blue')):
-                ax.semilogy(run.t, np.maximum(np.abs(run.error[:, i]), tiny), color=color,
+                ax.semilogy(run.t, np.maximum(np.abs(run.error[:, i]), floor), color=color,
                             linewidth=1.0,
                             label=f'{name}: RMS {length_text(run.rms_error[i])}')
             times = f'{ratio[i]:,.0f}' if ratio[i] >= 10 else f'{ratio[i]:.1f}'
             ax.set_title(f'actuator {i}: feedforward {times}x smaller RMS', fontsize=10)
             ax.grid(True, which='major', alpha=0.3)
             ax.legend(fontsize=8, loc='lower center')
-        floor = 10.0 ** (np.floor(np.log10(max(with_ff.rms_error.min(), tiny))) - 2)
         axes[0, 0].set_ylim(bottom=floor)
         for ax in axes[:, 0]:
             ax.set_ylabel('|q - q_ref| [m]')
