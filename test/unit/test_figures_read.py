@@ -3,8 +3,9 @@ Figures a person reads correctly: the axes' ranges and the legends' places, meas
 
 Each figure is drawn by the tools' own functions; the test keeps the
 matplotlib figure (instead of closing it) and reads its axes: every panel
-of fig4-fig8 spans zero, the torque-speed path stays inside its log axis,
-the legends of residuals.png lie beside the axes, not on the data.
+of fig4-fig8 spans zero, the torque-speed path and the tracking error stay
+inside their log axes, the legends of residuals.png lie beside the axes,
+not on the data.
 """
 
 import numpy as np
