@@ -71,11 +71,6 @@ OWN = ('self', 'cls')
 FOREIGN_PRIVATES = {
     ('upspru_dynamics.nodes.node_parameters', 'node._parameter_overrides'):
         'rclpy 7.1.6 offers no public view of the overrides given but not declared (warned)',
-    ('test.unit.test_doc', 'build_parser()._actions'):
-        "argparse has no public list of a parser's actions (the CLI options to document)",
-    ('test.unit.test_doc', 'parser._actions'): 'the same, for each sub-command',
-    ('test.unit.test_doc', 'argparse._SubParsersAction'): 'the type of those actions',
-    ('test.unit.test_doc', 'argparse._HelpAction'): 'the type of those actions',
 }
 
 

@@ -7,7 +7,6 @@ them in doc/model.md or doc/interface.md. Only the node-parameter test needs
 ROS (rcl_interfaces); it is skipped without it.
 """
 
-import argparse
 import math
 from pathlib import Path
 import re
@@ -134,13 +133,11 @@ def test_packaged_node_yaml_agrees_with_the_doc():
 
 def test_every_cli_subcommand_and_option_is_documented():
     """Check each subcommand has its '### `name`' section naming each of its options."""
-    commands = next(a for a in build_parser()._actions
-                    if isinstance(a, argparse._SubParsersAction)).choices
     cli = section(INTERFACE, '## Command line')
-    for name, parser in commands.items():
+    for name, parser in build_parser().subcommands.items():
         text = section(cli, f'### `{name}`')
-        for action in parser._actions:
-            if action.option_strings and not isinstance(action, argparse._HelpAction):
+        for action in parser.options:
+            if action.option_strings:
                 assert any(opt in text for opt in action.option_strings), \
                     (name, action.option_strings)
 

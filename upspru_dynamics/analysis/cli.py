@@ -7,7 +7,10 @@ Subcommands (doc/interface.md "Command line"): ``analyze``, ``example``,
 may be ROS 2 bags (doc/bags.md). This module only parses and delegates to
 ``upspru_dynamics.analysis``. Any error ends the run with exit code 1
 and one line ``upspru_dynamics: error: ...`` on stderr (no traceback);
-usage errors exit with 2 (argparse).
+usage errors exit with 2 (argparse). Every number an option takes is read
+by a type that checks it (``_interval``, ``_integer_at_least``: finite,
+within the core's max magnitude and the option's range); their ranges are
+attributes the tests read (test/unit/test_cli_bad_input.py).
 """
 
 import argparse
@@ -75,12 +78,13 @@ def _cmd_workspace(args):
 
 def _cmd_trajectory(args):
     from .csv_io import write_setpoints
-    from ..core.trajectory import PointToPoint
+    from ..core.trajectory import PointToPoint, sample_count
 
     def pose(values):
         z, roll, pitch, yaw = values
         return (z, math.radians(roll), math.radians(pitch), math.radians(yaw))
 
+    sample_count(args.duration, args.rate, ('--duration', '--rate'))
     motion = PointToPoint(pose(args.start), pose(args.end), args.duration)
     t, states = motion.sample(args.rate)
     write_setpoints(args.output, t, states)
@@ -182,42 +186,59 @@ def _cmd_design(args):
     return 0
 
 
-def _fraction(text):
-    value = float(text)
-    if not (math.isfinite(value) and 0 < value < 1):
-        raise argparse.ArgumentTypeError(f'must be a number in (0, 1), got {text!r}')
-    return value
+def _interval(low=None, high=None, open_low=False, open_high=False):
+    """
+    Make an argparse type: a finite number in the interval, |x| <= the core's max magnitude.
+
+    ``low``/``high`` None: -/+ ``checks.MAX_MAGNITUDE`` (1e6: beyond it the
+    core refuses any value, as results could overflow).
+    """
+    def parse(text):
+        from ..core.checks import MAX_MAGNITUDE
+        lo = -MAX_MAGNITUDE if low is None else low
+        hi = MAX_MAGNITUDE if high is None else high
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        inside = (lo < value if open_low else lo <= value) and \
+            (value < hi if open_high else value <= hi)
+        if not inside:
+            kind = ('a positive number' if open_low else 'a number >= 0') if lo == 0 else \
+                'a number'
+            raise argparse.ArgumentTypeError(
+                f'must be {kind} in {"(" if open_low else "["}{lo:g}, {hi:g}'
+                f'{")" if open_high else "]"}, got {text!r}')
+        return value
+    parse.bounds = (low, high, open_low, open_high)     # for the tests' bad values
+    return parse
 
 
-def _non_negative(text):
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
-    return value
+_fraction = _interval(0.0, 1.0, open_low=True, open_high=True)
+_non_negative = _interval(0.0)
+_positive = _interval(0.0, open_low=True)
+_finite = _interval()
 
 
-def _positive(text):
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
-    return value
-
-
-def _integer_at_least(minimum):
-    """Make an argparse type: an integer >= ``minimum``."""
+def _integer_at_least(minimum, maximum=None):
+    """Make an argparse type: an integer >= ``minimum`` (and <= ``maximum``)."""
     def parse(text):
         try:
             value = int(text)
         except ValueError:
             value = None
-        if value is None or value < minimum:
-            raise argparse.ArgumentTypeError(f'must be an integer >= {minimum}, got {text!r}')
+        if value is None or value < minimum or (maximum is not None and value > maximum):
+            most = '' if maximum is None else f' and <= {maximum}'
+            raise argparse.ArgumentTypeError(f'must be an integer >= {minimum}{most}, got '
+                                             f'{text!r}')
         return value
+    parse.integers = (minimum, maximum)
     return parse
 
 
 _at_least_two = _integer_at_least(2)
 _positive_int = _integer_at_least(1)
+_non_negative_int = _integer_at_least(0)
 
 
 def _arg(*flags, **keywords):
@@ -250,7 +271,7 @@ def _commands():
     from . import workspace as grid
     from .excite import DURATION as EXCITE_DURATION, MAX_EVALUATIONS, \
         PAYLOAD_DURATION as EXCITE_PAYLOAD_DURATION
-    from .singularity_map import DEFAULT_THRESHOLDS
+    from .singularity_map import DEFAULT_THRESHOLDS, MAX_RESOLUTION
     from ..core.identification import VALIDATE
     from ..core.simulation import DIVERGENCE_ERROR, KD, KP, TORQUE_LIMIT
     return (
@@ -285,13 +306,14 @@ def _commands():
                  _arg('--angle-steps', type=_at_least_two, default=grid.ANGLE_STEPS,
                       metavar='N', help='grid points over each of roll, pitch, yaw '
                       f'(default {grid.ANGLE_STEPS})'),
-                 _arg('--max-angle', type=_positive, default=grid.MAX_ANGLE, metavar='DEG',
+                 _arg('--max-angle', type=_interval(0.0, 180.0, open_low=True),
+                      default=grid.MAX_ANGLE, metavar='DEG',
                       help=f'roll, pitch and yaw from -DEG to DEG (default {grid.MAX_ANGLE:g})')),
         _command('trajectory', _cmd_trajectory,
                  'write a setpoint CSV for a point-to-point motion',
                  '7th-order rest-to-rest motion between two poses (z [m], roll, pitch, yaw '
                  '[deg]; R = Rz(yaw) Ry(pitch) Rx(roll)).',
-                 *(_arg(pose, nargs=4, type=float, required=True,
+                 *(_arg(pose, nargs=4, type=_finite, required=True,
                         metavar=('Z', 'ROLL', 'PITCH', 'YAW')) for pose in ('--start', '--end')),
                  _arg('--duration', type=_positive, required=True, metavar='SECONDS'),
                  _RATE, _output('SETPOINTS.csv'), config=False),
@@ -301,11 +323,12 @@ def _commands():
                  'the watchdog thresholds as contours.',
                  _output('FILE.png'),
                  _arg('--z', type=_positive, required=True, metavar='Z', help='height [m]'),
-                 _arg('--yaw', type=float, required=True, metavar='DEG', help='yaw [deg]'),
-                 _arg('--extent', type=_positive, default=30.0, metavar='DEG',
-                      help='roll and pitch from -DEG to DEG (default 30)'),
-                 _arg('--resolution', type=int, default=121, metavar='N',
-                      help='grid points per axis (default 121)'),
+                 _arg('--yaw', type=_finite, required=True, metavar='DEG', help='yaw [deg]'),
+                 _arg('--extent', type=_interval(0.0, 90.0, True, True), default=30.0,
+                      metavar='DEG', help='roll and pitch from -DEG to DEG (default 30)'),
+                 _arg('--resolution', type=_integer_at_least(3, MAX_RESOLUTION), default=121,
+                      metavar='N', help=f'grid points per axis (default 121, at most '
+                      f'{MAX_RESOLUTION})'),
                  _arg('--node-config', metavar='dynamics_node.yaml',
                       help='node parameter file for the thresholds (default: the packaged '
                       'config/dynamics_node.yaml, else {:g} / {:g})'.format(
@@ -350,7 +373,7 @@ def _commands():
                       help="conditioned for a payload's ten parameters (the platform's "
                       "columns) instead of the robot's base parameters"),
                  _RATE,
-                 _arg('--seed', type=int, default=0, metavar='N',
+                 _arg('--seed', type=_non_negative_int, default=0, metavar='N',
                       help="seed of the optimiser's starting point (default 0)"),
                  _arg('--evaluations', type=_positive_int, default=None, metavar='N',
                       help='cost evaluations the optimiser may spend (default: its full '
@@ -390,7 +413,7 @@ def _commands():
                  _arg('task', metavar='TASK'), _output('DIR'),
                  _arg('--objective', choices=('peak', 'rms', 'energy'), default='peak',
                       help='what to minimise (default peak)'),
-                 _arg('--seed', type=int, default=0, metavar='N',
+                 _arg('--seed', type=_non_negative_int, default=0, metavar='N',
                       help='seed of the optimiser (default 0)'),
                  _TOPIC),
         _command('design', _cmd_design,
@@ -407,7 +430,7 @@ def _commands():
                       help='motor catalog (format: config/motors.example.yaml)'),
                  _arg('--budget', type=_integer_at_least(10), default=2000, metavar='N',
                       help='design evaluations (default 2000)'),
-                 _arg('--seed', type=int, default=0, metavar='N',
+                 _arg('--seed', type=_non_negative_int, default=0, metavar='N',
                       help='seed of the optimiser (default 0): the same seed, the same front'),
                  _arg('--workers', type=_positive_int, default=None, metavar='N',
                       help='worker processes of the local Dask cluster (default: the cores)'),
@@ -420,20 +443,28 @@ def _commands():
 
 
 def build_parser():
-    """Build the argument parser (sub-commands and their options)."""
+    """
+    Build the argument parser (sub-commands and their options).
+
+    ``parser.subcommands``: name -> its parser, whose ``options`` are the
+    actions of its arguments in order (``--config`` first where it takes
+    one): what the tests and the docs' check walk.
+    """
     parser = argparse.ArgumentParser(
         prog=PROG, description='Feedforward inverse dynamics of the 3UPS-PRU parallel robot: '
         'analysis tools (SI units; angles on the command line in degrees).')
     sub = parser.add_subparsers(dest='command', metavar='SUBCOMMAND', required=True)
-    config = argparse.ArgumentParser(add_help=False)
-    config.add_argument('--config', metavar='robot.yaml',
-                        help='robot model file (default: the packaged config/robot.yaml)')
+    parser.subcommands = {}
     for command in _commands():
-        p = sub.add_parser(command['name'], parents=[config] if command['config'] else [],
-                           help=command['summary'], description=command['description'])
+        p = sub.add_parser(command['name'], help=command['summary'],
+                           description=command['description'])
         p.set_defaults(func=command['func'])
-        for flags, keywords in command['arguments']:
-            p.add_argument(*flags, **keywords)
+        p.options = [p.add_argument('--config', metavar='robot.yaml', help='robot model file '
+                                    '(default: the packaged config/robot.yaml)')
+                     ] if command['config'] else []
+        p.options += [p.add_argument(*flags, **keywords)
+                      for flags, keywords in command['arguments']]
+        parser.subcommands[command['name']] = p
     return parser
 
 
@@ -452,6 +483,14 @@ def main(argv=None):
     except (ValueError, RuntimeError) as exc:
         text = ' '.join(str(exc).split())
         print(f'{PROG}: error: {text}', file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f'{PROG}: error: out of memory', file=sys.stderr)
+        return 1
+    except Exception as exc:          # a bug: still one line (the input checks missed it)
+        text = ' '.join(str(exc).split())
+        print(f'{PROG}: error: internal error ({type(exc).__name__}: {text}); please report '
+              'it with the command line', file=sys.stderr)
         return 1
 
 

@@ -16,10 +16,11 @@ import numpy as np
 
 from .analyze import infeasible_row_error
 from .bags import check_new_bag, load_setpoints, write_simulation_bag
-from .csv_io import write_csv_atomic
+from .csv_io import CsvError, write_csv_atomic
 from .figures import pyplot
 from .progress import Progress
-from ..core.simulation import PlantDiverged, RESULT_COLUMNS, simulate
+from ..core.simulation import integration_steps, MAX_STEP, MAX_STEPS, PlantDiverged, \
+    RESULT_COLUMNS, simulate
 
 
 def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=None,
@@ -38,6 +39,12 @@ def simulate_file(model, setpoints, output, plant_model=None, plot=None, stream=
         check_new_bag(bag)
     t, states, lines, unit = load_setpoints(setpoints, topic)
     n = t.shape[0]
+    max_step = loop.get('max_step', MAX_STEP)
+    steps = integration_steps(t, max_step)
+    if steps > MAX_STEPS:
+        raise CsvError(setpoints, int(lines[-1]), 't', f't from {float(t[0]):g} to '
+                       f'{float(t[-1]):g} s takes {steps:.3g} integration steps of at most '
+                       f'{max_step:g} s: more than {MAX_STEPS:,}', unit=unit)
     runs = [loop.get('feedforward', True)]
     if plot:
         runs.append(not runs[0])
@@ -78,23 +85,26 @@ def error_figure(path, with_ff, without):
     """
     One PNG: per actuator (2 x 2 panels) |q - q_ref| [m] over t on a log scale, both runs.
 
-    The legend gives each run's RMS; the title the improvement (RMS ratio).
+    The legend gives each run's RMS; the title the improvement (RMS ratio). The
+    axis goes two decades under the least RMS; an error passing through zero
+    below that is drawn on the bottom edge (not cut off).
     """
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10.0, 7.0), dpi=100, sharex=True, sharey=True)
     tiny = 1e-15
     ratio = without.rms_error / np.maximum(with_ff.rms_error, tiny)
+    floor = 10.0 ** (np.floor(np.log10(max(with_ff.rms_error.min(), tiny))) - 2)
     try:
         for i, ax in enumerate(axes.flat):
             for run, name, color in ((without, 'PD alone', 'tab:red'),
                                      (with_ff, 'feedforward + PD', 'tab:blue')):
-                ax.semilogy(run.t, np.maximum(np.abs(run.error[:, i]), tiny), color=color,
-                            linewidth=1.0, label=f'{name}: RMS {_metres(run.rms_error[i])}')
+                ax.semilogy(run.t, np.maximum(np.abs(run.error[:, i]), floor), color=color,
+                            linewidth=1.0,
+                            label=f'{name}: RMS {length_text(run.rms_error[i])}')
             times = f'{ratio[i]:,.0f}' if ratio[i] >= 10 else f'{ratio[i]:.1f}'
             ax.set_title(f'actuator {i}: feedforward {times}x smaller RMS', fontsize=10)
             ax.grid(True, which='major', alpha=0.3)
             ax.legend(fontsize=8, loc='lower center')
-        floor = 10.0 ** (np.floor(np.log10(max(with_ff.rms_error.min(), tiny))) - 2)
         axes[0, 0].set_ylim(bottom=floor)
         for ax in axes[:, 0]:
             ax.set_ylabel('|q - q_ref| [m]')
@@ -108,9 +118,9 @@ def error_figure(path, with_ff, without):
     return path
 
 
-def _metres(value):
-    """Engineering text of a length [m]: nm, um or mm."""
-    for scale, unit in ((1e-6, 'nm'), (1e-3, 'um'), (1.0, 'mm')):
+def length_text(value):
+    """Engineering text of a length [m]: nm, µm or mm."""
+    for scale, unit in ((1e-6, 'nm'), (1e-3, '\u00b5m'), (1.0, 'mm')):
         if abs(value) < scale:
             return f'{value / scale * 1e3:.3g} {unit}'
     return f'{value:.3g} m'
