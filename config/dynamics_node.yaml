@@ -31,3 +31,12 @@
       rate: 20.0                    # [Hz] in [0, 100]: robot_markers at most this often (0: none)
     autostart: true                 # false: wait unconfigured for lifecycle transitions
     max_latency: 0.0                # [s] in [0, 10]: a set older than now - this is late (0: off)
+    payload:                        # carried on top of model_file's (doc/payload.md)
+      mass: 0.0                     # [kg] >= 0 (0: none)
+      com: [0.0, 0.0, 0.0]          # [m] in {P}
+      inertia: [0.0, 0.0, 0.0]      # [kg m^2] about its COM in {P}: 3 principal or 9 values
+      transition_time: 0.5          # [s] in [0, 10]: a change is ramped over this, never a step
+      estimate: false               # estimate the payload from joint_states' efforts
+      adapt: false                  # feed the estimate forward once trusted
+      memory: 10.0                  # [s] > 0: the estimate's forgetting time
+      rate: 10.0                    # [Hz] in [0, 100]: payload/estimate and its status

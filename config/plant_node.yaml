@@ -24,3 +24,7 @@
     markers:
       rate: 20.0                    # [Hz] in [0, 100]: sim/robot_markers at most this often
     autostart: true                 # false: wait unconfigured for lifecycle transitions
+    payload:                        # carried on top of model_file's; set at run time: a load put on
+      mass: 0.0                     # [kg] >= 0 (0: none)
+      com: [0.0, 0.0, 0.0]          # [m] in {P}
+      inertia: [0.0, 0.0, 0.0]      # [kg m^2] about its COM in {P}: 3 principal or 9 values

@@ -40,6 +40,7 @@ class Recorder:
         qos = reliable(DEPTH)
         self.lock = threading.Lock()
         self.commands, self.states, self.statuses = {}, {}, []
+        self.efforts = {}                     # each command's effort, by stamp
         self.controller_statuses = []
         self.command_sub = self.node.create_subscription(
             JointState, 'actuator/command', self._on_command, qos)
@@ -57,7 +58,9 @@ class Recorder:
 
     def _on_command(self, msg):
         with self.lock:
-            self.commands[self._stamp(msg)] = tuple(msg.position)
+            stamp = self._stamp(msg)
+            self.commands[stamp] = tuple(msg.position)
+            self.efforts[stamp] = tuple(msg.effort)
 
     def _on_state(self, msg):
         with self.lock:
@@ -145,6 +148,7 @@ class ClosedLoop:
     ``plant_params``: ``-p`` overrides of plant_node (e.g. ``use_feedforward:=false``);
     ``demo_params``: those of demo_setpoints, after the loop's own
     (``loop_demo_arguments``; e.g. ``setpoint_topics:=pose_twist_accel``);
+    ``controller_params``: ``-p`` overrides of dynamics_node (after the loop's);
     ``hold`` [s]: demo_setpoints' rest phase; ``children``: name -> (argv, root)
     of a program run in place of that executable (argv before ``--ros-args``,
     with ``root`` first on PYTHONPATH; the profile benches). Every process is
@@ -152,10 +156,11 @@ class ClosedLoop:
     """
 
     def __init__(self, prefix, domain_id, namespace, plant_params=(), hold=2.0, rate=1000.0,
-                 demo_params=(), children=None):
+                 demo_params=(), children=None, controller_params=()):
         self.prefix, self.domain_id, self.namespace = prefix, domain_id, namespace
         self.plant_params, self.hold, self.rate = list(plant_params), hold, rate
         self.demo_params = list(demo_params)
+        self.controller_params = list(controller_params)
         self.children = dict(children or {})
         self.procs, self.codes, self.recorder = [], {}, None
 
@@ -177,7 +182,9 @@ class ClosedLoop:
             config = self.prefix / 'share' / 'upspru_dynamics' / 'config' / 'dynamics_node.yaml'
             self.controller = self._start('dynamics_node', '--params-file', config, '-p',
                                           f'qos.depth:={DEPTH}', '-p',
-                                          f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}')
+                                          f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}',
+                                          *[a for p in self.controller_params
+                                            for a in ('-p', p)])
             self.recorder = Recorder(self.domain_id, self.namespace)
             node = self.recorder.node
             ok = harness.wait_for(lambda: node.count_publishers('actuator/command') >= 1

@@ -172,7 +172,7 @@ def test_bad_joint_states_are_excluded_and_counted(motion):
     assert estimator.measured(stale, list(tau[0])) == 'stale'
     estimator.update()
     for reason in EXCLUDED:
-        if reason != 'fault':
+        if reason not in ('fault', 'unsolved'):
             assert estimator.excluded[reason] >= 1, reason
     mass, mass_std, com = estimator.summary()
     assert all(math.isfinite(v) for v in (mass, mass_std, *com))

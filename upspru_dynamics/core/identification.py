@@ -81,7 +81,7 @@ EXPLAINED = 2.0
 #: own error on a noise-free log (about 1e-8 of it at 15 Hz, doc/identification.md).
 NUMERICAL_FLOOR = 1e-6
 #: A payload parameter whose std exceeds this times its typical size stays at the prior.
-UNDETERMINED = 1.0
+UNDETERMINED = 0.25
 
 
 class LogSampleError(ValueError):
@@ -511,20 +511,22 @@ def determined_payload_fit(equations, prior, magnitude, sigma, variance):
     A parameter the rows excite so weakly that its standard deviation
     exceeds ``UNDETERMINED`` times its typical ``magnitude`` is not
     estimated (it would carry noise only); the others are solved again
-    without it. The inertia tensor is estimated whole or not at all (part of
+    without it, until none is loose. The inertia tensor is estimated whole or not at all (part of
     a tensor beside the prior's is seldom a rigid body). ``sigma`` (4,) the
     actuators' weights' inverse [N m], ``variance`` the weighted residual
     variance per row. Returns (``least_squares.Fit``, its covariance).
     """
-    fit = equations.solve(prior, magnitude, sigma)
-    cov = fit.covariance(variance)
-    loose = fit.known & (np.sqrt(np.abs(np.diag(cov))) > UNDETERMINED * magnitude)
+    excluded = np.zeros(len(prior), dtype=bool)
     inertia = slice(4, 10)
-    if (loose | ~fit.known)[inertia].any():   # the tensor is estimated whole, or not at all
-        loose[inertia] = True
-    if (loose & fit.known).any():
-        fit = equations.solve(prior, magnitude, sigma, exclude=loose)
+    for _ in range(len(prior)):           # each pass leaves more at the prior, or stops
+        fit = equations.solve(prior, magnitude, sigma, exclude=excluded)
         cov = fit.covariance(variance)
+        loose = fit.known & (np.sqrt(np.abs(np.diag(cov))) > UNDETERMINED * magnitude)
+        if (loose | ~fit.known)[inertia].any():   # the tensor whole, or not at all
+            loose[inertia] |= fit.known[inertia]
+        if not loose.any():
+            return fit, cov
+        excluded |= loose
     return fit, cov
 
 

@@ -11,7 +11,7 @@ take their defaults from ``DEFAULTS``, and a test holds
 from .param_table import Below, Check, Interval, OneOf, Parameter, Table
 from .shared_parameters import (AUTOSTART_DESCRIPTION, FRAME_RULE, JOINT_NAMES,
                                 JOINT_NAMES_RULE, MARKERS_RATE, MARKERS_RATE_DEFAULT,
-                                NON_NEGATIVE, POSITIVE)
+                                NON_NEGATIVE, PAYLOAD_PARAMETERS, POSITIVE, RigidPayload)
 
 TABLE = Table((
     Parameter('model_file', '', "robot YAML (doc: robot parameters); '' = the packaged "
@@ -76,7 +76,18 @@ TABLE = Table((
     Parameter('max_latency', 0.0,
               '[s] a set whose stamp is older than the node clock now minus this when taken '
               'is not served, counted setpoints_late (WARN); 0: off', Interval(0.0, 10.0)),
-), cross=(Below('watchdog.error_threshold', 'watchdog.warn_threshold'),))
+    *PAYLOAD_PARAMETERS,
+    Parameter('payload.transition_time', 0.5, '[s] of setpoint stamps over which a change of '
+              'the payload fed forward is ramped in (never a step)', Interval(0.0, 10.0)),
+    Parameter('payload.estimate', False, 'estimate the payload online from joint_states '
+              "(the drives' efforts) at the served setpoints"),
+    Parameter('payload.adapt', False, 'feed the estimate forward once it is trusted (else '
+              'the declared payload)'),
+    Parameter('payload.memory', 10.0, '[s] forgetting time of the estimate: samples older '
+              'than about this weigh little', POSITIVE),
+    Parameter('payload.rate', 10.0, '[Hz] updates of the estimate, payload/estimate and its '
+              'status (0: updated at 10 Hz, nothing published)', Interval(0.0, 100.0)),
+), cross=(Below('watchdog.error_threshold', 'watchdog.warn_threshold'), RigidPayload()))
 DEFAULTS = TABLE.defaults
 
 __all__ = ['DEFAULTS', 'TABLE']

@@ -10,7 +10,8 @@ efforts); ``update`` runs at the estimate's own period.
   like a served command (that setpoint gives the state: the tracking error
   is far below what changes the regressor), it is not stale, and that
   setpoint has no external wrench. The others are counted by reason
-  (``EXCLUDED``), never used.
+  (``EXCLUDED``), never used; so are the samples of a batch that cannot be
+  solved (``unsolved``: the state says so; the estimate is never NaN).
 - **Rows** (``update``, vectorised over the samples since the last update):
   ``Y_platform`` at the setpoint states and the residual of the measured
   torque against the robot's own model, r = tau - Y pi_robot (doc/model.md
@@ -21,7 +22,8 @@ efforts); ``update`` runs at the estimate's own period.
   rigid body by ``core.identification.consistent_payload``: the same least
   squares and projection as ``identify --payload``.
 - **Trust**: converged (mass std below ``MASS_STD_RELATIVE`` of the mass or
-  ``MASS_STD_ABSOLUTE``) and explaining the torque. The residual after the
+  ``MASS_STD_ABSOLUTE``, and the COM's std, where it is estimated, below
+  ``COM_STD``) and explaining the torque. The residual after the
   estimate is a fault signal: a batch whose RMS residual of any actuator is
   above ``FAULT_FACTOR`` times the noise seen when the estimate was first
   trusted is not learned; the estimate is held. If that lasts
@@ -39,7 +41,7 @@ import math
 import numpy as np
 
 from ..core.identification import consistent_payload, determined_payload_fit, \
-    payload_magnitudes
+    payload_magnitudes, UNDETERMINED
 from ..core.least_squares import NormalEquations, residual as fit_residual
 from ..core.payload import NONE
 from ..core.regressor import PLATFORM
@@ -47,7 +49,8 @@ from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import NS_PER_S
 
 #: Why a joint state was not used, in the order the checks run.
-EXCLUDED = ('no_effort', 'not_finite', 'saturated', 'unmatched', 'stale', 'wrench', 'fault')
+EXCLUDED = ('no_effort', 'not_finite', 'saturated', 'unmatched', 'stale', 'wrench', 'fault',
+            'unsolved')
 #: A drive at this fraction of ``effort_limit`` or more is near it (its torque may be clipped).
 SATURATION = 0.95
 #: A joint state stamped this long [s] before the newest served command is stale.
@@ -57,8 +60,13 @@ SERVED_CAPACITY = 4096
 #: Converged: the mass's std below this fraction of the mass, or below the absolute [kg].
 MASS_STD_RELATIVE = 0.02
 MASS_STD_ABSOLUTE = 0.02
+#: ... and the COM's std, where estimated, below this [m] on every axis.
+COM_STD = 0.002
 #: A batch's RMS residual above this times the noise seen at first trust: unexplained.
 FAULT_FACTOR = 2.0
+#: ... and is a new payload when a rigid body explains it to within twice the noise, or
+#: leaves at most this share of its RMS unexplained on every actuator.
+NEW_LOAD_SHARE = 0.1
 #: An unexplained torque lasting this long [s] is tested as a new payload.
 CONFIRM_TIME = 1.0
 #: Accepted samples before the estimate may first be trusted (a second at 1 kHz).
@@ -122,7 +130,7 @@ class PayloadEstimator:
         self.prior = self.declared.standard()
         self.equations = NormalEquations(len(self.prior), 4)
         self.noise = None                  # (4,) post-fit residual RMS, forgetting [N m]
-        self.reference = None              # (4,) the noise when first trusted
+        self.reference = None              # (4,) the noise at the last batch explained
         self.variance = None               # weighted post-fit residual per row, forgetting
         self.estimate = None               # core.identification.PayloadEstimate
         self.trusted = None                # the last trusted Payload
@@ -183,6 +191,16 @@ class PayloadEstimator:
         """
         if not self.pending:
             return False
+        try:
+            return self._update()
+        except (ValueError, np.linalg.LinAlgError) as exc:      # never a crash, never NaN
+            self.excluded['unsolved'] += len(self.pending)
+            self.pending = []
+            self._set('held' if self.trusted is not None else 'estimating',
+                      f'a batch could not be solved ({exc}): not used')
+            return True
+
+    def _update(self):
         stamps = np.array([p[0] for p in self.pending], dtype=np.int64)
         states = PlatformState.from_array(np.array([p[1] for p in self.pending]))
         effort = np.array([p[2] for p in self.pending])
@@ -212,16 +230,19 @@ class PayloadEstimator:
         The residual of the current estimate on rows it has not seen, each
         divided by its expected deviation: the noise (the reference once
         trusted) and the estimate's own uncertainty along that row (y P y^T,
-        P its covariance; a parameter still at the prior counts with its
-        typical magnitude). About 1 when the estimate explains the torque.
+        P its covariance; a parameter still at the prior counts with the
+        deviation at which it would be estimated,
+        ``identification.UNDETERMINED`` times its typical magnitude). About 1
+        when the estimate explains the torque.
         """
+        loose = (UNDETERMINED * self.magnitude) ** 2
         if self.estimate is None:
-            values, cov = self.prior, np.diag(self.magnitude ** 2)
+            values, cov = self.prior, np.diag(loose)
         else:
             values = np.where(self.estimate.known, self.estimate.values, self.prior)
             cov = np.where(np.isfinite(self.estimate.covariance), self.estimate.covariance, 0.0)
             unknown = ~self.estimate.known
-            cov[unknown, unknown] = self.magnitude[unknown] ** 2
+            cov[unknown, unknown] = loose[unknown]
         noise = self.reference if self.reference is not None else self.noise
         if noise is None:
             noise = np.sqrt(np.mean(r * r, axis=0))
@@ -255,19 +276,20 @@ class PayloadEstimator:
         self.estimate = consistent_payload(fit, cov, self.prior, self.robot.parameters)
         mass = self.estimate.payload.mass
         mass_std = self.estimate.std[0]
+        com_std = self.estimate.com_std
         converged = bool(fit.known[0]) and mass_std < max(MASS_STD_RELATIVE * mass,
-                                                          MASS_STD_ABSOLUTE)
+                                                          MASS_STD_ABSOLUTE) and \
+            not np.any(com_std[np.isfinite(com_std)] > COM_STD)
         worst = int(np.argmax(innovation))
         if not converged:
-            why = f'not converged (mass std {mass_std:.3g} kg)'
+            why = f'not converged (mass std {mass_std:.3g} kg, COM std {_mm(com_std)} mm)'
         elif self.used < MIN_SAMPLES:
             why = f'{self.used} samples of the {MIN_SAMPLES} needed'
         elif innovation[worst] > FAULT_FACTOR:
             why = (f'not explaining the torque yet (actuator {worst}: residual '
                    f'{innovation[worst]:.1f} x what is expected)')
-        else:
-            if self.reference is None:
-                self.reference = np.maximum(self.noise, SIGMA_FLOOR * float(self.noise.max()))
+        else:               # the noise while the estimate explains the torque: the reference
+            self.reference = np.maximum(self.noise, SIGMA_FLOOR * float(self.noise.max()))
             self.trusted = self.estimate.payload
             self._set('trusted', 'converged and explaining the torque')
             return
@@ -291,10 +313,16 @@ class PayloadEstimator:
         for _, wy, wr in self.fault_batches:
             window.add(wy, wr)
         fit = window.solve(self.prior, self.magnitude, self.reference)
-        explained = np.sqrt(np.mean(np.concatenate(
+        before = np.sqrt(np.mean(np.concatenate(
+            [fit_residual(wy, wr, self.estimate.values) for _, wy, wr in self.fault_batches])
+            ** 2, axis=0))
+        after = np.sqrt(np.mean(np.concatenate(
             [fit_residual(wy, wr, fit.values) for _, wy, wr in self.fault_batches]) ** 2,
-            axis=0)) / self.reference
-        if np.all(explained <= FAULT_FACTOR):
+            axis=0))
+        explained = after / self.reference
+        # a rigid payload explains the window: within the noise, or all but a small share of
+        # what the estimate left unexplained on every actuator (a jam's torque is not)
+        if np.all((explained <= FAULT_FACTOR) | (after <= NEW_LOAD_SHARE * before)):
             self.equations = window       # the load changed: restart from what it shows
             self.used += sum(wy.shape[0] for _, wy, _ in self.fault_batches)
             self.fault_since = None
@@ -302,6 +330,9 @@ class PayloadEstimator:
             self._solve(1.0, y, r, explained, 0.0)
             if self.state != 'trusted':
                 self._set('estimating', 'the load changed: estimating it')
+        else:
+            self.reason += (f'; no rigid payload explains it (it would leave '
+                            f'{float((after / np.maximum(before, 1e-300)).max()):.0%})')
         return True
 
     def _set(self, state, reason):
@@ -313,3 +344,7 @@ class PayloadEstimator:
             return math.nan, math.nan, (math.nan,) * 3
         load = self.estimate.payload or NONE
         return load.mass, float(self.estimate.std[0]), tuple(float(v) for v in load.com)
+
+
+def _mm(values):
+    return '[' + ', '.join('-' if not math.isfinite(v) else f'{1e3 * v:.2g}' for v in values) + ']'

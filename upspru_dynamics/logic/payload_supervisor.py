@@ -58,6 +58,7 @@ class PayloadSupervisor:
     """
 
     def __init__(self, model, values):
+        self.model = model
         self.robot = model.with_payload(0.0)
         self.file_payload = model.payload
         self.magnitude = payload_magnitudes(self.robot.parameters)
@@ -109,6 +110,10 @@ class PayloadSupervisor:
         est = self.estimator
         return WARN if est is not None and est.state == 'held' and est.fault_since is not None \
             else OK
+
+    def worst(self, level, reason):
+        """Return (level, (reason,)): the payload's, if worse than ``level`` (the watchdog's)."""
+        return (self.level, (self.reason,)) if self.level > level else (level, (reason,))
 
     @property
     def reason(self):

@@ -13,7 +13,7 @@ import math
 from .param_table import Check, Interval, Parameter, Table
 from .shared_parameters import (AUTOSTART_DESCRIPTION, FRAME_RULE, JOINT_NAMES,
                                 JOINT_NAMES_RULE, MARKERS_RATE, MARKERS_RATE_DEFAULT,
-                                NON_NEGATIVE, POSITIVE)
+                                NON_NEGATIVE, PAYLOAD_PARAMETERS, POSITIVE, RigidPayload)
 from ..core.simulation import KD, KP, MAX_HOLD, TORQUE_LIMIT
 from ..core.trajectory import euler_to_quaternion, REFERENCE_START
 
@@ -67,7 +67,8 @@ TABLE = Table((
               '[Hz] most sim/robot_markers (MarkerArray of the simulated robot) per second '
               '(0: none)', MARKERS_RATE),
     Parameter('autostart', True, AUTOSTART_DESCRIPTION, read_only=True),
-))
+    *PAYLOAD_PARAMETERS,
+), cross=(RigidPayload(),))
 DEFAULTS = TABLE.defaults
 
 __all__ = ['DEFAULTS', 'INITIAL_POSE', 'INITIAL_POSE_TOLERANCE', 'TABLE']

@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from .watchdog import ERROR, OK, WARN
+from ..core.payload import Payload
 from ..core.simulation import Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop
 from ..core.state import PlatformState
 from ..core.units import NS_PER_S, S_PER_NS
@@ -150,6 +151,7 @@ class PlantServer:
 
     def __init__(self, model, initial_pose, values=None):
         self.model = model
+        self.carried = model.payload            # what the plant carries now
         self.initial = initial_state(initial_pose)
         self.loop = ServoLoop(Plant(model, self.initial), ServoDrives(model.transmission))
         self.origin = None                      # stamp [ns] of the clock's zero
@@ -172,8 +174,19 @@ class PlantServer:
 
     # ---------------------------------------------------------------- parameters
     def configure(self, values):
-        """Take a validated parameter set (drives, gaps, feedforward, noise)."""
+        """
+        Take a validated parameter set (drives, gaps, feedforward, noise, payload).
+
+        The payload (``payload.*``, on top of the model file's) takes effect at
+        the next step; the platform's state is kept.
+        """
         loop = self.loop
+        if 'payload.mass' in values:
+            carried = self.model.payload + Payload.of(
+                values['payload.mass'], values['payload.com'], values['payload.inertia'])
+            if carried != self.carried:
+                self.carried = carried
+                loop.plant.set_model(self.model.with_payload(carried))
         loop.drives = ServoDrives(self.model.transmission, values['drive.kp'],
                                   values['drive.kd'], values['drive.torque_limit'])
         loop.max_gap = values['max_gap']

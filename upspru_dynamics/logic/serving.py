@@ -115,20 +115,28 @@ class Server:
     """
 
     def __init__(self, model, watchdog, base_frame='base', on_error='hold',
-                 effort_mode='motor_torque', parts=False, max_latency=0.0, clock=None):
+                 effort_mode='motor_torque', parts=False, max_latency=0.0, clock=None,
+                 feed=None):
         self.watchdog = watchdog
         self.state = PlatformState.zeros()
         self.lateness = LatenessBound()
         self.clock = clock
         self.wrench_frame = None
         self.last_q = None
-        self.configure(model, base_frame, on_error, effort_mode, parts, max_latency)
+        self.configure(model, base_frame, on_error, effort_mode, parts, max_latency, feed)
 
-    def configure(self, model, base_frame, on_error, effort_mode, parts, max_latency=0.0):
-        """Take (new) settings: the node's parameters of those names; ``parts``: the split."""
+    def configure(self, model, base_frame, on_error, effort_mode, parts, max_latency=0.0,
+                  feed=None):
+        """
+        Take (new) settings: the node's parameters of those names; ``parts``: the split.
+
+        ``feed``: a ``payload_feed.PayloadFeed`` that solves each setpoint with
+        the payload fed forward at its stamp (None: ``model`` alone).
+        """
         if max_latency and self.clock is None:
             raise ValueError('max_latency needs a clock to compare the stamps with')
         self.model = model
+        self.feed = feed
         self.base_frame = base_frame
         self.zero_effort = on_error == 'zero_effort'
         self.joint_force = effort_mode == 'joint_force'
@@ -199,7 +207,8 @@ class Server:
         if problem is not None:
             return self._rejected(watchdog.reject(problem, now), problem)
         try:
-            sol = self.model.solve(self.state, parts=self.parts)
+            sol = self.model.solve(self.state, parts=self.parts) if self.feed is None else \
+                self.feed.solve(self.state, stamp_ns, self.parts)
         except ValueError as exc:
             det, icond = self._singularity()
             return self._rejected(watchdog.reject(str(exc), now, det, icond), str(exc))
@@ -229,7 +238,8 @@ class Server:
         if error is not None:
             return self.trajectory_rejected(error)
         traj.rows[:, Column.WRENCH] = self.state.data[Column.WRENCH]    # the latest holds
-        verdict = judge_trajectory(self.model, traj.rows, traj.times_ns, self.watchdog.config,
+        model = self.model if self.feed is None else self.feed.model
+        verdict = judge_trajectory(model, traj.rows, traj.times_ns, self.watchdog.config,
                                    max_points)
         if verdict.error is not None:
             return self.trajectory_rejected(verdict.error)

@@ -5,36 +5,29 @@ Subscribes ``setpoint/pose``, ``setpoint/twist``, ``setpoint/accel`` (and
 ``setpoint/wrench``), synchronised by ``sync_policy``; publishes
 ``actuator/command`` (JointState: q [m], q_dot [m/s], motor torque [N m] or
 axial force [N]), optionally ``actuator/effort_breakdown``, and the
-singularity watchdog's status on ``/diagnostics``. The callbacks translate
-(``msg_adapters``) and delegate: to the syncs (``ExactSync`` / ``LatestSync``)
-and to ``serving.Server``, which makes the whole serving decision (the
-lateness bound ``max_latency`` on the node's clock included). The lean
-loop hands each message's info to ``losses.SequenceGaps``: gaps in the
-publication sequence numbers are setpoints lost on the way. The setpoint
-topics are taken serialized and read with ``struct``
-(``msg_adapters.cdr_setpoint``), and the command is published serialized
-(``cdr_joint_state.JointStateWriter``): the same values as rclpy's
-messages, bit for bit, without building them.
+watchdog's status on ``/diagnostics``. The callbacks translate
+(``msg_adapters``) and delegate: to the syncs and to ``serving.Server``,
+which makes the whole serving decision (``max_latency`` included). Gaps in
+the publication sequence numbers (``losses.SequenceGaps``) are setpoints
+lost on the way. Setpoints are taken, and commands published, serialized
+(``msg_adapters.cdr_setpoint``, ``cdr_joint_state.JointStateWriter``): the
+values of rclpy's messages, bit for bit, without building them.
 
-Integration topics: ``setpoint/point`` (one message, served as a set),
-``trajectory/platform`` -> ``trajectory/actuators`` (taken and published
-serialized; judged whole by ``trajectory_judge``), ``actuator/effort_command``,
-and ``joint_states`` -> ``platform/pose``, ``platform/twist``
-(``measured.MeasuredState``: forward kinematics, tracking error).
-
-``robot_markers``: the commanded robot (the last setpoint judged) as a
-MarkerArray, at most ``markers.rate`` Hz, coloured by the watchdog's level.
-The lifecycle, the parameters, the status timer and the markers' rate are
-``managed.ManagedNode``'s: ``configure`` loads the model and creates the
-topics, ``activate`` serves; an inactive node serves nothing and counts
-setpoints (``setpoints_inactive``).
+Integration topics: ``setpoint/point``, ``trajectory/platform`` ->
+``trajectory/actuators`` (judged whole by ``trajectory_judge``),
+``actuator/effort_command``, and ``joint_states`` -> ``platform/pose``,
+``platform/twist`` (``measured.MeasuredState``). The payload
+(``payload_port.PayloadPort``): the one fed forward, its estimate from
+``joint_states``' efforts, ``payload/estimate``. ``robot_markers``: the
+commanded robot. The lifecycle, parameters, status and markers' rate are
+``managed.ManagedNode``'s.
 """
-
 from functools import partial
 import sys
 import time
 
-from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
+from geometry_msgs.msg import AccelStamped, InertiaStamped, PoseStamped, TwistStamped, \
+    WrenchStamped
 import msg_adapters as adapt
 from msg_adapters import cdr_setpoint
 from msg_adapters import trajectory as adapt_traj
@@ -55,6 +48,7 @@ from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import make_spinner, spinner_kind
 from upspru_dynamics.nodes.managed import ManagedNode
 from upspru_dynamics.nodes.node_parameters import ParameterError
+from upspru_dynamics.nodes.payload_port import PayloadPort
 from upspru_dynamics.nodes.process import run_node
 
 NODE_NAME = 'dynamics_node'
@@ -63,10 +57,10 @@ NODE_NAME = 'dynamics_node'
 OUTPUTS = ((JointState, 'actuator/command'), (Float64MultiArray, 'actuator/effort_breakdown'),
            (Float64MultiArray, 'actuator/effort_command'),
            (JointTrajectory, 'trajectory/actuators'), (PoseStamped, 'platform/pose'),
-           (TwistStamped, 'platform/twist'))
+           (TwistStamped, 'platform/twist'), (InertiaStamped, 'payload/estimate'))
 
 
-class DynamicsNode(ManagedNode):
+class DynamicsNode(PayloadPort, ManagedNode):
     """Feedforward inverse dynamics with a singularity watchdog; see the module docstring."""
 
     TABLE = TABLE
@@ -74,6 +68,7 @@ class DynamicsNode(ManagedNode):
 
     def __init__(self, lean=False, **kwargs):
         """Declare the parameters; with ``autostart``, configure and activate (``ManagedNode``)."""
+        self._model = self._pending_model = None        # until configured
         super().__init__(NODE_NAME, lean, **kwargs)
 
     # ------------------------------------------------------------------ configure
@@ -84,8 +79,8 @@ class DynamicsNode(ManagedNode):
         self._model = model
         self._watchdog = Watchdog()
         self._server = Server(model, self._watchdog, clock=lambda: clock.now().nanoseconds)
+        self._payload_build(model, values)
         self._sync = None
-        self._pending_model = None
         self._breakdown = adapt.new_breakdown()
         self._effort_command = adapt_traj.new_effort_command()
         self._measured = MeasuredState(model)
@@ -102,7 +97,7 @@ class DynamicsNode(ManagedNode):
                          else ReliabilityPolicy.BEST_EFFORT)
         pubs = [self.create_publisher(kind, topic, qos) for kind, topic in OUTPUTS]
         (self._command_pub, self._breakdown_pub, self._effort_pub, self._trajectory_pub,
-         self._pose_pub, self._twist_pub) = pubs
+         self._pose_pub, self._twist_pub, self._payload_pub) = pubs
         self._outputs = [(f"{topic.replace('/', '_')}_subscribers", pub)
                          for (_, topic), pub in zip(OUTPUTS, pubs)]
         group = self.realtime_group()
@@ -134,6 +129,7 @@ class DynamicsNode(ManagedNode):
                 (JointState, 'joint_states', self._on_joint_states)):
             self.realtime.add(self.create_subscription(kind, topic, callback, qos,
                                                        callback_group=group, raw=True))
+        self._payload_create(values, self._payload_pub)
         self.get_logger().info(
             f"serving {self.resolve_topic_name('setpoint/pose')} -> "
             f"{self.resolve_topic_name('actuator/command')} (sync {values['sync_policy']}, "
@@ -150,18 +146,20 @@ class DynamicsNode(ManagedNode):
                                                         values['model_file'])
             except ParameterError as exc:
                 return str(exc)
-        return None
+        return self._payload_problem(values, self._pending_model or self._model)
 
     def _apply(self, values):
         """Take a validated parameter set (and a model loaded for it) into the serving state."""
         model = self._pending_model or self._model
         self._pending_model = None
         self._model = model
+        self._payload_apply(values, model)
         self._sync = configured_sync(self._sync, values['sync_policy'],
                                      int(values['max_setpoint_age'] * NS_PER_S))
         self._parts = bool(values['publish_breakdown'])
         self._server.configure(model, values['base_frame'], values['on_error'],
-                               values['effort_mode'], self._parts, values['max_latency'])
+                               values['effort_mode'], self._parts, values['max_latency'],
+                               self._payload.feed)
         self._command = adapt.JointStateWriter(values['joint_names'])
         self._joint_names = list(values['joint_names'])
         self._publish_effort = bool(values['publish_effort_command'])
@@ -251,12 +249,19 @@ class DynamicsNode(ManagedNode):
         self.level_changed(force=True)          # rare: its outcome at once
 
     def _on_joint_states(self, raw):
-        """joint_states (serialized, read when due): measured pose and twist by FK, measures."""
+        """joint_states (serialized): efforts to the payload's estimate; FK when due."""
         measured = self._measured
-        if not self._active or not measured.due(time.monotonic()):
+        if not self._active:
+            return
+        due = measured.due(time.monotonic())
+        if not (due or self._estimate):
             return
         try:
-            stamp_ns, stamp, _, names, position, velocity, _ = adapt.read_joint_state(raw)
+            stamp_ns, stamp, _, names, position, velocity, effort = adapt.read_joint_state(raw)
+            if self._estimate:
+                self._payload_measured(stamp_ns, names, effort)
+            if not due:
+                return
             q, qd = adapt_traj.joint_values(names, position, velocity, self._joint_names)
             state, icond = measured.solve(q, qd)
         except ValueError as exc:
@@ -288,6 +293,8 @@ class DynamicsNode(ManagedNode):
                 adapt_traj.fill_effort_command(self._effort_command, out.effort)
                 self._effort_pub.publish(self._effort_command)
             self._measured.history.add(stamp_ns, out.position)
+            if self._estimate and out.served:
+                self._payload.served(stamp_ns, self._server.state.data)
             if out.served and self._parts:
                 sol = out.solution
                 adapt.fill_breakdown(self._breakdown, sol.tau_by_body, sol.tau_by_cause,
@@ -308,7 +315,7 @@ class DynamicsNode(ManagedNode):
         self._watchdog.check_stale(time.monotonic())
 
     def _level(self):
-        return self._watchdog.level, (self._watchdog.reason,)
+        return self._payload.worst(self._watchdog.level, self._watchdog.reason)
 
     def _status(self, level, texts):
         """Build the watchdog's status showing ``level`` and its reason (``texts``)."""
@@ -321,7 +328,8 @@ class DynamicsNode(ManagedNode):
             subscribers=[(key, pub.get_subscription_count()) for key, pub in self._outputs],
             lifecycle_state=self.state_label(), inactive=self._inactive,
             node=self.get_fully_qualified_name())
-        return adapt.watchdog_status(self.get_name(), level, texts[0], values)
+        return adapt.watchdog_status(self.get_name(), level, texts[0],
+                                     values + self._payload.status_values())
 
     def _drawn(self):
         """Draw the robot at the last drawable setpoint judged, coloured by the level now."""

@@ -1,0 +1,39 @@
+"""
+The payload's messages: efforts of a JointState by name, the estimate as InertiaStamped.
+
+Conversions only (the estimate's decisions are ``logic.payload_estimate``'s).
+"""
+
+
+def joint_efforts(names, effort, joint_names):
+    """
+    Return the efforts of ``joint_names`` in their order (4 floats), or None when missing.
+
+    ``names`` and ``effort`` as ``read_joint_state`` gives them; None when
+    the message carries no effort for some joint (fewer efforts than names,
+    or a joint absent). Non-finite values are returned as they are.
+    """
+    if len(effort) != len(names):
+        return None
+    try:
+        return [float(effort[names.index(joint)]) for joint in joint_names]
+    except ValueError:
+        return None
+
+
+def fill_inertia(msg, stamp, frame_id, mass, com, inertia):
+    """
+    Write a payload into a geometry_msgs/InertiaStamped.
+
+    ``mass`` [kg], ``com`` (3,) [m], ``inertia`` (3, 3) about the COM
+    [kg m^2], all in ``frame_id``; ``stamp`` a builtin_interfaces Time.
+    """
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    body = msg.inertia
+    body.m = float(mass)
+    body.com.x, body.com.y, body.com.z = (float(v) for v in com)
+    body.ixx, body.ixy, body.ixz = (float(inertia[0][k]) for k in range(3))
+    body.iyy, body.iyz, body.izz = float(inertia[1][1]), float(inertia[1][2]), \
+        float(inertia[2][2])
+    return msg
