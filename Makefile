@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
 .PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant fuzz-cli soak \
-	overload identify-demo design-demo bench-design clean
+	overload identify-demo payload-demo design-demo bench-design clean
 
 setup: $(STAMP)
 
@@ -75,6 +75,11 @@ overload: setup
 # on the reference example: torque against the true robot, tracking with each feedforward.
 identify-demo: setup
 	$(PY) -m bench.identify_demo
+
+# The closed loop at 1 kHz on a plant carrying 1.5 kg off-centre, dynamics_node estimating and
+# adapting, a second load put on midway: the estimate against the truth each second.
+payload-demo: setup
+	$(PY) -m bench.payload_demo $(ARGS)
 
 # design of the packaged robot against the reference example and a second motion, with the
 # packaged workspace and motor catalog, on the local Dask cluster; prints the improvements.

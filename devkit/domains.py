@@ -44,6 +44,7 @@ REGISTRY = {
     'bench_signal_stress': 76,
     'bench_overload': 77,
     'bench_closed_loop': 79,
+    'bench_payload': 78,
     'defaults_loop': 80,
     'lifecycle': 81,
     'markers': 82,

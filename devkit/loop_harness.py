@@ -141,6 +141,12 @@ class Recorder:
         self.node.destroy_node()
 
 
+#: demo_setpoints' log line when it moved its schedule, at rest, to the clock at the first
+#: answer (answers' link matched late): one jump of the stamps the plant counts (a gap or a
+#: clock restart), of the rest pose; the motion is whole.
+SCHEDULE_MOVED = 'the schedule moved to the clock'
+
+
 class ClosedLoop:
     """
     ``with ClosedLoop(prefix, domain, ns, plant_params) as loop``: the three nodes, recorded.
@@ -200,6 +206,10 @@ class ClosedLoop:
             self.__exit__(None, None, None)
             raise
         return self
+
+    def schedule_moved(self):
+        """Tell whether demo_setpoints moved its schedule at rest (``SCHEDULE_MOVED``)."""
+        return SCHEDULE_MOVED in self.demo.output()
 
     def output(self):
         """Every process's output, labelled."""

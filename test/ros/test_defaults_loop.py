@@ -19,7 +19,7 @@ import sys
 import time
 
 from devkit import harness
-from devkit.loop_harness import Recorder
+from devkit.loop_harness import Recorder, SCHEDULE_MOVED
 import numpy as np
 import pytest
 
@@ -95,7 +95,7 @@ def run_by_hand(prefix, name, order, plant_args=(), hog=False):
             graph.close()
     out = '\n'.join(f'--- {n}\n{p.output()[-3000:]}' for n, p in procs)
     plant_log = dict(procs)['plant_node'].output()
-    moved = 'the schedule moved to the clock' in dict(procs)['demo_setpoints'].output()
+    moved = SCHEDULE_MOVED in dict(procs)['demo_setpoints'].output()
     assert set(codes.values()) == {0}, (codes, out)
     assert 'Traceback' not in out, out
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, out)
