@@ -54,6 +54,7 @@ REGISTRY = {
     'node_measured_bytes': 89,
     'demo_flow': 90,
     'readme_colcon': 91,
+    'loop_stalls': 92,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).
