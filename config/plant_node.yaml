@@ -13,6 +13,7 @@
     use_feedforward: true           # false: PD alone
     max_gap: 0.5                    # [s] > 0: a longer jump restarts the clock
     max_hold: 0.0015                # [s] > 0: a longer command interval is counted as a gap
+    stale_timeout: 0.5              # [s] > 0: no command for this long: WARN 'no commands'
     joint_names: [act0, act1, act2, act3]
     base_frame: base                # frame of sim/platform_pose
     diagnostics_rate: 10.0          # [Hz] > 0

@@ -7,7 +7,7 @@ demo_setpoints stopped (SIGSTOP, then SIGCONT) for 50 to 500 ms,
 dynamics_node stopped for 20 to 100 ms (the setpoints queued meanwhile
 are late when it resumes), or dynamics_node deactivated and activated.
 Each time, commands must come back within ``RESUME`` s of the end of the
-injection and keep flowing; the plant (``stale_timeout`` 0.05 s) must
+injection and keep coming (``SERVING``); the plant (``stale_timeout`` 0.05 s) must
 say WARN ``no commands`` while it starves; and at the end nothing is lost
 silently: every setpoint seen here that got no command is counted by
 dynamics_node (late, inactive, lost, dropped, rejected), and every jump in
@@ -45,6 +45,11 @@ MAX_LATENCY = 0.01          # [s] dynamics_node's
 PLANT_STALE = 0.05          # [s] plant_node's stale_timeout
 RESUME = 1.0                # [s] most from the end of an injection to the next command
 RATE = 1000.0               # [Hz] the demo's default
+#: Fewest commands in the second after the first one back: serving again, not one stray.
+#: (At 1 kHz a quiet machine serves them all; with max_latency 0.01 s a loaded one refuses
+#: every setpoint that reaches dynamics_node more than 10 ms after its stamp: seen, 40 a
+#: second served of 1000 at a load average of 3 on 2 cores.)
+SERVING = 20
 #: (kind, seconds): the demo stopped, the controller stopped, the controller inactive.
 INJECTIONS = [('demo', s) for s in (0.05, 0.5, 0.1, 0.3, 0.2, 0.45, 0.07, 0.25, 0.15, 0.4)] \
     + [('controller', s) for s in (0.02, 0.1, 0.05, 0.03, 0.08, 0.06, 0.04, 0.09)] \
@@ -118,6 +123,11 @@ class Watcher:
         assert harness.wait_for(future.done, 5.0), label
         return future.result().success
 
+    def plant_silences(self):
+        """Return the plant's ``silences`` in its latest status (0 before one)."""
+        with self.lock:
+            return int(self.plant[-1][3].get('silences', 0)) if self.plant else 0
+
     def commands_since(self, when):
         """Return the arrival times [ns] of the commands that arrived after ``when``."""
         with self.lock:
@@ -157,10 +167,12 @@ def run_injections(procs, watcher, output):
     rows = []
     for k in ORDER:
         kind, seconds = INJECTIONS[k]
-        assert harness.wait_for(lambda: len(watcher.commands_since(time.time_ns() - 50e6)) > 20,
-                                10.0), f'the loop does not flow before {kind} {seconds}\n' \
+        # serving (on a loaded machine a loop under max_latency serves only part of the time)
+        assert harness.wait_for(lambda: len(watcher.commands_since(time.time_ns() - 1e8)) >= 10,
+                                20.0), f'the loop does not serve before {kind} {seconds}\n' \
                                        + output()
         start = time.time_ns()
+        silences = watcher.plant_silences()
         inject(kind, seconds, procs, watcher)
         end = time.time_ns()
         harness.wait_for(lambda: watcher.commands_since(end), RESUME + 2.0)
@@ -172,9 +184,13 @@ def run_injections(procs, watcher, output):
         with watcher.lock:
             warned = [m for a, level, m, _ in watcher.plant
                       if start < a < end + 1.2 * NS_PER_S and level == 1]
-        rows.append((kind, seconds, resume, len(flowing), 'no commands' in warned))
+        # a WARN, and the silence counted (its message may be an earlier WARN's of the same
+        # status period: a status shows the first of the worst level since the last)
+        counted = watcher.plant_silences() - silences
+        rows.append((kind, seconds, resume, len(flowing), bool(warned) and counted >= 1))
         print(f'{kind:>10} {seconds:5.2f} s: commands back after {resume:.3f} s, then '
-              f'{len(flowing)} in 1 s; plant WARNs {sorted(set(warned))}', flush=True)
+              f'{len(flowing)} in 1 s; plant: {counted} silence(s), WARNs '
+              f'{sorted(set(warned))}', flush=True)
     return rows
 
 
@@ -211,8 +227,11 @@ def test_max_latency_loop_comes_back_after_every_stall(prefix, name):
         assert procs['demo_setpoints'].stop() == 0
         time.sleep(1.0)                             # the last statuses
         with watcher.lock:
+            # from the first setpoint seen here (DDS may match the demo with this subscription
+            # later than with dynamics_node's)
+            first = watcher.setpoints[0][1]
             setpoints = {s for _, s in watcher.setpoints}
-            commands = {s for _, s in watcher.commands}
+            commands = {s for _, s in watcher.commands if s >= first}
             controller, plant = watcher.controller[-1][3], watcher.plant[-1][3]
     finally:
         for exe, proc in reversed(list(procs.items())):
@@ -223,7 +242,7 @@ def test_max_latency_loop_comes_back_after_every_stall(prefix, name):
     assert 'Traceback' not in out, out
     late = [(k, s, r) for k, s, r, _, _ in rows if not r <= RESUME]
     assert not late, (late, out)
-    assert all(n > 0.3 * RATE for _, _, _, n, _ in rows), (rows, out)
+    assert all(n >= SERVING for _, _, _, n, _ in rows), (rows, out)
     assert all(warned for *_, warned in rows), (rows, out)
     # nothing lost silently: each setpoint without a command is counted by dynamics_node ...
     unserved = len(setpoints - commands)

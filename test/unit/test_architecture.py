@@ -70,7 +70,7 @@ OWN = ('self', 'cls')
 #: (module, 'receiver._attribute') -> why: library internals read for want of a public API.
 FOREIGN_PRIVATES = {
     ('upspru_dynamics.nodes.node_parameters', 'node._parameter_overrides'):
-        'rclpy 7.1.6 offers no public view of the overrides given but not declared (warned)',
+        'rclpy 7.1.6 offers no public view of the overrides given but not declared (refused)',
 }
 
 

@@ -133,3 +133,16 @@ def test_markers_rate_and_autostart():
     for value in (-1e-9, 100.0001, math.nan, math.inf):
         assert "'markers.rate'" in param.check(value)
     assert TABLE['autostart'].read_only and TABLE.check_value('autostart', 1) is not None
+
+
+def test_an_unknown_name_is_refused_with_the_nearest_known_one():
+    assert TABLE.unknown([]) is None and TABLE.unknown(['max_latency', 'qos.depth']) is None
+    text = TABLE.unknown(['max_latency', 'max_latncy'])
+    assert text.startswith("unknown parameter 'max_latncy' (did you mean 'max_latency'?)")
+    text = TABLE.unknown(['watchdog.warn_treshold', 'zzz'])
+    assert "parameters 'watchdog.warn_treshold' (did you mean 'watchdog.warn_threshold'?), " \
+           "'zzz': not started" in text
+    from upspru_dynamics.logic.plant_node_parameters import TABLE as PLANT
+    from upspru_dynamics.nodes.demo_setpoints import TABLE as DEMO
+    assert "did you mean 'stale_timeout'" in PLANT.unknown(['stale_timout'])
+    assert "did you mean 'flow_window'" in DEMO.unknown(['flow_windw'])

@@ -249,8 +249,13 @@ def test_flow_window():
     flow.sent(3)
     flow.answer(0, 0, 0.03)                        # the plant answers too: it counts first
     assert flow.outstanding(0.03) == 3 and not flow.may_publish(0.03)
-    assert not flow.may_publish(0.2) and flow.may_publish(0.3) and flow.open   # silence
-    flow.answer(0, 3, 0.31)
+    assert not flow.silent(0.12) and not flow.may_publish(0.12)
+    assert flow.silent(0.2) and flow.may_publish(0.2) and not flow.open   # silent: a probe
+    assert flow.unanswered == 3
+    for k in range(4, 7):
+        flow.sent(k)
+    assert flow.may_publish(0.3) and flow.open                  # silent for the timeout: open
+    flow.answer(0, 6, 0.31)
     assert flow.may_publish(0.31) and not flow.open
 
 
@@ -274,8 +279,20 @@ def test_flow_window_sends_another_window_before_the_first_answer():
     assert flow.may_publish(10.2) and not flow.open
     for k in range(4, 6):
         flow.sent(k)
-    assert not flow.may_publish(10.5) and not flow.open          # answered once: no more probes
-    assert not flow.may_publish(12.1) and flow.may_publish(12.21) and flow.open
+    assert not flow.silent(10.25) and not flow.may_publish(10.25) and not flow.open
+    # answered once, then silent: that window is given up on, another may go (a probe)
+    assert flow.silent(10.31) and flow.may_publish(10.31) and not flow.open
+    assert flow.unanswered == 2 and flow.outstanding(10.31) == 0
+    for k in range(6, 8):
+        flow.sent(k)
+    assert not flow.may_publish(10.35)                            # at most a window a probe
+    assert flow.may_publish(10.42) and flow.unanswered == 4
+    flow.sent(8)
+    flow.sent(9)
+    assert flow.silence(12.1) == pytest.approx(1.9)
+    assert flow.may_publish(12.21) and flow.open                  # then open, as ever
+    flow.answer(0, 9, 12.3)
+    assert not flow.silent(12.3) and flow.may_publish(12.3) and not flow.open
     # nothing answers at all: windows every 0.1 s, then open after the timeout, as ever
     silent = FlowWindow(1, 0.5)
     sent = 0

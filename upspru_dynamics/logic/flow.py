@@ -16,7 +16,14 @@ while a link further on is not matched yet is never answered): every
 ``timeout``) without an answer, the unanswered setpoints are taken as lost
 and another ``window`` may go, so a start whose first answers were lost
 costs 0.1 s, not ``timeout``, and the queues on the way still see at most
-``window`` setpoints at a time. Stamps are integers [ns], times a
+``window`` setpoints at a time. Once the loop has answered, a silence
+of ``start_timeout`` s with a window out is ``silent``: its setpoints were
+refused (a controller's ``max_latency`` refuses a stamp too far behind the
+clock, and answers nothing), lost, or the loop stalled. Waiting for those
+answers would wait for good, so every ``start_timeout`` s of it the window
+is taken as unanswered (counted in ``unanswered``) and another may go; the
+publisher puts its stamps back on the clock meanwhile
+(``schedule.Schedule.catch_up``). Stamps are integers [ns], times a
 monotonic clock [s].
 """
 
@@ -44,6 +51,7 @@ class FlowWindow:
         self.since = None                     # when waiting for answers began
         self._probe = None                    # when the last window went out unanswered
         self.open = False
+        self.unanswered = 0                   # setpoints given up on after the loop answered
 
     def answer(self, topic, stamp, now):
         """Take one answered stamp [ns] from the topic numbered ``topic``, at time ``now``."""
@@ -79,10 +87,24 @@ class FlowWindow:
             self.published.clear()
             self._probe = now
             return True
-        latest = max((p for p in self.progress if p is not None), default=self.since)
         # nothing answered for the timeout: go on without waiting, until answers come back
-        self.open = now - max(latest, self.since) > self.timeout
+        self.open = self.silence(now) > self.timeout
+        if not self.open and self.silent(now) and now - self._probe > self.start_timeout:
+            # answered before, silent since: that window is not answered; another may go
+            self.unanswered += self.outstanding(now)
+            self.published.clear()
+            self._probe = now
+            return True
         return self.open
+
+    def silence(self, now):
+        """Return the seconds since the last answer or since waiting began (the later)."""
+        times = [p for p in (*self.progress, self.since) if p is not None]
+        return now - max(times) if times else 0.0
+
+    def silent(self, now):
+        """Tell whether the loop answered once and nothing since ``start_timeout`` s ago."""
+        return self.answered_ever and self.silence(now) > self.start_timeout
 
     @property
     def answered_ever(self):

@@ -13,6 +13,7 @@ node_parameters`` declares a table on an rclpy Node.
 """
 
 from dataclasses import dataclass
+import difflib
 import math
 import sys
 
@@ -183,6 +184,23 @@ class Table:
         if param is None:
             return f"unknown parameter '{name}'"
         return param.check(value)
+
+    def unknown(self, names):
+        """
+        None if every name of ``names`` is the table's, else the message naming the others.
+
+        Each with ``did you mean '...'?`` when one of the table's is close
+        (difflib, as the robot YAML's keys).
+        """
+        strangers = sorted(set(names) - set(self.by_name))
+        if not strangers:
+            return None
+        parts = []
+        for name in strangers:
+            close = difflib.get_close_matches(name, list(self.by_name), n=1)
+            parts.append(f"'{name}'" + (f" (did you mean '{close[0]}'?)" if close else ''))
+        return (f"unknown parameter{'s' if len(parts) > 1 else ''} {', '.join(parts)}: not "
+                'started (a misspelt name would leave its parameter at the default)')
 
     def check_all(self, values):
         """Validate a complete name -> value mapping; the first problem as a message, or None."""

@@ -23,6 +23,8 @@ INITIAL_POSE = [REFERENCE_START[0]] + [float(v) for v in euler_to_quaternion(*RE
 
 #: Most | |quaternion| - 1 | of ``initial_pose`` (its allowed text says 1e-3).
 INITIAL_POSE_TOLERANCE = 1e-3
+#: [s] default ``stale_timeout``: commands stopped for this long are a WARN (as dynamics_node's).
+STALE_TIMEOUT = 0.5
 
 
 def _pose(v):
@@ -49,6 +51,9 @@ TABLE = Table((
     Parameter('max_hold', MAX_HOLD, '[s] a command interval longer than this (but not than '
               'max_gap) is integrated under the held torque but counted as a gap (commands '
               'missing; the default gains are tuned for 1 kHz)', POSITIVE),
+    Parameter('stale_timeout', STALE_TIMEOUT, '[s] no command for this long while commands '
+              "came (arrival times, not stamps): WARN 'no commands' until they come back",
+              POSITIVE),
     Parameter('joint_names', list(JOINT_NAMES),
               'JointState names of actuators 0..3 on actuator/command and joint_states',
               JOINT_NAMES_RULE),
@@ -70,4 +75,4 @@ TABLE = Table((
 ))
 DEFAULTS = TABLE.defaults
 
-__all__ = ['DEFAULTS', 'INITIAL_POSE', 'INITIAL_POSE_TOLERANCE', 'TABLE']
+__all__ = ['DEFAULTS', 'INITIAL_POSE', 'INITIAL_POSE_TOLERANCE', 'STALE_TIMEOUT', 'TABLE']

@@ -17,6 +17,11 @@ state to publish (with the measurement noise, if any), the plant's pose
   kind (``CONDITIONS``); the numbers are in ``reason`` and the counters;
 - ``reset()``: back to ``initial_pose`` at rest, its clock to the next
   command, the counters kept;
+- the commands' silences (``silence.CommandSilence``, ``stale_timeout``):
+  ``arrived(now)`` before each command, ``check_stale(now)`` before each
+  status; commands stopped while the plant was commanded are a WARN
+  (``no commands``), now and in the status after a silence shorter than its
+  period;
 - ``StepTimes``: the histogram of the command callback's duration;
 - ``status(level=, message=, reason=, inactive=, lifecycle_state=,
   command_publishers=, subscribers=, node=)`` (keyword-only): (level,
@@ -36,6 +41,7 @@ import math
 
 import numpy as np
 
+from .silence import CommandSilence
 from .watchdog import ERROR, OK, WARN
 from ..core.simulation import Plant, PlantDiverged, PlantIndex, ServoDrives, ServoLoop
 from ..core.state import PlatformState
@@ -50,6 +56,7 @@ CONDITIONS = {
     'gap': 'command gap',
     'restarted': 'clock restarted',
     'lost': 'commands lost upstream',
+    'stale': 'no commands',
     'diverged': 'plant diverged',
     'reset': 'reset to initial_pose',
 }
@@ -162,6 +169,7 @@ class PlantServer:
         self.tracking = 0.0                     # max |q - q_cmd| [m] since the last status
         self.level, self.condition, self.reason = OK, 'waiting', CONDITIONS['waiting']
         self.times = StepTimes()
+        self.silence = CommandSilence(math.inf)
         self.feedforward = True
         self.noise = (0.0, 0.0, 0.0)
         self.noise_seed = None
@@ -178,6 +186,7 @@ class PlantServer:
                                   values['drive.kd'], values['drive.torque_limit'])
         loop.max_gap = values['max_gap']
         loop.max_hold = values['max_hold']
+        self.silence.timeout = values.get('stale_timeout', math.inf)
         self.feedforward = bool(values['use_feedforward'])
         noise = tuple(float(values.get(f'noise.{k}', 0.0))
                       for k in ('position', 'velocity', 'effort'))
@@ -235,6 +244,32 @@ class PlantServer:
         if self.noise != (0.0, 0.0, 0.0):
             q, qd, tau = self._noisy(q, qd, tau)
         return PlantOutcome(changed, log, q, qd, tau, y[PlantIndex.POSE])
+
+    def arrived(self, now):
+        """
+        Note a command's arrival at ``now`` [s, monotonic], before serving it.
+
+        After a silence longer than ``stale_timeout``: a WARN (``no commands``)
+        that the command's own outcome then follows, and the text to log; else None.
+        """
+        silence = self.silence.arrived(now)
+        if silence is None or self.level == ERROR:
+            return None
+        text = (f'no commands for {silence:.3f} s (over stale_timeout '
+                f'{self.silence.timeout:g} s) before this one, while commanded: the loop '
+                'upstream stopped')
+        self._set(WARN, 'stale', text)
+        return text
+
+    def check_stale(self, now):
+        """WARN (``no commands``) while none came for ``stale_timeout``; the text to log, once."""
+        first = not self.silence.stale
+        if not self.silence.check(now) or self.level == ERROR:
+            return None
+        self._set(WARN, 'stale', f'no commands for {now - self.silence.last:.3f} s (over '
+                  f'stale_timeout {self.silence.timeout:g} s) while commanded: the loop '
+                  'upstream stopped')
+        return self.reason if first else None
 
     def _noisy(self, q, qd, tau):
         """Return q, qd, tau with Gaussian noise of the configured deviations (lists)."""
@@ -310,6 +345,9 @@ class PlantServer:
             ('clock_restarts', str(loop.restarts)),
             ('gaps', str(loop.gaps)),
             ('longest_hold_ms', f'{loop.longest_hold * 1e3:.3f}'),
+            ('stale', str(self.silence.stale).lower()),
+            ('silences', str(self.silence.silences)),
+            ('longest_silence_ms', f'{self.silence.longest * 1e3:.1f}'),
             ('commands_lost', str(self.lost) if self.losses_counted
              else 'not counted (sequence numbers need the lean loop)'),
             ('diverged', str(self.diverged)),

@@ -21,9 +21,21 @@ jumps, and the rest hold left is kept (the loop sees one jump of its clock,
 at rest: plant_node counts a gap, or a clock restart over its ``max_gap``).
 A smaller lag stays (as a stall's): the usual start, whose first windows'
 answers were lost while the links were matched, is not moved, nor the
-closed loop's (``flow_timeout`` 0.2 s bounds its silence's lag). Once the
-motion has started nothing moves (the stamps stay on their axis, behind).
+closed loop's (``flow_timeout`` 0.2 s bounds its silence's lag).
+
+``catch_up(now_ns)`` is for a loop that answered and then fell silent
+(``flow.FlowWindow.silent``): its setpoints were refused as late (a
+controller's ``max_latency``), lost, or the loop stalled. Replaying the
+stamps behind the clock would have them all refused again, for good, so
+the next setpoint goes to the clock: at rest the schedule moves (the rest
+pose repeated, as ``retime``); in the motion it skips to the first row
+stamped at or after ``now_ns``, the rows between never published (their
+number is returned, for the demo to count and log). A motion skipped
+ahead stays on its own time axis: the values are those of the motion at
+that time, as a robot moving on through the stall would need them.
 """
+
+from bisect import bisect_left
 
 from ..core.units import NS_PER_S
 
@@ -33,6 +45,8 @@ STALL = 0.1
 #: [s] the most a start may leave the stamps behind the clock (``Schedule.retime``).
 START_LAG = 0.3
 START_LAG_NS = int(START_LAG * NS_PER_S)
+#: [s] stamps further than this behind the clock: the loop does not keep real time (WARN).
+LAG_WARN = 0.1
 
 
 class Schedule:
@@ -86,5 +100,54 @@ class Schedule:
             self.start += shift
         return shift
 
+    def catch_up(self, now_ns, behind_ns=0):
+        """
+        Move the next setpoint to ``now_ns`` if more than ``behind_ns`` behind it.
 
-__all__ = ['Schedule', 'STALL', 'START_LAG', 'START_LAG_NS']
+        Returns (shift [ns], rows skipped): at rest the schedule moves by the
+        shift and skips nothing; in the motion it goes to the first row
+        stamped at or after ``now_ns``. (0, 0): not behind.
+        """
+        now_ns = int(now_ns)
+        if now_ns - self.stamp <= behind_ns:
+            return 0, 0
+        if self.at_rest:
+            return self.retime(now_ns, behind_ns), 0
+        cycle, within = divmod(now_ns - self.start, self.cycle_ns)
+        index = bisect_left(self.offsets, within)
+        if index == len(self.offsets):
+            cycle, index = cycle + 1, 0
+        skipped = (cycle - self.cycle) * len(self.offsets) + index - self.index
+        before, self.cycle, self.index = self.stamp, cycle, index
+        self.stamp = self.start + cycle * self.cycle_ns + self.offsets[index]
+        return self.stamp - before, skipped
+
+
+class LagWatch:
+    """
+    When to say that the stamps run behind the clock: a loop that does not keep real time.
+
+    ``observe(lag)`` [s] returns ('warn', text) once the lag passes ``bound``
+    (and again each time it doubles since), ('info', text) when it is back
+    under half the bound, else None; ``worst``: the largest lag observed.
+    """
+
+    def __init__(self, bound=LAG_WARN):
+        self.bound, self.warned, self.worst = float(bound), None, 0.0
+
+    def observe(self, lag):
+        """Take the lag [s] of the next stamp behind the clock; what to log, or None."""
+        self.worst = max(self.worst, lag)
+        if lag > self.bound and (self.warned is None or lag > 2.0 * self.warned):
+            self.warned = lag
+            return 'warn', (f'setpoint stamps {lag:.3f} s behind the clock (more than '
+                            f'{self.bound:g} s): the loop does not keep real time (stalled, '
+                            'or slower than the schedule); a controller with max_latency '
+                            'refuses stamps that old')
+        if self.warned is not None and lag < self.bound / 2:
+            self.warned = None
+            return 'info', f'setpoint stamps back within {max(lag, 0.0) * 1e3:.1f} ms of the clock'
+        return None
+
+
+__all__ = ['LAG_WARN', 'LagWatch', 'Schedule', 'STALL', 'START_LAG', 'START_LAG_NS']

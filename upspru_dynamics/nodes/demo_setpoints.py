@@ -46,7 +46,19 @@ setpoint). The loop sees one jump of its clock, at rest (plant_node counts
 a command gap, or a clock restart over its ``max_gap``), and the demo logs
 it. A smaller lag stays, as a stall's (the usual start, the closed loop's
 ``flow_timeout`` 0.2 s). The queues see at most a window at a time all
-along: nothing overflows. A motion already started is never moved.
+along: nothing overflows. A motion already started is never moved at the
+first answer.
+
+A loop that answered and then stops (a controller with ``max_latency``
+refuses stamps behind the clock and answers none; a stall; an inactive
+node) is not waited for: after ``logic.flow.START_TIMEOUT`` s of silence
+the window is given up on and the schedule goes to the clock
+(``Schedule.catch_up``: rows of the motion skipped, counted in
+``skipped``, ``jumps`` moves) before the next window; when the flow opens
+(``flow_timeout``) it goes to the clock too, and stays there through a
+stall. Stamps that run more than ``logic.schedule.LAG_WARN`` behind the
+clock (a loop answering, but slower than the schedule) are a WARN
+(``LagWatch``).
 """
 
 from pathlib import Path
@@ -68,7 +80,7 @@ from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
-from upspru_dynamics.logic.schedule import Schedule, STALL
+from upspru_dynamics.logic.schedule import LagWatch, Schedule, STALL
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.process import run_node, running, shutting_down
@@ -158,6 +170,8 @@ class DemoSetpoints(Node):
         self._cycle_ns = int(round(motion_file.cycle_duration(t) * NS_PER_S))
         self._loop_topics = [t for t in values['loop_topics'] if t]
         self._flow = None
+        self._lag = LagWatch()
+        self.jumps = self.skipped = 0       # catch-ups of the schedule, the rows they skipped
         self._answers = []
         if self._loop_topics and values['flow_window']:
             self._flow = FlowWindow(values['flow_window'], values['flow_timeout'],
@@ -203,9 +217,10 @@ class DemoSetpoints(Node):
         plays the rows at their times (``logic.schedule.Schedule``). A
         sleep-paced loop holds 1 kHz with far less CPU than an rclpy timer;
         the executor (parameter services) is polled every
-        ``HOUSEKEEPING_PERIOD`` s. After a stall of more than ``STALL`` s the
-        pacing restarts instead of bursting (the stamps stay on their axis),
-        but for the start's: see the module docstring.
+        ``HOUSEKEEPING_PERIOD`` s (and the lag behind the clock watched).
+        After a stall of more than ``STALL`` s the pacing restarts instead
+        of bursting (the stamps stay on their axis), but for the start's and
+        a loop's that stopped answering: see the module docstring.
         """
         context = self.context
         while running(context) and not self._matched():
@@ -234,11 +249,15 @@ class DemoSetpoints(Node):
             if now >= next_poll:
                 executor.spin_once(timeout_sec=0.0)
                 next_poll = now + HOUSEKEEPING_PERIOD
+                self._watch_lag(plan)
             delay = base + (plan.stamp - origin) * S_PER_NS - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
             elif delay < -STALL:
-                base -= delay                          # a stall: restart the pacing
+                if self._flow is not None and self._flow.open and self._catch_up(plan):
+                    base, origin = time.monotonic(), plan.stamp     # unanswered: to the clock
+                else:
+                    base -= delay                      # a stall: restart the pacing
         raise ExternalShutdownException()
 
     def take_answers(self):
@@ -260,7 +279,8 @@ class DemoSetpoints(Node):
         Before publishing: wait until fewer than flow_window setpoints are unanswered.
 
         At the first answer, a ``plan`` at rest far behind the clock is moved to
-        it (``Schedule.retime``); returns the shift [ns] (0: none).
+        it (``Schedule.retime``); when the loop is silent or the flow opens, to
+        the clock (``_catch_up``); returns the shift [ns] (0: none).
         """
         flow, wait = self._flow, self._answer_wait
         answered = flow.answered_ever
@@ -272,13 +292,16 @@ class DemoSetpoints(Node):
                 wait.add_subscription(sub.handle)
             wait.wait(2_000_000)                        # 2 ms at most, then look again
             self.take_answers()
-        if flow.open and not was_open:
+        opened = flow.open and not was_open
+        if opened:
             text = (f'no answer on {", ".join(self._loop_topics)} for {flow.timeout:g} s: '
                     "publishing at the schedule's pace until answers come back")
             if flow.answered_ever:
                 self.get_logger().warn(text)
             else:                       # the loop is starting: its links are being matched
                 self.get_logger().info(text + ' (none yet: the loop is still starting)')
+        if opened or (flow.silent(time.monotonic()) and not flow.open):
+            return self._catch_up(plan)     # stamps behind the clock would all be refused
         if answered or not flow.answered_ever or not self._schedule_stamps:
             return 0
         shift = plan.retime(self.get_clock().now().nanoseconds)
@@ -288,6 +311,41 @@ class DemoSetpoints(Node):
                 'still at rest: the schedule moved to the clock (one jump of the stamps, at '
                 'rest; the motion is whole)')
         return shift
+
+    def _catch_up(self, plan):
+        """Move the schedule to the clock (``Schedule.catch_up``), logged; return the shift."""
+        flow = self._flow
+        if not self._schedule_stamps:
+            return 0
+        shift, skipped = plan.catch_up(self.get_clock().now().nanoseconds, self._period_ns)
+        if not shift:
+            return 0
+        self.jumps += 1
+        self.skipped += skipped
+        text = (f'no answer on {", ".join(self._loop_topics)} for '
+                f'{flow.silence(time.monotonic()):.3f} s: the schedule moved to the clock '
+                f'({shift * S_PER_NS:.3f} s, {skipped} setpoint(s) of the motion skipped; in '
+                f'all {self.jumps} move(s), {self.skipped} skipped, {flow.unanswered} '
+                'unanswered)')
+        if flow.answered_ever:          # refused as late, lost, or the loop stalled
+            self.get_logger().warn(text, throttle_duration_sec=1.0)
+        else:                           # the start: the loop still being matched
+            self.get_logger().info(text + ' (the loop is still starting)')
+        return shift
+
+    def _watch_lag(self, plan):
+        """Say so when the stamps run behind the clock (once the loop answered)."""
+        if not self._schedule_stamps or (self._flow is not None
+                                         and not self._flow.answered_ever):
+            return
+        said = self._lag.observe((self.get_clock().now().nanoseconds - plan.stamp) * S_PER_NS)
+        if said is None:
+            return
+        severity, text = said       # one call per severity (rclpy keys a log by its call site)
+        if severity == 'warn':
+            self.get_logger().warn(text)
+        else:
+            self.get_logger().info(text)
 
     def _matched(self):
         return all(pub.get_subscription_count() > 0 for pub in self._pubs)

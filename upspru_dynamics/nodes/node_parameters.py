@@ -20,6 +20,8 @@ from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic.param_table import Interval
 
 _MAX_PERIOD_NS = 2 ** 62        # ~146 years; an rcl timer's period is an int64 [ns]
+#: Parameters rclpy declares on every node itself (besides ``qos_overrides.*``).
+RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
 class ParameterError(ValueError):
@@ -49,8 +51,10 @@ def declare(node, table):
     """
     Declare every parameter of ``table`` on ``node``; return the checked name -> value dict.
 
-    Raises ParameterError for a value of the wrong type or out of range.
-    Unknown parameter overrides are warned about, not refused.
+    Raises ParameterError for a value of the wrong type or out of range, and
+    for an override of a name the table does not have (``Table.unknown``:
+    "did you mean"), but for those rclpy declares itself (``RCLPY_PARAMETERS``,
+    ``qos_overrides.*``).
     """
     values = {}
     for param in table:
@@ -63,9 +67,10 @@ def declare(node, table):
     problem = table.check_all(values)
     if problem:
         raise ParameterError(problem)
-    unknown = sorted(set(node._parameter_overrides) - set(values) - {'use_sim_time'})
-    if unknown:
-        node.get_logger().warn(f'ignoring unknown parameter(s): {", ".join(unknown)}')
+    problem = table.unknown(name for name in node._parameter_overrides if not (
+        name in RCLPY_PARAMETERS or name.startswith('qos_overrides.')))
+    if problem:
+        raise ParameterError(problem)
     return values
 
 

@@ -112,6 +112,10 @@ class PlantNode(ManagedNode):
             self._inactive += 1
             return
         server = self._server
+        starved = server.arrived(time.monotonic())
+        if starved is not None:                 # commands had stopped: said, then served
+            self._log('warn', starved)
+            self.level_changed()
         try:
             command = self._commands.read(data)
         except ValueError as exc:
@@ -159,7 +163,18 @@ class PlantNode(ManagedNode):
         response.success, response.message = True, 'reset to initial_pose at rest'
         return response
 
+    def on_activate(self, state):
+        """Serve; a silence of the commands counts from the first one now."""
+        self._server.silence.forget()
+        return super().on_activate(state)
+
     # --------------------------------------------------------------- status, markers
+    def _tick(self):
+        """Before each periodic status: WARN while no command comes (the status shows it)."""
+        starved = self._server.check_stale(time.monotonic()) if self._active else None
+        if starved is not None:
+            self._log('warn', starved)
+
     def _level(self):
         server = self._server
         return server.level, (server.message, server.reason)
