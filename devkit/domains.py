@@ -55,6 +55,7 @@ REGISTRY = {
     'demo_flow': 90,
     'readme_colcon': 91,
     'loop_stalls': 92,
+    'unknown_parameters': 93,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).
