@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 ROS_FROM_SYSTEM := $(filter jazzy,$(ROS_DISTRO))
 
 .PHONY: setup test test-unit run bench bench-node bench-loop fuzz fuzz-plant fuzz-cli soak \
-	overload identify-demo design-demo bench-design clean
+	soak-loop overload identify-demo design-demo bench-design clean
 
 setup: $(STAMP)
 
@@ -66,6 +66,11 @@ fuzz-cli: setup
 # 10 minutes at 1 kHz: memory, loss against a bare relay, latency per minute (not in CI).
 soak: setup
 	$(PY) -m bench.soak_node
+
+# The closed loop for 30 min (DURATION=s to shorten; ARGS=--max-latency 0.01): a line a minute
+# of the stamps behind the clock, steps against commands, losses, tracking, CPU and RSS.
+soak-loop: setup
+	$(PY) -m bench.soak_loop $${DURATION:+--seconds $$DURATION} $(ARGS)
 
 # 2x, 5x, 10x the nominal 1 kHz for 10 s each, then 1 kHz: served, lost, latency (not in CI).
 overload: setup

@@ -43,6 +43,7 @@ REGISTRY = {
     'bag_roundtrip': 75,
     'bench_signal_stress': 76,
     'bench_overload': 77,
+    'bench_soak_loop': 78,
     'bench_closed_loop': 79,
     'defaults_loop': 80,
     'lifecycle': 81,

@@ -147,15 +147,20 @@ class ClosedLoop:
     (``loop_demo_arguments``; e.g. ``setpoint_topics:=pose_twist_accel``);
     ``hold`` [s]: demo_setpoints' rest phase; ``children``: name -> (argv, root)
     of a program run in place of that executable (argv before ``--ros-args``,
-    with ``root`` first on PYTHONPATH; the profile benches). Every process is
-    stopped on exit (their exit codes in ``codes``).
+    with ``root`` first on PYTHONPATH; the profile benches); ``controller_params``:
+    ``-p`` overrides of dynamics_node; ``recorder``: what records the loop,
+    made as ``recorder(domain_id, namespace)`` (default ``Recorder``; it needs
+    ``node``, ``state_sub`` and ``close()``). Every process is stopped on exit
+    (their exit codes in ``codes``).
     """
 
     def __init__(self, prefix, domain_id, namespace, plant_params=(), hold=2.0, rate=1000.0,
-                 demo_params=(), children=None):
+                 demo_params=(), children=None, controller_params=(), recorder=None):
         self.prefix, self.domain_id, self.namespace = prefix, domain_id, namespace
         self.plant_params, self.hold, self.rate = list(plant_params), hold, rate
         self.demo_params = list(demo_params)
+        self.controller_params = list(controller_params)
+        self.make_recorder = recorder or Recorder
         self.children = dict(children or {})
         self.procs, self.codes, self.recorder = [], {}, None
 
@@ -177,8 +182,9 @@ class ClosedLoop:
             config = self.prefix / 'share' / 'upspru_dynamics' / 'config' / 'dynamics_node.yaml'
             self.controller = self._start('dynamics_node', '--params-file', config, '-p',
                                           f'qos.depth:={DEPTH}', '-p',
-                                          f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}')
-            self.recorder = Recorder(self.domain_id, self.namespace)
+                                          f'max_setpoint_age:={LOOP_MAX_SETPOINT_AGE}',
+                                          *[a for p in self.controller_params for a in ('-p', p)])
+            self.recorder = self.make_recorder(self.domain_id, self.namespace)
             node = self.recorder.node
             ok = harness.wait_for(lambda: node.count_publishers('actuator/command') >= 1
                                   and node.count_subscribers('actuator/command') >= 2

@@ -7,7 +7,9 @@ recorded by a third process). Feedforward against ``use_feedforward:
 false``, for an exact plant and one whose platform is 20 % heavier.
 
 Precondition of every comparison: the plant got every command, one period
-apart (its ``gaps``, ``clock_restarts`` and ``commands_lost`` zero). A
+apart (its ``gaps``, ``clock_restarts`` and ``commands_lost`` zero, but for
+demo_setpoints' one move of its schedule at rest when the loop's answers
+reached it later than its ``flow_timeout``). A
 command lost on the way (a backlog deeper than the links' history, on an
 overloaded machine) makes the drives hold a torque over several periods,
 which their gains are not tuned for: the platform runs away, and that is
@@ -57,14 +59,17 @@ def run_loop(prefix, name, *plant_params):
         status = recorder.last_status()
         diagnosis = f'{name}: {recorder.diagnosis()}'
         output = loop.output()
+        moved = 'the schedule moved to the clock' in dict(loop.procs)['demo_setpoints'].output()
     assert caught_up, f'no plant status covers the recorded states: {diagnosis}'
     assert set(loop.codes.values()) == {0}, (loop.codes, diagnosis, output)
     assert 'Traceback' not in output, output
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, output)
     assert np.all(np.isfinite(errors)), (diagnosis, output)
     assert status.get('diverged') == '0' and status.get('commands_ignored') == '0', diagnosis
-    assert (status.get('gaps'), status.get('clock_restarts'), status.get('commands_lost')) \
-        == ('0', '0', '0'), f'the plant missed commands (overloaded machine?): {diagnosis}'
+    # but for the demo's one move at rest when the answers came late (a gap, or a restart)
+    jumps = int(status.get('gaps', -1)) + int(status.get('clock_restarts', -1))
+    assert jumps <= (1 if moved else 0) and status.get('commands_lost') == '0', \
+        f'the plant missed commands (overloaded machine?): {diagnosis}'
     print(diagnosis)
     return np.abs(errors).max(axis=0), diagnosis
 

@@ -7,9 +7,10 @@ reach the demo. A test-side loop here answers every setpoint on
 ``setpoint/point`` with a JointState of its stamp, but only from
 ``SILENT`` s after the first setpoint on (as such a link does). With the
 closed loop's demo parameters (``LOOP_DEMO_PARAMETERS``: ``flow_timeout``
-0.2 s) the demo goes on at the schedule's pace after 0.2 s of silence, so
-once the answers come its stamps are at most that far behind the clock
-(the start's slow windows), not ``SILENT`` s, and none is skipped.
+0.2 s) the demo goes on at the schedule's pace after 0.2 s of silence,
+its schedule, still at rest, moved to the clock (one jump of the rest
+pose): once the answers come its stamps are on the clock, not ``SILENT``
+s behind, and no row of the motion is skipped.
 
 Started by hand (every parameter its default: three setpoint topics,
 both answer topics, ``flow_timeout`` 2 s, ``start_hold`` 2 s, depth-10
@@ -166,12 +167,17 @@ def test_a_late_answer_link_does_not_leave_the_stamps_behind_the_clock(prefix):
             since = loop.answering_since
         output = demo.output()
     assert 'no answer on joint_states for 0.2 s' in output, output
-    # every setpoint of the schedule came, in order: none skipped, none repeated
+    # every setpoint of the schedule came, in order, but for one jump at rest: when the flow
+    # opened (no answer for flow_timeout) the schedule moved to the clock, logged
     steps = np.diff(stamps)
-    assert np.all(steps == PERIOD_NS), np.unique(steps)
-    # answered for 0.5..1 s: the stamps lag the clock by what the silent start cost, about
-    # flow_timeout (0.17 s measured; with the default 2 s: 1.19 s, ~SILENT), and by the
-    # delivery; the margin is for a loaded machine's stalls of the demo
+    jumps = np.flatnonzero(steps != PERIOD_NS)
+    assert len(jumps) <= 1 and np.all(steps > 0), np.unique(steps)
+    if len(jumps):
+        assert 'the schedule moved to the clock' in output, output
+        assert arrivals[jumps[0] + 1] - arrivals[0] < 0.5 * NS_PER_S     # in the rest hold
+    # answered for 0.5..1 s: the stamps lag the clock by the delivery (they were
+    # flow_timeout behind before the move: 0.17 s measured); the margin is for a loaded
+    # machine's stalls of the demo
     answered = arrivals > since + 500_000_000
     lag = (arrivals - stamps)[answered] * 1e-9
     assert answered.sum() > 0.4 * RATE

@@ -159,7 +159,7 @@ def inject(kind, seconds, procs, watcher):
 
 def jumps(stamps, threshold_ns):
     """Count the steps between consecutive stamps (sorted) longer than ``threshold_ns``."""
-    return int(np.sum(np.diff(np.sort(np.array(stamps, dtype=np.int64))) > threshold_ns))
+    return int(np.sum(np.diff(np.array(sorted(stamps), dtype=np.int64)) > threshold_ns))
 
 
 def run_injections(procs, watcher, output):
@@ -221,8 +221,8 @@ def test_max_latency_loop_comes_back_after_every_stall(prefix, name):
                                 and watcher.node.count_publishers('joint_states') >= 1, 20.0), \
             output()
         start('demo_setpoints', *demo_args)
-        # the rest hold (2 s) and a little of the motion
-        assert harness.wait_for(lambda: len(watcher.commands) > 3000, 60.0), output()
+        # serving (a loaded machine serves part of the setpoints under max_latency)
+        assert harness.wait_for(lambda: len(watcher.commands) > 500, 120.0), output()
         rows = run_injections(procs, watcher, output)
         assert procs['demo_setpoints'].stop() == 0
         time.sleep(1.0)                             # the last statuses

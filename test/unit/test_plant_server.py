@@ -257,6 +257,13 @@ def test_flow_window():
     assert flow.may_publish(0.3) and flow.open                  # silent for the timeout: open
     flow.answer(0, 6, 0.31)
     assert flow.may_publish(0.31) and not flow.open
+    # answered by the controller (topic 1) and not yet by the plant: slow, not silent
+    for k in range(7, 10):
+        flow.sent(k)
+    flow.answer(1, 9, 0.32)
+    assert not flow.silent(0.45) and not flow.may_publish(0.45)
+    flow.sent(10)
+    assert flow.silent(0.46)                    # one out that nobody answered
 
 
 def test_flow_window_sends_another_window_before_the_first_answer():

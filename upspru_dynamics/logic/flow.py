@@ -17,14 +17,15 @@ while a link further on is not matched yet is never answered): every
 and another ``window`` may go, so a start whose first answers were lost
 costs 0.1 s, not ``timeout``, and the queues on the way still see at most
 ``window`` setpoints at a time. Once the loop has answered, a silence
-of ``start_timeout`` s with a window out is ``silent``: its setpoints were
-refused (a controller's ``max_latency`` refuses a stamp too far behind the
-clock, and answers nothing), lost, or the loop stalled. Waiting for those
-answers would wait for good, so every ``start_timeout`` s of it the window
-is taken as unanswered (counted in ``unanswered``) and another may go; the
-publisher puts its stamps back on the clock meanwhile
-(``schedule.Schedule.catch_up``). Stamps are integers [ns], times a
-monotonic clock [s].
+of ``start_timeout`` s with setpoints out that no topic answered is
+``silent``: they were refused (a controller's ``max_latency`` refuses a
+stamp too far behind the clock, and answers nothing), lost, or the loop
+stalled. Waiting for those answers would wait for good, so every
+``start_timeout`` s of it the window is taken as unanswered (counted in
+``unanswered``) and another may go; the publisher puts its stamps back on
+the clock meanwhile (``schedule.Schedule.catch_up``). Setpoints answered
+by the controller and not yet by the plant are a slow loop, not a silent
+one: waited for. Stamps are integers [ns], times a monotonic clock [s].
 """
 
 from bisect import bisect_right
@@ -103,8 +104,17 @@ class FlowWindow:
         return now - max(times) if times else 0.0
 
     def silent(self, now):
-        """Tell whether the loop answered once and nothing since ``start_timeout`` s ago."""
-        return self.answered_ever and self.silence(now) > self.start_timeout
+        """
+        Tell whether the loop answered once, then nothing for ``start_timeout`` s.
+
+        With setpoints out that no topic answered: a window answered by one
+        link (the controller's commands) and not yet by the end of the loop
+        (a slow plant) is a slow loop, not a silent one.
+        """
+        if not (self.answered_ever and self.published
+                and self.silence(now) > self.start_timeout):
+            return False
+        return self.published[-1] > max(a for a in self.answered if a is not None)
 
     @property
     def answered_ever(self):
