@@ -252,12 +252,16 @@ def test_max_latency_loop_comes_back_after_every_stall(prefix, name):
           + ', '.join(f'{k} {controller[k]}' for k in UNSERVED))
     assert not commands - setpoints
     assert counted >= unserved, (controller, unserved)
-    # ... and each jump of the command stamps by the plant
+    # ... and each jump of the command stamps by the plant: a gap, a clock restart, or a
+    # divergence (a gap integrated under the held torque that ran the plant away: counted
+    # in diverged, not gaps, and the command after it starts the clock afresh)
     jumped = jumps(commands, 1_500_000)
-    plant_counted = int(plant['gaps']) + int(plant['clock_restarts'])
+    diverged = int(plant['diverged'])
+    plant_counted = int(plant['gaps']) + int(plant['clock_restarts']) + 2 * diverged
     print(f'command stamps jumped {jumped} times; plant gaps {plant["gaps"]}, clock_restarts '
-          f'{plant["clock_restarts"]}, commands_received {plant["commands_received"]}, steps '
-          f'{plant["steps"]}, commands_lost {plant["commands_lost"]}')
+          f'{plant["clock_restarts"]}, diverged {diverged}, commands_received '
+          f'{plant["commands_received"]}, steps {plant["steps"]}, commands_lost '
+          f'{plant["commands_lost"]}')
     assert plant_counted >= jumped, plant
     assert int(plant['commands_received']) == int(plant['steps']) + int(
-        plant['commands_ignored']), plant
+        plant['commands_ignored']) + diverged, plant
