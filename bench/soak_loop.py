@@ -1,17 +1,19 @@
 """
-Soak of the closed loop demo_setpoints -> dynamics_node -> plant_node: 30 minutes, minute by minute.
+Soak of the closed loop demo_setpoints -> dynamics_node -> plant_node: 30 min, minute by minute.
 
 The three nodes as ``make run`` wires them (``devkit.loop_harness.ClosedLoop``),
 for ``--minutes`` (default 30; ``--seconds`` for less). A recorder of its
 own takes every command and joint state (raw: their stamps and positions,
 nothing kept beyond the minute) and the two nodes' statuses. Each minute
-one line: how far the commands' stamps run behind the clock at their
-arrival here (p50, max [ms]: a loop that does not keep real time grows
-it), the plant's steps against the commands it received and those
-recorded here, commands lost and gaps (the plant's counters, and jumps of
-the recorded stamps over 1.5 ms), the largest tracking error (the plant's
-joint state against the command of the same stamp), the WARN lines the
-nodes logged, and each process's CPU share and RSS. At the end: the
+one line: how far the loop's stamps run behind the clock (p50, max [ms]:
+the plant's time against its status's stamp, each status; a loop that
+does not keep real time grows it; and the commands' stamps against their
+arrival here, which this recorder's own delay adds to), the plant's steps
+against the commands it received and those recorded here, commands lost
+and gaps (the plant's counters, and jumps of the recorded stamps over 1.5
+ms), the largest tracking error (the plant's joint state against the
+command of the same stamp), the WARN lines the nodes logged, and each
+process's CPU share and RSS. At the end: the
 worst lag, the totals, and the RSS growth of each process after the first
 minute. Not a test: numbers to read (doc/performance.md, "The closed loop
 over hours"). ``--max-latency`` runs dynamics_node with that bound.
@@ -25,10 +27,11 @@ import time
 from bench.soak_node import cpu_s, rss_kib
 from devkit import harness
 from devkit.loop_harness import ClosedLoop
-from msg_adapters import JointStateCommands
+from msg_adapters import JointStateCommands, stamp_ns
 import numpy as np
 from upspru_dynamics.logic.loop_wiring import LOOP_DEPTH
 from upspru_dynamics.logic.shared_parameters import JOINT_NAMES
+from upspru_dynamics.nodes.run_demo import plant_lag_ms
 
 DOMAIN = 'bench_soak_loop'
 GAP_NS = 1_500_000                  # plant_node's default max_hold
@@ -70,7 +73,8 @@ class MinuteRecorder:
         """Start a new minute: what it recorded so far, as a dict (the pending commands kept)."""
         with self.lock:
             minute = getattr(self, 'minute', None)
-            self.minute = {'behind_ms': [], 'stamps': [], 'tracking': 0.0, 'states': 0}
+            self.minute = {'behind_ms': [], 'plant_lag_ms': [], 'stamps': [], 'tracking': 0.0,
+                           'states': 0}
             if not hasattr(self, 'pending'):
                 self.pending = {}
         return minute
@@ -94,10 +98,14 @@ class MinuteRecorder:
                 self.minute['tracking'] = max(self.minute['tracking'], error)
 
     def _on_status(self, msg):
+        published = stamp_ns(msg.header.stamp)
         with self.lock:
             for s in msg.status:
                 if s.name.endswith(': plant'):
                     self.plant = self.key_values(s)
+                    lag = plant_lag_ms(published, self.plant.get('time', 'none'))
+                    if lag is not None:
+                        self.minute['plant_lag_ms'].append(lag)
                 elif s.name.startswith('dynamics_node'):
                     self.controller = self.key_values(s)
 
@@ -129,6 +137,7 @@ def warn_lines(loop):
 def minute_line(k, minute, plant, previous, cpu, rss, warns):
     """Return the report line of one minute (and its numbers)."""
     behind = np.array(minute['behind_ms'])
+    lag = np.array(minute['plant_lag_ms'])
     stamps = np.array(minute['stamps'], dtype=np.int64)
     jumps = int(np.sum(np.diff(stamps) > GAP_NS)) if stamps.size > 1 else 0
     delta = {key: counter(plant, key) - counter(previous, key)
@@ -136,10 +145,13 @@ def minute_line(k, minute, plant, previous, cpu, rss, warns):
                          'clock_restarts', 'commands_ignored')}
     numbers = {'behind_p50': float(np.median(behind)) if behind.size else float('nan'),
                'behind_max': float(behind.max()) if behind.size else float('nan'),
+               'lag_p50': float(np.median(lag)) if lag.size else float('nan'),
+               'lag_max': float(lag.max()) if lag.size else float('nan'),
                'commands': int(stamps.size), 'jumps': jumps, 'tracking': minute['tracking'],
                **delta}
-    line = (f"minute {k:3d}: behind p50 {numbers['behind_p50']:7.2f} ms max "
-            f"{numbers['behind_max']:8.2f} ms | plant steps +{delta['steps']} of commands "
+    line = (f"minute {k:3d}: plant behind the clock p50 {numbers['lag_p50']:6.2f} ms max "
+            f"{numbers['lag_max']:7.2f} ms (commands seen here p50 {numbers['behind_p50']:.2f}"
+            f" max {numbers['behind_max']:.2f} ms) | plant steps +{delta['steps']} of commands "
             f"received +{delta['commands_received']} (recorded {stamps.size}, joint states "
             f"{minute['states']}) | lost {delta['commands_lost']}, gaps {delta['gaps']}, "
             f"restarts {delta['clock_restarts']}, ignored {delta['commands_ignored']}, stamp "
@@ -185,15 +197,16 @@ def soak(args):
             previous, cpu0 = plant, cpu1
         plant, controller_status = rec.statuses()
         last_rss = {name: rss_kib(pid) or 0 for name, pid in pids.items()}
-    worst = max((r['behind_max'] for r in rows), default=float('nan'))
+    worst = max((r['lag_max'] for r in rows), default=float('nan'))
     total = {key: sum(r[key] for r in rows) for key in ('steps', 'commands_received',
                                                          'commands_lost', 'gaps', 'jumps')}
-    print(f"over {len(rows)} line(s): stamps behind the clock at most {worst:.2f} ms "
-          f"(the worst minute's p50 {max(r['behind_p50'] for r in rows):.2f} ms); plant steps "
-          f"{total['steps']} of commands received {total['commands_received']}; lost "
-          f"{total['commands_lost']}, gaps {total['gaps']}, stamp jumps {total['jumps']}; "
-          f"tracking max {max(r['tracking'] for r in rows):.2e} m; dynamics_node late "
-          f"{controller_status.get('setpoints_late', '-')}, lost "
+    worst_p50 = max(r['lag_p50'] for r in rows)
+    tracking = max(r['tracking'] for r in rows)
+    print(f'over {len(rows)} line(s): the plant behind the clock at most {worst:.2f} ms (the '
+          f"worst minute's p50 {worst_p50:.2f} ms); plant steps {total['steps']} of commands "
+          f"received {total['commands_received']}; lost {total['commands_lost']}, gaps "
+          f"{total['gaps']}, stamp jumps {total['jumps']}; tracking max {tracking:.2e} m; "
+          f"dynamics_node late {controller_status.get('setpoints_late', '-')}, lost "
           f"{controller_status.get('setpoints_lost', '-')}", flush=True)
     print('RSS growth after the first line: ' + ', '.join(
         f'{name} {(last_rss[name] - first_rss[name]) / 1024:+.2f} MiB' for name in NODES)

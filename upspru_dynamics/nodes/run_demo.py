@@ -9,7 +9,9 @@ controller's own delay and one hop, whatever the stamps say), how far the
 commands run behind their stamps (the demo's schedule: a loop slower than
 real time, or a stall, shows there), the watchdog level, the tracking error
 (max |q - q_cmd| over the second, the plant's joint state against the
-command of the same stamp) and the plant's status, until Ctrl-C or SIGTERM,
+command of the same stamp) and the plant's status (its steps, their rate
+since the last line, its counters), after a first line that says what each
+figure is, until Ctrl-C or SIGTERM,
 or for ``DURATION`` seconds if that environment variable is set.
 ``USE_FEEDFORWARD=false`` runs the drives as PD alone; ``PLANT_MODEL=file``
 gives the plant another robot YAML. Stops its children with SIGINT (then
@@ -76,6 +78,22 @@ def stop(proc, timeout=5.0):
     return proc.returncode
 
 
+LEGEND = ("each second: commands [Hz] on actuator/command; latency from a setpoint's arrival "
+          "here to its command's; behind stamps: how far each command's stamp (the time its "
+          "setpoint is for) is behind the clock when it arrives here (the loop's lag, and this "
+          "monitor's own if it falls behind); the watchdog; tracking max|q - q_cmd| (plant "
+          "against command, same stamp); the plant's status: steps and their rate, its time "
+          "behind the clock (the loop's lag alone), its counters")
+
+
+def plant_lag_ms(published_ns, plant_time):
+    """[ms] how far the plant's time (its status key ``time``) is behind its status's stamp."""
+    sec, _, fraction = plant_time.partition('.')
+    if not sec.isdigit() or not fraction.isdigit():
+        return None
+    return (published_ns - (int(sec) * NS_PER_S + int(fraction.ljust(9, '0')[:9]))) * 1e-6
+
+
 class Monitor:
     """Collects latencies, tracking errors, watchdog and plant status; one line per period."""
 
@@ -101,8 +119,16 @@ class Monitor:
         self.point_sub = node.create_subscription(MultiDOFJointTrajectory, 'setpoint/point',
                                                   self.on_point, qos,
                                                   callback_group=lean_group(), raw=True)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diagnostics, 10)
+        # served by the lean loop too: left to the housekeeping executor (one callback a
+        # poll, its timers first) the statuses were taken far slower than they came, and the
+        # plant's printed counters stayed at one value for 20-36 s while the loop ran
+        self.status_sub = node.create_subscription(
+            DiagnosticArray, '/diagnostics', self.on_diagnostics, QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=100,
+                reliability=ReliabilityPolicy.RELIABLE), callback_group=lean_group())
         self.last = time.monotonic()
+        self.last_steps = None            # (plant steps, when) at the last report
+        self.plant_lag = None             # [ms] the plant's time behind the clock
 
     def on_point(self, raw):
         try:
@@ -135,6 +161,18 @@ class Monitor:
             elif status.name.startswith('plant_node'):
                 self.plant_level = status.level[0]
                 self.plant = {kv.key: kv.value for kv in status.values}
+                self.plant_lag = plant_lag_ms(stamp_ns(msg.header.stamp),
+                                              self.plant.get('time', 'none'))
+
+    def steps_rate(self, now):
+        """Return the plant's steps per second since the last report (text), from its status."""
+        steps = self.plant.get('steps', '')
+        if not steps.isdigit():
+            return '-'
+        last, self.last_steps = self.last_steps, (int(steps), now)
+        if last is None or now <= last[1]:
+            return '-'
+        return f'{(int(steps) - last[0]) / (now - last[1]):.0f}'
 
     def report(self):
         now = time.monotonic()
@@ -144,12 +182,16 @@ class Monitor:
         level = LEVEL_NAMES.get(self.level, 'no status yet')
         tracking, self.tracking = self.tracking, 0.0
         plant = self.plant
+        median = plant.get('step_time_median_ms', '-')
         plant_line = (f'plant {LEVEL_NAMES.get(self.plant_level, "no status yet")} '
-                      f'(steps {plant.get("steps", "-")}, ignored '
+                      f'(steps {plant.get("steps", "-")}, {self.steps_rate(now)}/s, '
+                      + ('' if self.plant_lag is None else
+                         f'{self.plant_lag:.1f} ms behind the clock, ')
+                      + 'ignored '
                       f'{plant.get("commands_ignored", "-")}, saturated '
                       f'{plant.get("saturated", "-")}, gaps {plant.get("gaps", "-")}, '
-                      f'step p50 '
-                      f'{plant.get("step_time_median_ms", "-")} ms'
+                      f'step p50 since start '
+                      f'{"-" if median in ("nan", "-") else median + " ms"}'
                       + ('' if self.plant_level in (0, None) else ': ' + plant.get('reason', ''))
                       + ')')
         if behind.size:
@@ -186,6 +228,7 @@ def main():
     code = 0
     try:
         monitor = Monitor(node)
+        print(LEGEND, flush=True)
         node.create_timer(1.0, monitor.report)
         end = time.monotonic() + duration if duration > 0 else None
 
@@ -198,7 +241,8 @@ def main():
                                   (f'{child.args[2]} exited with {child.returncode}',)))
 
         node.create_timer(0.1, watch)
-        spinner = LeanSpinner(node, [monitor.point_sub, monitor.command_sub, monitor.state_sub])
+        spinner = LeanSpinner(node, [monitor.point_sub, monitor.command_sub, monitor.state_sub,
+                                     monitor.status_sub])
         spinner.spin_while(lambda: running(node.context))
     except _Done as done:
         if done.args:
