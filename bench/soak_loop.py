@@ -198,8 +198,8 @@ def soak(args):
         plant, controller_status = rec.statuses()
         last_rss = {name: rss_kib(pid) or 0 for name, pid in pids.items()}
     worst = max((r['lag_max'] for r in rows), default=float('nan'))
-    total = {key: sum(r[key] for r in rows) for key in ('steps', 'commands_received',
-                                                         'commands_lost', 'gaps', 'jumps')}
+    keys = ('steps', 'commands_received', 'commands_lost', 'gaps', 'jumps')
+    total = {key: sum(r[key] for r in rows) for key in keys}
     worst_p50 = max(r['lag_p50'] for r in rows)
     tracking = max(r['tracking'] for r in rows)
     print(f'over {len(rows)} line(s): the plant behind the clock at most {worst:.2f} ms (the '
