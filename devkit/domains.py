@@ -16,6 +16,7 @@ REGISTRY = {
     'node_startup': 14,
     'bench_node': 29,
     'bench_fuzz_node': 30,
+    'bench_payload': 31,
     'bench_soak': 32,
     'node_fuzz': 33,
     'node_buffers': 34,
@@ -43,8 +44,8 @@ REGISTRY = {
     'bag_roundtrip': 75,
     'bench_signal_stress': 76,
     'bench_overload': 77,
+    'bench_soak_loop': 78,
     'bench_closed_loop': 79,
-    'bench_payload': 78,
     'defaults_loop': 80,
     'lifecycle': 81,
     'markers': 82,
@@ -56,6 +57,8 @@ REGISTRY = {
     'demo_flow': 90,
     'readme_colcon': 91,
     'payload_loop': 92,
+    'unknown_parameters': 93,
+    'loop_stalls': 94,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).

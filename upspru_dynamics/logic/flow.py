@@ -16,8 +16,16 @@ while a link further on is not matched yet is never answered): every
 ``timeout``) without an answer, the unanswered setpoints are taken as lost
 and another ``window`` may go, so a start whose first answers were lost
 costs 0.1 s, not ``timeout``, and the queues on the way still see at most
-``window`` setpoints at a time. Stamps are integers [ns], times a
-monotonic clock [s].
+``window`` setpoints at a time. Once the loop has answered, a silence
+of ``start_timeout`` s with setpoints out that no topic answered is
+``silent``: they were refused (a controller's ``max_latency`` refuses a
+stamp too far behind the clock, and answers nothing), lost, or the loop
+stalled. Waiting for those answers would wait for good, so every
+``start_timeout`` s of it the window is taken as unanswered (counted in
+``unanswered``) and another may go; the publisher puts its stamps back on
+the clock meanwhile (``schedule.Schedule.catch_up``). Setpoints answered
+by the controller and not yet by the plant are a slow loop, not a silent
+one: waited for. Stamps are integers [ns], times a monotonic clock [s].
 """
 
 from bisect import bisect_right
@@ -44,6 +52,7 @@ class FlowWindow:
         self.since = None                     # when waiting for answers began
         self._probe = None                    # when the last window went out unanswered
         self.open = False
+        self.unanswered = 0                   # setpoints given up on after the loop answered
 
     def answer(self, topic, stamp, now):
         """Take one answered stamp [ns] from the topic numbered ``topic``, at time ``now``."""
@@ -79,10 +88,33 @@ class FlowWindow:
             self.published.clear()
             self._probe = now
             return True
-        latest = max((p for p in self.progress if p is not None), default=self.since)
         # nothing answered for the timeout: go on without waiting, until answers come back
-        self.open = now - max(latest, self.since) > self.timeout
+        self.open = self.silence(now) > self.timeout
+        if not self.open and self.silent(now) and now - self._probe > self.start_timeout:
+            # answered before, silent since: that window is not answered; another may go
+            self.unanswered += self.outstanding(now)
+            self.published.clear()
+            self._probe = now
+            return True
         return self.open
+
+    def silence(self, now):
+        """Return the seconds since the last answer or since waiting began (the later)."""
+        times = [p for p in (*self.progress, self.since) if p is not None]
+        return now - max(times) if times else 0.0
+
+    def silent(self, now):
+        """
+        Tell whether the loop answered once, then nothing for ``start_timeout`` s.
+
+        With setpoints out that no topic answered: a window answered by one
+        link (the controller's commands) and not yet by the end of the loop
+        (a slow plant) is a slow loop, not a silent one.
+        """
+        if not (self.answered_ever and self.published
+                and self.silence(now) > self.start_timeout):
+            return False
+        return self.published[-1] > max(a for a in self.answered if a is not None)
 
     @property
     def answered_ever(self):
