@@ -23,7 +23,11 @@ received / sent: nothing may be lost).
 ``--targets markers nomarkers`` compares dynamics_node with its markers on
 (``markers.rate`` 20 Hz, the default) and off (0), the driver subscribed to
 ``robot_markers`` in both (markers are built only for a subscriber): the
-median of the per-round CPU ratios, aim <= 1.05.
+median of the per-round CPU ratios, aim <= 1.05. ``--targets payload
+nopayload`` compares it estimating and adapting the payload
+(``payload.estimate``, ``payload.adapt``) with neither, the driver echoing
+each command as ``joint_states`` (its efforts with 2e-4 N m of noise) in
+both: the median of the per-round CPU ratios, aim <= 1.25.
 
 ``--rounds R`` runs relay and node R times per depth, in ABBA order, and
 prints medians (CPU per set and p50 per target, and the median of each
@@ -138,7 +142,7 @@ class Driver:
     """Publishes setpoints at a fixed rate and records the commands' latencies."""
 
     def __init__(self, namespace, depth, rows, receive_depth=None, markers=False,
-                 catch_up='burst', domain=DOMAIN):
+                 catch_up='burst', domain=DOMAIN, echo=False):
         import rclpy
         from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
         from sensor_msgs.msg import JointState
@@ -163,6 +167,10 @@ class Driver:
         if markers:
             from visualization_msgs.msg import MarkerArray
             self.node.create_subscription(MarkerArray, 'robot_markers', self._on_markers, 10)
+        self.echo = None            # echo=True: each command back as joint_states (a plant)
+        if echo:
+            self.echo = self.node.create_publisher(JointState, 'joint_states', qos)
+            self.echo_noise = np.random.default_rng(ECHO_SEED)
         self.recording = False
         self.executor = make_executor('single', self.context)
         self.executor.add_node(self.node)
@@ -170,6 +178,10 @@ class Driver:
 
     def _on_command(self, msg, info):
         now = time.time_ns()
+        if self.echo is not None:      # the drives' efforts: the command's, with their noise
+            msg.effort = (np.asarray(msg.effort) + self.echo_noise.normal(
+                0.0, ECHO_EFFORT_NOISE, len(msg.effort))).tolist()
+            self.echo.publish(msg)
         if self.recording:
             stamp = msg.header.stamp
             key = stamp.sec * NS_PER_S + stamp.nanosec
@@ -482,6 +494,13 @@ def _counts(status):
                                                'setpoints_dropped', 'commands_published')}
 
 
+#: Targets the driver answers with joint_states (each command echoed, its efforts with
+#: ECHO_EFFORT_NOISE [N m] of noise): dynamics_node estimating and adapting the payload
+#: (``payload.estimate``, ``payload.adapt``) and not, for the estimator's cost.
+PAYLOAD_TARGETS = ('payload', 'nopayload')
+ECHO_EFFORT_NOISE = 2e-4
+ECHO_SEED = 5
+
 #: Targets whose robot_markers the driver subscribes to: dynamics_node with ``markers.rate``
 #: 20 Hz (the default; built and published) and 0 (off), for the markers' cost.
 MARKER_TARGETS = ('markers', 'nomarkers')
@@ -499,7 +518,9 @@ def measure(target, depth, args, prefix, rows):
                           + (f'    max_latency: {float(args.max_latency)!r}\n'
                              if args.max_latency else '')
                           + ('    markers:\n      rate: 0.0\n' if target == 'nomarkers'
-                             else ''))
+                             else '')
+                          + ('    payload:\n      estimate: true\n      adapt: true\n'
+                             if target == 'payload' else ''))
         argv = [harness.executable(prefix, 'dynamics_node'), '--ros-args', '--params-file',
                 params, '-r', f'__ns:={ns}']
         if args.rt_priority:            # SCHED_FIFO: the hogs cannot preempt the node
@@ -510,7 +531,8 @@ def measure(target, depth, args, prefix, rows):
     proc = harness.NodeProcess(argv, env=env)
     # Under hogs the driver starves too: it receives deep, so that a loss is the target's.
     driver = Driver(ns, depth, rows, receive_depth=1000 if args.hogs else None,
-                    markers=target in MARKER_TARGETS, catch_up=args.catch_up)
+                    markers=target in MARKER_TARGETS, catch_up=args.catch_up,
+                    echo=target in PAYLOAD_TARGETS)
     status = watch_status(driver)
     hogs, stopped = [], []
     try:
@@ -531,6 +553,7 @@ def measure(target, depth, args, prefix, rows):
         cpu1 = cpu_seconds(proc.proc.pid)
         driver.recording = False
         after = _counts(status)
+        final = dict(status)
     finally:
         if hogs:
             timer.cancel()
@@ -558,7 +581,8 @@ def measure(target, depth, args, prefix, rows):
             'p99': np.percentile(lat, 99) if lat.size else float('nan'),
             'max': lat.max() if lat.size else float('nan'),
             'cpu_us': (cpu1 - cpu0) / max(len(sent), 1) * 1e6, 'exit': code,
-            'markers': driver.markers}
+            'markers': driver.markers,
+            'payload_state': final.get('payload_state', '-')}
 
 
 # ------------------------------------------------------------------------- profile
@@ -736,9 +760,11 @@ def main():
     parser.add_argument('--depths', type=int, nargs='+', default=[10, 100])
     parser.add_argument('--depth', type=int, default=10, help='(relay mode)')
     parser.add_argument('--targets', nargs='+', default=['relay', 'node'],
-                        choices=['relay', 'node', *MARKER_TARGETS],
+                        choices=['relay', 'node', *MARKER_TARGETS, *PAYLOAD_TARGETS],
                         help='node: markers built only for a subscriber (none here); markers / '
-                        'nomarkers: markers.rate 20 / 0 Hz, robot_markers subscribed')
+                        'nomarkers: markers.rate 20 / 0 Hz, robot_markers subscribed; payload '
+                        '/ nopayload: payload.estimate and adapt on / off, each command '
+                        'echoed as joint_states')
     parser.add_argument('--executor', default=os.environ.get('UPSPRU_EXECUTOR', 'lean'),
                         choices=['lean', 'single', 'multi', 'events'],
                         help='executor of the relay, and of the node (lean or single)')
@@ -826,6 +852,15 @@ def main():
                   f'({"<=" if node["p50"] <= 1.0 else ">"} 1 ms), {ratio:.2f} x relay '
                   f'({"<=" if ratio <= 1.3 else ">"} 1.3); loss {extra:+.3f} % vs relay '
                   f'({"<=" if extra <= 0.1 else ">"} +0.1 %)')
+        if 'payload' in by and 'nopayload' in by:
+            on, off = median_run(by['payload']), median_run(by['nopayload'])
+            cpu = statistics.median(a['cpu_us'] / b['cpu_us'] for a, b in
+                                    zip(by['payload'], by['nopayload']))
+            print(f'depth {depth:>4}, median of {len(by["payload"])} round(s), joint_states '
+                  f'echoed: cpu payload estimated and adapted {on["cpu_us"]:.1f} us/set, off '
+                  f'{off["cpu_us"]:.1f} us/set, {cpu:.3f} x (median of the per-round ratios; '
+                  f'aim <= 1.25); payload states at the end: '
+                  f'{[r["payload_state"] for r in by["payload"]]}')
         if 'markers' in by and 'nomarkers' in by:
             on, off = median_run(by['markers']), median_run(by['nomarkers'])
             cpu = statistics.median(a['cpu_us'] / b['cpu_us'] for a, b in

@@ -40,14 +40,21 @@ def commands():
     return sol.q, sol.qd, sol.tau
 
 
+#: [s] the plants' stale_timeout here: longer than any pause of these tests.
+PAUSE_TOLERATED = 60.0
+
+
 class Plant:
     """A plant_node process and a peer publishing commands, recording joint states."""
 
     def __init__(self, prefix, name, *args):
         self.ns = f'/test_plant_extras_{name}'
+        # the tests pause between commands for seconds: no 'no commands' WARN meanwhile (the
+        # silence has its own tests: test_silence, test_loop_stalls)
         self.proc = harness.NodeProcess(
             [harness.executable(prefix, 'plant_node'), '--ros-args', '-r', f'__ns:={self.ns}',
-             *args], env=harness.ros_env(DOMAIN, prefix))
+             '-p', f'stale_timeout:={PAUSE_TOLERATED}', *args],
+            env=harness.ros_env(DOMAIN, prefix))
         self.peer = harness.Peer(DOMAIN, self.ns, command_topic='joint_states')
         self.pub = self.peer.node.create_publisher(JointState, 'actuator/command',
                                                    reliable(1000))
