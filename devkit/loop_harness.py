@@ -141,10 +141,23 @@ class Recorder:
         self.node.destroy_node()
 
 
-#: demo_setpoints' log line when it moved its schedule, at rest, to the clock at the first
-#: answer (answers' link matched late): one jump of the stamps the plant counts (a gap or a
-#: clock restart), of the rest pose; the motion is whole.
+#: demo_setpoints' log line when it moved its schedule to the clock: at the first answer, or
+#: while the loop was still starting (no answer yet for flow_timeout): each one jump of the
+#: stamps the plant counts (a gap or a clock restart), of the rest pose, the motion whole.
 SCHEDULE_MOVED = 'the schedule moved to the clock'
+
+
+def rest_moves(demo_output):
+    """
+    Count demo_setpoints' moves of its schedule while the loop started (INFO, none skipped).
+
+    A move after answers came (the loop stalled or refused: a WARN) or one
+    that skipped a setpoint of the motion is not counted: a test that allows
+    the plant one jump per move counted here allows only jumps of the rest pose.
+    """
+    return sum(1 for line in demo_output.splitlines()
+               if SCHEDULE_MOVED in line and '[INFO]' in line
+               and ('still at rest' in line or ' 0 setpoint(s) of the motion skipped' in line))
 
 
 class ClosedLoop:
@@ -209,9 +222,9 @@ class ClosedLoop:
             raise
         return self
 
-    def schedule_moved(self):
-        """Tell whether demo_setpoints moved its schedule at rest (``SCHEDULE_MOVED``)."""
-        return SCHEDULE_MOVED in self.demo.output()
+    def rest_moves(self):
+        """demo_setpoints' moves of its schedule at rest as the loop started (``rest_moves``)."""
+        return rest_moves(self.demo.output())
 
     def output(self):
         """Every process's output, labelled."""

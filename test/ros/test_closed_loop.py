@@ -8,8 +8,9 @@ false``, for an exact plant and one whose platform is 20 % heavier.
 
 Precondition of every comparison: the plant got every command, one period
 apart (its ``gaps``, ``clock_restarts`` and ``commands_lost`` zero; but for
-the demo's one jump of its schedule at rest, which it logs, when the loop's
-answers were matched late: of the rest pose, the motion whole). A
+one jump per move of the demo's schedule at rest while the loop started,
+which it logs (``loop_harness.rest_moves``): of the rest pose, the motion
+whole). A
 command lost on the way (a backlog deeper than the links' history, on an
 overloaded machine) makes the drives hold a torque over several periods,
 which their gains are not tuned for: the platform runs away, and that is
@@ -59,7 +60,7 @@ def run_loop(prefix, name, *plant_params):
         status = recorder.last_status()
         diagnosis = f'{name}: {recorder.diagnosis()}'
         output = loop.output()
-        moved = loop.schedule_moved()
+        moves = loop.rest_moves()
     assert caught_up, f'no plant status covers the recorded states: {diagnosis}'
     assert set(loop.codes.values()) == {0}, (loop.codes, diagnosis, output)
     assert 'Traceback' not in output, output
@@ -67,10 +68,10 @@ def run_loop(prefix, name, *plant_params):
     assert np.all(np.isfinite(errors)), (diagnosis, output)
     assert status.get('diverged') == '0' and status.get('commands_ignored') == '0', diagnosis
     jumps = int(status.get('gaps', -1)) + int(status.get('clock_restarts', -1))
-    assert 0 <= jumps <= (1 if moved else 0) and status.get('commands_lost') == '0', \
+    assert 0 <= jumps <= moves and status.get('commands_lost') == '0', \
         f'the plant missed commands (overloaded machine?): {diagnosis}\n{output}'
-    if moved:
-        diagnosis += '; the demo moved its schedule at rest (late answers)'
+    if moves:
+        diagnosis += f'; the demo moved its schedule {moves} time(s) at rest (late answers)'
     print(diagnosis)
     return np.abs(errors).max(axis=0), diagnosis
 

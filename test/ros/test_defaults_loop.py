@@ -19,7 +19,7 @@ import sys
 import time
 
 from devkit import harness
-from devkit.loop_harness import Recorder, SCHEDULE_MOVED
+from devkit.loop_harness import Recorder, rest_moves
 import numpy as np
 import pytest
 
@@ -95,11 +95,12 @@ def run_by_hand(prefix, name, order, plant_args=(), hog=False):
             graph.close()
     out = '\n'.join(f'--- {n}\n{p.output()[-3000:]}' for n, p in procs)
     plant_log = dict(procs)['plant_node'].output()
-    moved = SCHEDULE_MOVED in dict(procs)['demo_setpoints'].output()
+    moved = rest_moves(dict(procs)['demo_setpoints'].output())
     assert set(codes.values()) == {0}, (codes, out)
     assert 'Traceback' not in out, out
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, out)
-    print(diagnosis + ('; the demo moved its schedule at rest (late answers)' if moved else ''))
+    print(diagnosis + (f'; the demo moved its schedule {moved} time(s) at rest (late answers)'
+                       if moved else ''))
     return errors, status, statuses, diagnosis, plant_log, moved
 
 
@@ -117,7 +118,7 @@ def test_defaults_close_the_loop_in_any_order(prefix):
         assert np.all(np.isfinite(errors)), diagnosis
         # the demo's one jump at rest when the answers came late: a gap or a clock restart
         jumps = int(status.get('gaps', -1)) + int(status.get('clock_restarts', -1))
-        assert jumps <= (1 if moved else 0) and (
+        assert 0 <= jumps <= moved and (
             status.get('commands_lost'), status.get('diverged'),
             status.get('commands_ignored')) == ('0', '0', '0'), \
             f'the plant missed commands: {diagnosis}'
