@@ -852,22 +852,19 @@ def main():
                   f'({"<=" if node["p50"] <= 1.0 else ">"} 1 ms), {ratio:.2f} x relay '
                   f'({"<=" if ratio <= 1.3 else ">"} 1.3); loss {extra:+.3f} % vs relay '
                   f'({"<=" if extra <= 0.1 else ">"} +0.1 %)')
-        if 'payload' in by and 'nopayload' in by:
-            on, off = median_run(by['payload']), median_run(by['nopayload'])
-            cpu = statistics.median(a['cpu_us'] / b['cpu_us'] for a, b in
-                                    zip(by['payload'], by['nopayload']))
-            print(f'depth {depth:>4}, median of {len(by["payload"])} round(s), joint_states '
-                  f'echoed: cpu payload estimated and adapted {on["cpu_us"]:.1f} us/set, off '
-                  f'{off["cpu_us"]:.1f} us/set, {cpu:.3f} x (median of the per-round ratios; '
-                  f'aim <= 1.25); payload states at the end: '
-                  f'{[r["payload_state"] for r in by["payload"]]}')
-        if 'markers' in by and 'nomarkers' in by:
-            on, off = median_run(by['markers']), median_run(by['nomarkers'])
-            cpu = statistics.median(a['cpu_us'] / b['cpu_us'] for a, b in
-                                    zip(by['markers'], by['nomarkers']))
-            print(f'depth {depth:>4}, median of {len(by["markers"])} round(s): cpu markers on '
-                  f'(20 Hz, subscribed) {on["cpu_us"]:.1f} us/set, off {off["cpu_us"]:.1f} '
-                  f'us/set, {cpu:.3f} x (median of the per-round ratios; aim <= 1.05)')
+        for on_name, off_name, what, aim in (
+                ('payload', 'nopayload', 'joint_states echoed: cpu payload estimated and '
+                 'adapted', 1.25),
+                ('markers', 'nomarkers', 'cpu markers on (20 Hz, subscribed)', 1.05)):
+            if on_name in by and off_name in by:
+                on, off = median_run(by[on_name]), median_run(by[off_name])
+                cpu = statistics.median(a['cpu_us'] / b['cpu_us'] for a, b in
+                                        zip(by[on_name], by[off_name]))
+                print(f'depth {depth:>4}, median of {len(by[on_name])} round(s): {what} '
+                      f'{on["cpu_us"]:.1f} us/set, off {off["cpu_us"]:.1f} us/set, {cpu:.3f} x '
+                      f'(median of the per-round ratios; aim <= {aim})')
+        if 'payload' in by:
+            print(f'payload states at the end: {[r["payload_state"] for r in by["payload"]]}')
     return 0
 
 

@@ -289,6 +289,27 @@ def wait_for(predicate, timeout):
     return predicate()
 
 
+def settled(peer, read, timeout=15.0):
+    """
+    Return ``read(status)`` once two statuses in a row read the same (nothing left in flight).
+
+    ``peer``: a ``TopicPeer`` hearing the node's statuses; AssertionError
+    with the node's output if they do not settle within ``timeout`` s.
+    """
+    end = time.monotonic() + timeout
+    last = None
+    while time.monotonic() < end:
+        status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=1.0)
+        if status is None:
+            continue
+        now = read(status)
+        if now == last:
+            return now
+        last = now
+        time.sleep(0.3)
+    raise AssertionError('the node did not settle: ' + peer.explain(peer.proc))
+
+
 class ParameterClient:
     """The parameter services of the node ``node_name`` in ``namespace``, from ``peer``."""
 

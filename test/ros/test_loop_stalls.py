@@ -8,7 +8,8 @@ dynamics_node stopped for 20 to 100 ms (the setpoints queued meanwhile
 are late when it resumes), or dynamics_node deactivated and activated.
 Each time, commands must come back within ``RESUME`` s of the end of the
 injection and keep coming (``SERVING``); the plant (``stale_timeout`` 0.05 s) must
-say WARN ``no commands`` while it starves; and at the end nothing is lost
+say WARN ``no commands`` while it starves (when the commands stopped for
+twice that timeout or more, as seen here); and at the end nothing is lost
 silently: every setpoint seen here that got no command is counted by
 dynamics_node (late, inactive, lost, dropped, rejected), and every jump in
 the command stamps by the plant (gaps, clock restarts). Two wirings: the
@@ -123,10 +124,11 @@ class Watcher:
         assert harness.wait_for(future.done, 5.0), label
         return future.result().success
 
-    def plant_silences(self):
-        """Return the plant's ``silences`` in its latest status (0 before one)."""
+    def plant_silences(self, until):
+        """Return the plant's ``silences`` in its last status heard by ``until`` [ns] (0: none)."""
         with self.lock:
-            return int(self.plant[-1][3].get('silences', 0)) if self.plant else 0
+            heard = [kv for a, _, _, kv in self.plant if a <= until]
+        return int(heard[-1].get('silences', 0)) if heard else 0
 
     def commands_since(self, when):
         """Return the arrival times [ns] of the commands that arrived after ``when``."""
@@ -162,17 +164,22 @@ def jumps(stamps, threshold_ns):
     return int(np.sum(np.diff(np.array(sorted(stamps), dtype=np.int64)) > threshold_ns))
 
 
+#: [s] after an injection, how long the plant's WARN may take to reach /diagnostics (a
+#: status period, more on a loaded machine), unless the next injection starts first
+WARN_WINDOW = 2.5
+
+
 def run_injections(procs, watcher, output):
     """Every injection in ORDER; rows (kind, seconds, resume [s], rate after, plant warned)."""
-    rows = []
+    rows, spans = [], []
+    mark, before = time.time_ns(), None
     for k in ORDER:
         kind, seconds = INJECTIONS[k]
         # serving (on a loaded machine a loop under max_latency serves only part of the time)
-        assert harness.wait_for(lambda: len(watcher.commands_since(time.time_ns() - 1e8)) >= 10,
-                                20.0), f'the loop does not serve before {kind} {seconds}\n' \
+        assert harness.wait_for(lambda: len(watcher.commands_since(time.time_ns() - 5e8)) >= 10,
+                                30.0), f'the loop does not serve before {kind} {seconds}\n' \
                                        + output()
         start = time.time_ns()
-        silences = watcher.plant_silences()
         inject(kind, seconds, procs, watcher)
         end = time.time_ns()
         harness.wait_for(lambda: watcher.commands_since(end), RESUME + 2.0)
@@ -181,17 +188,43 @@ def run_injections(procs, watcher, output):
         time.sleep(1.2)
         flowing = [a for a in watcher.commands_since(end)
                    if after and after[0] + 0.2 * NS_PER_S < a <= after[0] + 1.2 * NS_PER_S]
+        # the plant must WARN when it starved longer than its stale_timeout: a short stall
+        # (20 ms of the controller) may leave no silence that long; twice the timeout, as
+        # seen here, is surely one at the plant
         with watcher.lock:
-            warned = [m for a, level, m, _ in watcher.plant
-                      if start < a < end + 1.2 * NS_PER_S and level == 1]
-        # a WARN, and the silence counted (its message may be an earlier WARN's of the same
-        # status period: a status shows the first of the worst level since the last)
-        counted = watcher.plant_silences() - silences
-        rows.append((kind, seconds, resume, len(flowing), bool(warned) and counted >= 1))
+            arrivals = [a for a, _ in watcher.commands
+                        if start - NS_PER_S // 5 < a <= (after[0] if after else end)]
+        silence = max((b - a for a, b in zip(arrivals, arrivals[1:])), default=0) / NS_PER_S
+        rows.append([kind, seconds, resume, len(flowing), silence > 2 * PLANT_STALE])
+        spans.append((start, end))
+        # this injection's accounting (the statuses lag by up to a period: roughly)
+        with watcher.lock:
+            now = time.time_ns()
+            seen = {st for a, st in watcher.setpoints if mark < a <= now}
+            served = {st for _, st in watcher.commands}
+            counters = watcher.controller[-1][3] if watcher.controller else {}
+        total = sum(int(counters.get(key, 0)) for key in UNSERVED)
+        account = (f'; {len(seen - served)} of {len(seen)} setpoints without a command, '
+                   f'{total - before} counted' if before is not None else '')
+        mark, before = now, total
         print(f'{kind:>10} {seconds:5.2f} s: commands back after {resume:.3f} s, then '
-              f'{len(flowing)} in 1 s; plant: {counted} silence(s), WARNs '
-              f'{sorted(set(warned))}', flush=True)
-    return rows
+              f'{len(flowing)} in 1 s; longest silence {silence:.3f} s{account}', flush=True)
+    # the plant's WARN and its count of the silence, up to WARN_WINDOW s after each
+    # injection (its message may be an earlier WARN's of the same status period: a status
+    # shows the first of the worst level since the last)
+    time.sleep(WARN_WINDOW)
+    for k, (start, end) in enumerate(spans):
+        until = min(end + int(WARN_WINDOW * NS_PER_S),
+                    spans[k + 1][0] if k + 1 < len(spans) else time.time_ns())
+        with watcher.lock:
+            warned = sorted({m for a, level, m, _ in watcher.plant
+                             if start < a <= until and level == 1})
+        counted = watcher.plant_silences(until) - watcher.plant_silences(start)
+        row = rows[k]
+        print(f'{row[0]:>10} {row[1]:5.2f} s: plant {counted} silence(s), WARNs {warned}'
+              + ('' if row[4] else ' (not starved long enough to need one)'))
+        row[4] = (bool(warned) and counted >= 1) or not row[4]
+    return [tuple(row) for row in rows]
 
 
 @pytest.fixture(scope='module')
@@ -227,11 +260,14 @@ def test_max_latency_loop_comes_back_after_every_stall(prefix, name):
         assert procs['demo_setpoints'].stop() == 0
         time.sleep(1.0)                             # the last statuses
         with watcher.lock:
-            # from the first setpoint seen here (DDS may match the demo with this subscription
-            # later than with dynamics_node's)
-            first = watcher.setpoints[0][1]
-            setpoints = {s for _, s in watcher.setpoints}
+            # from the first setpoint both saw: DDS may match the demo with this subscription
+            # earlier or later than with dynamics_node's (the demo starts once one of them is
+            # matched: what it sends before the node's is matched never reaches the node, and
+            # no sequence gap can show it)
+            first = max(min(s for _, s in watcher.setpoints), min(s for _, s in watcher.commands))
+            setpoints = {s for _, s in watcher.setpoints if s >= first}
             commands = {s for _, s in watcher.commands if s >= first}
+            commands_seen = len(watcher.commands)
             controller, plant = watcher.controller[-1][3], watcher.plant[-1][3]
     finally:
         for exe, proc in reversed(list(procs.items())):
@@ -247,9 +283,14 @@ def test_max_latency_loop_comes_back_after_every_stall(prefix, name):
     # nothing lost silently: each setpoint without a command is counted by dynamics_node ...
     unserved = len(setpoints - commands)
     counted = sum(int(controller[k]) for k in UNSERVED)
+    keys = ('setpoints_received', 'commands_published', 'messages_lost', 'dds_messages_lost',
+            'loss_attribution')
     print(f'{len(setpoints)} setpoints seen, {len(commands)} commands, {unserved} without a '
           f'command; dynamics_node counted {counted} not served: '
-          + ', '.join(f'{k} {controller[k]}' for k in UNSERVED))
+          + ', '.join(f'{k} {controller[k]}' for k in UNSERVED) + '; '
+          + ', '.join(f'{k} {controller.get(k)}' for k in keys)
+          + f'; commands seen in all {commands_seen}, the plant received '
+          f"{plant['commands_received']}")
     assert not commands - setpoints
     assert counted >= unserved, (controller, unserved)
     # ... and each jump of the command stamps by the plant: a gap, a clock restart, or a

@@ -52,20 +52,9 @@ def counters(status):
                                     'setpoints_dropped', 'commands_published')}
 
 
-def settled(peer, timeout=15.0):
-    """Return the status once two in a row count the same (nothing left in flight)."""
-    end = time.monotonic() + timeout
-    last = None
-    while time.monotonic() < end:
-        status = peer.wait_status(lambda s: True, start=peer.status_mark(), timeout=1.0)
-        if status is None:
-            continue
-        now = counters(status)
-        if now == last:
-            return status
-        last = now
-        time.sleep(0.3)
-    raise AssertionError('the node did not settle: ' + peer.explain(peer.proc))
+def settled(peer):
+    """Return the counters once two statuses in a row agree (nothing left in flight)."""
+    return harness.settled(peer, counters)
 
 
 def burst(peer):
@@ -80,7 +69,7 @@ def burst(peer):
     first = next_stamp()
     peer.send(ROWS[0], first)
     assert peer.wait_command(first, 5.0) is not None, peer.explain(peer.proc)
-    before = counters(settled(peer))
+    before = settled(peer)
     mark = peer.status_mark()
     for k in range(BURST):
         peer.send(ROWS[k % len(ROWS)], next_stamp())
@@ -88,7 +77,7 @@ def burst(peer):
     closing = next_stamp()
     peer.send(ROWS[0], closing)
     assert peer.wait_command(closing, 5.0) is not None, peer.explain(peer.proc)
-    after = counters(settled(peer))
+    after = settled(peer)
     after['setpoints_received'] -= 1
     warned = peer.wait_status(lambda s: 'lost between publisher and node' in s.message,
                               start=mark, timeout=0.1)
@@ -102,7 +91,7 @@ def paced(peer, count=100, rate=200.0):
     200 Hz, not 1 kHz: on a CI machine shared with other jobs the node cannot
     be promised a core (``bench/overload_node.py`` measures 1 kHz after overload).
     """
-    before = counters(settled(peer))
+    before = settled(peer)
     stamps = []
     start = time.monotonic()
     for k in range(count):
@@ -112,7 +101,7 @@ def paced(peer, count=100, rate=200.0):
         if delay > 0:
             time.sleep(delay)
     assert peer.wait_command(stamps[-1], 5.0) is not None, peer.explain(peer.proc)
-    after = counters(settled(peer))
+    after = settled(peer)
     missing = [s for s in stamps if s not in peer.commands]
     return missing, {k: after[k] - before[k] for k in after}
 
@@ -175,8 +164,8 @@ def test_two_publishers_on_a_topic_cannot_be_attributed(exact):
         assert status is not None, exact.explain()
         assert 'setpoint/pose' in key_values(status)['loss_attribution']
         second.send(ROWS[0], next_stamp())       # its own numbering: no gap is counted
-        before = counters(settled(exact))
+        before = settled(exact)
         stamp = next_stamp()
         exact.send(ROWS[1], stamp)
         assert exact.wait_command(stamp) is not None
-        assert counters(settled(exact))['setpoints_lost'] == before['setpoints_lost']
+        assert settled(exact)['setpoints_lost'] == before['setpoints_lost']

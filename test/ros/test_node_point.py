@@ -19,6 +19,7 @@ DOMAIN = 'node_point'
 NS = '/test_node_point'
 ROWS = expected.reference_rows()
 next_stamp = expected.stamp_counter().__next__      # increasing stamps [ns], 1 ms apart
+BURST = 20_000                                      # points back to back
 
 
 @pytest.fixture(scope='module')
@@ -195,6 +196,31 @@ def test_zero_effort_answers_a_bad_point_like_a_bad_set(peer):
         assert list(efforts[-1].data) == [0.0] * 4
     finally:
         client.set_ok('on_error', 'hold')
+
+
+def point_counters(peer):
+    """(setpoints_received, setpoints_lost) once two statuses in a row agree."""
+    return harness.settled(peer, lambda status: tuple(
+        int(harness.key_values(status)[key]) for key in ('setpoints_received', 'setpoints_lost')))
+
+
+def test_points_lost_on_the_way_are_counted(peer):
+    # a burst far above what the node serves through its KEEP_LAST queue: every point is
+    # served or counted lost (from the publication sequence numbers), once a later point
+    # shows the last gap
+    assert_point_served(peer, ROWS[3])
+    received, lost = point_counters(peer)
+    rows = [ROWS[k % len(ROWS)] for k in range(BURST)]
+    msgs = [point_msg(row, next_stamp()) for row in rows]
+    for msg in msgs:
+        peer.integration.point_pub.publish(msg)
+    point_counters(peer)
+    assert_point_served(peer, ROWS[4])
+    after_received, after_lost = point_counters(peer)
+    served, counted = after_received - received - 1, after_lost - lost
+    assert peer.proc.alive()
+    assert served + counted == BURST, (served, counted)
+    print(f'{BURST} points back to back: {served} served, {counted} counted lost')
 
 
 def test_never_a_non_finite_command(peer):

@@ -104,8 +104,8 @@ class DynamicsNode(PayloadPort, ManagedNode):
         # Served in this order each round: what a pose is computed with (wrench, and in
         # `latest` the twist and accel) before the pose, so that a set published together
         # is computed together. Losses on the way, from publication sequence gaps (the lean
-        # loop gives the infos): a lost pose is a lost setpoint; every topic's count is in
-        # the status.
+        # loop gives the infos): a lost pose or point is a lost setpoint; every topic's
+        # count is in the status.
         self._gaps = []
         for kind, topic, callback in (
                 (WrenchStamped, 'setpoint/wrench', self._on_wrench),
@@ -114,17 +114,17 @@ class DynamicsNode(PayloadPort, ManagedNode):
                 (AccelStamped, 'setpoint/accel', partial(
                     self._on_setpoint, ACCEL, cdr_setpoint.read_accel_stamped)),
                 (PoseStamped, 'setpoint/pose', partial(
-                    self._on_setpoint, POSE, cdr_setpoint.read_pose_stamped))):
+                    self._on_setpoint, POSE, cdr_setpoint.read_pose_stamped)),
+                (MultiDOFJointTrajectory, 'setpoint/point', self._on_point)):
             sub = self.create_subscription(
                 kind, topic, callback, qos, callback_group=group, raw=True,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
             self._gaps.append(SequenceGaps(sub.get_publisher_count))
             self.realtime.add(sub, self._gaps[-1].take_info)
-        self._gaps[-1].on_gap = self._on_setpoints_lost
-        # The integration inputs, after the setpoint topics (no sequence-gap counting), all
-        # taken serialized (msg_adapters.cdr): joint_states is read only when it is due.
+        for gaps in self._gaps[3:]:                 # the pose's and the point's
+            gaps.on_gap = self._on_setpoints_lost
+        # The other inputs, serialized, no gap counted (joint_states read only when due):
         for kind, topic, callback in (
-                (MultiDOFJointTrajectory, 'setpoint/point', self._on_point),
                 (MultiDOFJointTrajectory, 'trajectory/platform', self._on_trajectory),
                 (JointState, 'joint_states', self._on_joint_states)):
             self.realtime.add(self.create_subscription(kind, topic, callback, qos,
