@@ -95,7 +95,10 @@ def run_by_hand(prefix, name, order, plant_args=(), hog=False):
             graph.close()
     out = '\n'.join(f'--- {n}\n{p.output()[-3000:]}' for n, p in procs)
     plant_log = dict(procs)['plant_node'].output()
-    moved = rest_moves(dict(procs)['demo_setpoints'].output())
+    demo_log = dict(procs)['demo_setpoints'].output()
+    moved = rest_moves(demo_log)
+    diagnosis += ''.join(f'\n  demo: {line}' for line in demo_log.splitlines()
+                         if 'the clock' in line)
     assert set(codes.values()) == {0}, (codes, out)
     assert 'Traceback' not in out, out
     assert stamps.size >= 0.99 * COUNT, (stamps.size, diagnosis, out)
@@ -121,7 +124,7 @@ def test_defaults_close_the_loop_in_any_order(prefix):
         assert 0 <= jumps <= moved and (
             status.get('commands_lost'), status.get('diverged'),
             status.get('commands_ignored')) == ('0', '0', '0'), \
-            f'the plant missed commands: {diagnosis}'
+            f'the plant missed commands ({moved} move(s) at rest logged): {diagnosis}'
         runs[name] = errors
     errors, status, _, pd_diagnosis, _, _ = run_by_hand(
         prefix, 'pd_demo_last', ('dynamics_node', 'plant_node', 'demo_setpoints'),

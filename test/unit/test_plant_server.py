@@ -21,7 +21,7 @@ from upspru_dynamics.core.state import Column
 from upspru_dynamics.core.trajectory import reference_example
 from upspru_dynamics.core.units import NS_PER_S
 from upspru_dynamics.logic import motion_file
-from upspru_dynamics.logic.flow import FlowWindow, START_TIMEOUT
+from upspru_dynamics.logic.flow import FlowWindow, SILENT_TIMEOUT, START_TIMEOUT
 from upspru_dynamics.logic.plant_node_parameters import DEFAULTS
 from upspru_dynamics.logic.plant_server import (Command, CONDITIONS, initial_state,
                                                 PlantServer, seconds_text, StepTimes)
@@ -239,7 +239,7 @@ def test_every_status_carries_the_worst_level_since_the_last():
 
 
 def test_flow_window():
-    flow = FlowWindow(3, 0.2, topics=2)
+    flow = FlowWindow(3, 0.2, topics=2, silent_timeout=0.1)
     for k in range(3):
         assert flow.may_publish(0.0)
         flow.sent(k)
@@ -268,7 +268,7 @@ def test_flow_window():
 
 def test_flow_window_sends_another_window_before_the_first_answer():
     # the answers of the first setpoints are lost while the loop is being matched
-    flow = FlowWindow(2, 2.0)
+    flow = FlowWindow(2, 2.0, silent_timeout=0.1)
     assert flow.start_timeout == START_TIMEOUT == 0.1
     for k in range(2):
         assert flow.may_publish(10.0)
@@ -313,8 +313,32 @@ def test_flow_window_sends_another_window_before_the_first_answer():
             sent += 1
     assert silent.open and sent <= 6 and not silent.answered_ever
     assert FlowWindow(2, 0.05).start_timeout == 0.05              # never above the timeout
+    assert FlowWindow(2, 0.05).silent_timeout == 0.05
     with pytest.raises(ValueError, match='start_timeout'):
         FlowWindow(2, 1.0, start_timeout=0.0)
+    with pytest.raises(ValueError, match='silent_timeout'):
+        FlowWindow(2, 1.0, silent_timeout=0.0)
+
+
+def test_flow_window_waits_out_a_hiccup_of_the_loop():
+    # answered, then a silence shorter than SILENT_TIMEOUT (a busy machine): waited for, no
+    # window given up on (it would overflow the queues) and not silent (no catch-up)
+    flow = FlowWindow(2, 2.0)
+    assert flow.silent_timeout == SILENT_TIMEOUT == 0.5
+    for k in range(2):
+        assert flow.may_publish(0.0)
+        flow.sent(k)
+    flow.answer(0, 0, 0.01)
+    flow.sent(2)
+    for now in (0.1, 0.3, 0.5):
+        assert not flow.may_publish(now) and not flow.silent(now) and not flow.open
+    assert flow.unanswered == 0
+    flow.answer(0, 2, 0.45 + 0.1)                                  # the backlog answered
+    assert flow.may_publish(0.55) and flow.unanswered == 0
+    flow.sent(3)
+    flow.sent(4)
+    assert flow.silent(1.06) and flow.may_publish(1.06)            # longer: silent, a probe
+    assert flow.unanswered == 2
 
 
 def test_motion_files(tmp_path):

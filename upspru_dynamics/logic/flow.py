@@ -17,15 +17,19 @@ while a link further on is not matched yet is never answered): every
 and another ``window`` may go, so a start whose first answers were lost
 costs 0.1 s, not ``timeout``, and the queues on the way still see at most
 ``window`` setpoints at a time. Once the loop has answered, a silence
-of ``start_timeout`` s with setpoints out that no topic answered is
-``silent``: they were refused (a controller's ``max_latency`` refuses a
-stamp too far behind the clock, and answers nothing), lost, or the loop
-stalled. Waiting for those answers would wait for good, so every
-``start_timeout`` s of it the window is taken as unanswered (counted in
+of ``silent_timeout`` s (default ``SILENT_TIMEOUT``, never more than
+``timeout``) with setpoints out that no topic answered is ``silent``:
+they were refused (a controller's ``max_latency`` refuses a stamp too far
+behind the clock, and answers nothing), lost, or the loop stalled.
+Waiting for those answers would wait for good, so every
+``silent_timeout`` s of it the window is taken as unanswered (counted in
 ``unanswered``) and another may go; the publisher puts its stamps back on
 the clock meanwhile (``schedule.Schedule.catch_up``). Setpoints answered
 by the controller and not yet by the plant are a slow loop, not a silent
-one: waited for. Stamps are integers [ns], times a monotonic clock [s].
+one: waited for, as is a shorter silence (a loop that hiccups for a few
+hundred milliseconds on a busy machine answers its backlog afterwards:
+giving up on it would skip motion and overflow the queues). Stamps are
+integers [ns], times a monotonic clock [s].
 """
 
 from bisect import bisect_right
@@ -35,17 +39,22 @@ from collections import deque
 MEMORY = 4096
 #: [s] longest wait for answers before the first answer ever came.
 START_TIMEOUT = 0.1
+#: [s] once answered, the longest silence waited for before the loop counts as silent.
+SILENT_TIMEOUT = 0.5
 
 
 class FlowWindow:
     """At most ``window`` setpoints unanswered; ``topics`` answer topics, the end first."""
 
-    def __init__(self, window, timeout, topics=1, start_timeout=START_TIMEOUT):
-        if window < 1 or not timeout > 0 or not start_timeout > 0:
-            raise ValueError(f'window must be >= 1, timeout and start_timeout > 0, got '
-                             f'{window!r}, {timeout!r}, {start_timeout!r}')
+    def __init__(self, window, timeout, topics=1, start_timeout=START_TIMEOUT,
+                 silent_timeout=SILENT_TIMEOUT):
+        if window < 1 or not timeout > 0 or not start_timeout > 0 or not silent_timeout > 0:
+            raise ValueError(f'window must be >= 1, timeout, start_timeout and silent_timeout '
+                             f'> 0, got {window!r}, {timeout!r}, {start_timeout!r}, '
+                             f'{silent_timeout!r}')
         self.window, self.timeout = int(window), float(timeout)
         self.start_timeout = min(float(start_timeout), self.timeout)
+        self.silent_timeout = min(float(silent_timeout), self.timeout)
         self.answered = [None] * topics       # newest stamp answered per topic
         self.progress = [None] * topics       # when each topic last answered a new stamp
         self.published = deque(maxlen=MEMORY)
@@ -90,7 +99,7 @@ class FlowWindow:
             return True
         # nothing answered for the timeout: go on without waiting, until answers come back
         self.open = self.silence(now) > self.timeout
-        if not self.open and self.silent(now) and now - self._probe > self.start_timeout:
+        if not self.open and self.silent(now) and now - self._probe > self.silent_timeout:
             # answered before, silent since: that window is not answered; another may go
             self.unanswered += self.outstanding(now)
             self.published.clear()
@@ -105,14 +114,14 @@ class FlowWindow:
 
     def silent(self, now):
         """
-        Tell whether the loop answered once, then nothing for ``start_timeout`` s.
+        Tell whether the loop answered once, then nothing for ``silent_timeout`` s.
 
         With setpoints out that no topic answered: a window answered by one
         link (the controller's commands) and not yet by the end of the loop
         (a slow plant) is a slow loop, not a silent one.
         """
         if not (self.answered_ever and self.published
-                and self.silence(now) > self.start_timeout):
+                and self.silence(now) > self.silent_timeout):
             return False
         return self.published[-1] > max(a for a in self.answered if a is not None)
 
@@ -126,4 +135,4 @@ class FlowWindow:
         self.published.append(stamp)
 
 
-__all__ = ['FlowWindow', 'START_TIMEOUT']
+__all__ = ['FlowWindow', 'SILENT_TIMEOUT', 'START_TIMEOUT']

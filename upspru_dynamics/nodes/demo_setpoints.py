@@ -51,8 +51,9 @@ first answer.
 
 A loop that answered and then stops (a controller with ``max_latency``
 refuses stamps behind the clock and answers none; a stall; an inactive
-node) is not waited for: after ``logic.flow.START_TIMEOUT`` s of silence
-the window is given up on and the schedule goes to the clock
+node) is not waited for: after ``logic.flow.SILENT_TIMEOUT`` s of
+silence (0.5 s, or ``flow_timeout`` if shorter; a shorter hiccup is waited
+for, the motion whole) the window is given up on and the schedule goes to the clock
 (``Schedule.catch_up``: rows of the motion skipped, counted in
 ``skipped``, ``jumps`` moves) before the next window; when the flow opens
 (``flow_timeout``) it goes to the clock too, and stays there through a
