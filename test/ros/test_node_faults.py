@@ -176,9 +176,22 @@ def served(prefix):
 _stamps = iter(range(1_800_000_000 * NS_PER_S, 1_900_000_000 * NS_PER_S, 1_000_000))
 
 
+def judged_count(status):
+    """Setpoints the status says were judged: served or rejected."""
+    kv = harness.key_values(status)
+    return int(kv.get('setpoints_received', 0)) + int(kv.get('setpoints_rejected', 0))
+
+
 def send(peer, row, timeout=3.0):
-    """Send one setpoint; its command (or None) and the status judging it."""
+    """
+    Send one setpoint; its command (or None) and the status judging it.
+
+    That status shows this setpoint's inverse condition and has counted it
+    (served or rejected, one more than the last status before it): a periodic
+    status still showing the same pose sent before is not it.
+    """
     mark = peer.status_mark()
+    before = judged_count(peer.statuses[-1]) if peer.statuses else -1
     stamp = next(_stamps)
     peer.send(row, stamp)
     icond = MODEL.singularity(row[Column.POSITION], row[Column.ORIENTATION])[1]
@@ -186,7 +199,7 @@ def send(peer, row, timeout=3.0):
     def judged(status):
         kv = harness.key_values(status)
         return abs(float(kv['inverse_condition']) - icond) <= 1e-6 * icond and \
-            'stale' not in status.message
+            'stale' not in status.message and judged_count(status) > before
 
     status = peer.wait_status(judged, start=mark, timeout=timeout)
     assert status is not None, peer.explain(peer.proc)
