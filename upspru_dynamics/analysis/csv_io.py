@@ -53,20 +53,16 @@ def read_setpoints(path):
     return t, PlatformState.from_array(data), lines
 
 
-def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
+def write_atomic(path, write):
     """
-    Write ``header`` and the row blocks (iterable of 2-D arrays) to ``path``.
+    Write ``path`` through ``write(binary file)``, whole or not at all; return the path.
 
-    The text goes to a temporary file beside ``path`` that is renamed onto
-    it at the end; on any error it is removed, so no partial file is left.
-    ``progress``: optional callable(rows written so far). ``formatter``:
-    block -> CSV text, a str or bytes (default ``format_rows``). A str is
-    written in the locale's encoding (as ``open`` does), line ends as they are.
+    The bytes go to a temporary file beside ``path`` (permissions as ``open``
+    gives) that is renamed onto it at the end; on any error it is removed,
+    so no partial file is left.
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path('.')
-    formatter = format_lines if formatter is None else formatter
-    encoding = locale.getpreferredencoding(False)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
     except OSError as exc:                      # name the file asked for, not the temporary
@@ -74,14 +70,7 @@ def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
     try:
         os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, 'wb') as out:
-            out.write((','.join(header) + '\n').encode(encoding))
-            done = 0
-            for block in blocks:
-                text = formatter(block)
-                out.write(text.encode(encoding) if isinstance(text, str) else text)
-                done += len(block)
-                if progress is not None:
-                    progress(done)
+            write(out)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -90,6 +79,29 @@ def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
             pass
         raise
     return path
+
+
+def write_csv_atomic(path, header, blocks, progress=None, formatter=None):
+    """
+    Write ``header`` and the row blocks (iterable of 2-D arrays) to ``path`` (``write_atomic``).
+
+    ``progress``: optional callable(rows written so far). ``formatter``:
+    block -> CSV text, a str or bytes (default ``format_rows``). A str is
+    written in the locale's encoding (as ``open`` does), line ends as they are.
+    """
+    formatter = format_lines if formatter is None else formatter
+    encoding = locale.getpreferredencoding(False)
+
+    def write(out):
+        out.write((','.join(header) + '\n').encode(encoding))
+        done = 0
+        for block in blocks:
+            text = formatter(block)
+            out.write(text.encode(encoding) if isinstance(text, str) else text)
+            done += len(block)
+            if progress is not None:
+                progress(done)
+    return write_atomic(path, write)
 
 
 def _umask():

@@ -29,12 +29,10 @@ from dataclasses import dataclass, field
 import hashlib
 import json
 import math
-import os
 from pathlib import Path
 import pickle
 import shutil
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -42,7 +40,7 @@ import numpy as np
 from .analyze import infeasible_row_error
 from .bags import is_bag, load_setpoints
 from .cluster import CHUNKS_PER_THREAD
-from .csv_io import CsvError, write_csv_atomic
+from .csv_io import CsvError, write_atomic, write_csv_atomic
 from .design_eval import CONSTRAINTS, evaluate_chunk, evaluate_config, FLAGS, make_context, \
     Results
 from .design_space import load_space, OBJECTIVES
@@ -213,20 +211,8 @@ def save_checkpoint(directory, state):
     """Write ``DIR/checkpoint.pkl`` atomically (a temporary file renamed onto it)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f'.{CHECKPOINT}.', suffix='.tmp', dir=directory)
-    try:
-        mask = os.umask(0o022)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        with os.fdopen(fd, 'wb') as out:
-            pickle.dump(state, out, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, directory / CHECKPOINT)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    write_atomic(directory / CHECKPOINT,
+                 lambda out: pickle.dump(state, out, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def remove_leftovers(directory):
