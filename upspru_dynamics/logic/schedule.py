@@ -40,8 +40,12 @@ from bisect import bisect_left
 from ..core.units import NS_PER_S
 
 #: [s] the pacing's stall: a schedule behind the clock by less than this is caught up by
-#: publishing at once; more restarts the pacing (the stamps stay behind).
+#: publishing at once; more restarts the pacing (no burst: the stamps stay behind, then
+#: come back to the clock at CATCH_UP_SHARE of the schedule's pace more).
 STALL = 0.1
+#: After a restart of the pacing, each period is shortened by this share of it until the
+#: stamps are back where they were against the clock (100 ms behind: back in 1 s).
+CATCH_UP_SHARE = 0.1
 #: [s] the most a start may leave the stamps behind the clock (``Schedule.retime``).
 START_LAG = 0.3
 START_LAG_NS = int(START_LAG * NS_PER_S)
@@ -150,4 +154,5 @@ class LagWatch:
         return None
 
 
-__all__ = ['LAG_WARN', 'LagWatch', 'Schedule', 'STALL', 'START_LAG', 'START_LAG_NS']
+__all__ = ['CATCH_UP_SHARE', 'LAG_WARN', 'LagWatch', 'Schedule', 'STALL', 'START_LAG',
+           'START_LAG_NS']

@@ -81,7 +81,7 @@ from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
-from upspru_dynamics.logic.schedule import LagWatch, Schedule, STALL
+from upspru_dynamics.logic.schedule import CATCH_UP_SHARE, LagWatch, Schedule, STALL
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.process import run_node, running, shutting_down
@@ -220,8 +220,10 @@ class DemoSetpoints(Node):
         the executor (parameter services) is polled every
         ``HOUSEKEEPING_PERIOD`` s (and the lag behind the clock watched).
         After a stall of more than ``STALL`` s the pacing restarts instead
-        of bursting (the stamps stay on their axis), but for the start's and
-        a loop's that stopped answering: see the module docstring.
+        of bursting (the stamps stay on their axis), then shortens each
+        period by ``CATCH_UP_SHARE`` until the stamps are back on the clock
+        (a stall does not leave them behind for good), but for the start's
+        and a loop's that stopped answering: see the module docstring.
         """
         context = self.context
         while running(context) and not self._matched():
@@ -229,6 +231,8 @@ class DemoSetpoints(Node):
         origin = self.get_clock().now().nanoseconds
         plan = Schedule(self._offsets, self._cycle_ns, self._period_ns, self._hold_ns, origin)
         base = time.monotonic()          # monotonic time of the schedule's origin
+        behind = 0.0                     # [s] the pacing's restarts not caught up yet
+        cut = CATCH_UP_SHARE * self.period
         next_poll = 0.0
         while running(context):
             if plan.start is None and (not self._loop_topics
@@ -236,7 +240,7 @@ class DemoSetpoints(Node):
                 plan.loop_closed()
             try:
                 if self._flow is not None and self._wait_for_answers(plan):
-                    base, origin = time.monotonic(), plan.stamp     # moved: paced from now
+                    base, origin, behind = time.monotonic(), plan.stamp, 0.0   # moved: now
                 sent = self.tick(self._rows[plan.row],
                                  plan.stamp if self._schedule_stamps else None)
                 if self._flow is not None:
@@ -253,12 +257,15 @@ class DemoSetpoints(Node):
                 self._watch_lag(plan)
             delay = base + (plan.stamp - origin) * S_PER_NS - time.monotonic()
             if delay > 0:
-                time.sleep(delay)
+                if behind > 0.0:                        # back to the clock, a little faster
+                    step = min(behind, cut)
+                    base, behind, delay = base - step, behind - step, delay - step
+                time.sleep(max(delay, 0.0))
             elif delay < -STALL:
                 if self._flow is not None and self._flow.open and self._catch_up(plan):
-                    base, origin = time.monotonic(), plan.stamp     # unanswered: to the clock
+                    base, origin, behind = time.monotonic(), plan.stamp, 0.0   # to the clock
                 else:
-                    base -= delay                      # a stall: restart the pacing
+                    base, behind = base - delay, behind - delay     # a stall: restart pacing
         raise ExternalShutdownException()
 
     def take_answers(self):
