@@ -316,14 +316,24 @@ class ParameterClient:
     def __init__(self, peer, namespace, node_name='dynamics_node'):
         self.peer, self.base = peer, f'{namespace}/{node_name}'
 
-    def call(self, kind, service, request):
-        """Call one service of the node and return its response."""
+    def call(self, kind, service, request, attempts=3):
+        """
+        Call one service of the node and return its response.
+
+        A request sent as the service is discovered may go before its reply
+        path is matched, and its answer never comes (seen once in CI: 5 s
+        without a reply from a node that was up): asked again, up to
+        ``attempts`` times. Use it for requests that may be repeated.
+        """
         client = self.peer.node.create_client(kind, f'{self.base}/{service}')
         try:
             assert client.wait_for_service(timeout_sec=5.0), service
-            future = client.call_async(request)
-            assert wait_for(future.done, 5.0), service
-            return future.result()
+            for _ in range(attempts):
+                future = client.call_async(request)
+                if wait_for(future.done, 5.0):
+                    return future.result()
+                client.remove_pending_request(future)
+            raise AssertionError(f'{service}: no reply to {attempts} requests')
         finally:
             self.peer.node.destroy_client(client)
 

@@ -68,7 +68,7 @@ class Lifecycle:
 
     def change(self, transition_id=0, label=''):
         request = ChangeState.Request(transition=Transition(id=transition_id, label=label))
-        return self.client.call(ChangeState, 'change_state', request).success
+        return self.client.call(ChangeState, 'change_state', request, attempts=1).success
 
 
 def wait_exit(proc, timeout=10.0):
