@@ -21,6 +21,8 @@ over hours"). ``--max-latency`` runs dynamics_node with that bound.
 
 import argparse
 import os
+import signal
+import sys
 import threading
 import time
 
@@ -222,7 +224,11 @@ def main():
     parser.add_argument('--max-latency', type=float, default=0.0,
                         help="dynamics_node's max_latency [s] (default 0: off)")
     parser.add_argument('--domain', default=DOMAIN, help='ROS domain (a registered name)')
-    soak(parser.parse_args())
+    args = parser.parse_args()
+    # a TERM (or an INT where a background start ignores it) stops the nodes too: the loop's
+    # context exits on the SystemExit, which a default TERM would skip
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    soak(args)
 
 
 if __name__ == '__main__':
