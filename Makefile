@@ -25,7 +25,8 @@ endif
 	ln -sf ../lib/upspru_dynamics/upspru_dynamics $(VENV)/bin/upspru_dynamics
 	touch $(STAMP)
 
-# Every test: test/unit, test/ros (DDS) and test/slow (Dask clusters, kills and resumes).
+# Every test: test/unit, test/ros (DDS), test/slow (Dask clusters, kills and resumes) and
+# test/lint (ament_flake8, ament_pep257 over the repository: ~24 s of one core).
 test: setup
 	$(PY) -m pytest -q test
 

@@ -99,3 +99,27 @@ def test_a_reused_solution_equals_a_fresh_one(robot, motion_states):
 def test_an_unfit_out_is_refused(robot, motion_states, make_out, message):
     with pytest.raises(ValueError, match=message):
         robot.solve_batch(motion_states, out=make_out(robot, motion_states))
+
+
+@pytest.mark.parametrize('parts', [False, True])
+def test_without_jerk_only_the_jerk_is_missing(robot, motion_states, parts):
+    """
+    Check ``jerk=False``: every field but q-triple-dot bit for bit; those zeros.
+
+    The jerk is checked against the motion's own: the central actuator's
+    q-triple-dot is the height's jerk, which the full solve reproduces.
+    """
+    from upspru_dynamics.core.solution import SLICE
+    states = motion_states[:2000]
+    full = robot.solve_batch(states, parts=parts)
+    lean = robot.solve_batch(states, parts=parts, jerk=False)
+    jerky = [name for name in SLICE if name.startswith('qddd')]
+    for name, rows in SLICE.items():
+        if rows.stop > full.flat.shape[0]:
+            continue
+        if name in jerky:
+            assert not lean.flat[rows].any(), name
+        else:
+            assert np.array_equal(lean.flat[rows], full.flat[rows]), name
+    assert np.array_equal(full.qddd[:, 0], states.data[:, Column.JZ])
+    assert np.abs(full.qddd).max() > 0.0

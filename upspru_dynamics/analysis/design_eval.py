@@ -11,7 +11,7 @@ motor catalog. It is built once and sent once to each Dask worker;
    the core refuses is infeasible (``INVALID``);
 2. the workspace's poses through one ``inverse_kinematics`` batch;
 3. when they are all reachable, every task row through one
-   ``solve_batch`` (totals only; its q and inverse condition give the
+   ``solve_batch`` (totals only, no jerk; its q and inverse condition give the
    rows' reach), then ``sizing.motion_needs`` per task, ``sizing.combine``
    and, with motors, ``sizing.motor_margins`` and ``sizing.recommend``,
    exactly as ``size`` does; otherwise the rows' kinematics alone.
@@ -142,7 +142,7 @@ def _solve(model, states):
     """Solve the stacked task rows (totals only, one thread), into this thread's buffer."""
     rows = states.data.shape[0]
     mine = _buffers.__dict__.setdefault('solutions', {})
-    solution = model.solve_batch(states, parts=False, workers=1, out=mine.get(rows))
+    solution = model.solve_batch(states, parts=False, workers=1, out=mine.get(rows), jerk=False)
     mine[rows] = solution
     return solution
 

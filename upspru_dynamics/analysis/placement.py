@@ -154,7 +154,7 @@ class Placement:
         for first in range(0, len(feasible), per_batch):
             group = feasible[first:first + per_batch]
             stacked = PlatformState.from_array(np.concatenate([m.data for _, m in group]))
-            sol = self.model.solve_batch(stacked, parts=False)
+            sol = self.model.solve_batch(stacked, parts=False, jerk=False)
             n = self.t.shape[0]
             for j, (k, _) in enumerate(group):
                 rows = slice(j * n, (j + 1) * n)

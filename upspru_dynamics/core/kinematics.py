@@ -133,7 +133,8 @@ class LimbRates:
         Rates for xd = (vz, omega), |omega|^2, xdd = (az, alpha), xddd = (jz, eps).
 
         ``alpha`` None: the velocity terms alone (``qd``, ``*_vel``; xdd and
-        xddd unused), as the forward dynamics needs them.
+        xddd unused), as the forward dynamics needs them. ``eps`` None: no
+        jerk terms (the ``qddd_*`` are 0.0; ``jz`` unused), for the torque alone.
         """
         rx, ry, rz = limb.r
         sx, sy, sz = limb.s
@@ -165,6 +166,9 @@ class LimbRates:
         self.qdd_acc = qdd_a = sx * arx + sy * ary + sz * aaz          # also s . a|acc
         self.sdd_acc = sa = ((arx - qdd_a * sx) * iq, (ary - qdd_a * sy) * iq,
                              (aaz - qdd_a * sz) * iq)
+        if eps is None:
+            self.qddd_jerk = self.qddd_acc = self.qddd_vel = 0.0
+            return
         # jerk of A_i: j_z z + ddw x r [jerk], 2 dw x (w x r) + w x (dw x r) [acc],
         # w x (w x (w x r)) = -|w|^2 w x r [vel]; s . (ddw x r) = ddw . c
         ex, ey, ez = eps

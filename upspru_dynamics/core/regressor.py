@@ -137,7 +137,7 @@ def _columns(model, c, singular_check):
     az, alpha = c[Column.AZ], (c[Column.DWX], c[Column.DWY], c[Column.DWZ])
     wx, wy, wz = omega
     w2 = wx * wx + wy * wy + wz * wz
-    rates = [LimbRates(limb, vz, omega, w2, az, alpha, 0.0, (0.0, 0.0, 0.0))
+    rates = [LimbRates(limb, vz, omega, w2, az, alpha, 0.0, None)
              for limb in pose.limbs]
     g, gear = geo.gravity, geo.transmission
     zero = 0.0 * az
