@@ -5,18 +5,18 @@ Conversions only (the estimate's decisions are ``logic.payload_estimate``'s).
 """
 
 
-def joint_efforts(names, effort, joint_names):
+def joint_column(names, values, joint_names):
     """
-    Return the efforts of ``joint_names`` in their order (4 floats), or None when missing.
+    Return one column of a joint state (efforts, positions) in ``joint_names``' order, or None.
 
-    ``names`` and ``effort`` as ``read_joint_state`` gives them; None when
-    the message carries no effort for some joint (fewer efforts than names,
+    ``names`` and ``values`` as ``read_joint_state`` gives them; None when
+    the message carries no value for some joint (fewer values than names,
     or a joint absent). Non-finite values are returned as they are.
     """
-    if len(effort) != len(names):
+    if len(values) != len(names):
         return None
     try:
-        return [float(effort[names.index(joint)]) for joint in joint_names]
+        return [float(values[names.index(joint)]) for joint in joint_names]
     except ValueError:
         return None
 

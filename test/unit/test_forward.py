@@ -207,3 +207,16 @@ def test_fd_bad_input(model):
     home = PlatformState(position=(0, 0, 0.45), orientation=(0, 0, 0, 1))
     with pytest.raises(ValueError, match='singular'):
         model.forward_dynamics(home, np.zeros(4))
+
+
+def test_moved_acceleration_gives_the_actuators_their_acceleration(model):
+    """Check moved_acceleration: the moved state's qdd is the state's plus the error, exactly."""
+    from upspru_dynamics.core.forward import moved_acceleration
+    motion = reference_example()
+    states = motion(np.linspace(0.3, motion.duration - 0.3, 30))
+    accel = np.random.default_rng(5).normal(size=(30, 4)) * 0.05
+    sol = model.solve_batch(states, parts=False)
+    moved = model.solve_batch(moved_acceleration(states, sol.jacobian, accel), parts=False)
+    assert np.abs(moved.qdd - (sol.qdd + accel)).max() <= 1e-14
+    assert np.array_equal(moved.q, sol.q) and np.array_equal(moved.qd, sol.qd)
+    assert not np.allclose(moved.tau, sol.tau)

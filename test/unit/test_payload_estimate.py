@@ -16,7 +16,7 @@ from upspru_dynamics import RobotModel
 from upspru_dynamics.core.payload import NONE, Payload
 from upspru_dynamics.core.state import Column, PlatformState, WIDTH
 from upspru_dynamics.logic.motion_file import back_and_forth, reference_motion
-from upspru_dynamics.logic.payload_estimate import EXCLUDED, PayloadEstimator
+from upspru_dynamics.logic.payload_estimate import EXCLUDED, PayloadEstimator, RATE_DELAY
 
 RATE = 1000.0
 EFFORT_NOISE = 2e-4
@@ -49,8 +49,8 @@ class Stream:
         self.k = 0
         self.extra = None              # (4,) torque added to the drives' [N m], or None
 
-    def run(self, seconds, tau):
-        """Play ``seconds`` of joint states, torques ``tau`` (N, 4): (t, state) per update."""
+    def run(self, seconds, tau, positions=None):
+        """Play ``seconds`` of joint states, torques ``tau`` (N, 4) (and positions): the log."""
         log = []
         n = self.t.shape[0]
         for _ in range(int(round(seconds * RATE))):
@@ -61,7 +61,8 @@ class Stream:
             if self.extra is not None:
                 effort = effort + self.extra
             self.estimator.served(stamp, self.data[i])
-            self.estimator.measured(stamp, list(effort))
+            self.estimator.measured(stamp, list(effort),
+                                    None if positions is None else list(positions[i]))
             self.k += 1
             if self.k % BATCH == 0:
                 self.estimator.update()
@@ -190,3 +191,36 @@ def test_reset_restarts_from_the_declared_payload(motion):
     estimator.reset()
     assert estimator.state == 'estimating' and estimator.estimate is None
     assert math.isnan(estimator.summary()[0]) and estimator.declared == declared
+
+
+def test_the_torque_of_the_drives_own_ringing_is_not_taken_for_the_payload(motion):
+    """
+    Check the rows at the measured rates: a platform ringing about its setpoint is explained.
+
+    The drives hold the platform on an oscillation about each setpoint
+    (0.15 mm of height at 5 Hz: the torque of its acceleration is a few
+    times the noise, as a soft position loop's transient after a load is
+    put on) and report the torque that motion needs, and their positions. With
+    the positions, the estimator moves each row's twist and acceleration by
+    the tracking error's (filtered, differentiated) and finds the payload
+    within the noise; without them the same torques leave several times
+    the noise unexplained. Every sample is used, a ``RATE_DELAY`` later.
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    t, data, period = motion
+    w = 2.0 * math.pi * 5.0
+    ringing = data.copy()                      # z + a sin(w t): its rate and acceleration too
+    ringing[:, Column.Z] += 1.5e-4 * np.sin(w * t)
+    ringing[:, Column.VZ] += 1.5e-4 * w * np.cos(w * t)
+    ringing[:, Column.AZ] -= 1.5e-4 * w * w * np.sin(w * t)
+    tau = torques(robot, load, ringing)
+    positions = robot.solve_batch(PlatformState.from_array(ringing), parts=False).q
+    measured = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    since = first_within(measured.run(8.0, tau, positions), load)
+    assert since is not None and since <= 5.0
+    assert measured.estimator.residual_rms <= 1.5 * EFFORT_NOISE
+    assert measured.estimator.used == 8000 - RATE_DELAY
+    at_setpoint = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    at_setpoint.run(8.0, tau)
+    assert at_setpoint.estimator.residual_rms >= 2.0 * EFFORT_NOISE

@@ -59,6 +59,23 @@ def quaternion_step(quat, rx, ry, rz):
     return (nx * n, ny * n, nz * n, nw * n)
 
 
+def moved_acceleration(states, jacobian, error_acceleration):
+    """
+    ``states`` (a batch) with the task acceleration moved by actuator accelerations.
+
+    ``jacobian`` (N, 4, 4) at the states (``Solution.jacobian``);
+    ``error_acceleration`` (N, 4) [m/s^2]: how much faster each actuator
+    accelerates than the state's qdd. The acceleration moves by J^-1 of it,
+    so the moved state's qdd is the state's plus ``error_acceleration``
+    exactly (pose and twist are the state's: the velocity-product terms do
+    not change). Raises ``numpy.linalg.LinAlgError`` at a singular J.
+    """
+    data = states.data.copy()
+    data[:, TASK_COLUMNS['acceleration']] += np.linalg.solve(
+        jacobian, error_acceleration[..., None])[..., 0]
+    return PlatformState.from_array(data)
+
+
 def _c_inverse_times(pose, b1, b2, b3):
     """C^-1 b for C the rows c_i = r_i x s_i (b a 3-vector); J must be regular."""
     _, _, d1, d2, d3 = pose.scaled_inverse_transpose(1.0)   # columns of C^-1

@@ -60,6 +60,11 @@ def lowpass(x, rate, cutoff, order):
     return sosfiltfilt(sos, x, axis=0)
 
 
+def smooth_derivatives(x, rate, cutoff, order=4):
+    """First and second derivatives of ``x`` (N, ...) after ``lowpass``: each (N, ...)."""
+    return central_differences(lowpass(x, rate, cutoff, order), 1.0 / rate)
+
+
 def held_to_sampled(tau):
     """
     Return a zero-order-held signal (N, ...) at its sample times: k as (x_k-1 + x_k) / 2.

@@ -15,7 +15,14 @@ efforts); ``update`` runs at the estimate's own period.
 - **Rows** (``update``, vectorised over the samples since the last update):
   ``Y_platform`` at the setpoint states and the residual of the measured
   torque against the robot's own model, r = tau - Y pi_robot (doc/model.md
-  §12).
+  §12). When the joint states carry positions, each state's acceleration
+  is moved by the tracking error's (``core.forward.moved_acceleration``;
+  the error q - q(setpoint) zero-phase filtered at ``RATE_CUTOFF`` and
+  differentiated twice, ``core.signals``): the drives' efforts carry the
+  acceleration of their own position loop's transient, which a load put
+  on (or taken off) drives for seconds. A sample becomes a row
+  ``RATE_DELAY`` samples later (the filter's right-hand context;
+  ``RATE_CONTEXT`` are kept on its left).
 - **Estimate**: ``core.least_squares.NormalEquations`` with exponential
   forgetting (time constant ``memory``), solved with the declared payload as
   the prior (what the motion does not excite stays declared), then made a
@@ -40,11 +47,13 @@ import math
 
 import numpy as np
 
+from ..core.forward import moved_acceleration
 from ..core.identification import consistent_payload, determined_payload_fit, \
     payload_magnitudes, UNDETERMINED
 from ..core.least_squares import NormalEquations, residual as fit_residual
 from ..core.payload import NONE
 from ..core.regressor import PLATFORM
+from ..core.signals import smooth_derivatives, UNIFORM_TOLERANCE
 from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import NS_PER_S
 
@@ -73,6 +82,14 @@ CONFIRM_TIME = 1.0
 MIN_SAMPLES = 1000
 #: Time constant [s] of the noise's estimate (the residual after the fit, per actuator).
 NOISE_TIME = 1.0
+#: The tracking error's filter (for its acceleration): cut-off [Hz], the samples kept on
+#: its left (of rows already made) and held back on its right before a sample becomes a
+#: row [count].
+RATE_CUTOFF = 20.0
+RATE_CONTEXT = 200
+RATE_DELAY = 100
+#: A joint state without positions: its rows are made at the setpoint's rates.
+_NO_POSITION = (math.nan,) * 4
 #: The least an actuator's weight sigma may be, relative to the largest [N m / N m].
 SIGMA_FLOOR = 1e-3
 
@@ -140,6 +157,7 @@ class PayloadEstimator:
         self.fault_since = None
         self.fault_batches = deque()
         self.pending = []
+        self.context = None                # (last stamp [ns], errors (k, 4)) made rows
         self.last_stamp = None
 
     # ------------------------------------------------------------------ samples
@@ -147,16 +165,18 @@ class PayloadEstimator:
         """Remember a served command's setpoint state (``PlatformState.data``, copied)."""
         self.served_setpoints.add(stamp_ns, np.array(row[:WIDTH], dtype=float))
 
-    def measured(self, stamp_ns, effort):
+    def measured(self, stamp_ns, effort, position=None):
         """
-        Offer one joint state: its stamp [ns] and efforts (4 floats, or None when missing).
+        Offer one joint state: stamp [ns], efforts [N m], positions [m] (4 floats or None).
 
         Returns the reason it is excluded (``EXCLUDED``), or None when taken.
         """
         reason = self._gate(stamp_ns, effort)
         if reason is None:
             self.pending.append((stamp_ns, self.served_setpoints.rows[stamp_ns],
-                                 [float(v) for v in effort]))
+                                 [float(v) for v in effort],
+                                 _NO_POSITION if position is None or len(position) != 4
+                                 else [float(v) for v in position]))
         else:
             self.excluded[reason] += 1
         return reason
@@ -201,10 +221,20 @@ class PayloadEstimator:
             return True
 
     def _update(self):
-        stamps = np.array([p[0] for p in self.pending], dtype=np.int64)
-        states = PlatformState.from_array(np.array([p[1] for p in self.pending]))
-        effort = np.array([p[2] for p in self.pending])
-        self.pending = []
+        pending = self.pending
+        position = np.array([p[3] for p in pending])
+        if np.isfinite(position).all() and len(pending) <= RATE_DELAY:
+            return False                   # the filter's right-hand context is not there yet
+        stamps = np.array([p[0] for p in pending], dtype=np.int64)
+        states = PlatformState.from_array(np.array([p[1] for p in pending]))
+        effort = np.array([p[2] for p in pending])
+        if np.isfinite(position).all():    # (on an error, update counts every pending one)
+            states, use = self._moved(states, stamps, position)
+            self.pending = pending[use:]
+            stamps, effort = stamps[:use], effort[:use]
+        else:
+            self.pending = []
+            self.context = None
         full, _ = self.robot.regressor(states)
         y = np.ascontiguousarray(full[..., PLATFORM])
         r = effort - full @ self.pi_robot
@@ -222,6 +252,32 @@ class PayloadEstimator:
         self.used += y.shape[0]
         self._solve(forget, y, r, innovation, span)
         return True
+
+    def _moved(self, states, stamps, position):
+        """
+        Return (the states of all but the last ``RATE_DELAY`` samples, moved; their count).
+
+        Unmoved, and every sample, when the stamps are not on a uniform grid
+        continuing the context (a gap: the context starts again).
+        """
+        solution = self.robot.solve_batch(states, parts=False, jerk=False)
+        error = position - solution.q
+        step = np.diff(stamps)
+        dt = float(np.median(step)) if step.size else 0.0
+        context = self.context
+        if context is not None and abs(stamps[0] - context[0] - dt) <= UNIFORM_TOLERANCE * dt:
+            window = np.concatenate([context[1], error])
+        else:
+            window = error
+        if not (dt > 0 and np.all(np.abs(step - dt) <= UNIFORM_TOLERANCE * dt)):
+            self.context = None
+            return states, len(stamps)
+        _, acceleration = smooth_derivatives(window, NS_PER_S / dt, RATE_CUTOFF)
+        use = len(stamps) - RATE_DELAY
+        rows = slice(window.shape[0] - len(stamps), window.shape[0] - RATE_DELAY)
+        self.context = (int(stamps[use - 1]), window[:rows.stop][-RATE_CONTEXT:])
+        moved = moved_acceleration(states[:use], solution.jacobian[:use], acceleration[rows])
+        return moved, use
 
     def _innovation(self, y, r):
         """

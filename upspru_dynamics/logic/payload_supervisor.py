@@ -132,10 +132,10 @@ class PayloadSupervisor:
         if self.estimator is not None:
             self.estimator.served(stamp_ns, row)
 
-    def measured(self, stamp_ns, effort):
-        """Offer a joint state to the estimate: its stamp and efforts (None when missing)."""
+    def measured(self, stamp_ns, effort, position=None):
+        """Offer a joint state to the estimate: stamp, efforts, positions (None when missing)."""
         if self.estimator is not None:
-            self.estimator.measured(stamp_ns, effort)
+            self.estimator.measured(stamp_ns, effort, position)
 
     def update(self):
         """Update the estimate; with ``adapt``, feed the trusted one forward when it moved."""
