@@ -83,7 +83,7 @@ def run(args):
         payload.served(stamp, state)
         out = plant.command(Command(stamp, None, solution.q.tolist(), solution.qd.tolist(),
                                     solution.tau.tolist()))
-        payload.measured(stamp, out.effort, None if args.no_positions else out.q)
+        payload.measured(stamp, out.effort, out.q if args.positions else None)
         if args.trace and now >= args.put_on:
             batch.append((state.copy(), out.effort))
         if k % UPDATE_EVERY == UPDATE_EVERY - 1:
@@ -113,8 +113,9 @@ def main():
                         help='when the second load is put on [s] (default 9)')
     parser.add_argument('--seed', type=int, default=3, help="the noise's seed (default 3)")
     parser.add_argument('--verbose', action='store_true', help='the estimate every 0.5 s')
-    parser.add_argument('--no-positions', action='store_true',
-                        help='joint states without positions (the rows at the setpoint rates)')
+    parser.add_argument('--positions', action='store_true',
+                        help="the joint states' positions to the estimate too (the rows at the "
+                        'measured acceleration; dynamics_node does not pass them yet)')
     parser.add_argument('--trace', action='store_true',
                         help="after the put-on, the true payload's residual per update")
     args = parser.parse_args()
