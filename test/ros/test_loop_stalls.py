@@ -213,6 +213,7 @@ def run_injections(procs, watcher, output):
     # injection (its message may be an earlier WARN's of the same status period: a status
     # shows the first of the worst level since the last)
     time.sleep(WARN_WINDOW)
+    needed = sum(1 for row in rows if row[4])
     for k, (start, end) in enumerate(spans):
         until = min(end + int(WARN_WINDOW * NS_PER_S),
                     spans[k + 1][0] if k + 1 < len(spans) else time.time_ns())
@@ -223,7 +224,12 @@ def run_injections(procs, watcher, output):
         row = rows[k]
         print(f'{row[0]:>10} {row[1]:5.2f} s: plant {counted} silence(s), WARNs {warned}'
               + ('' if row[4] else ' (not starved long enough to need one)'))
-        row[4] = (bool(warned) and counted >= 1) or not row[4]
+        row[4] = bool(warned) or not row[4]
+    # each silence counted: over the whole run (a status may count an injection's silence
+    # after the next one began: CI saw 4 in one window and 0 in the next)
+    counted = watcher.plant_silences(time.time_ns()) - watcher.plant_silences(spans[0][0])
+    assert counted >= needed, (f'the plant counted {counted} silences of the {needed} '
+                               'injections that starved it', output())
     return [tuple(row) for row in rows]
 
 
