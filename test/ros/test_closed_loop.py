@@ -10,7 +10,7 @@ Precondition of every comparison: the plant got every command, one period
 apart (its ``gaps``, ``clock_restarts`` and ``commands_lost`` zero; but for
 one jump per move of the demo's schedule at rest while the loop started,
 which it logs (``loop_harness.rest_moves``): of the rest pose, the motion
-whole). A
+whole; the tracking then counts from ``SETTLE`` s after the jump). A
 command lost on the way (a backlog deeper than the links' history, on an
 overloaded machine) makes the drives hold a torque over several periods,
 which their gains are not tuned for: the platform runs away, and that is
@@ -31,6 +31,8 @@ DOMAIN = 'closed_loop'
 #: example (8 s) and a little more. The machine may run the loop slower than real time
 #: (time follows the stamps), so the test waits for the count, not for a time.
 COUNT = 10_500
+#: [s] after a jump of the stamps at rest (a move of the demo's schedule) before tracking counts.
+SETTLE = 3.0
 
 
 @pytest.fixture(scope='module')
@@ -72,6 +74,13 @@ def run_loop(prefix, name, *plant_params):
         f'the plant missed commands (overloaded machine?): {diagnosis}\n{output}'
     if moves:
         diagnosis += f'; the demo moved its schedule {moves} time(s) at rest (late answers)'
+        # the plant held the rest torque over that jump (CI: 188 ms): the drives' soft loop
+        # then moves the platform for seconds, which is no verdict on the feedforward
+        jumps = stamps[1:][(np.diff(stamps) > 1.5e6) & (stamps[1:] < stamps[0] + 4e9)]
+        keep = stamps >= (jumps.max() if jumps.size else 0) + SETTLE * 1e9
+        if jumps.size and keep.sum() >= 0.4 * COUNT:       # the rest phase: its first 4 s
+            stamps, errors = stamps[keep], errors[keep]
+            diagnosis += f' (tracking from {SETTLE:g} s after its jump)'
     print(diagnosis)
     return np.abs(errors).max(axis=0), diagnosis
 
