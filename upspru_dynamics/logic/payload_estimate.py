@@ -223,12 +223,13 @@ class PayloadEstimator:
     def _update(self):
         pending = self.pending
         position = np.array([p[3] for p in pending])
-        if np.isfinite(position).all() and len(pending) <= RATE_DELAY:
+        measured = bool(np.isfinite(position).all())
+        if measured and len(pending) <= RATE_DELAY:
             return False                   # the filter's right-hand context is not there yet
         stamps = np.array([p[0] for p in pending], dtype=np.int64)
         states = PlatformState.from_array(np.array([p[1] for p in pending]))
         effort = np.array([p[2] for p in pending])
-        if np.isfinite(position).all():    # (on an error, update counts every pending one)
+        if measured:                       # (on an error, update counts every pending one)
             states, use = self._moved(states, stamps, position)
             self.pending = pending[use:]
             stamps, effort = stamps[:use], effort[:use]
