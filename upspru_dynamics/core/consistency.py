@@ -280,21 +280,30 @@ class Form:
             self.margins(pi, floors=False).min() >= -1e-12 * largest
 
 
-def nearest_consistent(form, rows, target, std, start, scale, z0=None):
+def import_solver():
+    """Import scipy's least squares now: a real-time caller's first projection would stall ~0.3 s."""
+    from scipy.optimize import least_squares
+    return least_squares
+
+
+def nearest_consistent(form, rows, target, std, start, scale, z0=None, max_nfev=200):
     """
     Return the consistent pi (``form.size``,) nearest both an estimate and a start.
 
     Minimises |(rows @ pi - target) / std|^2 + |(pi - start) / scale|^2 over
-    z (pi = ``form.pi(z)``), from ``form.z(start)``: ``rows`` (r, size) the
-    combinations that were estimated, ``target`` (r,) their estimates,
-    ``std`` (r,) their standard deviations, ``start`` (size,) the
-    parameters to stay near where the estimate leaves them free, ``scale``
-    (size,) their magnitudes. scipy's trust-region least squares, with the
-    form's analytic Jacobian; ``z0`` a start (default ``form.z(start)``: a
-    caller solving a sequence of close problems passes the last ``z``).
-    Returns (pi, z).
+    z (pi = ``form.pi(z)``): ``rows`` (r, size) the combinations that were
+    estimated, ``target`` (r,) their estimates, ``std`` (r,) their standard
+    deviations, ``start`` (size,) the parameters to stay near where the
+    estimate leaves them free, ``scale`` (size,) their magnitudes. scipy's
+    trust-region least squares, with the form's analytic Jacobian, from
+    ``form.z(start)`` or from ``z0`` when that is nearer (a caller solving a
+    sequence of close problems passes the last ``z``). ``max_nfev`` bounds
+    its evaluations: any z is consistent, so a bounded search returns a
+    rigid body, only perhaps not the nearest (an optimum on the boundary,
+    e.g. a mass of about zero, is approached slowly; from the last ``z`` a
+    sequence keeps approaching it). Returns (pi, z).
     """
-    from scipy.optimize import least_squares
+    least_squares = import_solver()
     weights = np.concatenate([rows / std[:, None], np.diag(1.0 / scale)])
 
     def residual(z):
@@ -304,7 +313,10 @@ def nearest_consistent(form, rows, target, std, start, scale, z0=None):
     def jacobian(z):
         return weights @ form.jacobian(z)
 
-    result = least_squares(residual, form.z(start) if z0 is None else z0, jac=jacobian,
-                           method='trf', x_scale='jac', xtol=1e-10, ftol=1e-10, gtol=1e-10,
-                           max_nfev=200)
+    first = form.z(start)
+    if z0 is not None and np.all(np.isfinite(z0)) and \
+            np.sum(residual(z0) ** 2) < np.sum(residual(first) ** 2):
+        first = z0
+    result = least_squares(residual, first, jac=jacobian, method='trf', x_scale='jac',
+                           xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=max_nfev)
     return form.pi(result.x), result.x

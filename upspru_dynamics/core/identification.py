@@ -430,7 +430,8 @@ class PayloadEstimate:
     ``known`` (10,) bool: estimated (the rest stayed at the prior), ``rank``,
     ``condition``, ``as_estimated``: whether the raw values were already a
     rigid body (else ``payload`` is the nearest one), ``covariance`` (10, 10)
-    of the raw values (nan where not estimated).
+    of the raw values (nan where not estimated), ``z`` the projection's
+    unconstrained parameters (None when it did not run; ``consistent_payload``).
     """
 
     payload: object
@@ -441,6 +442,7 @@ class PayloadEstimate:
     condition: float
     as_estimated: bool
     covariance: np.ndarray
+    z: np.ndarray = None
 
     @property
     def com_std(self):
@@ -464,7 +466,7 @@ class PayloadEstimate:
         return np.where(known[0] | known[1:], out, np.nan)
 
 
-def consistent_payload(fit, covariance, prior, params):
+def consistent_payload(fit, covariance, prior, params, last=None, max_nfev=200):
     """
     Return the ``PayloadEstimate`` of a ``least_squares.Fit`` (prior where not estimated).
 
@@ -474,7 +476,9 @@ def consistent_payload(fit, covariance, prior, params):
     own COM, carried to the estimated COM, stands in for the inertia not
     estimated, then (if the estimated tensor is no rigid body's) for the
     whole tensor; failing that, ``consistency.nearest_consistent`` (nearest
-    the estimates by their std and the prior by ``payload_magnitudes``).
+    the estimates by their std and the prior by ``payload_magnitudes``;
+    from the ``z`` of ``last``, the previous ``PayloadEstimate`` of a
+    sequence, when nearer; ``max_nfev`` its budget of evaluations).
     """
     std = np.sqrt(np.diag(covariance))
     start = np.where(fit.known, fit.values, prior)
@@ -490,6 +494,7 @@ def consistent_payload(fit, covariance, prior, params):
             known = fit.known.copy()
             known[4:] = False
             start = np.where(known, fit.values, carried_prior)
+    z = None
     if carried.is_consistent(start):
         pi = start
     else:
@@ -498,10 +503,10 @@ def consistent_payload(fit, covariance, prior, params):
         target = fit.values[fit.known]
         spread = np.where(np.isfinite(std[fit.known]), std[fit.known], np.inf)
         spread = np.maximum(spread, STD_FLOOR * magnitude[fit.known])
-        pi, _ = nearest_consistent(form, np.eye(len(start))[fit.known], target, spread, start,
-                                   magnitude)
+        pi, z = nearest_consistent(form, np.eye(len(start))[fit.known], target, spread, start,
+                                   magnitude, None if last is None else last.z, max_nfev)
     return PayloadEstimate(carried.Payload.from_standard(pi), fit.values, std, fit.known,
-                           fit.rank, fit.condition, as_estimated, covariance)
+                           fit.rank, fit.condition, as_estimated, covariance, z)
 
 
 def determined_payload_fit(equations, prior, magnitude, sigma, variance):

@@ -158,6 +158,11 @@ class NormalEquations:
         self.targets_square *= factor
         self.rows *= factor
 
+    def rms_of(self, delta):
+        """Return per output the RMS of y_j @ ``delta`` (b,) over the rows accumulated (k,)."""
+        square = np.einsum('b,jbc,c->j', delta, self.gram, delta)
+        return np.sqrt(np.maximum(square, 0.0) / max(self.rows, 1e-300))
+
     def weighted(self, sigma):
         """Return (G, c, sum of squared targets), output j weighted by 1 / ``sigma`` j ^ 2."""
         w = 1.0 / np.asarray(sigma, dtype=float) ** 2

@@ -43,6 +43,12 @@ def central_differences(x, dt):
     return d1, d2
 
 
+def import_filter():
+    """Import scipy's filter design and zero-phase filter now (a first import takes ~0.1 s)."""
+    from scipy.signal import butter, sosfiltfilt
+    return butter, sosfiltfilt
+
+
 def lowpass(x, rate, cutoff, order):
     """
     Zero-phase Butterworth low-pass of ``x`` (N, ...) sampled at ``rate`` [Hz].
@@ -51,7 +57,7 @@ def lowpass(x, rate, cutoff, order):
     and back; odd extension at the ends, whose transients the caller drops).
     ``ValueError`` when ``cutoff`` [Hz] is not below half the sampling rate.
     """
-    from scipy.signal import butter, sosfiltfilt
+    butter, sosfiltfilt = import_filter()
     nyquist = 0.5 * rate
     if not 0.0 < cutoff < nyquist:
         raise ValueError(f'filter cut-off {cutoff:g} Hz must be below half the sampling rate '

@@ -27,7 +27,8 @@ efforts); ``update`` runs at the estimate's own period.
   forgetting (time constant ``memory``), solved with the declared payload as
   the prior (what the motion does not excite stays declared), then made a
   rigid body by ``core.identification.consistent_payload``: the same least
-  squares and projection as ``identify --payload``.
+  squares and projection as ``identify --payload`` (the projection bounded to
+  ``PROJECTION_EVALUATIONS`` an update, going on from the last update's).
 - **Trust**: converged (mass std below ``MASS_STD_RELATIVE`` of the mass or
   ``MASS_STD_ABSOLUTE``, and the COM's std, where it is estimated, below
   ``COM_STD``) and explaining the torque. The residual after the
@@ -47,13 +48,14 @@ import math
 
 import numpy as np
 
+from ..core.consistency import import_solver
 from ..core.forward import moved_acceleration
 from ..core.identification import consistent_payload, determined_payload_fit, \
     payload_magnitudes, UNDETERMINED
 from ..core.least_squares import NormalEquations, residual as fit_residual
 from ..core.payload import NONE
 from ..core.regressor import PLATFORM
-from ..core.signals import smooth_derivatives, UNIFORM_TOLERANCE
+from ..core.signals import import_filter, smooth_derivatives, UNIFORM_TOLERANCE
 from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import NS_PER_S
 
@@ -90,6 +92,9 @@ RATE_CONTEXT = 200
 RATE_DELAY = 100
 #: A joint state without positions: its rows are made at the setpoint's rates.
 _NO_POSITION = (math.nan,) * 4
+#: The consistency projection's budget of evaluations per update (it goes on from the last
+#: update's result: a mass of about zero, an optimum on the boundary, is approached slowly).
+PROJECTION_EVALUATIONS = 20
 #: The least an actuator's weight sigma may be, relative to the largest [N m / N m].
 SIGMA_FLOOR = 1e-3
 
@@ -138,6 +143,8 @@ class PayloadEstimator:
         self.served_setpoints = ServedSetpoints()
         self.excluded = dict.fromkeys(EXCLUDED, 0)
         self.used = 0
+        import_solver()                    # now, not at the first projection in the loop
+        import_filter()
         self.reset(declared)
 
     def reset(self, declared=None):
@@ -330,7 +337,8 @@ class PayloadEstimator:
         self.residual_rms = float(np.sqrt(np.mean(batch)))
         fit, cov = determined_payload_fit(self.equations, self.prior, self.magnitude, sigma,
                                           self.variance)
-        self.estimate = consistent_payload(fit, cov, self.prior, self.robot.parameters)
+        self.estimate = consistent_payload(fit, cov, self.prior, self.robot.parameters,
+                                           self.estimate, PROJECTION_EVALUATIONS)
         mass = self.estimate.payload.mass
         mass_std = self.estimate.std[0]
         com_std = self.estimate.com_std
@@ -391,6 +399,15 @@ class PayloadEstimator:
             self.reason += (f'; no rigid payload explains it (it would leave '
                             f'{float((after / np.maximum(before, 1e-300)).max()):.0%})')
         return True
+
+    def torque_change(self, old, new):
+        """
+        Return the RMS change of torque (4,) [N m] from payload ``old`` to ``new``.
+
+        Over the rows the estimate remembers (its forgetting included): what
+        feeding ``new`` forward instead of ``old`` changes on this motion.
+        """
+        return self.equations.rms_of(new.standard() - old.standard())
 
     def _set(self, state, reason):
         self.state, self.reason = state, reason

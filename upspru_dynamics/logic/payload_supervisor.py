@@ -11,9 +11,10 @@ parameters drive:
 - the **feed** (``payload_feed.PayloadFeed``): what the feedforward carries,
   the declared payload, or with ``payload.adapt`` the trusted estimate, each
   change ramped over ``payload.transition_time``. A trusted estimate is
-  adopted when it differs from what is fed forward by more than
-  ``ADOPT_STEP`` of the payload's typical size (or the mass by more than
-  ``ADOPT_MASS``), so that the ramp runs on real changes, not on noise.
+  adopted when feeding it forward would change some actuator's torque by
+  more than ``ADOPT_NOISE`` of the noise the estimate saw when trusted (RMS
+  over the motion it remembers, ``PayloadEstimator.torque_change``): the
+  ramp runs on real changes, not on the estimate's wander in the noise.
 
 States (``state``): ``declared`` (no estimate), ``estimating``, ``trusted``
 (not fed forward: ``adapt`` off), ``applied`` (fed forward), ``held``
@@ -28,14 +29,11 @@ import numpy as np
 from .payload_estimate import PayloadEstimator
 from .payload_feed import PayloadFeed
 from .watchdog import OK, WARN
-from ..core.identification import payload_magnitudes
 from ..core.payload import Payload
 
-#: A trusted estimate is fed forward when a standard parameter moved by more than this
-#: fraction of its typical size (``identification.payload_magnitudes``) ...
-ADOPT_STEP = 0.002
-#: ... or the mass by more than this fraction of itself.
-ADOPT_MASS = 0.002
+#: A trusted estimate is fed forward when it changes an actuator's RMS torque by more than
+#: this fraction of the noise seen at trust [N m / N m].
+ADOPT_NOISE = 0.1
 
 
 def declared_of(values, model_payload):
@@ -61,7 +59,6 @@ class PayloadSupervisor:
         self.model = model
         self.robot = model.with_payload(0.0)
         self.file_payload = model.payload
-        self.magnitude = payload_magnitudes(self.robot.parameters)
         self.declared = declared_of(values, self.file_payload)
         self.feed = PayloadFeed(self.robot, self.declared, values['payload.transition_time'])
         self.estimator = None
@@ -144,12 +141,9 @@ class PayloadSupervisor:
             return False
         changed = est.update()
         if self.adapt and est.trusted is not None and est.state == 'trusted':
-            target = est.trusted
-            current = self.feed.payload
-            moved = np.abs(target.standard() - current.standard()) > ADOPT_STEP * self.magnitude
-            if moved.any() or abs(target.mass - current.mass) > ADOPT_MASS * max(
-                    current.mass, 1e-9):
-                self.feed.change(target)
+            if np.any(est.torque_change(self.feed.payload, est.trusted)
+                      > ADOPT_NOISE * est.reference):
+                self.feed.change(est.trusted)
         return changed
 
     def status_values(self):
