@@ -159,6 +159,38 @@ def test_the_nearest_consistent_body_of_an_inconsistent_estimate(rng):
     assert abs(pi[-1]) < 1e-3
 
 
+def test_a_bounded_projection_onto_the_boundary_goes_on_from_its_last_z():
+    """
+    Check a payload estimated about nothing (a mass of -1e-5 kg, a first moment of -5e-4 kg m).
+
+    The nearest rigid body has a mass of about zero: on the boundary, where
+    the projection creeps. Every bounded result is consistent; repeated from
+    the last z (as the online estimate does), it approaches the unbounded
+    optimum, which one bounded call from the start does not reach.
+    """
+    form = consistency.Form([consistency.RigidBody(0.0, 0.0, positive=False)])
+    rows = np.eye(10)[:4]
+    target = np.array([-1.4e-5, 1.6e-5, 1.3e-5, -5.5e-4])
+    std = np.array([2e-4, 4.2e-5, 4.2e-5, 3e-4])
+    start = np.concatenate([target, np.zeros(6)])
+    scale = np.array([2.6] + [0.455] * 3 + [0.08] * 6)
+
+    def cost(pi):
+        return np.sum(((rows @ pi - target) / std) ** 2) + np.sum(((pi - start) / scale) ** 2)
+
+    best, _ = consistency.nearest_consistent(form, rows, target, std, start, scale,
+                                             max_nfev=5000)
+    cold, _ = consistency.nearest_consistent(form, rows, target, std, start, scale, max_nfev=20)
+    z = None
+    for _ in range(10):
+        pi, z = consistency.nearest_consistent(form, rows, target, std, start, scale, z,
+                                               max_nfev=20)
+        assert np.linalg.eigvalsh(pseudo_inertia(pi)).min() >= -1e-15
+    assert cost(cold) > cost(best) + 1.0              # one bounded call: far from it
+    assert cost(pi) <= cost(best) + 0.1               # going on: near it (chi^2 units)
+    assert cost(pi) <= cost(cold)
+
+
 def test_the_forms_jacobian_is_its_derivative(rng):
     """Check d pi / d z of every block against central differences."""
     form = consistency.Form([consistency.RigidBody(0.0, 1.0),

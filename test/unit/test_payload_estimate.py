@@ -15,8 +15,10 @@ import pytest
 from upspru_dynamics import RobotModel
 from upspru_dynamics.core.payload import NONE, Payload
 from upspru_dynamics.core.state import Column, PlatformState, WIDTH
+from upspru_dynamics.logic.dynamics_node_parameters import DEFAULTS as CONTROLLER
 from upspru_dynamics.logic.motion_file import back_and_forth, reference_motion
 from upspru_dynamics.logic.payload_estimate import EXCLUDED, PayloadEstimator, RATE_DELAY
+from upspru_dynamics.logic.payload_supervisor import PayloadSupervisor
 
 RATE = 1000.0
 EFFORT_NOISE = 2e-4
@@ -224,3 +226,49 @@ def test_the_torque_of_the_drives_own_ringing_is_not_taken_for_the_payload(motio
     at_setpoint = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
     at_setpoint.run(8.0, tau)
     assert at_setpoint.estimator.residual_rms >= 2.0 * EFFORT_NOISE
+
+
+def test_an_empty_platform_is_trusted(motion):
+    """Check an estimate of nothing carried: trusted within 5 s, about 0 kg (its COM undefined)."""
+    robot = RobotModel.default()
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    log = stream.run(8.0, torques(robot, NONE, motion[1]))
+    trusted = [now for now, state, _ in log if state == 'trusted']
+    assert trusted and trusted[0] <= 5.0, log[-1]
+    assert all(state == 'trusted' for now, state, _ in log if now >= trusted[0]), log[-1]
+    assert abs(stream.estimator.summary()[0]) < 0.02
+
+
+@pytest.mark.parametrize('load', [NONE, Payload.of(1.5, (0.03, -0.02, 0.05),
+                                                   [0.01, 0.012, 0.015])],
+                         ids=['empty', '1.5kg'])
+def test_the_feed_follows_the_estimate_not_its_wander_in_the_noise(motion, load):
+    """
+    Check what ``adapt`` feeds forward over 15 s of the motion (the supervisor, no ROS).
+
+    After the first 5 s a change starts at most once in 2.5 s (each change's
+    ramp, 0.5 s, solves every setpoint twice; adopting every wander of the
+    estimate kept it ramping 40 % of the time), and what is fed forward (the
+    ramp's target) stays within a tenth of the noise of the trusted estimate,
+    as torque along the motion (the loaded robots solved on their own).
+    """
+    robot = RobotModel.default()
+    supervisor = PayloadSupervisor(robot, dict(CONTROLLER, **{'payload.estimate': True,
+                                                              'payload.adapt': True}))
+    stream = Stream(motion, supervisor.estimator)
+    tau = torques(robot, load, motion[1])
+    gaps, changes = [], None
+    states = PlatformState.from_array(motion[1][::20])
+    for k in range(150):
+        stream.run(0.1, tau)
+        supervisor.update()
+        if k == 49:
+            changes = supervisor.feed.changes
+        if k >= 50 and k % 10 == 0 and supervisor.state == 'applied':
+            fed = robot.with_payload(supervisor.feed.payload).solve_batch(states, parts=False)
+            est = robot.with_payload(supervisor.estimator.trusted).solve_batch(states,
+                                                                               parts=False)
+            gaps.append(np.sqrt(np.mean((fed.tau - est.tau) ** 2, axis=0)).max())
+    assert supervisor.state == 'applied'
+    assert supervisor.feed.changes - changes <= 4, supervisor.feed.changes - changes
+    assert gaps and max(gaps) <= 0.15 * EFFORT_NOISE, gaps

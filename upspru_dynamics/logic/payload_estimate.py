@@ -71,8 +71,11 @@ SERVED_CAPACITY = 4096
 #: Converged: the mass's std below this fraction of the mass, or below the absolute [kg].
 MASS_STD_RELATIVE = 0.02
 MASS_STD_ABSOLUTE = 0.02
-#: ... and the COM's std, where estimated, below this [m] on every axis.
+#: ... and the COM's std, where estimated, below this [m] on every axis; an estimate
+#: lighter than ``COM_MASS_FLOOR`` [kg] counts as that heavy (its first moments' std over
+#: it: an empty platform's COM is undefined, and its estimate converges too).
 COM_STD = 0.002
+COM_MASS_FLOOR = 0.25
 #: A batch's RMS residual above this times the noise seen at first trust: unexplained.
 FAULT_FACTOR = 2.0
 #: ... and is a new payload when a rigid body explains it to within twice the noise, or
@@ -342,6 +345,8 @@ class PayloadEstimator:
         mass = self.estimate.payload.mass
         mass_std = self.estimate.std[0]
         com_std = self.estimate.com_std
+        if mass < COM_MASS_FLOOR:          # light (or nothing: its COM undefined): the first
+            com_std = self.estimate.std[1:4] / COM_MASS_FLOOR        # moments tell the torque
         converged = bool(fit.known[0]) and mass_std < max(MASS_STD_RELATIVE * mass,
                                                           MASS_STD_ABSOLUTE) and \
             not np.any(com_std[np.isfinite(com_std)] > COM_STD)
