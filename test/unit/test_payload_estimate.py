@@ -175,11 +175,38 @@ def test_bad_joint_states_are_excluded_and_counted(motion):
     assert estimator.measured(stale, list(tau[0])) == 'stale'
     estimator.update()
     for reason in EXCLUDED:
-        if reason not in ('fault', 'unsolved'):
+        if reason not in ('settling', 'fault', 'unsolved'):      # settling: its own test
             assert estimator.excluded[reason] >= 1, reason
     mass, mass_std, com = estimator.summary()
     assert all(math.isfinite(v) for v in (mass, mass_std, *com))
     assert estimator.estimate.payload.mass == pytest.approx(1.5, rel=0.05)
+
+
+def test_the_second_after_a_jump_of_the_stamps_is_excluded_as_settling(motion):
+    """
+    Check a jump of 150 ms in the stamps 0.3 s into the run (the drives held a torque over it).
+
+    The samples of the next second are excluded (``settling``), the rest
+    used; the transient torque of that second (0.2-0.5 N m: the drives
+    recovering the platform), before anything is trusted, is not learned:
+    the payload is found within 5 s as without it.
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
+    stream = Stream(motion, estimator)
+    tau = torques(robot, load, motion[1])
+    log = stream.run(0.3, tau)
+    stream.k += 150                                 # 150 ms of stamps skipped
+    stream.extra = np.array([0.5, -0.3, 0.2, 0.4])
+    log += stream.run(1.0, tau)
+    stream.extra = None
+    settled = estimator.excluded['settling']
+    assert 990 <= settled <= 1000, settled          # the second after the jump
+    log += stream.run(6.0, tau)
+    assert estimator.excluded['settling'] == settled
+    since = first_within(log, load)
+    assert since is not None and since <= 5.0, log[-1]
 
 
 def test_reset_restarts_from_the_declared_payload(motion):

@@ -8,8 +8,12 @@ efforts); ``update`` runs at the estimate's own period.
 - **Samples** (``measured``): a joint state is used only when it carries a
   finite effort for every joint, no drive is near its limit, it is stamped
   like a served command (that setpoint gives the state: the tracking error
-  is far below what changes the regressor), it is not stale, and that
-  setpoint has no external wrench. The others are counted by reason
+  is far below what changes the regressor), it is not stale, that
+  setpoint has no external wrench, and it is not within ``SETTLE_TIME`` of
+  a jump of the served or the measured stamps over ``HOLD_GAP`` (the drives
+  held a torque across it, and their loop's recovery is no payload's
+  torque; learned before the first trust, it ruined the estimate for the
+  whole forgetting time). The others are counted by reason
   (``EXCLUDED``), never used; so are the samples of a batch that cannot be
   solved (``unsolved``: the state says so; the estimate is never NaN).
 - **Rows** (``update``, vectorised over the samples since the last update):
@@ -60,12 +64,17 @@ from ..core.state import Column, PlatformState, WIDTH
 from ..core.units import NS_PER_S
 
 #: Why a joint state was not used, in the order the checks run.
-EXCLUDED = ('no_effort', 'not_finite', 'saturated', 'unmatched', 'stale', 'wrench', 'fault',
-            'unsolved')
+EXCLUDED = ('no_effort', 'not_finite', 'saturated', 'unmatched', 'stale', 'wrench', 'settling',
+            'fault', 'unsolved')
 #: A drive at this fraction of ``effort_limit`` or more is near it (its torque may be clipped).
 SATURATION = 0.95
 #: A joint state stamped this long [s] before the newest served command is stale.
 STALE_AGE = 0.5
+#: Served commands (or joint states) further apart than this [s]: the drives held a torque
+#: over the gap (the stamps jumped, commands were lost), and the platform moved under it ...
+HOLD_GAP = 0.02
+#: ... so the samples of this long [s] after it are excluded: the drives' loop recovering.
+SETTLE_TIME = 1.0
 #: Served commands remembered (their setpoint states) to match joint states with [count].
 SERVED_CAPACITY = 4096
 #: Converged: the mass's std below this fraction of the mass, or below the absolute [kg].
@@ -146,6 +155,8 @@ class PayloadEstimator:
         self.served_setpoints = ServedSetpoints()
         self.excluded = dict.fromkeys(EXCLUDED, 0)
         self.used = 0
+        self.settle_until = 0              # samples stamped before this [ns]: settling
+        self.last_measured = None          # the newest joint state's stamp [ns]
         import_solver()                    # now, not at the first projection in the loop
         import_filter()
         self.reset(declared)
@@ -173,7 +184,13 @@ class PayloadEstimator:
     # ------------------------------------------------------------------ samples
     def served(self, stamp_ns, row):
         """Remember a served command's setpoint state (``PlatformState.data``, copied)."""
+        self._gap(self.served_setpoints.newest, stamp_ns)
         self.served_setpoints.add(stamp_ns, np.array(row[:WIDTH], dtype=float))
+
+    def _gap(self, last_ns, stamp_ns):
+        """After a gap over ``HOLD_GAP`` from ``last_ns`` to ``stamp_ns``: settle (``SETTLE_TIME``)."""
+        if last_ns is not None and stamp_ns - last_ns > HOLD_GAP * NS_PER_S:
+            self.settle_until = max(self.settle_until, stamp_ns + int(SETTLE_TIME * NS_PER_S))
 
     def measured(self, stamp_ns, effort, position=None):
         """
@@ -182,6 +199,12 @@ class PayloadEstimator:
         Returns the reason it is excluded (``EXCLUDED``), or None when taken.
         """
         reason = self._gate(stamp_ns, effort)
+        if reason != 'unmatched':
+            self._gap(self.last_measured, stamp_ns)
+            self.last_measured = stamp_ns if self.last_measured is None else max(
+                self.last_measured, stamp_ns)
+            if reason is None and stamp_ns < self.settle_until:
+                reason = 'settling'
         if reason is None:
             self.pending.append((stamp_ns, self.served_setpoints.rows[stamp_ns],
                                  [float(v) for v in effort],

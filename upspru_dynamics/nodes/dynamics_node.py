@@ -259,7 +259,7 @@ class DynamicsNode(PayloadPort, ManagedNode):
         try:
             stamp_ns, stamp, _, names, position, velocity, effort = adapt.read_joint_state(raw)
             if self._estimate:
-                self._payload_measured(stamp_ns, names, effort)
+                self._payload_measured(stamp_ns, names, effort, position)
             if not due:
                 return
             q, qd = adapt_traj.joint_values(names, position, velocity, self._joint_names)

@@ -68,16 +68,11 @@ class PayloadPort:
             self._payload_timer.timer_period_ns = period
             self._payload_timer.reset()
 
-    def _payload_measured(self, stamp_ns, names, effort):
-        """
-        Hand a joint state's efforts (by ``joint_names``) to the estimate.
-
-        Not its positions: the estimate can take them (the rows at the measured
-        acceleration, doc/payload.md), but over DDS they made finding the
-        first load less reliable, for a reason not found yet.
-        """
-        self._payload.measured(stamp_ns, adapt_payload.joint_column(names, effort,
-                                                                    self._joint_names))
+    def _payload_measured(self, stamp_ns, names, effort, position):
+        """Hand a joint state's efforts and positions (by ``joint_names``) to the estimate."""
+        joints = self._joint_names
+        self._payload.measured(stamp_ns, adapt_payload.joint_column(names, effort, joints),
+                               adapt_payload.joint_column(names, position, joints))
 
     def _on_payload_timer(self):
         """Update the estimate; publish it (``payload.rate`` > 0); a change of level at once."""
