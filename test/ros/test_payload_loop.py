@@ -176,6 +176,8 @@ def test_the_estimate_is_found_fed_forward_and_follows_a_load_put_on(prefix, bar
         status = run.polls[-1][1]
         assert followed is not None and followed <= 12.0, history(run)
         efforts = run.efforts()
+    if max(found, followed) > 4.0:                 # slower than usual: how it went
+        print(history(run))
     with loop_of(prefix, 'ignored_online', overrides(LOAD) + NOISE) as loop:
         ignored = Run(loop).run(7.0).tracking_rms(since=4.0, until=7.0)
     ratio = np.linalg.norm(ignored) / np.linalg.norm(adapted)      # over the four actuators

@@ -209,14 +209,33 @@ def test_fd_bad_input(model):
         model.forward_dynamics(home, np.zeros(4))
 
 
-def test_moved_acceleration_gives_the_actuators_their_acceleration(model):
-    """Check moved_acceleration: the moved state's qdd is the state's plus the error, exactly."""
-    from upspru_dynamics.core.forward import moved_acceleration
+def test_moved_states_are_where_the_actuators_are(model):
+    """
+    Check moved_states against the forward kinematics of q + e (an independent solver).
+
+    The pose is one Newton step from the state's: its error against the
+    FK's falls with e squared (a tenth of e: a hundredth of the error); the
+    actuator rates are qd + e' and the accelerations qdd + e'' exactly
+    (<= 1e-12), at the moved pose.
+    """
+    from upspru_dynamics.core.forward import forward_kinematics, moved_states
     motion = reference_example()
     states = motion(np.linspace(0.3, motion.duration - 0.3, 30))
-    accel = np.random.default_rng(5).normal(size=(30, 4)) * 0.05
+    rng = np.random.default_rng(5)
+    shape = rng.normal(size=(30, 4))
+    rate = rng.normal(size=(30, 4)) * 5e-3
+    accel = rng.normal(size=(30, 4)) * 0.05
     sol = model.solve_batch(states, parts=False)
-    moved = model.solve_batch(moved_acceleration(states, sol.jacobian, accel), parts=False)
-    assert np.abs(moved.qdd - (sol.qdd + accel)).max() <= 1e-14
-    assert np.array_equal(moved.q, sol.q) and np.array_equal(moved.qd, sol.qd)
-    assert not np.allclose(moved.tau, sol.tau)
+    misses = []
+    for scale in (5e-5, 5e-6):
+        error = shape * scale
+        moved = moved_states(model, states, sol.jacobian, sol.qd, sol.qdd, error, rate, accel)
+        at = model.solve_batch(moved, parts=False)
+        assert np.abs(at.qdd - (sol.qdd + accel)).max() <= 1e-12
+        assert np.abs(at.qd - (sol.qd + rate)).max() <= 1e-12
+        pose = [Column.Z, Column.QX, Column.QY, Column.QZ, Column.QW]
+        fk = forward_kinematics(model, sol.q + error, guess=states.data[0, pose[1:]])
+        misses.append(np.abs(moved.data[:, pose] - fk.data[:, pose]).max())
+        assert np.abs(at.q - (sol.q + error)).max() <= 1e3 * scale ** 2
+    assert misses[1] <= 0.02 * misses[0], misses
+    assert not np.allclose(at.tau, sol.tau)

@@ -41,6 +41,8 @@ FK_MAX_STEP = 0.3
 DEFAULT_GUESS = tuple(euler_to_quaternion(*REFERENCE_START[1:]).tolist())
 _ZERO3 = (0.0, 0.0, 0.0)
 _ACC_COLUMNS = TASK_COLUMNS['acceleration']
+_VEL_COLUMNS = TASK_COLUMNS['velocity']
+_QUATERNION = [Column.QX, Column.QY, Column.QZ, Column.QW]
 
 
 # ----------------------------------------------------------------------------- kinematics
@@ -59,21 +61,46 @@ def quaternion_step(quat, rx, ry, rz):
     return (nx * n, ny * n, nz * n, nw * n)
 
 
-def moved_acceleration(states, jacobian, error_acceleration):
+def moved_states(model, states, jacobian, qd, qdd, error, error_rate, error_acceleration):
     """
-    ``states`` (a batch) with the task acceleration moved by actuator accelerations.
+    ``states`` (a batch) moved to where the actuators are: q + e, qd + e', qdd + e''.
 
-    ``jacobian`` (N, 4, 4) at the states (``Solution.jacobian``);
-    ``error_acceleration`` (N, 4) [m/s^2]: how much faster each actuator
-    accelerates than the state's qdd. The acceleration moves by J^-1 of it,
-    so the moved state's qdd is the state's plus ``error_acceleration``
-    exactly (pose and twist are the state's: the velocity-product terms do
-    not change). Raises ``numpy.linalg.LinAlgError`` at a singular J.
+    ``jacobian`` (N, 4, 4), ``qd`` and ``qdd`` (N, 4) of the states (their
+    ``model.solve_batch``'s); ``error``, ``error_rate``,
+    ``error_acceleration`` (N, 4) [m, m/s, m/s^2]: how far, how much faster
+    and how much more each actuator accelerates than at the state (the
+    tracking error and its derivatives). The pose moves by one Newton step
+    of the forward kinematics (J^-1 e: z, and a rotation vector in {B}; q
+    right to first order in e), then the twist so that the moved state's qd
+    is the state's plus ``error_rate`` and the acceleration so that its qdd
+    is the state's plus ``error_acceleration``, exactly, velocity-product
+    terms included (J at the moved pose: two more ``solve_batch``). Raises
+    ``numpy.linalg.LinAlgError`` at a singular J, ``ValueError`` as ``solve``.
     """
     data = states.data.copy()
-    data[:, TASK_COLUMNS['acceleration']] += np.linalg.solve(
-        jacobian, error_acceleration[..., None])[..., 0]
+    step = np.linalg.solve(jacobian, np.asarray(error, dtype=float)[..., None])[..., 0]
+    data[:, Column.Z] += step[:, 0]
+    data[:, _QUATERNION] = _quaternion_steps(data[:, _QUATERNION], step[:, 1:])
+    for columns, wanted, of in ((_VEL_COLUMNS, qd + error_rate, 'qd'),
+                                (_ACC_COLUMNS, qdd + error_acceleration, 'qdd')):
+        moved = model.solve_batch(PlatformState.from_array(data), parts=False, jerk=False)
+        data[:, columns] += np.linalg.solve(moved.jacobian, (wanted - getattr(moved, of))
+                                            [..., None])[..., 0]
     return PlatformState.from_array(data)
+
+
+def _quaternion_steps(quat, r):
+    """exp(r) * quat for rows of quaternions (N, 4) (x, y, z, w) and rotation vectors (N, 3)."""
+    angle = np.sqrt(np.einsum('ij,ij->i', r, r))
+    half = 0.5 * angle
+    small = angle <= 1e-8
+    k = np.where(small, 0.5 - angle * angle / 48.0, np.sin(half) / np.where(small, 1.0, angle))
+    ux, uy, uz, uw = r[:, 0] * k, r[:, 1] * k, r[:, 2] * k, np.cos(half)
+    x, y, z, w = quat.T
+    out = np.stack([uw * x + w * ux + uy * z - uz * y, uw * y + w * uy + uz * x - ux * z,
+                    uw * z + w * uz + ux * y - uy * x, uw * w - ux * x - uy * y - uz * z],
+                   axis=1)
+    return out / np.sqrt(np.einsum('ij,ij->i', out, out))[:, None]
 
 
 def _c_inverse_times(pose, b1, b2, b3):

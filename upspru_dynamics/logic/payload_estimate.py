@@ -53,7 +53,7 @@ import math
 import numpy as np
 
 from ..core.consistency import import_solver
-from ..core.forward import moved_acceleration
+from ..core.forward import moved_states
 from ..core.identification import consistent_payload, determined_payload_fit, \
     payload_magnitudes, UNDETERMINED
 from ..core.least_squares import NormalEquations, residual as fit_residual
@@ -306,11 +306,13 @@ class PayloadEstimator:
         if not (dt > 0 and np.all(np.abs(step - dt) <= UNIFORM_TOLERANCE * dt)):
             self.context = None
             return states, len(stamps)
-        _, acceleration = smooth_derivatives(window, NS_PER_S / dt, RATE_CUTOFF)
+        rate, acceleration = smooth_derivatives(window, NS_PER_S / dt, RATE_CUTOFF)
         use = len(stamps) - RATE_DELAY
         rows = slice(window.shape[0] - len(stamps), window.shape[0] - RATE_DELAY)
         self.context = (int(stamps[use - 1]), window[:rows.stop][-RATE_CONTEXT:])
-        moved = moved_acceleration(states[:use], solution.jacobian[:use], acceleration[rows])
+        moved = moved_states(self.robot, states[:use], solution.jacobian[:use],
+                             solution.qd[:use], solution.qdd[:use], error[:use], rate[rows],
+                             acceleration[rows])
         return moved, use
 
     def _innovation(self, y, r):
