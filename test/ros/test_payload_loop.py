@@ -153,17 +153,17 @@ def test_the_estimate_is_found_fed_forward_and_follows_a_load_put_on(prefix, bar
     Check the online estimate: found, fed forward, a second load put on followed.
 
     Found: applied, the mass within 2 % and the COM within 2 mm, from then to
-    the end; measured 2.4-3.4 s after the motion starts (the COM's height
-    needs the tilts of the motion), asserted within 7 s. Followed: measured
-    5.3-9.8 s after the load is put on (held at once; taken as a new load
-    once a rigid payload explains the unexplained torque, which waits for the
-    drives' transient to settle), asserted within 12 s.
+    the end; measured 1.8-2.1 s after the motion starts (the COM's height
+    needs the tilts of the motion). Followed: measured 1.4-2.7 s after the
+    load is put on (held at once; taken as a new load once a rigid payload
+    explains the unexplained torque, at the measured state: the drives'
+    transient included). Both asserted within 5 s.
     """
     with loop_of(prefix, 'online', overrides(LOAD) + NOISE, ESTIMATE) as loop:
         run = Run(loop).run(7.0)
         found = settled_after(run, LOAD, run.start)
         status = run.polls[-1][1]
-        assert found is not None and found <= 7.0, history(run)
+        assert found is not None and found <= 5.0, history(run)
         adapted = run.tracking_rms(since=4.0, until=7.0)
         ignored = None
         before = run.efforts()
@@ -174,7 +174,7 @@ def test_the_estimate_is_found_fed_forward_and_follows_a_load_put_on(prefix, bar
         run.run(13.0)
         followed = settled_after(run, MORE, put_on)
         status = run.polls[-1][1]
-        assert followed is not None and followed <= 12.0, history(run)
+        assert followed is not None and followed <= 5.0, history(run)
         efforts = run.efforts()
     if max(found, followed) > 4.0:                 # slower than usual: how it went
         print(history(run))
