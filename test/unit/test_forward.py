@@ -209,6 +209,17 @@ def test_fd_bad_input(model):
         model.forward_dynamics(home, np.zeros(4))
 
 
+def test_actuator_kinematics_is_what_solve_batch_gives(model):
+    """Check q, J, qd, qdd of the kinematics alone: bit for bit solve_batch's."""
+    from upspru_dynamics.core.forward import actuator_kinematics
+    motion = reference_example()
+    states = motion(np.linspace(0.0, motion.duration, 50))
+    sol = model.solve_batch(states, parts=False)
+    for mine, theirs in zip(actuator_kinematics(model, states),
+                            (sol.q, sol.jacobian, sol.qd, sol.qdd)):
+        assert np.array_equal(mine, theirs)
+
+
 def test_moved_states_are_where_the_actuators_are(model):
     """
     Check moved_states against the forward kinematics of q + e (an independent solver).

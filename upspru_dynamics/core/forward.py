@@ -61,12 +61,41 @@ def quaternion_step(quat, rx, ry, rz):
     return (nx * n, ny * n, nz * n, nw * n)
 
 
+def actuator_kinematics(model, states):
+    """
+    (q, J, qd, qdd) of a batch of states: (N, 4), (N, 4, 4), (N, 4), (N, 4); the kinematics alone.
+
+    What ``model.solve_batch`` gives for them (``q``, ``jacobian``, ``qd``,
+    ``qdd``), without the dynamics and without its checks: a caller that
+    solves states it made itself (``moved_states``, the payload's rows).
+    """
+    c = states.data.T
+    z, qx, qy, qz, qw = (c[k] for k in (Column.Z, *_QUATERNION))
+    k = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    pose = Pose(model.geometry, z, (qx * k, qy * k, qz * k, qw * k))
+    vz, omega = c[Column.VZ], (c[Column.WX], c[Column.WY], c[Column.WZ])
+    az, alpha = c[Column.AZ], (c[Column.DWX], c[Column.DWY], c[Column.DWZ])
+    w2 = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]
+    limbs = pose.limbs
+    rates = [LimbRates(limb, vz, omega, w2, az, alpha, 0.0, None) for limb in limbs]
+    n = z.shape[0]
+    jacobian = np.zeros((n, 4, 4))
+    jacobian[:, 0, 0] = 1.0
+    for i, limb in enumerate(limbs, start=1):
+        jacobian[:, i, 0] = limb.s[2]
+        jacobian[:, i, 1], jacobian[:, i, 2], jacobian[:, i, 3] = limb.c
+    q = np.column_stack([z] + [limb.q for limb in limbs])
+    qd = np.column_stack([vz] + [r.qd for r in rates])
+    qdd = np.column_stack([az] + [r.qdd_acc + r.qdd_vel for r in rates])
+    return q, jacobian, qd, qdd
+
+
 def moved_states(model, states, jacobian, qd, qdd, error, error_rate, error_acceleration):
     """
     ``states`` (a batch) moved to where the actuators are: q + e, qd + e', qdd + e''.
 
-    ``jacobian`` (N, 4, 4), ``qd`` and ``qdd`` (N, 4) of the states (their
-    ``model.solve_batch``'s); ``error``, ``error_rate``,
+    ``jacobian`` (N, 4, 4), ``qd`` and ``qdd`` (N, 4) of the states
+    (``actuator_kinematics``); ``error``, ``error_rate``,
     ``error_acceleration`` (N, 4) [m, m/s, m/s^2]: how far, how much faster
     and how much more each actuator accelerates than at the state (the
     tracking error and its derivatives). The pose moves by one Newton step
@@ -74,18 +103,17 @@ def moved_states(model, states, jacobian, qd, qdd, error, error_rate, error_acce
     right to first order in e), then the twist so that the moved state's qd
     is the state's plus ``error_rate`` and the acceleration so that its qdd
     is the state's plus ``error_acceleration``, exactly, velocity-product
-    terms included (J at the moved pose: two more ``solve_batch``). Raises
-    ``numpy.linalg.LinAlgError`` at a singular J, ``ValueError`` as ``solve``.
+    terms included (J at the moved pose: ``actuator_kinematics`` twice).
+    Raises ``numpy.linalg.LinAlgError`` at a singular J.
     """
     data = states.data.copy()
     step = np.linalg.solve(jacobian, np.asarray(error, dtype=float)[..., None])[..., 0]
     data[:, Column.Z] += step[:, 0]
     data[:, _QUATERNION] = _quaternion_steps(data[:, _QUATERNION], step[:, 1:])
-    for columns, wanted, of in ((_VEL_COLUMNS, qd + error_rate, 'qd'),
-                                (_ACC_COLUMNS, qdd + error_acceleration, 'qdd')):
-        moved = model.solve_batch(PlatformState.from_array(data), parts=False, jerk=False)
-        data[:, columns] += np.linalg.solve(moved.jacobian, (wanted - getattr(moved, of))
-                                            [..., None])[..., 0]
+    for columns, wanted, which in ((_VEL_COLUMNS, qd + error_rate, 2),
+                                   (_ACC_COLUMNS, qdd + error_acceleration, 3)):
+        moved = actuator_kinematics(model, PlatformState.from_array(data))
+        data[:, columns] += np.linalg.solve(moved[1], (wanted - moved[which])[..., None])[..., 0]
     return PlatformState.from_array(data)
 
 

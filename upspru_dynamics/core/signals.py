@@ -6,6 +6,7 @@ is scipy's (``scipy.signal``, imported on first use: the rest of the core is
 numpy only).
 """
 
+import functools
 import math
 
 import numpy as np
@@ -57,13 +58,17 @@ def lowpass(x, rate, cutoff, order):
     and back; odd extension at the ends, whose transients the caller drops).
     ``ValueError`` when ``cutoff`` [Hz] is not below half the sampling rate.
     """
-    butter, sosfiltfilt = import_filter()
     nyquist = 0.5 * rate
     if not 0.0 < cutoff < nyquist:
         raise ValueError(f'filter cut-off {cutoff:g} Hz must be below half the sampling rate '
                          f'({nyquist:g} Hz)')
-    sos = butter(order, cutoff / nyquist, output='sos')
-    return sosfiltfilt(sos, x, axis=0)
+    return import_filter()[1](_butterworth(order, cutoff / nyquist), x, axis=0)
+
+
+@functools.lru_cache(maxsize=32)
+def _butterworth(order, normalised_cutoff):
+    """The second-order sections of a Butterworth low-pass (designed once per cut-off, ~1 ms)."""
+    return import_filter()[0](order, normalised_cutoff, output='sos')
 
 
 def smooth_derivatives(x, rate, cutoff, order=4):

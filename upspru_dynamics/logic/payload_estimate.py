@@ -53,7 +53,7 @@ import math
 import numpy as np
 
 from ..core.consistency import import_solver
-from ..core.forward import moved_states
+from ..core.forward import actuator_kinematics, moved_states
 from ..core.identification import consistent_payload, determined_payload_fit, \
     payload_magnitudes, UNDETERMINED
 from ..core.least_squares import NormalEquations, residual as fit_residual
@@ -294,8 +294,8 @@ class PayloadEstimator:
         Unmoved, and every sample, when the stamps are not on a uniform grid
         continuing the context (a gap: the context starts again).
         """
-        solution = self.robot.solve_batch(states, parts=False, jerk=False)
-        error = position - solution.q
+        q, jacobian, qd, qdd = actuator_kinematics(self.robot, states)
+        error = position - q
         step = np.diff(stamps)
         dt = float(np.median(step)) if step.size else 0.0
         context = self.context
@@ -310,9 +310,8 @@ class PayloadEstimator:
         use = len(stamps) - RATE_DELAY
         rows = slice(window.shape[0] - len(stamps), window.shape[0] - RATE_DELAY)
         self.context = (int(stamps[use - 1]), window[:rows.stop][-RATE_CONTEXT:])
-        moved = moved_states(self.robot, states[:use], solution.jacobian[:use],
-                             solution.qd[:use], solution.qdd[:use], error[:use], rate[rows],
-                             acceleration[rows])
+        moved = moved_states(self.robot, states[:use], jacobian[:use], qd[:use], qdd[:use],
+                             error[:use], rate[rows], acceleration[rows])
         return moved, use
 
     def _innovation(self, y, r):
