@@ -281,7 +281,7 @@ class Form:
 
 
 def import_solver():
-    """Import scipy's least squares now: a real-time caller's first projection would stall ~0.3 s."""
+    """Import scipy's least squares now (a real-time caller's first projection stalls ~0.3 s)."""
     from scipy.optimize import least_squares
     return least_squares
 

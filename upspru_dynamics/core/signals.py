@@ -67,7 +67,7 @@ def lowpass(x, rate, cutoff, order):
 
 @functools.lru_cache(maxsize=32)
 def _butterworth(order, normalised_cutoff):
-    """The second-order sections of a Butterworth low-pass (designed once per cut-off, ~1 ms)."""
+    """Return a Butterworth low-pass's second-order sections (designed once a cut-off, ~1 ms)."""
     return import_filter()[0](order, normalised_cutoff, output='sos')
 
 

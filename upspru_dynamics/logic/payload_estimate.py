@@ -188,7 +188,7 @@ class PayloadEstimator:
         self.served_setpoints.add(stamp_ns, np.array(row[:WIDTH], dtype=float))
 
     def _gap(self, last_ns, stamp_ns):
-        """After a gap over ``HOLD_GAP`` from ``last_ns`` to ``stamp_ns``: settle (``SETTLE_TIME``)."""
+        """Settle for ``SETTLE_TIME`` after a gap over ``HOLD_GAP`` from ``last_ns``."""
         if last_ns is not None and stamp_ns - last_ns > HOLD_GAP * NS_PER_S:
             self.settle_until = max(self.settle_until, stamp_ns + int(SETTLE_TIME * NS_PER_S))
 
