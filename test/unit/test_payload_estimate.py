@@ -175,7 +175,7 @@ def test_bad_joint_states_are_excluded_and_counted(motion):
     assert estimator.measured(stale, list(tau[0])) == 'stale'
     estimator.update()
     for reason in EXCLUDED:
-        if reason not in ('settling', 'fault', 'unsolved'):      # settling: its own test
+        if reason not in ('settling', 'tracking', 'fault', 'unsolved'):   # their own tests
             assert estimator.excluded[reason] >= 1, reason
     mass, mass_std, com = estimator.summary()
     assert all(math.isfinite(v) for v in (mass, mass_std, *com))
@@ -205,6 +205,33 @@ def test_the_second_after_a_jump_of_the_stamps_is_excluded_as_settling(motion):
     assert 990 <= settled <= 1000, settled          # the second after the jump
     log += stream.run(6.0, tau)
     assert estimator.excluded['settling'] == settled
+    since = first_within(log, load)
+    assert since is not None and since <= 5.0, log[-1]
+
+
+def test_joint_states_far_from_their_setpoint_are_excluded_as_tracking(motion):
+    """
+    Check positions 20 mm off on one actuator for 0.5 s, 0.3 s into the run (a fall).
+
+    The first found far is excluded (``tracking``), and from it on, the
+    second after the last (``settling``: the drives recovering, and the
+    filter's context), the rest
+    used at the measured state; before anything is trusted they would be
+    learned (the COM 4 mm off at the end): the payload is found within 5 s.
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
+    stream = Stream(motion, estimator)
+    tau = torques(robot, load, motion[1])
+    q = robot.solve_batch(PlatformState.from_array(motion[1]), parts=False).q
+    off = q.copy()
+    off[:, 2] += 0.02
+    log = stream.run(0.3, tau, q)
+    log += stream.run(0.5, tau, off)
+    log += stream.run(6.0, tau, q)
+    tracking, settling = estimator.excluded['tracking'], estimator.excluded['settling']
+    assert tracking >= 1 and 1400 <= tracking + settling <= 1600, estimator.excluded
     since = first_within(log, load)
     assert since is not None and since <= 5.0, log[-1]
 

@@ -13,7 +13,9 @@ efforts); ``update`` runs at the estimate's own period.
   a jump of the served or the measured stamps over ``HOLD_GAP`` (the drives
   held a torque across it, and their loop's recovery is no payload's
   torque; learned before the first trust, it ruined the estimate for the
-  whole forgetting time). The others are counted by reason
+  whole forgetting time), nor, with positions, further than
+  ``TRACKING_LIMIT`` from its setpoint (``tracking``, at the update). The
+  others are counted by reason
   (``EXCLUDED``), never used; so are the samples of a batch that cannot be
   solved (``unsolved``: the state says so; the estimate is never NaN).
 - **Rows** (``update``, vectorised over the samples since the last update):
@@ -65,7 +67,7 @@ from ..core.units import NS_PER_S
 
 #: Why a joint state was not used, in the order the checks run.
 EXCLUDED = ('no_effort', 'not_finite', 'saturated', 'unmatched', 'stale', 'wrench', 'settling',
-            'fault', 'unsolved')
+            'tracking', 'fault', 'unsolved')
 #: A drive at this fraction of ``effort_limit`` or more is near it (its torque may be clipped).
 SATURATION = 0.95
 #: A joint state stamped this long [s] before the newest served command is stale.
@@ -75,6 +77,10 @@ STALE_AGE = 0.5
 HOLD_GAP = 0.02
 #: ... so the samples of this long [s] after it are excluded: the drives' loop recovering.
 SETTLE_TIME = 1.0
+#: A joint state whose position is further than this [m] from its setpoint's (on some
+#: actuator) is not near that setpoint state (a fall, a collision, positions of another
+#: robot or unit): excluded at the update (``tracking``); the rows move the state by e.
+TRACKING_LIMIT = 0.005
 #: Served commands remembered (their setpoint states) to match joint states with [count].
 SERVED_CAPACITY = 4096
 #: Converged: the mass's std below this fraction of the mass, or below the absolute [kg].
@@ -204,13 +210,13 @@ class PayloadEstimator:
             self.last_measured = stamp_ns if self.last_measured is None else max(
                 self.last_measured, stamp_ns)
             if reason is None and stamp_ns < self.settle_until:
-                reason = 'settling'
-        if reason is None:
+                reason = 'settling'        # kept pending (not a row): the positions' grid
+        if reason is None or reason == 'settling':
             self.pending.append((stamp_ns, self.served_setpoints.rows[stamp_ns],
                                  [float(v) for v in effort],
                                  _NO_POSITION if position is None or len(position) != 4
-                                 else [float(v) for v in position]))
-        else:
+                                 else [float(v) for v in position], reason is None))
+        if reason is not None:
             self.excluded[reason] += 1
         return reason
 
@@ -247,7 +253,7 @@ class PayloadEstimator:
         try:
             return self._update()
         except (ValueError, np.linalg.LinAlgError) as exc:      # never a crash, never NaN
-            self.excluded['unsolved'] += len(self.pending)
+            self.excluded['unsolved'] += sum(p[4] for p in self.pending)
             self.pending = []
             self._set('held' if self.trusted is not None else 'estimating',
                       f'a batch could not be solved ({exc}): not used')
@@ -262,13 +268,21 @@ class PayloadEstimator:
         stamps = np.array([p[0] for p in pending], dtype=np.int64)
         states = PlatformState.from_array(np.array([p[1] for p in pending]))
         effort = np.array([p[2] for p in pending])
+        usable = np.array([p[4] for p in pending])
         if measured:                       # (on an error, update counts every pending one)
-            states, use = self._moved(states, stamps, position)
-            self.pending = pending[use:]
-            stamps, effort = stamps[:use], effort[:use]
+            states, use, far = self._moved(states, stamps, position)
+            if far.any():
+                usable = self._far(stamps, far, usable)
+            self.pending = [p[:4] + (bool(ok),) for p, ok in zip(pending[use:], usable[use:])]
+            stamps, effort, usable = stamps[:use], effort[:use], usable[:use]
         else:
             self.pending = []
             self.context = None
+        if not usable.all():               # settling (counted when found so)
+            if not usable.any():
+                return False
+            states = PlatformState.from_array(states.data[usable])
+            stamps, effort = stamps[usable], effort[usable]
         full, _ = self.robot.regressor(states)
         y = np.ascontiguousarray(full[..., PLATFORM])
         r = effort - full @ self.pi_robot
@@ -287,15 +301,36 @@ class PayloadEstimator:
         self._solve(forget, y, r, innovation, span)
         return True
 
+    def _far(self, stamps, far, usable):
+        """
+        Return which pending samples stay usable when those ``far`` are far from their setpoints.
+
+        A far sample is excluded (``tracking``), and the drives recover for
+        ``SETTLE_TIME`` after the last: the samples from ``RATE_DELAY``
+        before the first on (the zero-phase filter spreads the jump that far)
+        are ``settling``, and the filter's context starts again. Each is
+        counted once, when it stops being usable.
+        """
+        self.settle_until = max(self.settle_until,
+                                int(stamps[far].max()) + int(SETTLE_TIME * NS_PER_S))
+        self.context = None
+        since = np.arange(len(stamps)) >= int(np.argmax(far)) - RATE_DELAY   # the filter's reach
+        settling = usable & ~far & since & (stamps < self.settle_until)
+        self.excluded['tracking'] += int((usable & far).sum())
+        self.excluded['settling'] += int(settling.sum())
+        return usable & ~far & ~settling
+
     def _moved(self, states, stamps, position):
         """
-        Return (the states of all but the last ``RATE_DELAY`` samples, moved; their count).
+        Return (the states but the last ``RATE_DELAY``'s, moved; their count; which are far).
 
-        Unmoved, and every sample, when the stamps are not on a uniform grid
-        continuing the context (a gap: the context starts again).
+        Far (of every sample): over ``TRACKING_LIMIT`` from the setpoint. Unmoved,
+        and every sample, when the stamps are not on a uniform grid continuing
+        the context (a gap: the context starts again).
         """
         q, jacobian, qd, qdd = actuator_kinematics(self.robot, states)
         error = position - q
+        far = np.abs(error).max(axis=1) > TRACKING_LIMIT
         step = np.diff(stamps)
         dt = float(np.median(step)) if step.size else 0.0
         context = self.context
@@ -305,14 +340,14 @@ class PayloadEstimator:
             window = error
         if not (dt > 0 and np.all(np.abs(step - dt) <= UNIFORM_TOLERANCE * dt)):
             self.context = None
-            return states, len(stamps)
+            return states, len(stamps), far
         rate, acceleration = smooth_derivatives(window, NS_PER_S / dt, RATE_CUTOFF)
         use = len(stamps) - RATE_DELAY
         rows = slice(window.shape[0] - len(stamps), window.shape[0] - RATE_DELAY)
         self.context = (int(stamps[use - 1]), window[:rows.stop][-RATE_CONTEXT:])
         moved = moved_states(self.robot, states[:use], jacobian[:use], qd[:use], qdd[:use],
                              error[:use], rate[rows], acceleration[rows])
-        return moved, use
+        return moved, use, far
 
     def _innovation(self, y, r):
         """
