@@ -29,6 +29,7 @@ from . import friction
 from .checks import BatchSingularCheck
 from .dynamics import generalized_forces
 from .kinematics import inverse_condition, LimbRates, Pose
+from .solution import jacobian_from_rows
 from .state import Column, PlatformState, TASK_COLUMNS, WIDTH
 from .trajectory import euler_to_quaternion, REFERENCE_START
 
@@ -52,7 +53,11 @@ def quaternion_step(quat, rx, ry, rz):
     angle = (rx * rx + ry * ry + rz * rz) ** 0.5
     half = 0.5 * angle
     k = math.sin(half) / angle if angle > 1e-8 else 0.5 - angle * angle / 48.0
-    ux, uy, uz, uw = rx * k, ry * k, rz * k, math.cos(half)
+    return _times_normalised(rx * k, ry * k, rz * k, math.cos(half), x, y, z, w)
+
+
+def _times_normalised(ux, uy, uz, uw, x, y, z, w):
+    """Return u * q, normalised, of quaternions u and q (x, y, z, w): floats or arrays alike."""
     nx = uw * x + w * ux + uy * z - uz * y
     ny = uw * y + w * uy + uz * x - ux * z
     nz = uw * z + w * uz + ux * y - uy * x
@@ -78,12 +83,8 @@ def actuator_kinematics(model, states):
     w2 = omega[0] * omega[0] + omega[1] * omega[1] + omega[2] * omega[2]
     limbs = pose.limbs
     rates = [LimbRates(limb, vz, omega, w2, az, alpha, 0.0, None) for limb in limbs]
-    n = z.shape[0]
-    jacobian = np.zeros((n, 4, 4))
-    jacobian[:, 0, 0] = 1.0
-    for i, limb in enumerate(limbs, start=1):
-        jacobian[:, i, 0] = limb.s[2]
-        jacobian[:, i, 1], jacobian[:, i, 2], jacobian[:, i, 3] = limb.c
+    jacobian = jacobian_from_rows(np.column_stack([v for limb in limbs
+                                                   for v in (limb.s[2], *limb.c)]))
     q = np.column_stack([z] + [limb.q for limb in limbs])
     qd = np.column_stack([vz] + [r.qd for r in rates])
     qdd = np.column_stack([az] + [r.qdd_acc + r.qdd_vel for r in rates])
@@ -123,12 +124,8 @@ def _quaternion_steps(quat, r):
     half = 0.5 * angle
     small = angle <= 1e-8
     k = np.where(small, 0.5 - angle * angle / 48.0, np.sin(half) / np.where(small, 1.0, angle))
-    ux, uy, uz, uw = r[:, 0] * k, r[:, 1] * k, r[:, 2] * k, np.cos(half)
-    x, y, z, w = quat.T
-    out = np.stack([uw * x + w * ux + uy * z - uz * y, uw * y + w * uy + uz * x - ux * z,
-                    uw * z + w * uz + ux * y - uy * x, uw * w - ux * x - uy * y - uz * z],
-                   axis=1)
-    return out / np.sqrt(np.einsum('ij,ij->i', out, out))[:, None]
+    return np.column_stack(_times_normalised(r[:, 0] * k, r[:, 1] * k, r[:, 2] * k,
+                                             np.cos(half), *quat.T))
 
 
 def _c_inverse_times(pose, b1, b2, b3):

@@ -220,14 +220,17 @@ for _name in FLAT:
     setattr(Solution, _name, _field_property(_name))
 
 
-def _jacobian_from(sol):
-    rows = sol.flat[SLICE['jacobian_rows']]
-    if rows.ndim == 2:
-        rows = rows.T
+def jacobian_from_rows(rows):
+    """Return J (..., 4, 4) of the outer limbs' rows (..., 12), (s_iz, c_i) each; row 0 is e_z."""
     jac = np.zeros(rows.shape[:-1] + (4, 4))
     jac[..., 0, 0] = 1.0
     jac[..., 1:, :] = rows.reshape(rows.shape[:-1] + (3, 4))
     return jac
 
 
-__all__ = ['Solution', 'BODIES', 'CAUSES']
+def _jacobian_from(sol):
+    rows = sol.flat[SLICE['jacobian_rows']]
+    return jacobian_from_rows(rows.T if rows.ndim == 2 else rows)
+
+
+__all__ = ['Solution', 'BODIES', 'CAUSES', 'jacobian_from_rows']
