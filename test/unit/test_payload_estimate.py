@@ -42,14 +42,23 @@ def torques(robot, payload, data):
 
 
 class Stream:
-    """Feed an estimator joint states along the motion; ``run(seconds)`` returns the log."""
+    """
+    Feed an estimator joint states along the motion; ``run(seconds)`` returns the log.
 
-    def __init__(self, motion, estimator, seed=0):
+    ``staged``: each update in stages, one after each joint state from the
+    batch's end on (as dynamics_node runs them between commands), logged
+    when it ends; else at once at the batch's end.
+    """
+
+    def __init__(self, motion, estimator, seed=0, staged=False):
         self.t, self.data, self.period = motion
         self.estimator = estimator
         self.rng = np.random.default_rng(seed)
         self.k = 0
         self.extra = None              # (4,) torque added to the drives' [N m], or None
+        self.staged = staged
+        self.steps = None              # the update in stages running, or None
+        self.stages = []               # the stages each staged update took
 
     def run(self, seconds, tau, positions=None):
         """Play ``seconds`` of joint states, torques ``tau`` (N, 4) (and positions): the log."""
@@ -66,10 +75,27 @@ class Stream:
             self.estimator.measured(stamp, list(effort),
                                     None if positions is None else list(positions[i]))
             self.k += 1
-            if self.k % BATCH == 0:
-                self.estimator.update()
+            if self.steps is not None and self._advance():
                 log.append((now, self.estimator.state, self.estimator.summary()))
+            if self.k % BATCH == 0:
+                if not self.staged:
+                    self.estimator.update()
+                    log.append((now, self.estimator.state, self.estimator.summary()))
+                else:
+                    assert self.steps is None, 'an update in stages outlasted its batch'
+                    self.steps = self.estimator.update_steps()
+                    self.stages.append(0)
         return log
+
+    def _advance(self):
+        """Run a stage of the update begun; True when it ended."""
+        self.stages[-1] += 1
+        try:
+            next(self.steps)
+        except StopIteration:
+            self.steps = None
+            return True
+        return False
 
 
 def first_within(log, payload, mass_rel=0.02, com_mm=2.0):
@@ -236,6 +262,86 @@ def test_joint_states_far_from_their_setpoint_are_excluded_as_tracking(motion):
     assert since is not None and since <= 5.0, log[-1]
 
 
+def test_an_update_in_stages_is_the_update_at_once(motion):
+    """
+    Check ``update_steps`` run to its end with nothing measured meanwhile: ``update``, exactly.
+
+    Two estimators fed the same joint states (positions too: every stage
+    runs), one updated at once, the other stage by stage: the same
+    estimate, bit for bit, in six stages or fewer.
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    tau = torques(robot, load, motion[1])
+    q = robot.solve_batch(PlatformState.from_array(motion[1]), parts=False).q
+    at_once, staged = (PayloadEstimator(robot, NONE, 10.0, 1.0) for _ in range(2))
+    for k in range(3000):
+        stamp = k * 1_000_000
+        for estimator in (at_once, staged):
+            estimator.served(stamp, motion[1][k])
+            estimator.measured(stamp, list(tau[k]), list(q[k]))
+        if k % BATCH == BATCH - 1:
+            changed = at_once.update()
+            steps, stages = staged.update_steps(), 0
+            while True:
+                stages += 1
+                try:
+                    next(steps)
+                except StopIteration as done:
+                    assert done.value == changed
+                    break
+            assert stages <= 6
+            if k > RATE_DELAY:
+                assert stages == 6
+    assert at_once.state == staged.state == 'trusted'
+    assert np.array_equal(at_once.estimate.values, staged.estimate.values)
+    assert at_once.estimate.payload == staged.estimate.payload
+    assert at_once.used == staged.used and at_once.excluded == staged.excluded
+
+
+def test_joint_states_measured_during_an_update_in_stages_wait_for_the_next(motion):
+    """
+    Check updates in stages, one stage a joint state: none lost, the payload found within 5 s.
+
+    What dynamics_node does: the stages run after the next commands, whose
+    joint states arrive meanwhile; they belong to the next update. Every
+    sample is used or still pending at the end, and the payload is found
+    as fast as updating at once.
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    tau = torques(robot, load, motion[1])
+    q = robot.solve_batch(PlatformState.from_array(motion[1]), parts=False).q
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0), staged=True)
+    log = stream.run(8.0, tau, q)
+    since = first_within(log, load)
+    assert since is not None and since <= 5.0, log[-1]
+    assert max(stream.stages) <= 6
+    estimator = stream.estimator
+    assert estimator.excluded_total == 0
+    assert estimator.used + len(estimator.pending) == 8000     # the last update not begun
+
+
+def test_a_first_update_of_a_few_rows_waits_for_more(motion):
+    """
+    Check an update just after the first samples (one row's worth): found within 5 s.
+
+    The first batch's post-fit residual is the noise's first estimate; a
+    batch of one row leaves the payload's torque in it, and the estimate
+    counted as uncertain for its forgetting time (not trusted in 8 s). It
+    waits for ``FIRST_ROWS``.
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    tau = torques(robot, load, motion[1])
+    q = robot.solve_batch(PlatformState.from_array(motion[1]), parts=False).q
+    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
+    stream.run((RATE_DELAY + 1) / RATE, tau, q)
+    assert stream.estimator.update() is False and stream.estimator.used == 0
+    since = first_within(stream.run(8.0, tau, q), load)
+    assert since is not None and since <= 5.0
+
+
 def test_reset_restarts_from_the_declared_payload(motion):
     """Check ~/payload/reset: the estimate starts again from what is declared."""
     robot = RobotModel.default()
@@ -326,3 +432,49 @@ def test_the_feed_follows_the_estimate_not_its_wander_in_the_noise(motion, load)
     assert supervisor.state == 'applied'
     assert supervisor.feed.changes - changes <= 4, supervisor.feed.changes - changes
     assert gaps and max(gaps) <= 0.15 * EFFORT_NOISE, gaps
+
+
+def test_the_supervisor_updates_in_stages_and_a_reset_or_a_change_ends_them(motion):
+    """
+    Check the supervisor's updates in stages, as dynamics_node runs them.
+
+    Begun every 100 joint states, one stage after each: the payload is
+    applied (fed forward when a staged update ends). A reset in the
+    middle of one closes it (its samples forgotten with the rest); new
+    parameters in the middle of one finish it first (its samples used).
+    """
+    robot = RobotModel.default()
+    values = dict(CONTROLLER, **{'payload.estimate': True, 'payload.adapt': True})
+    supervisor = PayloadSupervisor(robot, values)
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    t, data, _ = motion
+    tau = torques(robot, load, data)
+    q = robot.solve_batch(PlatformState.from_array(data), parts=False).q
+    rng = np.random.default_rng(0)
+    ended = 0
+
+    def play(first, count):
+        nonlocal ended
+        for k in range(first, first + count):
+            i = k % t.shape[0]
+            supervisor.served(k * 1_000_000, data[i])
+            supervisor.measured(k * 1_000_000, list(tau[i] + rng.normal(0, EFFORT_NOISE, 4)),
+                                list(q[i]))
+            if supervisor.updating and supervisor.advance():
+                ended += 1
+            if k % BATCH == BATCH - 1:
+                supervisor.begin_update()
+
+    play(0, 5000)
+    assert supervisor.state == 'applied' and ended == 49
+    assert supervisor.feed.payload.mass == pytest.approx(1.5, rel=0.02)
+    supervisor.advance()                          # the samples taken, the update running
+    assert supervisor.updating and supervisor.estimator.pending == []
+    supervisor.reset()
+    assert not supervisor.updating and supervisor.state == 'estimating'
+    assert supervisor.estimator.pending == [] and supervisor.estimator.estimate is None
+    play(5000, 2000)
+    supervisor.advance()
+    used = supervisor.estimator.used
+    supervisor.configure(dict(values, **{'payload.transition_time': 0.25}))
+    assert not supervisor.updating and supervisor.estimator.used > used

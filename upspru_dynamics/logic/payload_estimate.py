@@ -22,13 +22,18 @@ efforts); ``update`` runs at the estimate's own period.
   ``Y_platform`` at the setpoint states and the residual of the measured
   torque against the robot's own model, r = tau - Y pi_robot (doc/model.md
   §12). When the joint states carry positions, each state's acceleration
-  is moved by the tracking error's (``core.forward.moved_acceleration``;
+  is moved to the measured one (``core.forward.moved_states``: the pose by
+  the tracking error, the twist and acceleration by its derivatives;
   the error q - q(setpoint) zero-phase filtered at ``RATE_CUTOFF`` and
   differentiated twice, ``core.signals``): the drives' efforts carry the
   acceleration of their own position loop's transient, which a load put
   on (or taken off) drives for seconds. A sample becomes a row
   ``RATE_DELAY`` samples later (the filter's right-hand context;
   ``RATE_CONTEXT`` are kept on its left).
+- **Stages** (``update_steps``): the update cut where its parts end (the
+  tracking error's kinematics, its filter, the moved states, the
+  regressor, the fit, the projection), so that dynamics_node runs one
+  part after each command it serves, never the whole update at once.
 - **Estimate**: ``core.least_squares.NormalEquations`` with exponential
   forgetting (time constant ``memory``), solved with the declared payload as
   the prior (what the motion does not excite stays declared), then made a
@@ -108,13 +113,26 @@ NOISE_TIME = 1.0
 RATE_CUTOFF = 20.0
 RATE_CONTEXT = 200
 RATE_DELAY = 100
+#: The first batch's rows at least (the samples wait till then): its post-fit residual is
+#: the noise's first estimate, and a few rows (an update just after the first samples)
+#: leave far more, which weighted the estimate as uncertain for the forgetting time.
+FIRST_ROWS = 100
 #: A joint state without positions: its rows are made at the setpoint's rates.
 _NO_POSITION = (math.nan,) * 4
 #: The consistency projection's budget of evaluations per update (it goes on from the last
 #: update's result: a mass of about zero, an optimum on the boundary, is approached slowly).
-PROJECTION_EVALUATIONS = 20
+PROJECTION_EVALUATIONS = 8
 #: The least an actuator's weight sigma may be, relative to the largest [N m / N m].
 SIGMA_FLOOR = 1e-3
+
+
+def finish(steps):
+    """Run a generator of stages (``update_steps``) to its end; return what it returns."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
 
 
 class ServedSetpoints:
@@ -248,41 +266,59 @@ class PayloadEstimator:
 
         Returns True when the estimate or the state changed.
         """
+        return finish(self.update_steps())
+
+    def update_steps(self):
+        """
+        ``update`` in stages: a generator that yields between them and returns its result.
+
+        Six stages at most, each a millisecond or a few (the projection the
+        longest, ``PROJECTION_EVALUATIONS`` bounding it): a real-time caller
+        runs one at a time between its commands instead of stalling for the
+        whole update. The samples taken are those pending at the start;
+        joint states measured meanwhile wait for the next update. A
+        ``reset`` meanwhile: close the generator first.
+        """
         if not self.pending:
             return False
+        taken, self.pending = self.pending, []
         try:
-            return self._update()
+            return (yield from self._update(taken))
         except (ValueError, np.linalg.LinAlgError) as exc:      # never a crash, never NaN
-            self.excluded['unsolved'] += sum(p[4] for p in self.pending)
-            self.pending = []
+            self.excluded['unsolved'] += sum(p[4] for p in taken)
+            newest = max(p[0] for p in taken)         # the ones held back went back pending
+            self.pending = [p for p in self.pending if p[0] > newest]
+            self.context = None
             self._set('held' if self.trusted is not None else 'estimating',
                       f'a batch could not be solved ({exc}): not used')
             return True
 
-    def _update(self):
-        pending = self.pending
+    def _update(self, pending):
         position = np.array([p[3] for p in pending])
         measured = bool(np.isfinite(position).all())
-        if measured and len(pending) <= RATE_DELAY:
-            return False                   # the filter's right-hand context is not there yet
+        rows = len(pending) - (RATE_DELAY if measured else 0)   # the filter's right context
+        if rows < (FIRST_ROWS if self.noise is None else 1):
+            self.pending = pending + self.pending
+            return False
         stamps = np.array([p[0] for p in pending], dtype=np.int64)
         states = PlatformState.from_array(np.array([p[1] for p in pending]))
         effort = np.array([p[2] for p in pending])
         usable = np.array([p[4] for p in pending])
         if measured:                       # (on an error, update counts every pending one)
-            states, use, far = self._moved(states, stamps, position)
+            states, use, far = yield from self._moved(states, stamps, position)
             if far.any():
                 usable = self._far(stamps, far, usable)
-            self.pending = [p[:4] + (bool(ok),) for p, ok in zip(pending[use:], usable[use:])]
+            self.pending = [p[:4] + (bool(ok),) for p, ok in zip(pending[use:], usable[use:])] \
+                + self.pending
             stamps, effort, usable = stamps[:use], effort[:use], usable[:use]
         else:
-            self.pending = []
             self.context = None
         if not usable.all():               # settling (counted when found so)
             if not usable.any():
                 return False
             states = PlatformState.from_array(states.data[usable])
             stamps, effort = stamps[usable], effort[usable]
+        yield
         full, _ = self.robot.regressor(states)
         y = np.ascontiguousarray(full[..., PLATFORM])
         r = effort - full @ self.pi_robot
@@ -291,14 +327,15 @@ class PayloadEstimator:
         self.last_stamp = int(stamps.max())
         forget = math.exp(-max(span, 0.0) / self.memory)
         innovation = self._innovation(y, r)
+        yield
         if self.reference is not None and np.any(innovation > FAULT_FACTOR):
-            return self._unexplained(y, r, stamps, innovation)
+            return (yield from self._unexplained(y, r, stamps, innovation))
         self.fault_since = None
         self.fault_batches.clear()
         self.equations.forget(forget)
         self.equations.add(y, r)
         self.used += y.shape[0]
-        self._solve(forget, y, r, innovation, span)
+        yield from self._solve(forget, y, r, innovation, span)
         return True
 
     def _far(self, stamps, far, usable):
@@ -324,6 +361,8 @@ class PayloadEstimator:
         """
         Return (the states but the last ``RATE_DELAY``'s, moved; their count; which are far).
 
+        A generator of ``update_steps``'s stages (returns the tuple).
+
         Far (of every sample): over ``TRACKING_LIMIT`` from the setpoint. Unmoved,
         and every sample, when the stamps are not on a uniform grid continuing
         the context (a gap: the context starts again).
@@ -341,7 +380,9 @@ class PayloadEstimator:
         if not (dt > 0 and np.all(np.abs(step - dt) <= UNIFORM_TOLERANCE * dt)):
             self.context = None
             return states, len(stamps), far
+        yield
         rate, acceleration = smooth_derivatives(window, NS_PER_S / dt, RATE_CUTOFF)
+        yield
         use = len(stamps) - RATE_DELAY
         rows = slice(window.shape[0] - len(stamps), window.shape[0] - RATE_DELAY)
         self.context = (int(stamps[use - 1]), window[:rows.stop][-RATE_CONTEXT:])
@@ -377,7 +418,7 @@ class PayloadEstimator:
 
     def _solve(self, forget, y, r, innovation, span):
         """
-        Solve the normal equations and judge the estimate.
+        Solve the normal equations and judge the estimate (stages of ``update_steps``).
 
         ``innovation``: this batch's (``_innovation``, before it was learned);
         ``span`` [s] the time it covers.
@@ -399,6 +440,7 @@ class PayloadEstimator:
         self.residual_rms = float(np.sqrt(np.mean(batch)))
         fit, cov = determined_payload_fit(self.equations, self.prior, self.magnitude, sigma,
                                           self.variance)
+        yield
         self.estimate = consistent_payload(fit, cov, self.prior, self.robot.parameters,
                                            self.estimate, PROJECTION_EVALUATIONS)
         mass = self.estimate.payload.mass
@@ -425,7 +467,11 @@ class PayloadEstimator:
         self._set('estimating' if self.trusted is None else 'held', why)
 
     def _unexplained(self, y, r, stamps, innovation):
-        """Hold on a batch the estimate does not explain; after ``CONFIRM_TIME``, test a load."""
+        """
+        Hold on a batch the estimate does not explain; after ``CONFIRM_TIME``, test a load.
+
+        Stages of ``update_steps``; returns True.
+        """
         self.excluded['fault'] += y.shape[0]
         now = int(stamps.max())
         if self.fault_since is None:
@@ -456,7 +502,7 @@ class PayloadEstimator:
             self.used += sum(wy.shape[0] for _, wy, _ in self.fault_batches)
             self.fault_since = None
             self.fault_batches.clear()
-            self._solve(1.0, y, r, explained, 0.0)
+            yield from self._solve(1.0, y, r, explained, 0.0)
             if self.state != 'trusted':
                 self._set('estimating', 'the load changed: estimating it')
         else:

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .payload_estimate import PayloadEstimator
+from .payload_estimate import finish, PayloadEstimator
 from .payload_feed import PayloadFeed
 from .watchdog import OK, WARN
 from ..core.payload import Payload
@@ -64,10 +64,12 @@ class PayloadSupervisor:
         self.estimator = None
         self.adapt = False
         self.effort_limit = values['effort_limit']
+        self._steps = None              # the update begun (``begin_update``), or None
         self.configure(values)
 
     def configure(self, values):
         """Take the ``payload.*`` parameters (validated); a new declaration restarts."""
+        self.finish_update()            # an update begun belongs to the estimate as it was
         declared = declared_of(values, self.file_payload)
         self.feed.transition_time = float(values['payload.transition_time'])
         self.adapt = bool(values['payload.adapt'])
@@ -119,6 +121,9 @@ class PayloadSupervisor:
 
     def reset(self):
         """Restart the estimate from the declared payload (``~/payload/reset``)."""
+        if self._steps is not None:     # its samples are forgotten with the rest
+            self._steps.close()
+            self._steps = None
         if self.estimator is not None:
             self.estimator.reset(self.declared)
         self.feed.change(self.declared)
@@ -135,16 +140,51 @@ class PayloadSupervisor:
             self.estimator.measured(stamp_ns, effort, position)
 
     def update(self):
-        """Update the estimate; with ``adapt``, feed the trusted one forward when it moved."""
+        """Update the estimate at once; with ``adapt``, feed a trusted one forward that moved."""
+        self.finish_update()
+        return finish(self.update_steps())
+
+    def update_steps(self):
+        """``update`` in stages (``PayloadEstimator.update_steps``), the feed's at the end."""
         est = self.estimator
         if est is None:
             return False
-        changed = est.update()
+        changed = yield from est.update_steps()
         if self.adapt and est.trusted is not None and est.state == 'trusted':
             if np.any(est.torque_change(self.feed.payload, est.trusted)
                       > ADOPT_NOISE * est.reference):
                 self.feed.change(est.trusted)
         return changed
+
+    # ------------------------------------------------------------------ in stages
+    @property
+    def updating(self):
+        """Whether an update begun (``begin_update``) has stages left."""
+        return self._steps is not None
+
+    def begin_update(self):
+        """Begin an update in stages (``advance`` runs them); one still running ends first."""
+        self.finish_update()
+        self._steps = self.update_steps()
+
+    def advance(self):
+        """Run the next stage of the update begun; True when that ended it."""
+        if self._steps is None:
+            return False
+        try:
+            next(self._steps)
+        except StopIteration:
+            self._steps = None
+            return True
+        return False
+
+    def finish_update(self):
+        """Run what is left of the update begun, at once; True when one was running."""
+        if self._steps is None:
+            return False
+        steps, self._steps = self._steps, None
+        finish(steps)
+        return True
 
     def status_values(self):
         """Return the status keys of the payload (doc/interface.md), in order."""

@@ -309,6 +309,8 @@ class DynamicsNode(PayloadPort, ManagedNode):
             self.level_changed()
         self.markers_gate.pending = True
         self.markers_due()
+        if self._payload.updating:
+            self._payload_step()
 
     # --------------------------------------------------------------- status, markers
     def _tick(self):

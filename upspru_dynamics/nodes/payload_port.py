@@ -5,9 +5,12 @@ dynamics_node's payload entities: ``payload/estimate``, ``~/payload/reset`` and 
 ``logic.payload_supervisor.PayloadSupervisor`` (which decides everything),
 ``_payload_create`` the entities, ``_payload_apply`` takes the parameters;
 the node hands over joint states (``_payload_measured``) and served
-setpoints (``_payload.served``). The timer updates the estimate at
-``payload.rate`` (``PAYLOAD_UPDATE_RATE`` when 0, nothing published) and
-publishes it.
+setpoints (``_payload.served``). The timer begins an update of the
+estimate at ``payload.rate`` (``PAYLOAD_UPDATE_RATE`` when 0, nothing
+published); the node runs its next stage after each command it serves
+(``_payload_step``), so that no command waits for a whole update; what a
+tick finds unfinished (no commands came) it finishes. An update ended
+publishes the estimate.
 """
 
 from geometry_msgs.msg import InertiaStamped
@@ -34,6 +37,7 @@ class PayloadPort:
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self._payload_msg = InertiaStamped()
+        self._payload_level = self._payload.level     # at the update begun
         self._estimate = False
 
     def _payload_create(self, values, publisher):
@@ -75,17 +79,29 @@ class PayloadPort:
                                adapt_payload.joint_column(names, position, joints))
 
     def _on_payload_timer(self):
-        """Update the estimate; publish it (``payload.rate`` > 0); a change of level at once."""
+        """Begin an update of the estimate (one still unfinished ends first) and run a stage."""
         payload = self._payload
         if not self._active or payload.estimator is None:
             return
-        level = payload.level
-        payload.update()
+        if payload.finish_update():
+            self._payload_updated()
+        self._payload_level = payload.level
+        payload.begin_update()
+        self._payload_step()
+
+    def _payload_step(self):
+        """Run the next stage of the estimate's update (the node calls it after a command)."""
+        if self._payload.advance():
+            self._payload_updated()
+
+    def _payload_updated(self):
+        """Publish the estimate of an update ended (``payload.rate`` > 0); a change of level."""
+        payload = self._payload
         found = payload.estimate_message_values()
         if self._publish_estimate and found is not None:
             self._payload_pub.publish(adapt_payload.fill_inertia(
                 self._payload_msg, self.get_clock().now().to_msg(), PAYLOAD_FRAME, *found))
-        if payload.level != level:
+        if payload.level != self._payload_level:
             self.level_changed()
 
     def _on_payload_reset(self, request, response):
