@@ -85,8 +85,9 @@ TABLE = Table((
               'the declared payload)'),
     Parameter('payload.memory', 10.0, '[s] forgetting time of the estimate: samples older '
               'than about this weigh little', POSITIVE),
-    Parameter('payload.rate', 10.0, '[Hz] updates of the estimate, payload/estimate and its '
-              'status (0: updated at 10 Hz, nothing published)', Interval(0.0, 100.0)),
+    Parameter('payload.rate', 10.0, '[Hz] updates of the estimate (each run in stages, one '
+              'after each command served), payload/estimate and its status (0: updated at '
+              '10 Hz, nothing published)', Interval(0.0, 100.0)),
 ), cross=(Below('watchdog.error_threshold', 'watchdog.warn_threshold'), RigidPayload()))
 DEFAULTS = TABLE.defaults
 
