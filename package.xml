@@ -25,6 +25,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- design (doc/design.md) also needs pymoo, dask and distributed: no rosdep key;
+       pip install -r requirements.txt, or the package's "design" extra -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -17,7 +17,9 @@ setup(
         ('share/' + PACKAGE + '/config/ros2_control', glob('config/ros2_control/*.yaml')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'scipy', 'rosbags'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'scipy', 'rosbags', 'matplotlib'],
+    # design (doc/design.md): no rosdep key for these; requirements.txt pins them
+    extras_require={'design': ['pymoo', 'dask', 'distributed']},
     zip_safe=True,
     maintainer='upspru_dynamics maintainers',
     maintainer_email='maintainers@upspru.dev',

@@ -181,3 +181,25 @@ def test_resume_after_a_kill_gives_the_same_front(files, reference):
     stdout = run(files, out, '--workers', '2', '--resume')
     assert 'by this run' in stdout
     assert results(out) == reference
+
+
+def _worker_settings():
+    """Return the Dask settings of ``cluster.LOCAL_CONFIG`` as this worker sees them."""
+    import dask
+    from upspru_dynamics.analysis.cluster import LOCAL_CONFIG
+    return {key: dask.config.get(key) for key in LOCAL_CONFIG}
+
+
+def test_the_local_workers_run_with_the_slowed_housekeeping():
+    """Local workers get ``LOCAL_CONFIG`` (the profiler off, ...); this process keeps its own."""
+    import dask
+    import distributed  # noqa: F401 (its defaults into dask.config)
+    from upspru_dynamics.analysis.cluster import Cluster, LOCAL_CONFIG
+    before = {key: dask.config.get(key) for key in LOCAL_CONFIG}
+    cluster = Cluster(workers=1)
+    try:
+        seen = cluster.client.run(_worker_settings)
+    finally:
+        cluster.close()
+    assert list(seen.values()) == [LOCAL_CONFIG]
+    assert {key: dask.config.get(key) for key in LOCAL_CONFIG} == before

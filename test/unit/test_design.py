@@ -257,6 +257,16 @@ def test_an_unreachable_scheduler_is_refused(files, tmp_path, capsys):
     assert 'exclude each other' in capsys.readouterr().err
 
 
+def test_a_missing_study_library_is_refused_naming_it(files, tmp_path, capsys, monkeypatch):
+    """Check pymoo not installed (its import hidden): refused naming it and how to install it."""
+    real = design.importlib.util.find_spec
+    monkeypatch.setattr(design.importlib.util, 'find_spec',
+                        lambda name, *a: None if name == 'pymoo' else real(name, *a))
+    err = cli_error(design_argv(files, tmp_path / 'out'), capsys)
+    assert 'design needs pymoo, not installed here' in err and 'requirements.txt' in err
+    assert 'Traceback' not in err and not (tmp_path / 'out').exists()
+
+
 def test_a_workspace_no_design_reaches_stops_after_the_first_generation(files, tmp_path):
     """A z beyond every stroke: nothing feasible in the first generation; said, nothing left."""
     space = write_space(tmp_path / 'far.yaml', workspace={

@@ -27,6 +27,7 @@ leaves only the checkpoint.
 
 from dataclasses import dataclass, field
 import hashlib
+import importlib.util
 import json
 import math
 from pathlib import Path
@@ -64,6 +65,19 @@ RESULTS = ('pareto.csv', 'history.csv', 'pareto.png')
 
 class StudyError(ValueError):
     """A study that cannot run or continue, with one line saying why (nothing written)."""
+
+
+#: The libraries a study needs beyond the core's (pinned in requirements.txt; no rosdep key).
+STUDY_LIBRARIES = ('pymoo', 'dask', 'distributed')
+
+
+def require_libraries():
+    """Refuse a study (``StudyError``) when a library of ``STUDY_LIBRARIES`` is not installed."""
+    missing = [name for name in STUDY_LIBRARIES if importlib.util.find_spec(name) is None]
+    if missing:
+        raise StudyError(f'design needs {", ".join(missing)}, not installed here: pip install '
+                         '-r requirements.txt (make setup does), or pip install '
+                         '"upspru_dynamics[design]"')
 
 
 @dataclass
@@ -539,6 +553,7 @@ def run_design(tasks, output, space, config=None, motors=None, budget=DEFAULT_BU
     ``front`` (rows of ``state``), ``cluster`` (where it ran),
     ``lost_workers``, ``seconds``, ``evaluated`` (by this run), ``paths``.
     """
+    require_libraries()
     from .cluster import Cluster         # distributed, imported when a study runs
     start = time.perf_counter()
     inputs = load_inputs(tasks, space, config, motors, budget, seed, topic)
