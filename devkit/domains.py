@@ -59,6 +59,7 @@ REGISTRY = {
     'payload_loop': 92,
     'unknown_parameters': 93,
     'loop_stalls': 94,
+    'payload_node': 95,
 }
 
 #: Highest domain id Fast DDS accepts (its default port formula overflows above 232).

@@ -32,6 +32,7 @@ class Recorder:
         from rclpy.executors import SingleThreadedExecutor
         from upspru_dynamics.testing import reliable
         from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import InertiaStamped
         from sensor_msgs.msg import JointState
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=[], domain_id=harness.domain(domain_id))
@@ -42,11 +43,13 @@ class Recorder:
         self.commands, self.states, self.statuses = {}, {}, []
         self.efforts = {}                     # each command's effort, by stamp
         self.controller_statuses = []
+        self.estimates = []                   # the controller's payload/estimate messages
         self.command_sub = self.node.create_subscription(
             JointState, 'actuator/command', self._on_command, qos)
         self.state_sub = self.node.create_subscription(
             JointState, 'joint_states', self._on_state, qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_status, 100)
+        self.node.create_subscription(InertiaStamped, 'payload/estimate', self._on_estimate, 10)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -65,6 +68,10 @@ class Recorder:
     def _on_state(self, msg):
         with self.lock:
             self.states[self._stamp(msg)] = tuple(msg.position)
+
+    def _on_estimate(self, msg):
+        with self.lock:
+            self.estimates.append(msg)
 
     def _on_status(self, msg):
         with self.lock:

@@ -38,6 +38,13 @@ def run_with(prefix, tmp_path, params, timeout=20.0):
     ({'publish_effort_command': 'yes'}, 'publish_effort_command'),
     ({'max_trajectory_points': 0}, 'max_trajectory_points'),
     ({'measured_state': {'max_rate': -1.0}}, 'measured_state.max_rate'),
+    ({'payload': {'mass': -1.0}}, 'payload.mass'),
+    ({'payload': {'inertia': [0.001, 0.001, 0.01]}}, 'payload.inertia'),   # no rigid body
+    ({'payload': {'mass': 0.0, 'inertia': [0.01, 0.01, 0.01]}}, 'payload.inertia'),
+    ({'payload': {'com': [0.0, 0.0]}}, 'payload.com'),
+    ({'payload': {'memory': 0.0}}, 'payload.memory'),
+    ({'payload': {'rate': 500.0}}, 'payload.rate'),
+    ({'payload': {'transition_time': -1.0}}, 'payload.transition_time'),
 ])
 def test_invalid_parameter_exits_non_zero_naming_it(prefix, tmp_path, params, name):
     code, output = run_with(prefix, tmp_path, params)

@@ -17,6 +17,7 @@ from devkit.loop_harness import ClosedLoop
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
 
 DOMAIN = 'payload_loop'
 HOLD = 2.0                          # [s] the demo's rest phase
@@ -123,6 +124,24 @@ def settled_after(run, load, since):
     return None if start is None else start - since
 
 
+def check_estimate_message(recorder, load):
+    """Check the last ``payload/estimate``: within 2 % and 2 mm of ``load``, rigid, in {P}."""
+    with recorder.lock:
+        assert recorder.estimates, 'no payload/estimate received'
+        msg = recorder.estimates[-1]
+    inertia = msg.inertia
+    assert msg.header.frame_id == 'platform'
+    assert abs(inertia.m - load['payload.mass']) <= 0.02 * load['payload.mass'], inertia
+    com = np.array([inertia.com.x, inertia.com.y, inertia.com.z])
+    assert np.abs(com - load['payload.com']).max() <= 0.002, com
+    tensor = np.array([[inertia.ixx, inertia.ixy, inertia.ixz],
+                       [inertia.ixy, inertia.iyy, inertia.iyz],
+                       [inertia.ixz, inertia.iyz, inertia.izz]])
+    moments = np.linalg.eigvalsh(tensor)
+    assert np.all(np.isfinite(moments)) and moments.min() >= -1e-12, moments
+    assert moments.max() <= moments.sum() - moments.max() + 1e-12, moments  # triangle
+
+
 @pytest.fixture(scope='module')
 def bare(prefix):
     """Return the RMS tracking of the loop with no payload anywhere (the reference)."""
@@ -176,6 +195,14 @@ def test_the_estimate_is_found_fed_forward_and_follows_a_load_put_on(prefix, bar
         status = run.polls[-1][1]
         assert followed is not None and followed <= 5.0, history(run)
         efforts = run.efforts()
+        check_estimate_message(run.recorder, MORE)
+        controller = harness.ParameterClient(run.recorder, loop.namespace)
+        response = controller.call(Trigger, 'payload/reset', Trigger.Request())
+        assert response.success and 'restarted' in response.message, response.message
+        reset = time.monotonic()
+        run.run(1.0, until=lambda r: r.polls[-1][1].get('payload_state') == 'estimating')
+        assert run.polls[-1][1].get('payload_state') == 'estimating', history(run)
+        assert time.monotonic() - reset < 2.0
     if max(found, followed) > 4.0:                 # slower than usual: how it went
         print(history(run))
     with loop_of(prefix, 'ignored_online', overrides(LOAD) + NOISE) as loop:

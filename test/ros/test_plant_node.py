@@ -123,7 +123,10 @@ def test_run_time_parameters(plant):
     assert not result.successful and 'drive.kp' in result.reason and '0.0' in result.reason
     result = client.try_set('joint_names', ['a', 'a', 'b', 'c'])
     assert not result.successful and 'joint_names' in result.reason
-    status = plant.status(lambda v: v['parameters_rejected'] == '2')
+    result = client.try_set('payload.inertia', [0.001, 0.001, 0.01])      # no rigid body
+    assert not result.successful and 'payload.inertia' in result.reason, result.reason
+    assert 'triangle inequality' in result.reason, result.reason
+    status = plant.status(lambda v: v['parameters_rejected'] == '3')
     assert status is not None, plant.peer.explain(plant.proc)
     client.set_ok('drive.kp', 0.05)
     client.set_ok('use_feedforward', False)
@@ -153,6 +156,9 @@ def run_with(prefix, tmp_path, params, timeout=20.0):
     ({'joint_names': ['a', 'b', 'b', 'c']}, 'joint_names'),
     ({'diagnostics_rate': 0.0}, 'diagnostics_rate'),
     ({'use_feedforward': 'yes'}, 'use_feedforward'),
+    ({'payload': {'mass': -1.0}}, 'payload.mass'),
+    ({'payload': {'inertia': [0.001, 0.001, 0.01]}}, 'payload.inertia'),
+    ({'payload': {'com': [0.0, 0.0]}}, 'payload.com'),
 ])
 def test_invalid_parameter_at_start_up(prefix, tmp_path, params, name):
     code, output = run_with(prefix, tmp_path, params)
