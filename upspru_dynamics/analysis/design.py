@@ -67,13 +67,17 @@ class StudyError(ValueError):
     """A study that cannot run or continue, with one line saying why (nothing written)."""
 
 
-#: The libraries a study needs beyond the core's (pinned in requirements.txt; no rosdep key).
-STUDY_LIBRARIES = ('pymoo', 'dask', 'distributed')
-
-
 def require_libraries():
-    """Refuse a study (``StudyError``) when a library of ``STUDY_LIBRARIES`` is not installed."""
-    missing = [name for name in STUDY_LIBRARIES if importlib.util.find_spec(name) is None]
+    """
+    Refuse a study (``StudyError``) when pymoo, dask or distributed is not installed.
+
+    What a study needs beyond the core's libraries (pinned in requirements.txt;
+    no rosdep key), each named literally (test_architecture reads the names).
+    """
+    found = {'pymoo': importlib.util.find_spec('pymoo'),
+             'dask': importlib.util.find_spec('dask'),
+             'distributed': importlib.util.find_spec('distributed')}
+    missing = [name for name, spec in found.items() if spec is None]
     if missing:
         raise StudyError(f'design needs {", ".join(missing)}, not installed here: pip install '
                          '-r requirements.txt (make setup does), or pip install '
