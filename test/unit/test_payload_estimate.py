@@ -502,3 +502,88 @@ def test_the_supervisor_updates_in_stages_and_a_reset_or_a_change_ends_them(moti
     used = supervisor.estimator.used
     supervisor.configure(dict(values, **{'payload.transition_time': 0.25}))
     assert not supervisor.updating and supervisor.estimator.used > used
+
+
+def _fed(estimator, data, tau, q, k, far=False):
+    """Serve and measure sample ``k`` (its position 20 mm off on actuator 2 when ``far``)."""
+    position = q[k].copy()
+    if far:
+        position[2] += 0.02
+    estimator.served(k * 1_000_000, data[k])
+    estimator.measured(k * 1_000_000, list(tau[k]), list(position))
+
+
+def _staged(estimator, feed):
+    """Run ``update_steps`` to its end, calling ``feed()`` after each stage (a command)."""
+    steps = estimator.update_steps()
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+        feed()
+
+
+def test_joint_states_measured_during_stages_after_a_fall_are_settling(motion):
+    """
+    Check samples 250-255 20 mm off, the update at 300 in stages, joint states 300- meanwhile.
+
+    As with the update at once, those measured during its stages are within
+    a second of the fall: settling (the far samples move the settling on at
+    the first stage, before any joint state arrives).
+    """
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    _, data, _ = motion
+    tau = torques(robot, load, data)
+    q = robot.solve_batch(PlatformState.from_array(data), parts=False).q
+    flags = {}
+    for staged in (False, True):
+        estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
+        for k in range(300):
+            _fed(estimator, data, tau, q, k, far=250 <= k < 256)
+            if k == 199:
+                estimator.update()
+        later = iter(range(300, 400))
+        if staged:
+            _staged(estimator, lambda: _fed(estimator, data, tau, q, next(later)))
+        else:
+            estimator.update()
+        for k in later:
+            _fed(estimator, data, tau, q, k)
+        flags[staged] = [p[4] for p in estimator.pending if p[0] >= 300_000_000]
+        assert flags[staged] == [False] * 100, staged
+    assert flags[True] == flags[False]
+
+
+def test_an_unsolvable_batch_in_stages_counts_every_sample_once(motion, monkeypatch):
+    """
+    Check a solve that raises mid-update: every sample used, excluded or still pending, once.
+
+    The rows learned before the failure stay used; the samples held back for
+    the filter are dropped and counted ``unsolved``; joint states measured
+    during the stages stay pending. The state says what happened.
+    """
+    import upspru_dynamics.logic.payload_estimate as payload_estimate
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    _, data, _ = motion
+    tau = torques(robot, load, data)
+    q = robot.solve_batch(PlatformState.from_array(data), parts=False).q
+    estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
+    for k in range(300):
+        _fed(estimator, data, tau, q, k)
+        if k == 199:
+            estimator.update()
+
+    def singular(*args):
+        raise np.linalg.LinAlgError('singular (a test)')
+
+    monkeypatch.setattr(payload_estimate, 'consistent_payload', singular)
+    later = iter(range(300, 400))
+    assert _staged(estimator, lambda: _fed(estimator, data, tau, q, next(later))) is True
+    fed = 300 + sum(1 for p in estimator.pending if p[0] >= 300_000_000)
+    assert fed > 300
+    assert estimator.used + estimator.excluded_total + len(estimator.pending) == fed
+    assert estimator.used == 200 and estimator.excluded['unsolved'] == 100
+    assert 'its rows learned' in estimator.reason, estimator.reason

@@ -113,11 +113,13 @@ NOISE_TIME = 1.0
 RATE_CUTOFF = 20.0
 RATE_CONTEXT = 200
 RATE_DELAY = 100
-#: The first batch's usable rows at least (the samples wait till then, ``SERVED_CAPACITY``
-#: of them at most): its post-fit residual is the noise's first estimate, and a few rows
-#: (an update just after the first samples, or the end of a settling) leave far more, which
-#: weighted the estimate as uncertain for the forgetting time.
+#: The first batch's usable rows at least (the samples wait till then, ``FIRST_WAIT`` of
+#: them at most: an update's stages grow with its batch, ~2.5 us a sample): its post-fit
+#: residual is the noise's first estimate, and a few rows (an update just after the first
+#: samples, or the end of a settling) leave far more, which weighted the estimate as
+#: uncertain for the forgetting time.
 FIRST_ROWS = 100
+FIRST_WAIT = 1000
 #: A joint state without positions: its rows are made at the setpoint's rates.
 _NO_POSITION = (math.nan,) * 4
 #: The consistency projection's budget of evaluations per update (it goes on from the last
@@ -205,6 +207,7 @@ class PayloadEstimator:
         self.pending = []
         self.context = None                # (last stamp [ns], errors (k, 4)) made rows
         self.last_stamp = None
+        self._open, self._held = 0, ()         # of the update running (``update_steps``)
 
     # ------------------------------------------------------------------ samples
     def served(self, stamp_ns, row):
@@ -215,7 +218,11 @@ class PayloadEstimator:
     def _gap(self, last_ns, stamp_ns):
         """Settle for ``SETTLE_TIME`` after a gap over ``HOLD_GAP`` from ``last_ns``."""
         if last_ns is not None and stamp_ns - last_ns > HOLD_GAP * NS_PER_S:
-            self.settle_until = max(self.settle_until, stamp_ns + int(SETTLE_TIME * NS_PER_S))
+            self._settle_after(stamp_ns)
+
+    def _settle_after(self, stamp_ns):
+        """Count the samples stamped up to ``SETTLE_TIME`` after ``stamp_ns`` [ns] as settling."""
+        self.settle_until = max(self.settle_until, stamp_ns + int(SETTLE_TIME * NS_PER_S))
 
     def measured(self, stamp_ns, effort, position=None):
         """
@@ -283,15 +290,20 @@ class PayloadEstimator:
         if not self.pending:
             return False
         taken, self.pending = self.pending, []
+        self._open = sum(p[4] for p in taken)   # usable, neither used nor excluded yet
+        used = self.used
+        self._held = ()                        # the samples held back (pending again)
         try:
             return (yield from self._update(taken))
         except (ValueError, np.linalg.LinAlgError) as exc:      # never a crash, never NaN
-            self.excluded['unsolved'] += sum(p[4] for p in taken)
-            newest = max(p[0] for p in taken)         # the ones held back went back pending
-            self.pending = [p for p in self.pending if p[0] > newest]
+            self.excluded['unsolved'] += self._open
+            held = set(map(id, self._held))    # dropped with the context; newer ones stay
+            self.pending = [p for p in self.pending if id(p) not in held]
             self.context = None
+            learned = self.used > used
             self._set('held' if self.trusted is not None else 'estimating',
-                      f'a batch could not be solved ({exc}): not used')
+                      f'a batch could not be solved ({exc}): '
+                      + ('its rows learned, the estimate kept' if learned else 'not used'))
             return True
 
     def _update(self, pending):
@@ -300,7 +312,7 @@ class PayloadEstimator:
         ready = len(pending) - (RATE_DELAY if measured else 0)  # the filter's right context
         rows = ready if self.noise is not None else sum(p[4] for p in pending[:max(ready, 0)])
         if rows < (1 if self.noise is not None else FIRST_ROWS) and \
-                (ready < 1 or len(pending) < SERVED_CAPACITY):
+                (ready < 1 or len(pending) < FIRST_WAIT):
             self.pending = pending + self.pending
             return False
         stamps = np.array([p[0] for p in pending], dtype=np.int64)
@@ -311,8 +323,9 @@ class PayloadEstimator:
             states, use, far = yield from self._moved(states, stamps, position)
             if far.any():
                 usable = self._far(stamps, far, usable)
-            self.pending = [p[:4] + (bool(ok),) for p, ok in zip(pending[use:], usable[use:])] \
-                + self.pending
+                self._open = int(usable.sum())
+            self._held = [p[:4] + (bool(ok),) for p, ok in zip(pending[use:], usable[use:])]
+            self.pending = self._held + self.pending
             stamps, effort, usable = stamps[:use], effort[:use], usable[:use]
         else:
             self.context = None
@@ -338,6 +351,7 @@ class PayloadEstimator:
         self.equations.forget(forget)
         self.equations.add(y, r)
         self.used += y.shape[0]
+        self._open -= y.shape[0]               # learned: a failing solve leaves them used
         yield from self._solve(forget, y, r, innovation, span)
         return True
 
@@ -351,8 +365,7 @@ class PayloadEstimator:
         are ``settling``, and the filter's context starts again. Each is
         counted once, when it stops being usable.
         """
-        self.settle_until = max(self.settle_until,
-                                int(stamps[far].max()) + int(SETTLE_TIME * NS_PER_S))
+        self._settle_after(int(stamps[far].max()))
         self.context = None
         since = np.arange(len(stamps)) >= int(np.argmax(far)) - RATE_DELAY   # the filter's reach
         settling = usable & ~far & since & (stamps < self.settle_until)
@@ -373,6 +386,8 @@ class PayloadEstimator:
         q, jacobian, qd, qdd = actuator_kinematics(self.robot, states)
         error = position - q
         far = np.abs(error).max(axis=1) > TRACKING_LIMIT
+        if far.any():                      # now: joint states measured during the stages
+            self._settle_after(int(stamps[far].max()))               # are settling too
         step = np.diff(stamps)
         dt = float(np.median(step)) if step.size else 0.0
         context = self.context
@@ -476,6 +491,7 @@ class PayloadEstimator:
         Stages of ``update_steps``; returns True.
         """
         self.excluded['fault'] += y.shape[0]
+        self._open -= y.shape[0]
         now = int(stamps.max())
         if self.fault_since is None:
             self.fault_since = int(stamps.min())

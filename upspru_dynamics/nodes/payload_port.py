@@ -62,6 +62,8 @@ class PayloadPort:
 
     def _payload_apply(self, values, model):
         """Take the ``payload.*`` parameters (a new ``model``: a new supervisor)."""
+        if self._payload.finish_update():     # its outcome published before anything changes
+            self._payload_updated()
         if model is not self._payload.model:
             self._payload = PayloadSupervisor(model, values)
         self._payload.configure(values)
