@@ -342,30 +342,6 @@ def test_a_first_update_of_a_few_rows_waits_for_more(motion):
     assert since is not None and since <= 5.0
 
 
-def test_a_first_batch_of_mostly_settling_samples_waits_for_usable_rows(motion):
-    """
-    Check a jump of the stamps 10 ms in: the first updates would hold 10 usable rows.
-
-    With positions, the updates from 0.4 s on have 100 rows ready or more,
-    all but the first ten settling: the first batch waits for
-    ``FIRST_ROWS`` usable ones (one row as the noise's first estimate left
-    the estimate untrusted for the forgetting time, ten are enough here);
-    found within 5 s of the end of the settling.
-    """
-    robot = RobotModel.default()
-    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
-    tau = torques(robot, load, motion[1])
-    q = robot.solve_batch(PlatformState.from_array(motion[1]), parts=False).q
-    stream = Stream(motion, PayloadEstimator(robot, NONE, 10.0, 1.0))
-    log = stream.run(0.01, tau, q)
-    stream.k += 150                                 # 150 ms of stamps skipped
-    log += stream.run(1.0, tau, q)                  # stamps to 1.16 s: settling
-    assert stream.estimator.used == 0, stream.estimator.used
-    log += stream.run(7.0, tau, q)
-    since = first_within(log, load)
-    assert since is not None and since <= 1.16 + 5.0, log[-1]
-
-
 def test_reset_restarts_from_the_declared_payload(motion):
     """Check ~/payload/reset: the estimate starts again from what is declared."""
     robot = RobotModel.default()

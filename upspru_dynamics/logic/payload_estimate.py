@@ -113,13 +113,10 @@ NOISE_TIME = 1.0
 RATE_CUTOFF = 20.0
 RATE_CONTEXT = 200
 RATE_DELAY = 100
-#: The first batch's usable rows at least (the samples wait till then, ``FIRST_WAIT`` of
-#: them at most: an update's stages grow with its batch, ~2.5 us a sample): its post-fit
-#: residual is the noise's first estimate, and a few rows (an update just after the first
-#: samples, or the end of a settling) leave far more, which weighted the estimate as
-#: uncertain for the forgetting time.
+#: The first batch's rows at least (the samples wait till then): its post-fit residual is
+#: the noise's first estimate, and a few rows (an update just after the first samples)
+#: leave far more, which weighted the estimate as uncertain for the forgetting time.
 FIRST_ROWS = 100
-FIRST_WAIT = 1000
 #: A joint state without positions: its rows are made at the setpoint's rates.
 _NO_POSITION = (math.nan,) * 4
 #: The consistency projection's budget of evaluations per update (it goes on from the last
@@ -309,10 +306,8 @@ class PayloadEstimator:
     def _update(self, pending):
         position = np.array([p[3] for p in pending])
         measured = bool(np.isfinite(position).all())
-        ready = len(pending) - (RATE_DELAY if measured else 0)  # the filter's right context
-        rows = ready if self.noise is not None else sum(p[4] for p in pending[:max(ready, 0)])
-        if rows < (1 if self.noise is not None else FIRST_ROWS) and \
-                (ready < 1 or len(pending) < FIRST_WAIT):
+        rows = len(pending) - (RATE_DELAY if measured else 0)   # the filter's right context
+        if rows < (FIRST_ROWS if self.noise is None else 1):
             self.pending = pending + self.pending
             return False
         stamps = np.array([p[0] for p in pending], dtype=np.int64)
