@@ -282,14 +282,9 @@ def test_an_update_in_stages_is_the_update_at_once(motion):
             estimator.measured(stamp, list(tau[k]), list(q[k]))
         if k % BATCH == BATCH - 1:
             changed = at_once.update()
-            steps, stages = staged.update_steps(), 0
-            while True:
-                stages += 1
-                try:
-                    next(steps)
-                except StopIteration as done:
-                    assert done.value == changed
-                    break
+            between = []                           # a call between two stages each
+            assert _staged(staged, lambda: between.append(1)) == changed
+            stages = len(between) + 1
             assert stages <= 6
             if k > RATE_DELAY:
                 assert stages == 6

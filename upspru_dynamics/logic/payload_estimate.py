@@ -314,7 +314,7 @@ class PayloadEstimator:
         states = PlatformState.from_array(np.array([p[1] for p in pending]))
         effort = np.array([p[2] for p in pending])
         usable = np.array([p[4] for p in pending])
-        if measured:                       # (on an error, update counts every pending one)
+        if measured:
             states, use, far = yield from self._moved(states, stamps, position)
             if far.any():
                 usable = self._far(stamps, far, usable)
@@ -355,12 +355,12 @@ class PayloadEstimator:
         Return which pending samples stay usable when those ``far`` are far from their setpoints.
 
         A far sample is excluded (``tracking``), and the drives recover for
-        ``SETTLE_TIME`` after the last: the samples from ``RATE_DELAY``
-        before the first on (the zero-phase filter spreads the jump that far)
-        are ``settling``, and the filter's context starts again. Each is
-        counted once, when it stops being usable.
+        ``SETTLE_TIME`` after the last (``_moved`` moved ``settle_until`` on
+        at once): the samples from ``RATE_DELAY`` before the first on (the
+        zero-phase filter spreads the jump that far) are ``settling``, and the
+        filter's context starts again. Each is counted once, when it stops
+        being usable.
         """
-        self._settle_after(int(stamps[far].max()))
         self.context = None
         since = np.arange(len(stamps)) >= int(np.argmax(far)) - RATE_DELAY   # the filter's reach
         settling = usable & ~far & since & (stamps < self.settle_until)

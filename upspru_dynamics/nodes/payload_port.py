@@ -62,8 +62,7 @@ class PayloadPort:
 
     def _payload_apply(self, values, model):
         """Take the ``payload.*`` parameters (a new ``model``: a new supervisor)."""
-        if self._payload.finish_update():     # its outcome published before anything changes
-            self._payload_updated()
+        self._payload_finish()                # its outcome published before anything changes
         if model is not self._payload.model:
             self._payload = PayloadSupervisor(model, values)
         self._payload.configure(values)
@@ -85,11 +84,15 @@ class PayloadPort:
         payload = self._payload
         if not self._active or payload.estimator is None:
             return
-        if payload.finish_update():
-            self._payload_updated()
+        self._payload_finish()
         self._payload_level = payload.level
         payload.begin_update()
         self._payload_step()
+
+    def _payload_finish(self):
+        """Finish an update still unfinished at once, and publish it."""
+        if self._payload.finish_update():
+            self._payload_updated()
 
     def _payload_step(self):
         """Run the next stage of the estimate's update (the node calls it after a command)."""
