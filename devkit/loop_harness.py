@@ -149,8 +149,9 @@ class Recorder:
 
 
 #: demo_setpoints' log line when it moved its schedule to the clock: at the first answer, or
-#: while the loop was still starting (no answer yet for flow_timeout): each one jump of the
-#: stamps the plant counts (a gap or a clock restart), of the rest pose, the motion whole.
+#: while the loop was still starting (no answer yet for flow_timeout), more than START_LAG
+#: behind: each one jump of the stamps the plant counts (a gap or a clock restart), of the
+#: rest pose, the motion whole. (The closed loop's usual start lags less: caught up, no move.)
 SCHEDULE_MOVED = 'the schedule moved to the clock'
 
 

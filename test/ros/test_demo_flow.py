@@ -8,9 +8,10 @@ reach the demo. A test-side loop here answers every setpoint on
 ``SILENT`` s after the first setpoint on (as such a link does). With the
 closed loop's demo parameters (``LOOP_DEMO_PARAMETERS``: ``flow_timeout``
 0.2 s) the demo goes on at the schedule's pace after 0.2 s of silence,
-its schedule, still at rest, moved to the clock (one jump of the rest
-pose): once the answers come its stamps are on the clock, not ``SILENT``
-s behind, and no row of the motion is skipped.
+its stamps never jumping (the plant may have had the first windows, and
+would hold its torque across a jump) but caught up: once the answers come
+its stamps are on the clock, not ``SILENT`` s behind, and no row of the
+motion is skipped.
 
 Started by hand (every parameter its default: three setpoint topics,
 both answer topics, ``flow_timeout`` 2 s, ``start_hold`` 2 s, depth-10
@@ -167,19 +168,17 @@ def test_a_late_answer_link_does_not_leave_the_stamps_behind_the_clock(prefix):
             since = loop.answering_since
         output = demo.output()
     assert 'no answer on joint_states for 0.2 s' in output, output
-    # every setpoint of the schedule came, in order, but for one jump at rest: when the flow
-    # opened (no answer for flow_timeout) the schedule moved to the clock, logged
+    # every setpoint of the schedule came, in order, one period apart: when the flow opened
+    # (no answer for flow_timeout, ~0.19 s behind) the schedule was not moved but caught up
     steps = np.diff(stamps)
-    jumps = np.flatnonzero(steps != PERIOD_NS)
-    assert len(jumps) <= 1 and np.all(steps > 0), np.unique(steps)
-    if len(jumps):
-        assert 'the schedule moved to the clock' in output, output
-        assert arrivals[jumps[0] + 1] - arrivals[0] < 0.5 * NS_PER_S     # in the rest hold
-    # answered for 0.5..1 s: the stamps lag the clock by the delivery (they were
-    # flow_timeout behind before the move: 0.17 s measured); the margin is for a loaded
-    # machine's stalls of the demo
+    assert np.all(steps == PERIOD_NS), np.unique(steps)
+    assert 'the schedule moved to the clock' not in output, output
+    # answered for 0.5..1 s: the stamps lag the clock by the delivery and what is left of
+    # the catching up (a tenth of a period each period: ~0.19 s in ~1.9 s); the margin is for
+    # a loaded machine's stalls of the demo
     answered = arrivals > since + 500_000_000
     lag = (arrivals - stamps)[answered] * 1e-9
+    print(f'answered: {np.median(lag):.3f} s behind the clock (median; max {lag.max():.3f})')
     assert answered.sum() > 0.4 * RATE
     assert np.median(lag) < LOOP_FLOW_TIMEOUT + 0.3 < SILENT / 2, (np.median(lag), lag.max())
 

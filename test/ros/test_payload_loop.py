@@ -203,8 +203,7 @@ def test_the_estimate_is_found_fed_forward_and_follows_a_load_put_on(prefix, bar
         run.run(1.0, until=lambda r: r.polls[-1][1].get('payload_state') == 'estimating')
         assert run.polls[-1][1].get('payload_state') == 'estimating', history(run)
         assert time.monotonic() - reset < 2.0
-    if max(found, followed) > 4.0:                 # slower than usual: how it went
-        print(history(run))
+    print(history(run))                            # shown when a check below fails
     with loop_of(prefix, 'ignored_online', overrides(LOAD) + NOISE) as loop:
         ignored = Run(loop).run(7.0).tracking_rms(since=4.0, until=7.0)
     ratio = np.linalg.norm(ignored) / np.linalg.norm(adapted)      # over the four actuators

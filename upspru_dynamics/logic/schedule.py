@@ -19,9 +19,11 @@ refused). So at the first answer a schedule more than ``START_LAG`` behind
 rows it skips are the first row repeated, nothing of the motion is lost or
 jumps, and the rest hold left is kept (the loop sees one jump of its clock,
 at rest: plant_node counts a gap, or a clock restart over its ``max_gap``).
-A smaller lag stays (as a stall's): the usual start, whose first windows'
-answers were lost while the links were matched, is not moved, nor the
-closed loop's (``flow_timeout`` 0.2 s bounds its silence's lag).
+A smaller lag is caught up by the pacing (as a stall's): the usual start,
+whose first windows' answers were lost while the links were matched, is
+not moved, nor the closed loop's (``flow_timeout`` 0.2 s bounds its
+silence's lag): the plant may have those first windows, and a jump of
+the stamps is a torque it holds across it.
 
 ``catch_up(now_ns)`` is for a loop that answered and then fell silent
 (``flow.FlowWindow.silent``): its setpoints were refused as late (a

@@ -44,10 +44,17 @@ stamps are on the clock from then on (else they would stay behind for the
 whole run, and a controller with ``max_latency`` would refuse every
 setpoint). The loop sees one jump of its clock, at rest (plant_node counts
 a command gap, or a clock restart over its ``max_gap``), and the demo logs
-it. A smaller lag stays, as a stall's (the usual start, the closed loop's
-``flow_timeout`` 0.2 s). The queues see at most a window at a time all
-along: nothing overflows. A motion already started is never moved at the
-first answer.
+it; the same when the flow opens with no answer yet. A smaller lag is not
+moved but caught up, as a stall's (each period shortened by
+``CATCH_UP_SHARE`` until the stamps are back on the clock): the usual start,
+and the closed loop's (``flow_timeout`` 0.2 s: ~0.19 s behind when the flow
+opens, back on the clock ~2 s later). The plant may have had the first
+windows already, its platform not yet settled under its load: a jump of
+the stamps then is a torque it holds across it, and the platform falls
+(up to 17 mm with 1.5 kg not yet fed forward); one start in four of the
+closed loop did that when the flow's opening moved the schedule too. The
+queues see at most a window at a time all along: nothing overflows. A
+motion already started is never moved at the start.
 
 A loop that answered and then stops (a controller with ``max_latency``
 refuses stamps behind the clock and answers none; a stall; an inactive
@@ -56,8 +63,8 @@ silence (0.5 s, or ``flow_timeout`` if shorter; a shorter hiccup is waited
 for, the motion whole) the window is given up on and the schedule goes to the clock
 (``Schedule.catch_up``: rows of the motion skipped, counted in
 ``skipped``, ``jumps`` moves) before the next window; when the flow opens
-(``flow_timeout``) it goes to the clock too, and stays there through a
-stall. Stamps that run more than ``logic.schedule.LAG_WARN`` behind the
+(``flow_timeout``) after answers came, it goes to the clock too, and stays
+there through a stall. Stamps that run more than ``logic.schedule.LAG_WARN`` behind the
 clock (a loop answering, but slower than the schedule) are a WARN
 (``LagWatch``).
 """
@@ -262,7 +269,8 @@ class DemoSetpoints(Node):
                     base, behind, delay = base - step, behind - step, delay - step
                 time.sleep(max(delay, 0.0))
             elif delay < -STALL:
-                if self._flow is not None and self._flow.open and self._catch_up(plan):
+                if self._flow is not None and self._flow.open and self._flow.answered_ever \
+                        and self._catch_up(plan):
                     base, origin, behind = time.monotonic(), plan.stamp, 0.0   # to the clock
                 else:
                     base, behind = base - delay, behind - delay     # a stall: restart pacing
@@ -308,16 +316,21 @@ class DemoSetpoints(Node):
                 self.get_logger().warn(text)
             else:                       # the loop is starting: its links are being matched
                 self.get_logger().info(text + ' (none yet: the loop is still starting)')
-        if opened or (flow.silent(time.monotonic()) and not flow.open):
+        if flow.answered_ever and (opened or (flow.silent(time.monotonic()) and not flow.open)):
             return self._catch_up(plan)     # stamps behind the clock would all be refused
-        if answered or not flow.answered_ever or not self._schedule_stamps:
+        first = flow.answered_ever and not answered
+        if not (first or opened) or not self._schedule_stamps:
             return 0
+        # the start (the first answer, or none yet for flow_timeout): the plant may have the
+        # first windows already, and a jump of their stamps is a torque it holds across it
+        # while its platform is not settled yet; a small lag is caught up by the pacing
         shift = plan.retime(self.get_clock().now().nanoseconds)
         if shift:
             self.get_logger().info(
-                f'first answer with the schedule {shift * S_PER_NS:.3f} s behind the clock, '
-                'still at rest: the schedule moved to the clock (one jump of the stamps, at '
-                'rest; the motion is whole)')
+                ('first answer' if first else 'no answer yet') +
+                f' with the schedule {shift * S_PER_NS:.3f} s behind the clock, still at rest: '
+                'the schedule moved to the clock (one jump of the stamps, at rest; the motion '
+                'is whole)')
         return shift
 
     def _catch_up(self, plan):
