@@ -18,7 +18,7 @@ both answer topics, ``flow_timeout`` 2 s, ``start_hold`` 2 s, depth-10
 queues), ``HandLoop`` answers on both topics, but only from ``SILENT`` s on:
 the demo's schedule, still at rest at the first answer, moves to the clock
 (one jump of the stamps, of the rest pose), so the stamps are at most
-``START_LAG`` (0.3 s) behind the clock from then on, every setpoint sent arrives on every topic
+``START_LAG`` (1 s) behind the clock from then on, every setpoint sent arrives on every topic
 (no queue overflowed: at most a window a probe while silent) and the
 motion starts at rest, whole.
 

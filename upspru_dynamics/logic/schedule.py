@@ -48,8 +48,12 @@ STALL = 0.1
 #: After a restart of the pacing, each period is shortened by this share of it until the
 #: stamps are back where they were against the clock (100 ms behind: back in 1 s).
 CATCH_UP_SHARE = 0.1
+#: The same share at rest (the rows are the rest pose repeated: publishing faster loses
+#: nothing, and the flow window still bounds what is ahead of the loop): a start's lag of
+#: 0.2-0.35 s is back on the clock in 0.4-0.7 s, within the rest hold.
+REST_CATCH_UP_SHARE = 0.5
 #: [s] the most a start may leave the stamps behind the clock (``Schedule.retime``).
-START_LAG = 0.3
+START_LAG = 1.0
 START_LAG_NS = int(START_LAG * NS_PER_S)
 #: [s] stamps further than this behind the clock: the loop does not keep real time (WARN).
 LAG_WARN = 0.1
@@ -156,5 +160,5 @@ class LagWatch:
         return None
 
 
-__all__ = ['CATCH_UP_SHARE', 'LAG_WARN', 'LagWatch', 'Schedule', 'STALL', 'START_LAG',
-           'START_LAG_NS']
+__all__ = ['CATCH_UP_SHARE', 'LAG_WARN', 'LagWatch', 'REST_CATCH_UP_SHARE', 'Schedule', 'STALL',
+           'START_LAG', 'START_LAG_NS']

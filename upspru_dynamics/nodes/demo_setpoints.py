@@ -37,7 +37,7 @@ default ``flow_timeout`` 2 s) spends the silence sending one window every
 0.1 s, so its stamps fall behind the clock by about as long as it lasts.
 At the first answer, if the schedule is still at rest (no row of the
 motion published yet; the rest hold, 2 s by default, covers a silence that
-long) and more than ``logic.schedule.START_LAG`` (0.3 s) behind the clock,
+long) and more than ``logic.schedule.START_LAG`` (1 s) behind the clock,
 it moves forward to the clock: the rows skipped are the rest pose repeated, so
 nothing of the motion jumps or is lost, the rest hold left is kept, and the
 stamps are on the clock from then on (else they would stay behind for the
@@ -46,9 +46,11 @@ setpoint). The loop sees one jump of its clock, at rest (plant_node counts
 a command gap, or a clock restart over its ``max_gap``), and the demo logs
 it; the same when the flow opens with no answer yet. A smaller lag is not
 moved but caught up, as a stall's (each period shortened by
-``CATCH_UP_SHARE`` until the stamps are back on the clock): the usual start,
-and the closed loop's (``flow_timeout`` 0.2 s: ~0.19 s behind when the flow
-opens, back on the clock ~2 s later). The plant may have had the first
+``REST_CATCH_UP_SHARE``, half of it, at rest, until the stamps are back on
+the clock; the lag is not WARNed meanwhile): the usual start, and the
+closed loop's (``flow_timeout`` 0.2 s: ~0.19 s behind when the flow opens,
+back on the clock ~0.4 s later; a demo stalled 0.33 s at its start, seen
+1 start in 10, likewise). The plant may have had the first
 windows already, its platform not yet settled under its load: a jump of
 the stamps then is a torque it holds across it, and the platform falls
 (up to 17 mm with 1.5 kg not yet fed forward); one start in four of the
@@ -88,7 +90,8 @@ from upspru_dynamics.core.units import NS_PER_S, S_PER_NS
 from upspru_dynamics.logic import motion_file
 from upspru_dynamics.logic.flow import FlowWindow
 from upspru_dynamics.logic.param_table import Check, Interval, OneOf, Parameter, Table
-from upspru_dynamics.logic.schedule import CATCH_UP_SHARE, LagWatch, Schedule, STALL
+from upspru_dynamics.logic.schedule import (CATCH_UP_SHARE, LagWatch, REST_CATCH_UP_SHARE,
+                                            Schedule, STALL)
 from upspru_dynamics.nodes import node_parameters as params
 from upspru_dynamics.nodes.lean_spin import lean_group
 from upspru_dynamics.nodes.process import run_node, running, shutting_down
@@ -228,7 +231,8 @@ class DemoSetpoints(Node):
         ``HOUSEKEEPING_PERIOD`` s (and the lag behind the clock watched).
         After a stall of more than ``STALL`` s the pacing restarts instead
         of bursting (the stamps stay on their axis), then shortens each
-        period by ``CATCH_UP_SHARE`` until the stamps are back on the clock
+        period by ``CATCH_UP_SHARE`` (``REST_CATCH_UP_SHARE`` at rest) until
+        the stamps are back on the clock
         (a stall does not leave them behind for good), but for the start's
         and a loop's that stopped answering: see the module docstring.
         """
@@ -239,7 +243,7 @@ class DemoSetpoints(Node):
         plan = Schedule(self._offsets, self._cycle_ns, self._period_ns, self._hold_ns, origin)
         base = time.monotonic()          # monotonic time of the schedule's origin
         behind = 0.0                     # [s] the pacing's restarts not caught up yet
-        cut = CATCH_UP_SHARE * self.period
+        cut, rest_cut = CATCH_UP_SHARE * self.period, REST_CATCH_UP_SHARE * self.period
         next_poll = 0.0
         while running(context):
             if plan.start is None and (not self._loop_topics
@@ -261,11 +265,11 @@ class DemoSetpoints(Node):
             if now >= next_poll:
                 executor.spin_once(timeout_sec=0.0)
                 next_poll = now + HOUSEKEEPING_PERIOD
-                self._watch_lag(plan)
+                self._watch_lag(plan, behind)
             delay = base + (plan.stamp - origin) * S_PER_NS - time.monotonic()
             if delay > 0:
                 if behind > 0.0:                        # back to the clock, a little faster
-                    step = min(behind, cut)
+                    step = min(behind, rest_cut if plan.at_rest else cut)
                     base, behind, delay = base - step, behind - step, delay - step
                 time.sleep(max(delay, 0.0))
             elif delay < -STALL:
@@ -354,10 +358,16 @@ class DemoSetpoints(Node):
             self.get_logger().info(text + ' (the loop is still starting)')
         return shift
 
-    def _watch_lag(self, plan):
-        """Say so when the stamps run behind the clock (once the loop answered)."""
+    def _watch_lag(self, plan, behind):
+        """
+        Say so when the stamps run behind the clock (once the loop answered).
+
+        Not while a lag at rest is being caught up (``behind`` [s] left): the
+        start's, the rest pose only, is no loop that fails to keep real time.
+        """
         if not self._schedule_stamps or (self._flow is not None
-                                         and not self._flow.answered_ever):
+                                         and not self._flow.answered_ever) \
+                or (behind > 0.0 and plan.at_rest):
             return
         said = self._lag.observe((self.get_clock().now().nanoseconds - plan.stamp) * S_PER_NS)
         if said is None:
