@@ -558,3 +558,74 @@ def test_an_unsolvable_batch_in_stages_counts_every_sample_once(motion, monkeypa
     assert estimator.used + estimator.excluded_total + len(estimator.pending) == fed
     assert estimator.used == 200 and estimator.excluded['unsolved'] == 100
     assert 'its rows learned' in estimator.reason, estimator.reason
+
+
+def _yaw_ringing(data, t, amplitude, frequency, decay):
+    """Return the rows with a decaying yaw oscillation about {B}'s z added, exactly (N, WIDTH)."""
+    w = 2.0 * math.pi * frequency
+    envelope = np.exp(-t / decay)
+    psi = amplitude * envelope * np.sin(w * t)
+    dpsi = amplitude * envelope * (w * np.cos(w * t) - np.sin(w * t) / decay)
+    ddpsi = amplitude * envelope * ((1.0 / decay ** 2 - w * w) * np.sin(w * t)
+                                    - 2.0 * w / decay * np.cos(w * t))
+    c, s = np.cos(psi), np.sin(psi)
+    rot = np.zeros((t.shape[0], 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
+    out = data.copy()
+    x1, y1, z1, w1 = 0.0 * psi, 0.0 * psi, np.sin(psi / 2), np.cos(psi / 2)   # q_yaw * q
+    x2, y2, z2, w2 = data[:, Column.QX:Column.QW + 1].T
+    out[:, Column.QX:Column.QW + 1] = np.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                                                w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                                                w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+                                                w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2], 1)
+    omega = np.einsum('nij,nj->ni', rot, data[:, Column.ANGULAR_VELOCITY])
+    alpha = np.einsum('nij,nj->ni', rot, data[:, Column.ANGULAR_ACCELERATION])
+    z = np.array([0.0, 0.0, 1.0])
+    out[:, Column.ANGULAR_VELOCITY] = omega + dpsi[:, None] * z
+    out[:, Column.ANGULAR_ACCELERATION] = alpha + np.cross(dpsi[:, None] * z, omega) \
+        + ddpsi[:, None] * z
+    return out
+
+
+@pytest.mark.parametrize('gate', [True, False])
+def test_a_yaw_ringing_after_a_fall_is_excluded_not_learned(motion, gate, monkeypatch):
+    """
+    Check the platform's yaw ringing about its setpoints (after a fall): excluded, not learned.
+
+    The drives hold the yaw weakly and the actuators see it weakly: after a
+    fall it rings (offline: ~3 Hz, up to 47 rad/s^2), and rows moved to the
+    measured positions, first order in the actuators' errors, miss its
+    acceleration. Here the first 3 s ring (3 Hz, 0.1 rad decaying in 1 s),
+    then the motion is clean: those rows are ``tracking`` (their moved
+    angular acceleration over ``MOVED_ANGULAR_LIMIT`` beyond the setpoint's),
+    the second after them ``settling``, and the payload is found from the
+    clean motion, never trusted wrong (5 % of the mass, 20 mm of the COM).
+    Without the gate the same run trusts a wrong payload (1.36 kg, the COM
+    28 mm high, measured).
+    """
+    import upspru_dynamics.logic.payload_estimate as estimate
+    if not gate:
+        monkeypatch.setattr(estimate, 'MOVED_ANGULAR_LIMIT', math.inf)
+    robot = RobotModel.default()
+    load = Payload.of(1.5, (0.03, -0.02, 0.05), [0.01, 0.012, 0.015])
+    t, data, _ = motion
+    ringing = data.copy()
+    first = t < 3.0
+    ringing[first] = _yaw_ringing(data[first], t[first], 0.1, 3.0, 1.0)
+    solve = (lambda rows: robot.solve_batch(PlatformState.from_array(rows), parts=False).q)
+    estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
+    stream = Stream(motion, estimator)
+    log = stream.run(3.0, torques(robot, load, ringing), solve(ringing))
+    log += stream.run(6.0, torques(robot, load, data), solve(data))
+    wrong = [(now, mass, com) for now, state, (mass, _, com) in log if state == 'trusted' and (
+        abs(mass - load.mass) > 0.05 * load.mass or np.abs(np.array(com) - load.com).max() > 0.02)]
+    if not gate:
+        assert wrong, log[-1]
+        return
+    assert not wrong, wrong[:3]
+    assert estimator.excluded['tracking'] > 0 and estimator.excluded['settling'] > 0, \
+        estimator.excluded
+    since = first_within(log, load)
+    assert since is not None and since <= 3.0 + 5.0, log[-1]
+    mass, mass_std, _ = estimator.summary()
+    assert math.isfinite(mass_std)

@@ -86,6 +86,14 @@ SETTLE_TIME = 1.0
 #: actuator) is not near that setpoint state (a fall, a collision, positions of another
 #: robot or unit): excluded at the update (``tracking``); the rows move the state by e.
 TRACKING_LIMIT = 0.005
+#: A row whose state, moved to the measured positions, accelerates in rotation more than
+#: this [rad/s^2] (on some axis) beyond its setpoint is not near it either (``tracking``,
+#: then settling as after a far sample): the move is first order in the actuators' errors,
+#: and the yaw, weakly seen by them, rings after a fall (47 rad/s^2), where moved rows left
+#: up to 0.7 N m that no payload explains. Measured offline: at most 2.3 rad/s^2 in the
+#: motion with 1.5 kg not fed forward, 2.6 after 0.8 kg put on, both at the noise; over 5
+#: after a fall, 7e-3 to 0.17 N m RMS left.
+MOVED_ANGULAR_LIMIT = 4.0
 #: Served commands remembered (their setpoint states) to match joint states with [count].
 SERVED_CAPACITY = 4096
 #: Converged: the mass's std below this fraction of the mass, or below the absolute [kg].
@@ -119,6 +127,7 @@ RATE_DELAY = 100
 FIRST_ROWS = 100
 #: A joint state without positions: its rows are made at the setpoint's rates.
 _NO_POSITION = (math.nan,) * 4
+_ANGULAR = Column.ANGULAR_ACCELERATION
 #: The consistency projection's budget of evaluations per update (it goes on from the last
 #: update's result: a mass of about zero, an optimum on the boundary, is approached slowly).
 PROJECTION_EVALUATIONS = 8
@@ -325,7 +334,14 @@ class PayloadEstimator:
         else:
             self.context = None
         if not usable.all():               # settling (counted when found so)
-            if not usable.any():
+            left = int(usable.sum())
+            if self.noise is None and left < FIRST_ROWS:
+                # the first rows learned set the noise's first estimate: a few left between
+                # settling ones would make it degenerate (an estimate stuck, its std NaN)
+                self.excluded['settling'] += left
+                self._open -= left
+                return False
+            if not left:
                 return False
             states = PlatformState.from_array(states.data[usable])
             stamps, effort = stamps[usable], effort[usable]
@@ -374,7 +390,9 @@ class PayloadEstimator:
 
         A generator of ``update_steps``'s stages (returns the tuple).
 
-        Far (of every sample): over ``TRACKING_LIMIT`` from the setpoint. Unmoved,
+        Far (of every sample): over ``TRACKING_LIMIT`` from the setpoint; and of
+        the rows, a moved angular acceleration over ``MOVED_ANGULAR_LIMIT``
+        beyond the setpoint's (settling after it, as after a far one). Unmoved,
         and every sample, when the stamps are not on a uniform grid continuing
         the context (a gap: the context starts again).
         """
@@ -401,6 +419,12 @@ class PayloadEstimator:
         self.context = (int(stamps[use - 1]), window[:rows.stop][-RATE_CONTEXT:])
         moved = moved_states(self.robot, states[:use], jacobian[:use], qd[:use], qdd[:use],
                              error[:use], rate[rows], acceleration[rows])
+        wild = np.abs(moved.data[:, _ANGULAR] - states.data[:use, _ANGULAR]).max(axis=1) \
+            > MOVED_ANGULAR_LIMIT
+        if wild.any():                     # as far as a fall: not near the setpoint state
+            far = far.copy()
+            far[:use] |= wild
+            self._settle_after(int(stamps[:use][wild].max()))
         return moved, use, far
 
     def _innovation(self, y, r):
