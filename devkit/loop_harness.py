@@ -157,15 +157,14 @@ SCHEDULE_MOVED = 'the schedule moved to the clock'
 
 def rest_moves(demo_output):
     """
-    Count demo_setpoints' moves of its schedule while the loop started (INFO, none skipped).
+    Count demo_setpoints' moves of its schedule while the loop started (INFO, at rest).
 
-    A move after answers came (the loop stalled or refused: a WARN) or one
-    that skipped a setpoint of the motion is not counted: a test that allows
-    the plant one jump per move counted here allows only jumps of the rest pose.
+    A move after answers came (the loop stalled or refused: a WARN, which may
+    skip setpoints of the motion) is not counted: a test that allows the plant
+    one jump per move counted here allows only jumps of the rest pose.
     """
     return sum(1 for line in demo_output.splitlines()
-               if SCHEDULE_MOVED in line and '[INFO]' in line
-               and ('still at rest' in line or ' 0 setpoint(s) of the motion skipped' in line))
+               if SCHEDULE_MOVED in line and '[INFO]' in line and 'still at rest' in line)
 
 
 class ClosedLoop:

@@ -174,8 +174,8 @@ def test_a_late_answer_link_does_not_leave_the_stamps_behind_the_clock(prefix):
     assert np.all(steps == PERIOD_NS), np.unique(steps)
     assert 'the schedule moved to the clock' not in output, output
     # answered for 0.5..1 s: the stamps lag the clock by the delivery and what is left of
-    # the catching up (a tenth of a period each period: ~0.19 s in ~1.9 s); the margin is for
-    # a loaded machine's stalls of the demo
+    # the catching up (half a period each period at rest: ~0.19 s in ~0.4 s); the margin is
+    # for a loaded machine's stalls of the demo
     answered = arrivals > since + 500_000_000
     lag = (arrivals - stamps)[answered] * 1e-9
     print(f'answered: {np.median(lag):.3f} s behind the clock (median; max {lag.max():.3f})')

@@ -560,7 +560,7 @@ def test_an_unsolvable_batch_in_stages_counts_every_sample_once(motion, monkeypa
     assert 'its rows learned' in estimator.reason, estimator.reason
 
 
-def _yaw_ringing(data, t, amplitude, frequency, decay):
+def _yaw_ringing(helpers, data, t, amplitude, frequency, decay):
     """Return the rows with a decaying yaw oscillation about {B}'s z added, exactly (N, WIDTH)."""
     w = 2.0 * math.pi * frequency
     envelope = np.exp(-t / decay)
@@ -572,15 +572,11 @@ def _yaw_ringing(data, t, amplitude, frequency, decay):
     rot = np.zeros((t.shape[0], 3, 3))
     rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
     out = data.copy()
-    x1, y1, z1, w1 = 0.0 * psi, 0.0 * psi, np.sin(psi / 2), np.cos(psi / 2)   # q_yaw * q
-    x2, y2, z2, w2 = data[:, Column.QX:Column.QW + 1].T
-    out[:, Column.QX:Column.QW + 1] = np.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                                                w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                                                w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                                                w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2], 1)
+    z = np.array([0.0, 0.0, 1.0])
+    out[:, Column.QX:Column.QW + 1] = [helpers.quat_mul(helpers.axis_angle_quat(z, a), q)
+                                       for a, q in zip(psi, data[:, Column.QX:Column.QW + 1])]
     omega = np.einsum('nij,nj->ni', rot, data[:, Column.ANGULAR_VELOCITY])
     alpha = np.einsum('nij,nj->ni', rot, data[:, Column.ANGULAR_ACCELERATION])
-    z = np.array([0.0, 0.0, 1.0])
     out[:, Column.ANGULAR_VELOCITY] = omega + dpsi[:, None] * z
     out[:, Column.ANGULAR_ACCELERATION] = alpha + np.cross(dpsi[:, None] * z, omega) \
         + ddpsi[:, None] * z
@@ -588,7 +584,7 @@ def _yaw_ringing(data, t, amplitude, frequency, decay):
 
 
 @pytest.mark.parametrize('gate', [True, False])
-def test_a_yaw_ringing_after_a_fall_is_excluded_not_learned(motion, gate, monkeypatch):
+def test_a_yaw_ringing_after_a_fall_is_excluded_not_learned(motion, gate, monkeypatch, helpers):
     """
     Check the platform's yaw ringing about its setpoints (after a fall): excluded, not learned.
 
@@ -611,7 +607,7 @@ def test_a_yaw_ringing_after_a_fall_is_excluded_not_learned(motion, gate, monkey
     t, data, _ = motion
     ringing = data.copy()
     first = t < 3.0
-    ringing[first] = _yaw_ringing(data[first], t[first], 0.1, 3.0, 1.0)
+    ringing[first] = _yaw_ringing(helpers, data[first], t[first], 0.1, 3.0, 1.0)
     solve = (lambda rows: robot.solve_batch(PlatformState.from_array(rows), parts=False).q)
     estimator = PayloadEstimator(robot, NONE, 10.0, 1.0)
     stream = Stream(motion, estimator)

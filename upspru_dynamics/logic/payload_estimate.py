@@ -422,7 +422,6 @@ class PayloadEstimator:
         wild = np.abs(moved.data[:, _ANGULAR] - states.data[:use, _ANGULAR]).max(axis=1) \
             > MOVED_ANGULAR_LIMIT
         if wild.any():                     # as far as a fall: not near the setpoint state
-            far = far.copy()
             far[:use] |= wild
             self._settle_after(int(stamps[:use][wild].max()))
         return moved, use, far

@@ -273,8 +273,7 @@ class DemoSetpoints(Node):
                     base, behind, delay = base - step, behind - step, delay - step
                 time.sleep(max(delay, 0.0))
             elif delay < -STALL:
-                if self._flow is not None and self._flow.open and self._flow.answered_ever \
-                        and self._catch_up(plan):
+                if self._flow is not None and self._flow.open and self._catch_up(plan):
                     base, origin, behind = time.monotonic(), plan.stamp, 0.0   # to the clock
                 else:
                     base, behind = base - delay, behind - delay     # a stall: restart pacing
@@ -338,9 +337,14 @@ class DemoSetpoints(Node):
         return shift
 
     def _catch_up(self, plan):
-        """Move the schedule to the clock (``Schedule.catch_up``), logged; return the shift."""
+        """
+        Move the schedule to the clock (``Schedule.catch_up``), logged; return the shift.
+
+        Only once the loop answered: at the start the plant may have the first
+        windows, and a lag there is caught up by the pacing (or retimed), not jumped.
+        """
         flow = self._flow
-        if not self._schedule_stamps:
+        if not self._schedule_stamps or not flow.answered_ever:
             return 0
         shift, skipped = plan.catch_up(self.get_clock().now().nanoseconds, self._period_ns)
         if not shift:
@@ -352,10 +356,7 @@ class DemoSetpoints(Node):
                 f'({shift * S_PER_NS:.3f} s, {skipped} setpoint(s) of the motion skipped; in '
                 f'all {self.jumps} move(s), {self.skipped} skipped, {flow.unanswered} '
                 'unanswered)')
-        if flow.answered_ever:          # refused as late, lost, or the loop stalled
-            self.get_logger().warn(text, throttle_duration_sec=1.0)
-        else:                           # the start: the loop still being matched
-            self.get_logger().info(text + ' (the loop is still starting)')
+        self.get_logger().warn(text, throttle_duration_sec=1.0)   # refused, lost, or stalled
         return shift
 
     def _watch_lag(self, plan, behind):
